@@ -1,0 +1,558 @@
+//! The struct-of-arrays batch of two-axis gimbals, stepped in parallel.
+//!
+//! Every per-axis array has `2 * num_envs` entries in row-major `(env, axis)` order, so it
+//! is exactly the memory of a C-contiguous `(num_envs, 2)` numpy array. All storage is
+//! allocated at construction (disturbance storage when its component count changes); a
+//! step allocates nothing.
+
+use rayon::prelude::*;
+
+use crate::disturbance::Disturbance;
+use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::friction::{FrictionMode, Stribeck};
+use crate::integrator::{AxisModel, AxisState};
+use crate::parallel::Parallelism;
+use crate::params::{ParamScale, PlantParams};
+use crate::perturbation;
+use crate::plant::AxisCoefficients;
+
+/// Number of axes per instance: pitch (0) and yaw (1).
+pub const AXES: usize = 2;
+
+/// Thousands of independent two-axis gimbals advanced together.
+#[derive(Debug)]
+pub struct Batch {
+    num_envs: usize,
+    dt: f64,
+    parallelism: Parallelism,
+    params: [PlantParams; AXES],
+    voltage_limit: Option<f64>,
+    // Per axis (len 2N).
+    rate: Vec<f64>,
+    torque: Vec<f64>,
+    relative_rate: Vec<f64>,
+    mode: Vec<i8>,
+    scales: [Vec<f64>; 3],
+    coefficients: Vec<AxisCoefficients>,
+    // Per axis and component (len 2N·K).
+    components: usize,
+    amplitude: Vec<f64>,
+    omega: Vec<f64>,
+    phase: Vec<f64>,
+    // Per instance (len N).
+    steps: Vec<u64>,
+    time: Vec<f64>,
+}
+
+impl Batch {
+    /// `num_envs` gimbals with the nominal plant on both axes, zero state, no disturbance
+    /// and no voltage limit. `dt` is the control period in seconds (the paper's 1e-3).
+    pub fn new(num_envs: usize, dt: f64, parallelism: Parallelism) -> Result<Self> {
+        if num_envs == 0 {
+            return Err(GimbalError::OutOfRange {
+                name: "num_envs".into(),
+                message: "must be >= 1, got 0".into(),
+            });
+        }
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(GimbalError::OutOfRange {
+                name: "dt".into(),
+                message: format!("must be a finite number of seconds > 0, got {dt}"),
+            });
+        }
+        let n = AXES * num_envs;
+        let params = [PlantParams::default(); AXES];
+        let nominal = AxisCoefficients::new(&params[0], 1.0, 1.0, 1.0);
+        Ok(Self {
+            num_envs,
+            dt,
+            parallelism,
+            params,
+            voltage_limit: None,
+            rate: vec![0.0; n],
+            torque: vec![0.0; n],
+            relative_rate: vec![0.0; n],
+            mode: vec![FrictionMode::Stick as i8; n],
+            scales: std::array::from_fn(|_| vec![1.0; n]),
+            coefficients: vec![nominal; n],
+            components: 0,
+            amplitude: Vec::new(),
+            omega: Vec::new(),
+            phase: Vec::new(),
+            steps: vec![0; num_envs],
+            time: vec![0.0; num_envs],
+        })
+    }
+
+    /// Number of instances.
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    /// Control period, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Worker threads used by [`Batch::step`].
+    pub fn num_threads(&self) -> usize {
+        self.parallelism.threads()
+    }
+
+    /// Inertial rate x1 per `(env, axis)`, rad/s.
+    pub fn rate(&self) -> &[f64] {
+        &self.rate
+    }
+
+    /// Motor torque x2 per `(env, axis)`, N·m.
+    pub fn torque(&self) -> &[f64] {
+        &self.torque
+    }
+
+    /// Relative rate v = x1 + w per `(env, axis)`, rad/s.
+    pub fn relative_rate(&self) -> &[f64] {
+        &self.relative_rate
+    }
+
+    /// Friction mode per `(env, axis)`: -1 or +1 slipping, 0 stuck.
+    pub fn friction_mode(&self) -> &[i8] {
+        &self.mode
+    }
+
+    /// Seconds since each instance's last reset (its episode clock).
+    pub fn time(&self) -> &[f64] {
+        &self.time
+    }
+
+    /// Control periods since each instance's last reset.
+    pub fn steps(&self) -> &[u64] {
+        &self.steps
+    }
+
+    /// Current multipliers of one coefficient per `(env, axis)`.
+    pub fn param_scale(&self, which: ParamScale) -> &[f64] {
+        &self.scales[which as usize]
+    }
+
+    /// Nominal plant parameters of `axis`.
+    pub fn plant_params(&self, axis: usize) -> PlantParams {
+        self.params[axis]
+    }
+
+    /// The voltage limit, if any, V.
+    pub fn voltage_limit(&self) -> Option<f64> {
+        self.voltage_limit
+    }
+
+    /// Number of sinusoidal components per axis of the disturbance.
+    pub fn disturbance_components(&self) -> usize {
+        self.components
+    }
+
+    /// Limits |u| to `limit` volts in every step; `None` runs unlimited (the default).
+    pub fn set_voltage_limit(&mut self, limit: Option<f64>) -> Result<()> {
+        if let Some(l) = limit {
+            if !(l.is_finite() && l > 0.0) {
+                return Err(GimbalError::OutOfRange {
+                    name: "u_max".into(),
+                    message: format!("must be a finite voltage > 0, got {l}"),
+                });
+            }
+        }
+        self.voltage_limit = limit;
+        Ok(())
+    }
+
+    /// Replaces the nominal parameters of `axis` (0 pitch, 1 yaw) for every instance.
+    pub fn set_plant_params(&mut self, axis: usize, params: PlantParams) -> Result<()> {
+        if axis >= AXES {
+            return Err(GimbalError::OutOfRange {
+                name: "axis".into(),
+                message: format!("must be 0 (pitch) or 1 (yaw), got {axis}"),
+            });
+        }
+        params.validate()?;
+        self.params[axis] = params;
+        for i in (axis..self.coefficients.len()).step_by(AXES) {
+            self.update_coefficients(i);
+        }
+        Ok(())
+    }
+
+    /// Sets one multiplier for every `(env, axis)`; `values` has `2 * num_envs` entries,
+    /// each finite and > 0.
+    pub fn set_param_scale(&mut self, which: ParamScale, values: &[f64]) -> Result<()> {
+        let name = which.name();
+        ensure_len(name, values, self.rate.len(), &self.axis_shape())?;
+        ensure_finite(name, values)?;
+        if let Some(i) = values.iter().position(|&v| v <= 0.0) {
+            return Err(GimbalError::OutOfRange {
+                name: name.into(),
+                message: format!(
+                    "multipliers must be > 0, got {} at flat index {i}",
+                    values[i]
+                ),
+            });
+        }
+        self.scales[which as usize].copy_from_slice(values);
+        for i in 0..self.coefficients.len() {
+            self.update_coefficients(i);
+        }
+        Ok(())
+    }
+
+    /// Draws all three multipliers from U[1 - p, 1 + p] for the instances where `mask` is
+    /// true (all if `None`), keyed by `seed`, the instance index and `episodes[env]`
+    /// (see [`perturbation::scales`]).
+    pub fn perturb(
+        &mut self,
+        perturbation: f64,
+        seed: u64,
+        episodes: &[u64],
+        mask: Option<&[bool]>,
+    ) -> Result<()> {
+        perturbation::validate(perturbation)?;
+        if episodes.len() != self.num_envs {
+            return Err(self.env_shape_error("episodes", episodes.len()));
+        }
+        self.check_mask(mask)?;
+        for env in 0..self.num_envs {
+            if mask.is_some_and(|m| !m[env]) {
+                continue;
+            }
+            let draw = perturbation::scales(seed, perturbation, env as u64, episodes[env]);
+            for (axis, coefs) in draw.iter().enumerate() {
+                let i = env * AXES + axis;
+                for (which, &s) in coefs.iter().enumerate() {
+                    self.scales[which][i] = s;
+                }
+                self.update_coefficients(i);
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets the carrier-rate disturbance w = Σ_k A sin(ω t + φ) with `components` terms per
+    /// axis; each slice has `2 * num_envs * components` entries in `(env, axis, k)` order.
+    /// The inertial rate is continuous across the change, so the relative rate follows.
+    pub fn set_disturbance(
+        &mut self,
+        amplitude: &[f64],
+        omega: &[f64],
+        phase: &[f64],
+        components: usize,
+    ) -> Result<()> {
+        let n = self.rate.len() * components;
+        let shape = format!("({}, {AXES}, {components})", self.num_envs);
+        for (name, v) in [("amplitude", amplitude), ("omega", omega), ("phase", phase)] {
+            ensure_len(name, v, n, &shape)?;
+            ensure_finite(name, v)?;
+        }
+        self.components = components;
+        for (dst, src) in [
+            (&mut self.amplitude, amplitude),
+            (&mut self.omega, omega),
+            (&mut self.phase, phase),
+        ] {
+            dst.clear();
+            dst.extend_from_slice(src);
+        }
+        for i in 0..self.rate.len() {
+            let t = self.time[i / AXES];
+            let s = self.model(i).state_at(self.rate[i], self.torque[i], t);
+            self.store(i, s);
+        }
+        Ok(())
+    }
+
+    /// Zeroes state and clock of every instance, or of those where `mask` is true.
+    pub fn reset(&mut self, mask: Option<&[bool]>) -> Result<()> {
+        self.check_mask(mask)?;
+        for env in 0..self.num_envs {
+            if mask.is_some_and(|m| !m[env]) {
+                continue;
+            }
+            self.steps[env] = 0;
+            self.time[env] = 0.0;
+            for i in env * AXES..(env + 1) * AXES {
+                self.rate[i] = 0.0;
+                let s = self.model(i).state_at(0.0, 0.0, 0.0);
+                self.store(i, s);
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances every instance by one control period with `voltage` (V, `2 * num_envs`
+    /// entries, held constant over the period). Non-finite voltages are rejected before
+    /// anything moves.
+    pub fn step(&mut self, voltage: &[f64]) -> Result<()> {
+        ensure_len("voltage", voltage, self.rate.len(), &self.axis_shape())?;
+        ensure_finite("voltage", voltage)?;
+        let chunk = AXES * self.parallelism.chunk_len(self.num_envs);
+        let kernel = StepKernel {
+            dt: self.dt,
+            limit: self.voltage_limit.unwrap_or(f64::INFINITY),
+            params: &self.params,
+            coefficients: &self.coefficients,
+            components: self.components,
+            amplitude: &self.amplitude,
+            omega: &self.omega,
+            phase: &self.phase,
+            steps: &self.steps,
+            voltage,
+        };
+        let (rate, torque, rel, mode) = (
+            &mut self.rate,
+            &mut self.torque,
+            &mut self.relative_rate,
+            &mut self.mode,
+        );
+        if self.parallelism.threads() == 1 {
+            kernel.run(0, rate, torque, rel, mode);
+        } else {
+            self.parallelism.install(|| {
+                rate.par_chunks_mut(chunk)
+                    .zip(torque.par_chunks_mut(chunk))
+                    .zip(rel.par_chunks_mut(chunk))
+                    .zip(mode.par_chunks_mut(chunk))
+                    .enumerate()
+                    .for_each(|(c, (((r, t), v), m))| kernel.run(c * chunk, r, t, v, m));
+            });
+        }
+        for (k, t) in self.steps.iter_mut().zip(&mut self.time) {
+            *k += 1;
+            *t = *k as f64 * self.dt;
+        }
+        Ok(())
+    }
+
+    fn model(&self, i: usize) -> AxisModel<'_> {
+        let k = self.components;
+        let r = i * k..(i + 1) * k;
+        AxisModel {
+            coefficients: self.coefficients[i],
+            friction: Stribeck::from(&self.params[i % AXES]),
+            disturbance: Disturbance {
+                amplitude: &self.amplitude[r.clone()],
+                omega: &self.omega[r.clone()],
+                phase: &self.phase[r],
+            },
+        }
+    }
+
+    fn store(&mut self, i: usize, s: AxisState) {
+        self.relative_rate[i] = s.relative_rate;
+        self.torque[i] = s.torque;
+        self.mode[i] = s.mode as i8;
+    }
+
+    fn update_coefficients(&mut self, i: usize) {
+        let [sj, se, sr] = [0, 1, 2].map(|w| self.scales[w][i]);
+        self.coefficients[i] = AxisCoefficients::new(&self.params[i % AXES], sj, se, sr);
+    }
+
+    fn axis_shape(&self) -> String {
+        format!("({}, {AXES})", self.num_envs)
+    }
+
+    fn env_shape_error(&self, name: &str, got: usize) -> GimbalError {
+        GimbalError::Shape {
+            name: name.into(),
+            expected: format!("({},) = {} values", self.num_envs, self.num_envs),
+            got: got.to_string(),
+        }
+    }
+
+    fn check_mask(&self, mask: Option<&[bool]>) -> Result<()> {
+        match mask {
+            Some(m) if m.len() != self.num_envs => Err(self.env_shape_error("mask", m.len())),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Read-only inputs of one step, shared by all workers.
+struct StepKernel<'a> {
+    dt: f64,
+    limit: f64,
+    params: &'a [PlantParams; AXES],
+    coefficients: &'a [AxisCoefficients],
+    components: usize,
+    amplitude: &'a [f64],
+    omega: &'a [f64],
+    phase: &'a [f64],
+    steps: &'a [u64],
+    voltage: &'a [f64],
+}
+
+impl StepKernel<'_> {
+    /// Advances the axes `start..start + rate.len()`.
+    fn run(
+        &self,
+        start: usize,
+        rate: &mut [f64],
+        torque: &mut [f64],
+        rel: &mut [f64],
+        mode: &mut [i8],
+    ) {
+        let friction = [0, 1].map(|a| Stribeck::from(&self.params[a]));
+        let k = self.components;
+        for j in 0..rate.len() {
+            let i = start + j;
+            let r = i * k..(i + 1) * k;
+            let model = AxisModel {
+                coefficients: self.coefficients[i],
+                friction: friction[i % AXES],
+                disturbance: Disturbance {
+                    amplitude: &self.amplitude[r.clone()],
+                    omega: &self.omega[r.clone()],
+                    phase: &self.phase[r],
+                },
+            };
+            let mut s = AxisState {
+                relative_rate: rel[j],
+                torque: torque[j],
+                mode: FrictionMode::from_i8(mode[j]),
+            };
+            let t0 = self.steps[i / AXES] as f64 * self.dt;
+            let u = self.voltage[i].clamp(-self.limit, self.limit);
+            model.advance(&mut s, u, t0, self.dt);
+            rel[j] = s.relative_rate;
+            torque[j] = s.torque;
+            mode[j] = s.mode as i8;
+            rate[j] = s.relative_rate - model.disturbance.rate(t0 + self.dt);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(n: usize, threads: usize) -> Batch {
+        Batch::new(n, 1e-3, Parallelism::new(Some(threads)).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn rejects_bad_construction() {
+        assert!(Batch::new(0, 1e-3, Parallelism::sequential()).is_err());
+        for dt in [0.0, -1e-3, f64::NAN] {
+            assert!(Batch::new(4, dt, Parallelism::sequential()).is_err());
+        }
+    }
+
+    #[test]
+    fn bad_step_leaves_state_unchanged() {
+        let mut b = batch(3, 1);
+        b.step(&[1.0; 6]).unwrap();
+        let before = (b.rate().to_vec(), b.torque().to_vec(), b.time().to_vec());
+        assert!(b.step(&[1.0; 5]).is_err());
+        let mut v = [1.0; 6];
+        v[4] = f64::NAN;
+        let err = b.step(&v).unwrap_err().to_string();
+        assert!(err.contains("index 4"), "{err}");
+        assert_eq!(
+            before,
+            (b.rate().to_vec(), b.torque().to_vec(), b.time().to_vec())
+        );
+    }
+
+    #[test]
+    fn clock_and_masked_reset() {
+        let mut b = batch(2, 1);
+        for _ in 0..3 {
+            b.step(&[2.0; 4]).unwrap();
+        }
+        assert_eq!(b.time(), &[0.003, 0.003]);
+        b.reset(Some(&[false, true])).unwrap();
+        assert_eq!(b.time(), &[0.003, 0.0]);
+        assert_eq!(&b.torque()[2..], &[0.0, 0.0]);
+        assert!(b.torque()[0] > 0.0);
+        assert!(b.reset(Some(&[true])).is_err());
+    }
+
+    #[test]
+    fn voltage_limit_clamps() {
+        let mut a = batch(1, 1);
+        let mut b = batch(1, 1);
+        b.set_voltage_limit(Some(1.0)).unwrap();
+        a.step(&[1.0, -1.0]).unwrap();
+        b.step(&[50.0, -50.0]).unwrap();
+        assert_eq!(a.torque(), b.torque());
+        assert!(b.set_voltage_limit(Some(0.0)).is_err());
+    }
+
+    #[test]
+    fn scales_are_validated_and_change_only_their_instance() {
+        let mut b = batch(2, 1);
+        assert!(b
+            .set_param_scale(ParamScale::InvInertia, &[1.0, 1.0, 0.0, 1.0])
+            .is_err());
+        assert!(b.set_param_scale(ParamScale::BackEmf, &[1.0; 3]).is_err());
+        b.set_param_scale(ParamScale::InvInertia, &[1.0, 1.0, 1.5, 1.0])
+            .unwrap();
+        for _ in 0..50 {
+            b.step(&[3.0; 4]).unwrap();
+        }
+        let r = b.rate();
+        assert_eq!(r[0], r[1]);
+        assert_eq!(r[0], r[3]);
+        assert_ne!(r[0], r[2]);
+    }
+
+    #[test]
+    fn disturbance_moves_stuck_axis_with_carrier() {
+        // With no drive the axis sticks to the carrier: x1 = -w exactly.
+        let mut b = batch(1, 1);
+        let k = 1;
+        b.set_disturbance(&[0.1, 0.0], &[3.0, 0.0], &[0.0, 0.0], k)
+            .unwrap();
+        for _ in 0..100 {
+            b.step(&[0.0; 2]).unwrap();
+        }
+        let t = b.time()[0];
+        assert!((b.rate()[0] + 0.1 * (3.0 * t).sin()).abs() < 1e-15);
+        assert_eq!(b.rate()[1], 0.0);
+    }
+
+    #[test]
+    fn perturb_draws_per_episode_and_respects_mask() {
+        let mut b = batch(3, 1);
+        b.perturb(0.5, 9, &[0, 0, 0], Some(&[true, false, true]))
+            .unwrap();
+        let sj = b.param_scale(ParamScale::InvInertia).to_vec();
+        assert_eq!(&sj[2..4], &[1.0, 1.0]);
+        assert!(sj[0] != 1.0 && sj[4] != 1.0);
+        assert!(b.perturb(1.0, 9, &[0; 3], None).is_err());
+        assert!(b.perturb(0.5, 9, &[0; 2], None).is_err());
+    }
+
+    #[test]
+    fn thread_count_does_not_change_results() {
+        let n = 1500;
+        let run = |threads| {
+            let mut b = batch(n, threads);
+            b.perturb(0.5, 3, &vec![0; n], None).unwrap();
+            let amp: Vec<f64> = (0..2 * n).map(|i| 0.5 + (i % 7) as f64 * 0.1).collect();
+            b.set_disturbance(&amp, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
+                .unwrap();
+            let mut out = Vec::new();
+            for k in 0..300 {
+                let u: Vec<f64> = (0..2 * n).map(|i| ((i + k) % 5) as f64 - 2.0).collect();
+                b.step(&u).unwrap();
+                out.extend_from_slice(b.rate());
+                out.extend_from_slice(b.torque());
+            }
+            out
+        };
+        let one = run(1);
+        for threads in [2, 3] {
+            let other = run(threads);
+            assert!(one
+                .iter()
+                .zip(&other)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+    }
+}

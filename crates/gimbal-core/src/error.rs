@@ -1,0 +1,109 @@
+//! The one error type of the core. The Python bindings map each variant to a documented
+//! exception class, so every message says what was expected and what was given.
+
+use thiserror::Error;
+
+/// Everything that can go wrong when configuring or stepping the simulator.
+///
+/// No variant is ever produced after a state change: every check runs before any
+/// instance is touched, so an `Err` leaves the batch exactly as it was.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GimbalError {
+    /// An input array has the wrong number of elements.
+    #[error("{name}: expected {expected} values, got {got}")]
+    Shape {
+        /// Which argument.
+        name: String,
+        /// What was expected, e.g. `"(4096, 2)"`.
+        expected: String,
+        /// What was given.
+        got: String,
+    },
+    /// An input holds NaN or infinity.
+    #[error("{name}: value at flat index {index} is not finite ({value})")]
+    NonFinite {
+        /// Which argument.
+        name: String,
+        /// Flat (row-major) index of the first offending element.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A value is finite but outside its allowed range.
+    #[error("{name}: {message}")]
+    OutOfRange {
+        /// Which argument or parameter.
+        name: String,
+        /// What the allowed range is and what was given.
+        message: String,
+    },
+    /// A parameter or scale name that does not exist.
+    #[error("unknown {kind} {name:?}; valid names are: {valid}")]
+    UnknownName {
+        /// What kind of name, e.g. `"parameter scale"`.
+        kind: String,
+        /// The name that was given.
+        name: String,
+        /// Comma-separated list of the valid names.
+        valid: String,
+    },
+    /// The thread pool could not be built.
+    #[error("could not build a thread pool with {threads} threads: {reason}")]
+    ThreadPool {
+        /// Requested thread count.
+        threads: usize,
+        /// What rayon reported.
+        reason: String,
+    },
+}
+
+/// Result alias used throughout the core.
+pub type Result<T> = std::result::Result<T, GimbalError>;
+
+/// Returns an error naming the first non-finite entry of `values`.
+pub fn ensure_finite(name: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(GimbalError::NonFinite {
+            name: name.to_string(),
+            index,
+            value: values[index],
+        }),
+    }
+}
+
+/// Returns an error unless `values` has exactly `expected` elements.
+pub fn ensure_len(name: &str, values: &[f64], expected: usize, shape: &str) -> Result<()> {
+    if values.len() == expected {
+        Ok(())
+    } else {
+        Err(GimbalError::Shape {
+            name: name.to_string(),
+            expected: format!("{shape} = {expected} values"),
+            got: values.len().to_string(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finite_check_names_first_bad_index() {
+        let err = ensure_finite("voltage", &[0.0, 1.0, f64::NAN, f64::INFINITY]).unwrap_err();
+        match err {
+            GimbalError::NonFinite { index, .. } => assert_eq!(index, 2),
+            other => panic!("unexpected {other:?}"),
+        }
+        assert!(ensure_finite("voltage", &[0.0, -3.0]).is_ok());
+    }
+
+    #[test]
+    fn length_check_reports_both_sizes() {
+        let msg = ensure_len("voltage", &[0.0; 3], 4, "(2, 2)")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains('4') && msg.contains('3'), "{msg}");
+    }
+}

@@ -1,0 +1,378 @@
+//! One control period of one axis, with the friction discontinuity resolved exactly.
+//!
+//! A fixed-step integrator that evaluates eq. 2 literally chatters through v = 0 and
+//! misses stick phases, which costs 5-25 % normalized RMS at 1 ms. Instead each period is
+//! split into phases:
+//!
+//! * **slip**: the friction sign is frozen, so the right-hand side is smooth and one RK4
+//!   step is accurate. If v changes sign inside the step, the crossing is located
+//!   (regula falsi on re-integrated RK4 sub-steps, seeded by a quadratic fit) and the
+//!   step is cut there;
+//! * **stick**: v ≡ 0 and eq. 1 reduces to x2' = -c x2 + g u, solved in closed form. The
+//!   phase lasts while the torque that sticking needs, x2 + (J_L/s_J) dw/dt, stays within
+//!   F_s; its exit time is found on the closed form.
+//!
+//! A period without events costs one RK4 step (4 friction evaluations) when slipping and
+//! one exponential when stuck.
+
+use nalgebra::Vector2;
+
+use crate::disturbance::Disturbance;
+use crate::friction::{FrictionMode, Stribeck};
+use crate::plant::AxisCoefficients;
+
+/// At most this many phase changes are resolved per control period; a period that would
+/// need more (pathological parameters) finishes in its last phase without further events.
+pub const MAX_EVENTS_PER_STEP: usize = 8;
+
+/// Zero-crossing tolerance on the relative rate, rad/s.
+const RATE_TOLERANCE: f64 = 1e-12;
+/// Event-time tolerance, s.
+const TIME_TOLERANCE: f64 = 1e-14;
+const ROOT_ITERATIONS: usize = 40;
+
+/// Integration state of one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisState {
+    /// Relative rate v = x1 + w of the bearing, rad/s.
+    pub relative_rate: f64,
+    /// Motor torque x2, N·m.
+    pub torque: f64,
+    /// Friction branch the axis is on.
+    pub mode: FrictionMode,
+}
+
+/// Everything that defines one axis's dynamics during a period.
+#[derive(Debug, Clone, Copy)]
+pub struct AxisModel<'a> {
+    /// Coefficients of eq. 1 with the multipliers applied.
+    pub coefficients: AxisCoefficients,
+    /// Friction law.
+    pub friction: Stribeck,
+    /// Carrier-rate disturbance.
+    pub disturbance: Disturbance<'a>,
+}
+
+impl AxisModel<'_> {
+    /// The state of an axis with inertial rate `x1` and torque `x2` at episode time `t`.
+    pub fn state_at(&self, x1: f64, x2: f64, t: f64) -> AxisState {
+        let (w, accel) = self.disturbance.rate_and_acceleration(t);
+        let v = x1 + w;
+        let n = self.coefficients.stick_torque(x2, accel);
+        AxisState {
+            relative_rate: v,
+            torque: x2,
+            mode: self.friction.mode_at(v, n),
+        }
+    }
+
+    /// Advances `state` from episode time `t0` by `h` seconds under constant voltage `u`.
+    pub fn advance(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
+        let mut elapsed = 0.0;
+        for event in 0..MAX_EVENTS_PER_STEP {
+            let remaining = h - elapsed;
+            if remaining <= 0.0 {
+                return;
+            }
+            let last = event + 1 == MAX_EVENTS_PER_STEP;
+            let t = t0 + elapsed;
+            let phase = match state.mode {
+                FrictionMode::Stick => self.stick(state, u, t, remaining, last),
+                _ => self.slip(state, u, t, remaining, last),
+            };
+            match phase {
+                Some(duration) => elapsed += duration,
+                None => return,
+            }
+        }
+    }
+
+    /// Holds v = 0 for up to `h`. Returns the time to break-away, or `None` if the axis
+    /// stays stuck to the end.
+    fn stick(&self, s: &mut AxisState, u: f64, t: f64, h: f64, last: bool) -> Option<f64> {
+        let c = &self.coefficients;
+        let target = c.stuck_torque_equilibrium(u);
+        let x2_0 = s.torque;
+        let torque_at = |tau: f64| target + (x2_0 - target) * (-c.resistance * tau).exp();
+        let excess = |tau: f64| {
+            let n = c.stick_torque(torque_at(tau), self.disturbance.acceleration(t + tau));
+            (n, n.abs() - self.friction.stiction)
+        };
+        s.relative_rate = 0.0;
+        let (n0, e0) = excess(0.0);
+        if e0 > 0.0 {
+            s.mode = FrictionMode::from_i8(n0.signum() as i8);
+            return Some(0.0);
+        }
+        let (n1, e1) = excess(h);
+        if e1 <= 0.0 || last {
+            s.torque = torque_at(h);
+            return None;
+        }
+        let limit = n1.signum() * self.friction.stiction;
+        let tau = find_root(|tau| excess(tau).0 - limit, 0.0, n0 - limit, h, n1 - limit);
+        s.torque = torque_at(tau);
+        s.mode = FrictionMode::from_i8(n1.signum() as i8);
+        Some(tau)
+    }
+
+    /// One RK4 step of length `h` on the frozen friction branch; if v crosses zero, cuts
+    /// the step at the crossing and returns its time.
+    fn slip(&self, s: &mut AxisState, u: f64, t: f64, h: f64, last: bool) -> Option<f64> {
+        let sign = s.mode.sign();
+        let y0 = Vector2::new(s.relative_rate, s.torque);
+        let (y1, dv0) = self.rk4(sign, y0, u, t, h);
+        let phi = |v: f64| sign * v;
+        if last {
+            s.relative_rate = y1.x;
+            s.torque = y1.y;
+            let n = self
+                .coefficients
+                .stick_torque(y1.y, self.disturbance.acceleration(t + h));
+            s.mode = self.friction.mode_at(y1.x, n);
+            return None;
+        }
+        let crossing_bracket = if phi(y1.x) <= 0.0 {
+            Some((h, y1))
+        } else {
+            // A sign change can hide inside the step (v dips to zero and back): fit
+            // v ≈ v0 + v0' τ + q τ² through the step's ends and look at its extremum.
+            let q = (y1.x - y0.x - dv0 * h) / (h * h);
+            let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
+            let dip = y0.x + dv0 * tau + q * tau * tau;
+            if tau > 0.0 && tau < h && phi(dip) < 0.0 {
+                let (y_dip, _) = self.rk4(sign, y0, u, t, tau);
+                (phi(y_dip.x) < 0.0).then_some((tau, y_dip))
+            } else {
+                None
+            }
+        };
+        let Some((hi, y_hi)) = crossing_bracket else {
+            s.relative_rate = y1.x;
+            s.torque = y1.y;
+            return None;
+        };
+        let (tau, y_cross) = if y_hi.x == 0.0 {
+            (hi, y_hi)
+        } else {
+            self.locate_crossing(sign, y0, dv0, u, t, hi, y_hi)
+        };
+        s.relative_rate = 0.0;
+        s.torque = y_cross.y;
+        let n = self
+            .coefficients
+            .stick_torque(s.torque, self.disturbance.acceleration(t + tau));
+        let next = self.friction.mode_at(0.0, n);
+        // Arriving at v = 0 from the `sign` side means the net torque points back, so a
+        // break-away in the same direction is only round-off: stick instead.
+        s.mode = if next.sign() == sign {
+            FrictionMode::Stick
+        } else {
+            next
+        };
+        Some(tau)
+    }
+
+    /// Time and state at which v reaches zero inside `(0, hi]`, where `sign * v` is >= 0 at
+    /// the start and < 0 at `hi`.
+    #[allow(clippy::too_many_arguments)]
+    fn locate_crossing(
+        &self,
+        sign: f64,
+        y0: Vector2<f64>,
+        dv0: f64,
+        u: f64,
+        t: f64,
+        hi: f64,
+        y_hi: Vector2<f64>,
+    ) -> (f64, Vector2<f64>) {
+        // Seed with the root of the quadratic through v0, v0' and v(hi); it is exact to
+        // O(h³) and usually leaves one or two refinements.
+        let q = (y_hi.x - y0.x - dv0 * hi) / (hi * hi);
+        let seed = quadratic_root(y0.x, dv0, q, hi).unwrap_or(hi * y0.x / (y0.x - y_hi.x));
+        let (mut lo, mut f_lo) = (0.0, sign * y0.x);
+        let (mut hi, mut f_hi, mut best) = (hi, sign * y_hi.x, (hi, y_hi));
+        let mut tau = seed.clamp(0.0, hi);
+        let mut side = 0i8;
+        for _ in 0..ROOT_ITERATIONS {
+            let (y, _) = self.rk4(sign, y0, u, t, tau);
+            let f = sign * y.x;
+            if f.abs() <= RATE_TOLERANCE {
+                return (tau, y);
+            }
+            if f < 0.0 {
+                (hi, f_hi, best) = (tau, f, (tau, y));
+                if side == -1 {
+                    f_lo *= 0.5;
+                }
+                side = -1;
+            } else {
+                (lo, f_lo) = (tau, f);
+                if side == 1 {
+                    f_hi *= 0.5;
+                }
+                side = 1;
+            }
+            if hi - lo <= TIME_TOLERANCE {
+                break;
+            }
+            tau = if f_lo > 0.0 {
+                lo + f_lo * (hi - lo) / (f_lo - f_hi)
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        best
+    }
+
+    /// Classical RK4 from `y0` at time `t` over `h` on branch `sign`; also returns dv/dt at
+    /// the start.
+    #[inline(always)]
+    fn rk4(&self, sign: f64, y0: Vector2<f64>, u: f64, t: f64, h: f64) -> (Vector2<f64>, f64) {
+        let c = &self.coefficients;
+        let f = &self.friction;
+        let a0 = self.disturbance.acceleration(t);
+        let am = self.disturbance.acceleration(t + 0.5 * h);
+        let a1 = self.disturbance.acceleration(t + h);
+        let k1 = c.slip_derivative(f, sign, y0, a0, u);
+        let k2 = c.slip_derivative(f, sign, y0 + k1 * (0.5 * h), am, u);
+        let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
+        let k4 = c.slip_derivative(f, sign, y0 + k3 * h, a1, u);
+        (y0 + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0), k1.x)
+    }
+}
+
+/// Smallest root in `(0, hi]` of v0 + d τ + q τ².
+fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
+    let roots = if q.abs() < 1e-300 {
+        [-v0 / d, f64::NAN]
+    } else {
+        let disc = d * d - 4.0 * q * v0;
+        if disc < 0.0 {
+            return None;
+        }
+        let sq = disc.sqrt();
+        // Numerically stable pair.
+        let r = -0.5 * (d + d.signum() * sq);
+        [r / q, v0 / r]
+    };
+    roots
+        .into_iter()
+        .filter(|r| r.is_finite() && *r > 0.0 && *r <= hi)
+        .reduce(f64::min)
+}
+
+/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method.
+fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
+    let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
+    let mut side = 0i8;
+    for _ in 0..ROOT_ITERATIONS {
+        if hi - lo <= TIME_TOLERANCE {
+            break;
+        }
+        let mut x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+        if !(x > lo && x < hi) {
+            x = 0.5 * (lo + hi);
+        }
+        let g_x = g(x);
+        if g_x > 0.0 {
+            (hi, g_hi) = (x, g_x);
+            if side == 1 {
+                g_lo *= 0.5;
+            }
+            side = 1;
+        } else {
+            (lo, g_lo) = (x, g_x);
+            if g_x == 0.0 {
+                return x;
+            }
+            if side == -1 {
+                g_hi *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    hi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::PlantParams;
+
+    fn model(d: Disturbance<'_>) -> AxisModel<'_> {
+        let p = PlantParams::default();
+        AxisModel {
+            coefficients: AxisCoefficients::new(&p, 1.0, 1.0, 1.0),
+            friction: Stribeck::from(&p),
+            disturbance: d,
+        }
+    }
+
+    #[test]
+    fn stays_stuck_below_break_away() {
+        // u = 0.5 V settles the stuck torque at 0.23 N·m < F_s.
+        let m = model(Disturbance::NONE);
+        let mut s = m.state_at(0.0, 0.0, 0.0);
+        assert_eq!(s.mode, FrictionMode::Stick);
+        for k in 0..2000 {
+            m.advance(&mut s, 0.5, k as f64 * 1e-3, 1e-3);
+        }
+        assert_eq!(s.relative_rate, 0.0);
+        assert_eq!(s.mode, FrictionMode::Stick);
+        let expect = m.coefficients.stuck_torque_equilibrium(0.5);
+        assert!((s.torque - expect).abs() < 1e-12);
+    }
+
+    #[test]
+    fn breaks_away_when_torque_reaches_static_friction() {
+        // u = 1 V drives the stuck torque towards 0.46 N·m; the axis must leave stick exactly
+        // when x2 = F_s, i.e. at tau = -ln(1 - F_s / x2_ss) / c.
+        let m = model(Disturbance::NONE);
+        let mut s = m.state_at(0.0, 0.0, 0.0);
+        let c = m.coefficients;
+        let x2_ss = c.stuck_torque_equilibrium(1.0);
+        let t_break = -(1.0 - 0.3 / x2_ss).ln() / c.resistance;
+        let k_break = (t_break / 1e-3).floor() as usize;
+        for k in 0..k_break {
+            m.advance(&mut s, 1.0, k as f64 * 1e-3, 1e-3);
+            assert_eq!(s.mode, FrictionMode::Stick, "left stick early at step {k}");
+        }
+        m.advance(&mut s, 1.0, k_break as f64 * 1e-3, 1e-3);
+        assert_eq!(s.mode, FrictionMode::SlipPositive);
+        assert!(s.relative_rate > 0.0);
+        // Just after break-away, x2 - F ≈ 0 so v grows quadratically: tiny but positive.
+        assert!(s.relative_rate < 1e-2, "{}", s.relative_rate);
+    }
+
+    #[test]
+    fn crossing_lands_on_zero_and_sticks_when_torque_is_small() {
+        // Spinning at 0.5 rad/s with no drive: friction stops the axis, then it sticks.
+        let m = model(Disturbance::NONE);
+        let mut s = m.state_at(0.5, 0.0, 0.0);
+        let mut stopped_at = None;
+        for k in 0..200 {
+            m.advance(&mut s, 0.0, k as f64 * 1e-3, 1e-3);
+            if s.mode == FrictionMode::Stick && stopped_at.is_none() {
+                stopped_at = Some(k);
+            }
+        }
+        assert!(stopped_at.is_some());
+        assert_eq!(s.relative_rate, 0.0);
+        assert!(s.torque.abs() < 0.3);
+    }
+
+    #[test]
+    fn quadratic_root_finds_smallest_positive() {
+        // (τ - 1)(τ - 2) = 2 - 3τ + τ²
+        assert!((quadratic_root(2.0, -3.0, 1.0, 5.0).unwrap() - 1.0).abs() < 1e-14);
+        assert!(quadratic_root(2.0, -3.0, 1.0, 0.5).is_none());
+        assert!((quadratic_root(1.0, -2.0, 0.0, 1.0).unwrap() - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn illinois_converges() {
+        let r = find_root(|x| x * x - 2.0, 0.0, -2.0, 2.0, 2.0);
+        assert!((r - 2f64.sqrt()).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,24 @@
+//! gimbal-core: a batched simulator of the two-axis optronic stabilized platform of
+//! Wang et al., "Prescribed Performance Control for Two-axis Optronic Stabilized
+//! Platform": DC-motor-driven gimbal axes with Stribeck friction, shaken by the angular
+//! rate of their carrier.
+//!
+//! The crate has no Python dependency; `gimbal-py` wraps it.
+#![warn(missing_docs)]
+
+pub mod batch;
+pub mod disturbance;
+pub mod error;
+pub mod friction;
+pub mod integrator;
+pub mod parallel;
+pub mod params;
+pub mod perturbation;
+pub mod plant;
+pub mod reference;
+pub mod validation;
+
+pub use batch::{Batch, AXES};
+pub use error::{GimbalError, Result};
+pub use parallel::Parallelism;
+pub use params::{ParamScale, PlantParams};
