@@ -8,6 +8,7 @@
 
 pub mod batch;
 pub mod disturbance;
+pub mod envelope;
 pub mod error;
 pub mod friction;
 pub mod integrator;
