@@ -93,7 +93,11 @@ mod tests {
     #[test]
     fn rejects_nonpositive() {
         let bad = Envelope { kappa: 0.0, ..E };
-        assert!(bad.validate("1").unwrap_err().to_string().contains("kappa1"));
+        assert!(bad
+            .validate("1")
+            .unwrap_err()
+            .to_string()
+            .contains("kappa1"));
         assert!(E.validate("1").is_ok());
     }
 }

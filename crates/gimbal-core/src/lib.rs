@@ -12,6 +12,7 @@ pub mod envelope;
 pub mod error;
 pub mod friction;
 pub mod integrator;
+pub mod observation;
 pub mod parallel;
 pub mod params;
 pub mod perturbation;

@@ -1,0 +1,101 @@
+//! Layout of the observation vector shared by the environments and the reference
+//! policies, so classical and learned controllers see exactly the same information.
+//!
+//! Per instance, `float32`:
+//!
+//! | index | field |
+//! |---|---|
+//! | `7 a + 0` | rate error e1 = x1 - x_d of axis `a`, rad/s |
+//! | `7 a + 1` | reference x_d, rad/s |
+//! | `7 a + 2` | measured rate x1 (gyro), rad/s |
+//! | `7 a + 3` | motor torque x2, N·m |
+//! | `7 a + 4` | envelope half-width δ1 h1(t), rad/s |
+//! | `7 a + 5` | normalized error e1 / (δ1 h1(t)) (inside while in (-1, 1)) |
+//! | `7 a + 6` | previous action of axis `a`, in [-1, 1] |
+//! | `14` | time since reset t, s |
+//! | `15 + a` | (privileged, optional) carrier rate w of axis `a`, rad/s |
+//!
+//! Axis `a` is 0 for pitch and 1 for yaw.
+
+/// One per-axis field of the observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum AxisField {
+    /// e1 = x1 - x_d, rad/s.
+    RateError = 0,
+    /// x_d, rad/s.
+    Reference = 1,
+    /// x1, rad/s.
+    Rate = 2,
+    /// x2, N·m.
+    Torque = 3,
+    /// δ1 h1(t), rad/s.
+    EnvelopeBound = 4,
+    /// e1 / (δ1 h1(t)).
+    NormalizedError = 5,
+    /// Previous action, in [-1, 1].
+    PreviousAction = 6,
+}
+
+/// Fields per axis.
+pub const AXIS_FIELDS: usize = 7;
+/// Index of the time since reset.
+pub const TIME: usize = 2 * AXIS_FIELDS;
+/// Length of the observation without privileged fields.
+pub const BASE_DIM: usize = TIME + 1;
+/// Length with the privileged carrier rate of both axes appended.
+pub const PRIVILEGED_DIM: usize = BASE_DIM + 2;
+
+/// Index of `field` of `axis` within one observation.
+#[inline(always)]
+pub const fn index(axis: usize, field: AxisField) -> usize {
+    axis * AXIS_FIELDS + field as usize
+}
+
+/// Index of the privileged carrier rate of `axis`.
+#[inline(always)]
+pub const fn carrier_rate(axis: usize) -> usize {
+    BASE_DIM + axis
+}
+
+/// Field names in index order, for documentation and the Python side.
+pub fn field_names(privileged: bool) -> Vec<String> {
+    const AXIS: [&str; 2] = ["pitch", "yaw"];
+    const FIELDS: [&str; AXIS_FIELDS] = [
+        "rate_error",
+        "reference",
+        "rate",
+        "torque",
+        "envelope_bound",
+        "normalized_error",
+        "previous_action",
+    ];
+    let mut names: Vec<String> = AXIS
+        .iter()
+        .flat_map(|a| FIELDS.iter().map(move |f| format!("{a}.{f}")))
+        .collect();
+    names.push("time".into());
+    if privileged {
+        names.extend(AXIS.iter().map(|a| format!("{a}.carrier_rate")));
+    }
+    names
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indices_match_names() {
+        let names = field_names(true);
+        assert_eq!(names.len(), PRIVILEGED_DIM);
+        assert_eq!(names[index(1, AxisField::Torque)], "yaw.torque");
+        assert_eq!(
+            names[index(0, AxisField::PreviousAction)],
+            "pitch.previous_action"
+        );
+        assert_eq!(names[TIME], "time");
+        assert_eq!(names[carrier_rate(1)], "yaw.carrier_rate");
+        assert_eq!(field_names(false).len(), BASE_DIM);
+    }
+}
