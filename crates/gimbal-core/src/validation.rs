@@ -6,7 +6,11 @@
 //! enough step it converges to the Filippov solution, which is what the event integrator
 //! computes directly.
 
+use crate::disturbance::Disturbance;
+use crate::friction::{FrictionMode, Stribeck};
 use crate::integrator::AxisModel;
+use crate::params::PlantParams;
+use crate::plant::AxisCoefficients;
 
 /// An open-loop trajectory sampled at the end of each control period: `(x1, x2)`.
 pub type Trajectory = Vec<[f64; 2]>;
@@ -48,16 +52,146 @@ pub fn fixed_step_rk4(
 }
 
 /// The default event-resolving integrator on the same run (one call per control period,
-/// exactly as the batch steps), from rest at t = 0.
-pub fn event_integrator(model: &AxisModel<'_>, voltage: &[f64], dt: f64) -> Trajectory {
+/// exactly as the batch steps), from rest at t = 0. Also returns the friction mode at the
+/// end of each period.
+pub fn event_integrator(
+    model: &AxisModel<'_>,
+    voltage: &[f64],
+    dt: f64,
+) -> (Trajectory, Vec<FrictionMode>) {
     let mut s = model.state_at(0.0, 0.0, 0.0);
     let mut out = Vec::with_capacity(voltage.len());
+    let mut modes = Vec::with_capacity(voltage.len());
     for (k, &u) in voltage.iter().enumerate() {
         let t0 = k as f64 * dt;
         model.advance(&mut s, u, t0, dt);
         out.push([s.relative_rate - model.disturbance.rate(t0 + dt), s.torque]);
+        modes.push(s.mode);
     }
-    out
+    (out, modes)
+}
+
+/// One open-loop validation run of 2 s at a 1 ms control period, from rest.
+#[derive(Debug, Clone)]
+pub struct OpenLoopRun {
+    /// Short description.
+    pub name: &'static str,
+    /// Multipliers (s_J, s_E, s_R).
+    pub scales: [f64; 3],
+    /// Carrier-rate disturbance components.
+    pub disturbance: Vec<crate::disturbance::Sinusoid>,
+    /// Voltage held over each period, V.
+    pub voltage: Vec<f64>,
+}
+
+/// Fidelity figures of one run, each `[x1, x2]` normalized RMS against the reference.
+#[derive(Debug, Clone, Copy)]
+pub struct FidelityReport {
+    /// The default event-resolving integrator.
+    pub default: [f64; 2],
+    /// Plain RK4 at the 1 ms control period.
+    pub rk4: [f64; 2],
+    /// Plain RK4 with 30 substeps per period.
+    pub rk4_30: [f64; 2],
+    /// The reference at 0.1 µs against the same at 0.05 µs: how converged it is.
+    pub reference_convergence: [f64; 2],
+    /// Fraction of periods that end stuck.
+    pub stuck_fraction: f64,
+    /// Number of friction-mode changes seen at period ends.
+    pub events: usize,
+}
+
+/// Control period of the validation runs, s.
+pub const RUN_DT: f64 = 1e-3;
+/// Periods per run (2 s).
+pub const RUN_PERIODS: usize = 2000;
+/// Reference substeps per period (0.1 µs).
+pub const REFERENCE_SUBSTEPS: usize = 10_000;
+
+impl OpenLoopRun {
+    /// The four runs of the physics issue: long stick phases under a small voltage and a
+    /// carrier rate larger than the axis rate; a voltage that changes sign; a square wave;
+    /// and all three coefficients perturbed by ±50 %.
+    pub fn all() -> Vec<OpenLoopRun> {
+        use crate::disturbance::Sinusoid;
+        let sine = |a, w, p| Sinusoid {
+            amplitude: a,
+            omega: w,
+            phase: p,
+        };
+        let periods = |f: &dyn Fn(f64) -> f64| -> Vec<f64> {
+            (0..RUN_PERIODS).map(|k| f(k as f64 * RUN_DT)).collect()
+        };
+        let tau = std::f64::consts::TAU;
+        vec![
+            OpenLoopRun {
+                name: "small constant voltage, carrier rate > axis rate",
+                scales: [1.0; 3],
+                disturbance: vec![sine(0.5, 3.0, -0.5)],
+                voltage: periods(&|_| 0.5),
+            },
+            OpenLoopRun {
+                name: "voltage changing sign",
+                scales: [1.0; 3],
+                disturbance: vec![sine(0.3, 5.0, 0.0)],
+                voltage: periods(&|t| 2.0 * (tau * 1.5 * t).cos()),
+            },
+            OpenLoopRun {
+                name: "square-wave voltage",
+                scales: [1.0; 3],
+                disturbance: vec![sine(0.2, 3.0, 0.3)],
+                voltage: periods(&|t| {
+                    if (t * 4.0).floor() as i64 % 2 == 0 {
+                        1.5
+                    } else {
+                        -1.5
+                    }
+                }),
+            },
+            OpenLoopRun {
+                name: "s_J, s_E, s_R = 1.5, 0.5, 1.5",
+                scales: [1.5, 0.5, 1.5],
+                disturbance: vec![sine(0.5, 3.0, -0.5), sine(0.1, 20.0, 1.0)],
+                voltage: periods(&|t| 1.2 * (tau * 0.75 * t).sin() + 0.3),
+            },
+        ]
+    }
+
+    /// Runs the default integrator, the fixed-step baselines and the reference.
+    pub fn report(&self) -> FidelityReport {
+        let p = PlantParams::default();
+        let [sj, se, sr] = self.scales;
+        let amplitude: Vec<f64> = self.disturbance.iter().map(|c| c.amplitude).collect();
+        let omega: Vec<f64> = self.disturbance.iter().map(|c| c.omega).collect();
+        let phase: Vec<f64> = self.disturbance.iter().map(|c| c.phase).collect();
+        let model = AxisModel {
+            coefficients: AxisCoefficients::new(&p, sj, se, sr),
+            friction: Stribeck::from(&p),
+            disturbance: Disturbance {
+                amplitude: &amplitude,
+                omega: &omega,
+                phase: &phase,
+            },
+        };
+        let reference = fixed_step_rk4(&model, &self.voltage, RUN_DT, REFERENCE_SUBSTEPS);
+        let finer = fixed_step_rk4(&model, &self.voltage, RUN_DT, 2 * REFERENCE_SUBSTEPS);
+        let (default, modes) = event_integrator(&model, &self.voltage, RUN_DT);
+        let stuck = modes.iter().filter(|m| **m == FrictionMode::Stick).count();
+        FidelityReport {
+            default: normalized_rms(&default, &reference),
+            rk4: normalized_rms(
+                &fixed_step_rk4(&model, &self.voltage, RUN_DT, 1),
+                &reference,
+            ),
+            rk4_30: normalized_rms(
+                &fixed_step_rk4(&model, &self.voltage, RUN_DT, 30),
+                &reference,
+            ),
+            reference_convergence: normalized_rms(&reference, &finer),
+            stuck_fraction: stuck as f64 / modes.len() as f64,
+            events: modes.windows(2).filter(|w| w[0] != w[1]).count(),
+        }
+    }
 }
 
 /// Normalized RMS error of each state: RMS(a - b) / RMS(b), `b` the reference.
