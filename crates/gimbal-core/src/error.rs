@@ -47,6 +47,9 @@ pub enum GimbalError {
         /// Comma-separated list of the valid names.
         valid: String,
     },
+    /// A scenario file or override that cannot be used.
+    #[error("invalid scenario: {0}")]
+    Scenario(String),
     /// The thread pool could not be built.
     #[error("could not build a thread pool with {threads} threads: {reason}")]
     ThreadPool {

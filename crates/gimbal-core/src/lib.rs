@@ -18,6 +18,7 @@ pub mod params;
 pub mod perturbation;
 pub mod plant;
 pub mod reference;
+pub mod scenario;
 pub mod validation;
 
 pub use batch::{Batch, AXES};

@@ -1,0 +1,400 @@
+//! Task scenarios: what the gimbals must track, what shakes them, how plants are
+//! randomized, and the envelope that specifies the task. Read from TOML (`envs/*.toml`).
+//!
+//! Every key is optional and has a documented default; unknown keys are errors that list
+//! the valid ones. Overrides (`key = value` pairs, e.g. from `gym.make(..., perturbation=0.5)`
+//! or a sweep grid) replace file values before validation; `pitch.J_L` addresses a plant
+//! parameter of one axis.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::envelope::Envelope;
+use crate::error::{GimbalError, Result};
+use crate::params::PlantParams;
+use crate::perturbation;
+use crate::reference::Reference;
+
+/// A value fixed by the scenario, or drawn uniformly per episode, axis and instance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Drawn {
+    /// Always this value.
+    Fixed(f64),
+    /// Uniform on `[min, max]`, redrawn at every reset.
+    Range {
+        /// Lower end.
+        min: f64,
+        /// Upper end.
+        max: f64,
+    },
+}
+
+impl Drawn {
+    /// The value for a uniform draw `u` in [0, 1).
+    pub fn at(&self, u: f64) -> f64 {
+        match *self {
+            Self::Fixed(v) => v,
+            Self::Range { min, max } => min + (max - min) * u,
+        }
+    }
+
+    fn validate(&self, name: &str) -> Result<()> {
+        let ok = match *self {
+            Self::Fixed(v) => v.is_finite(),
+            Self::Range { min, max } => min.is_finite() && max.is_finite() && min <= max,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(GimbalError::Scenario(format!(
+                "{name} must be a finite number or {{ min = a, max = b }} with a <= b, got {self:?}"
+            )))
+        }
+    }
+}
+
+/// Shape of the rate reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReferenceKind {
+    /// A step of `reference_amplitude` at t = 0.
+    Step,
+    /// `reference_amplitude` sin(2π `reference_frequency` t + `reference_phase`).
+    Sine,
+}
+
+/// Which reward the environment pays (see `reward.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardKind {
+    /// Stay deep inside the envelope (the default).
+    Envelope,
+    /// Negative squared tracking error relative to the reference amplitude.
+    Tracking,
+}
+
+/// A task scenario. Units are SI; see each field for its default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Free text shown in reports. Default "".
+    pub description: String,
+    /// Reference shape, `"step"` or `"sine"`. Default step.
+    pub reference: ReferenceKind,
+    /// Reference amplitude, rad/s (> 0). Default 1.
+    pub reference_amplitude: f64,
+    /// Sine reference frequency, Hz (>= 0). Default 0.5.
+    pub reference_frequency: f64,
+    /// Sine reference phase, rad. Default 0.
+    pub reference_phase: f64,
+    /// Carrier-rate disturbance amplitude A, rad/s. Default 0 (none).
+    pub disturbance_amplitude: Drawn,
+    /// Disturbance angular frequency ω, rad/s. Default 3.
+    pub disturbance_omega: Drawn,
+    /// Disturbance phase φ, rad (w = A sin(ω t + φ)). Default 0.
+    pub disturbance_phase: Drawn,
+    /// p of the "p perturbation" of s_J, s_E, s_R, drawn from U[1-p, 1+p] at every reset,
+    /// in [0, 1). Default 0.
+    pub perturbation: f64,
+    /// Episode length, s (> 0); episodes are truncated after it. Default 5.
+    pub episode_seconds: f64,
+    /// Control period, s (> 0). Default 0.001.
+    pub dt: f64,
+    /// Voltage limit: actions in [-1, 1] map to ±u_max volts. Default 10.
+    pub u_max: f64,
+    /// Envelope decay rate κ1, 1/s. Default 10.
+    pub kappa1: f64,
+    /// Envelope offset θ1. Default 0.1 (δ1 h1(0) ≈ 10 × the reference amplitude's scale).
+    pub theta1: f64,
+    /// Steady envelope value h_∞1, rad/s. Default: 3 % of `reference_amplitude` / δ1.
+    pub h_inf1: Option<f64>,
+    /// Envelope width factor δ1. Default 1.
+    pub delta1: f64,
+    /// Reward, `"envelope"` or `"tracking"`. Default envelope.
+    pub reward: RewardKind,
+    /// Weight of the control-effort penalty (mean squared normalized action). Default 0.01.
+    pub effort_penalty: f64,
+    /// End the episode (terminated) when the envelope is breached. Default false.
+    pub terminate_on_breach: bool,
+    /// Append the true carrier rate of both axes to the observation. Default false.
+    pub privileged: bool,
+    /// Standard deviation of white gyro noise on the measured rate, rad/s. Default 0.
+    pub gyro_noise: f64,
+    /// Table 1 overrides for the pitch axis, e.g. `{ J_L = 0.0015 }`. Default none.
+    pub pitch: BTreeMap<String, f64>,
+    /// Table 1 overrides for the yaw axis. Default none.
+    pub yaw: BTreeMap<String, f64>,
+}
+
+/// The top-level keys a scenario may set.
+pub const SCENARIO_KEYS: [&str; 23] = [
+    "description",
+    "reference",
+    "reference_amplitude",
+    "reference_frequency",
+    "reference_phase",
+    "disturbance_amplitude",
+    "disturbance_omega",
+    "disturbance_phase",
+    "perturbation",
+    "episode_seconds",
+    "dt",
+    "u_max",
+    "kappa1",
+    "theta1",
+    "h_inf1",
+    "delta1",
+    "reward",
+    "effort_penalty",
+    "terminate_on_breach",
+    "privileged",
+    "gyro_noise",
+    "pitch",
+    "yaw",
+];
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            description: String::new(),
+            reference: ReferenceKind::Step,
+            reference_amplitude: 1.0,
+            reference_frequency: 0.5,
+            reference_phase: 0.0,
+            disturbance_amplitude: Drawn::Fixed(0.0),
+            disturbance_omega: Drawn::Fixed(3.0),
+            disturbance_phase: Drawn::Fixed(0.0),
+            perturbation: 0.0,
+            episode_seconds: 5.0,
+            dt: 1e-3,
+            u_max: 10.0,
+            kappa1: 10.0,
+            theta1: 0.1,
+            h_inf1: None,
+            delta1: 1.0,
+            reward: RewardKind::Envelope,
+            effort_penalty: 0.01,
+            terminate_on_breach: false,
+            privileged: false,
+            gyro_noise: 0.0,
+            pitch: BTreeMap::new(),
+            yaw: BTreeMap::new(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses TOML `text`, applies `overrides` and validates the result.
+    pub fn parse(text: &str, overrides: &[(String, toml::Value)]) -> Result<Self> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| GimbalError::Scenario(format!("not valid TOML: {e}")))?;
+        for (key, value) in overrides {
+            Self::apply_override(&mut table, key, value.clone())?;
+        }
+        let scenario: Scenario = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| GimbalError::Scenario(e.message().to_string()))?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    fn apply_override(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
+        let unknown = || GimbalError::UnknownName {
+            kind: "scenario key".into(),
+            name: key.into(),
+            valid: SCENARIO_KEYS.join(", ")
+                + ", pitch.<Table 1 symbol>, yaw.<Table 1 symbol>",
+        };
+        match key.split_once('.') {
+            Some((axis @ ("pitch" | "yaw"), symbol)) => {
+                PlantParams::default().set(symbol, 0.0)?;
+                let sub = table
+                    .entry(axis)
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                match sub {
+                    toml::Value::Table(t) => {
+                        t.insert(symbol.into(), value);
+                    }
+                    _ => return Err(GimbalError::Scenario(format!("{axis} must be a table"))),
+                }
+            }
+            Some(_) => return Err(unknown()),
+            None if SCENARIO_KEYS.contains(&key) => {
+                table.insert(key.into(), value);
+            }
+            None => return Err(unknown()),
+        }
+        Ok(())
+    }
+
+    /// Checks every value's range (see the field docs).
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("reference_amplitude", self.reference_amplitude),
+            ("episode_seconds", self.episode_seconds),
+            ("dt", self.dt),
+            ("u_max", self.u_max),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(GimbalError::Scenario(format!(
+                    "{name} must be finite and > 0, got {v}"
+                )));
+            }
+        }
+        let non_negative = [
+            ("reference_frequency", self.reference_frequency),
+            ("effort_penalty", self.effort_penalty),
+            ("gyro_noise", self.gyro_noise),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(GimbalError::Scenario(format!(
+                    "{name} must be finite and >= 0, got {v}"
+                )));
+            }
+        }
+        if !self.reference_phase.is_finite() {
+            return Err(GimbalError::Scenario("reference_phase must be finite".into()));
+        }
+        perturbation::validate(self.perturbation)
+            .map_err(|e| GimbalError::Scenario(e.to_string()))?;
+        self.disturbance_amplitude.validate("disturbance_amplitude")?;
+        self.disturbance_omega.validate("disturbance_omega")?;
+        self.disturbance_phase.validate("disturbance_phase")?;
+        self.envelope()
+            .validate("1")
+            .map_err(|e| GimbalError::Scenario(e.to_string()))?;
+        if self.episode_steps() == 0 {
+            return Err(GimbalError::Scenario(format!(
+                "episode_seconds = {} is shorter than one control period dt = {}",
+                self.episode_seconds, self.dt
+            )));
+        }
+        for axis in 0..2 {
+            self.plant(axis)?;
+        }
+        Ok(())
+    }
+
+    /// The task's rate envelope (κ1, θ1, h_∞1, δ1).
+    pub fn envelope(&self) -> Envelope {
+        Envelope {
+            kappa: self.kappa1,
+            theta: self.theta1,
+            h_inf: self
+                .h_inf1
+                .unwrap_or(0.03 * self.reference_amplitude / self.delta1),
+            delta: self.delta1,
+        }
+    }
+
+    /// The rate reference.
+    pub fn rate_reference(&self) -> Reference {
+        match self.reference {
+            ReferenceKind::Step => Reference::Step {
+                amplitude: self.reference_amplitude,
+            },
+            ReferenceKind::Sine => Reference::Sine {
+                amplitude: self.reference_amplitude,
+                frequency: self.reference_frequency,
+                phase: self.reference_phase,
+            },
+        }
+    }
+
+    /// Control periods per episode: `episode_seconds / dt`, rounded.
+    pub fn episode_steps(&self) -> u64 {
+        (self.episode_seconds / self.dt).round() as u64
+    }
+
+    /// Nominal plant parameters of `axis` (0 pitch, 1 yaw): Table 1 with this scenario's
+    /// overrides, validated.
+    pub fn plant(&self, axis: usize) -> Result<PlantParams> {
+        let mut p = PlantParams::default();
+        let overrides = if axis == 0 { &self.pitch } else { &self.yaw };
+        let name = ["pitch", "yaw"][axis];
+        for (symbol, &value) in overrides {
+            p.set(symbol, value)
+                .map_err(|e| GimbalError::Scenario(format!("{name}: {e}")))?;
+        }
+        p.validate()
+            .map_err(|e| GimbalError::Scenario(format!("{name}: {e}")))?;
+        Ok(p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_documented_defaults() {
+        let s = Scenario::parse("", &[]).unwrap();
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.episode_steps(), 5000);
+        assert!((s.envelope().steady_bound() - 0.03).abs() < 1e-15);
+    }
+
+    #[test]
+    fn parses_ranges_overrides_and_axis_params() {
+        let text = r#"
+            reference = "sine"
+            disturbance_amplitude = { min = 0.5, max = 1.5 }
+            disturbance_omega = 3
+            [pitch]
+            J_L = 0.002
+        "#;
+        let over = vec![
+            ("perturbation".to_string(), toml::Value::Float(0.5)),
+            ("yaw.R_a".to_string(), toml::Value::Float(6.0)),
+        ];
+        let s = Scenario::parse(text, &over).unwrap();
+        assert_eq!(s.reference, ReferenceKind::Sine);
+        assert_eq!(s.disturbance_amplitude, Drawn::Range { min: 0.5, max: 1.5 });
+        assert_eq!(s.disturbance_omega, Drawn::Fixed(3.0));
+        assert_eq!(s.perturbation, 0.5);
+        assert_eq!(s.plant(0).unwrap().inertia, 0.002);
+        assert_eq!(s.plant(1).unwrap().resistance, 6.0);
+    }
+
+    #[test]
+    fn unknown_keys_list_the_valid_ones() {
+        let err = Scenario::parse("pertubation = 0.5", &[]).unwrap_err().to_string();
+        assert!(err.contains("pertubation") && err.contains("perturbation"), "{err}");
+        let over = vec![("omega".to_string(), toml::Value::Float(1.0))];
+        let err = Scenario::parse("", &over).unwrap_err().to_string();
+        assert!(err.contains("disturbance_omega"), "{err}");
+        let over = vec![("pitch.J".to_string(), toml::Value::Float(1.0))];
+        assert!(Scenario::parse("", &over).unwrap_err().to_string().contains("J_L"));
+    }
+
+    #[test]
+    fn rejects_bad_values() {
+        for text in [
+            "perturbation = 1.0",
+            "u_max = 0",
+            "episode_seconds = -1",
+            "episode_seconds = 0.0001",
+            "kappa1 = 0",
+            "disturbance_omega = { min = 2, max = 1 }",
+            "reference = \"ramp\"",
+            "[pitch]\nJ_L = -1",
+            "dt = nan",
+            "this is not toml",
+        ] {
+            assert!(Scenario::parse(text, &[]).is_err(), "{text} accepted");
+        }
+    }
+
+    #[test]
+    fn h_inf_follows_reference_amplitude_unless_set() {
+        let s = Scenario::parse("reference_amplitude = 2.0\ndelta1 = 0.5", &[]).unwrap();
+        assert!((s.envelope().steady_bound() - 0.06).abs() < 1e-15);
+        let s = Scenario::parse("h_inf1 = 0.01", &[]).unwrap();
+        assert_eq!(s.envelope().h_inf, 0.01);
+    }
+}
