@@ -269,26 +269,114 @@ impl Batch {
     pub fn reset(&mut self, mask: Option<&[bool]>) -> Result<()> {
         self.check_mask(mask)?;
         for env in 0..self.num_envs {
-            if mask.is_some_and(|m| !m[env]) {
-                continue;
-            }
-            self.steps[env] = 0;
-            self.time[env] = 0.0;
-            for i in env * AXES..(env + 1) * AXES {
-                self.rate[i] = 0.0;
-                let s = self.model(i).state_at(0.0, 0.0, 0.0);
-                self.store(i, s);
+            if mask.is_none_or(|m| m[env]) {
+                self.reset_env(env);
             }
         }
         Ok(())
+    }
+
+    /// Zeroes state and clock of instance `env` (which must be < `num_envs`).
+    pub fn reset_env(&mut self, env: usize) {
+        self.steps[env] = 0;
+        self.time[env] = 0.0;
+        for i in env * AXES..(env + 1) * AXES {
+            self.rate[i] = 0.0;
+            let s = self.model(i).state_at(0.0, 0.0, 0.0);
+            self.store(i, s);
+        }
+    }
+
+    /// Sets the multipliers `[axis][s_J, s_E, s_R]` of instance `env`; each finite and > 0.
+    pub fn set_env_scales(&mut self, env: usize, scales: [[f64; 3]; AXES]) -> Result<()> {
+        self.check_env(env)?;
+        for (which, s) in scales.iter().flatten().enumerate() {
+            if !(s.is_finite() && *s > 0.0) {
+                return Err(GimbalError::OutOfRange {
+                    name: ParamScale::ALL[which % 3].name().into(),
+                    message: format!("multipliers must be finite and > 0, got {s}"),
+                });
+            }
+        }
+        for (axis, coefs) in scales.iter().enumerate() {
+            let i = env * AXES + axis;
+            for (which, &s) in coefs.iter().enumerate() {
+                self.scales[which][i] = s;
+            }
+            self.update_coefficients(i);
+        }
+        Ok(())
+    }
+
+    /// Sets the disturbance components of one axis of instance `env`; `components` must
+    /// have [`Batch::disturbance_components`] entries with finite values.
+    pub fn set_axis_disturbance(
+        &mut self,
+        env: usize,
+        axis: usize,
+        components: &[crate::disturbance::Sinusoid],
+    ) -> Result<()> {
+        self.check_env(env)?;
+        let k = self.components;
+        if axis >= AXES || components.len() != k {
+            return Err(GimbalError::Shape {
+                name: "disturbance".into(),
+                expected: format!("axis < {AXES} and {k} components"),
+                got: format!("axis {axis}, {} components", components.len()),
+            });
+        }
+        for c in components {
+            ensure_finite("disturbance", &[c.amplitude, c.omega, c.phase])?;
+        }
+        let i = env * AXES + axis;
+        for (j, c) in components.iter().enumerate() {
+            self.amplitude[i * k + j] = c.amplitude;
+            self.omega[i * k + j] = c.omega;
+            self.phase[i * k + j] = c.phase;
+        }
+        let s = self
+            .model(i)
+            .state_at(self.rate[i], self.torque[i], self.time[env]);
+        self.store(i, s);
+        Ok(())
+    }
+
+    /// Carrier rate w = v - x1 of flat axis index `i` at its instance's current time, rad/s.
+    pub fn carrier_rate(&self, i: usize) -> f64 {
+        self.relative_rate[i] - self.rate[i]
     }
 
     /// Advances every instance by one control period with `voltage` (V, `2 * num_envs`
     /// entries, held constant over the period). Non-finite voltages are rejected before
     /// anything moves.
     pub fn step(&mut self, voltage: &[f64]) -> Result<()> {
+        self.step_active(voltage, None)
+    }
+
+    /// [`Batch::step`] for the instances where `active` is true (all if `None`); the others
+    /// keep their state and clock, and their voltages are ignored (not even checked).
+    pub fn step_active(&mut self, voltage: &[f64], active: Option<&[bool]>) -> Result<()> {
         ensure_len("voltage", voltage, self.rate.len(), &self.axis_shape())?;
-        ensure_finite("voltage", voltage)?;
+        self.check_mask(active)?;
+        match active {
+            None => ensure_finite("voltage", voltage)?,
+            Some(m) => {
+                for (env, u) in voltage.chunks_exact(AXES).enumerate() {
+                    if m[env] {
+                        ensure_finite("voltage", u).map_err(|e| match e {
+                            GimbalError::NonFinite { name, index, value } => {
+                                GimbalError::NonFinite {
+                                    name,
+                                    index: index + env * AXES,
+                                    value,
+                                }
+                            }
+                            other => other,
+                        })?;
+                    }
+                }
+            }
+        }
         let chunk = AXES * self.parallelism.chunk_len(self.num_envs);
         let kernel = StepKernel {
             dt: self.dt,
@@ -301,6 +389,7 @@ impl Batch {
             phase: &self.phase,
             steps: &self.steps,
             voltage,
+            active,
         };
         let (rate, torque, rel, mode) = (
             &mut self.rate,
@@ -320,9 +409,11 @@ impl Batch {
                     .for_each(|(c, (((r, t), v), m))| kernel.run(c * chunk, r, t, v, m));
             });
         }
-        for (k, t) in self.steps.iter_mut().zip(&mut self.time) {
-            *k += 1;
-            *t = *k as f64 * self.dt;
+        for (env, (k, t)) in self.steps.iter_mut().zip(&mut self.time).enumerate() {
+            if active.is_none_or(|m| m[env]) {
+                *k += 1;
+                *t = *k as f64 * self.dt;
+            }
         }
         Ok(())
     }
@@ -364,6 +455,17 @@ impl Batch {
         }
     }
 
+    fn check_env(&self, env: usize) -> Result<()> {
+        if env < self.num_envs {
+            Ok(())
+        } else {
+            Err(GimbalError::OutOfRange {
+                name: "env".into(),
+                message: format!("must be < num_envs = {}, got {env}", self.num_envs),
+            })
+        }
+    }
+
     fn check_mask(&self, mask: Option<&[bool]>) -> Result<()> {
         match mask {
             Some(m) if m.len() != self.num_envs => Err(self.env_shape_error("mask", m.len())),
@@ -384,6 +486,7 @@ struct StepKernel<'a> {
     phase: &'a [f64],
     steps: &'a [u64],
     voltage: &'a [f64],
+    active: Option<&'a [bool]>,
 }
 
 impl StepKernel<'_> {
@@ -400,6 +503,9 @@ impl StepKernel<'_> {
         let k = self.components;
         for j in 0..rate.len() {
             let i = start + j;
+            if self.active.is_some_and(|m| !m[i / AXES]) {
+                continue;
+            }
             let r = i * k..(i + 1) * k;
             let model = AxisModel {
                 coefficients: self.coefficients[i],
@@ -526,6 +632,20 @@ mod tests {
         assert!(sj[0] != 1.0 && sj[4] != 1.0);
         assert!(b.perturb(1.0, 9, &[0; 3], None).is_err());
         assert!(b.perturb(0.5, 9, &[0; 2], None).is_err());
+    }
+
+    #[test]
+    fn inactive_instances_keep_state_and_clock() {
+        let mut b = batch(2, 2);
+        b.step(&[2.0; 4]).unwrap();
+        let r = b.rate().to_vec();
+        b.step_active(&[2.0, 2.0, f64::NAN, 0.0], Some(&[true, false]))
+            .unwrap();
+        assert_eq!(b.time(), &[0.002, 0.001]);
+        assert_eq!(&b.rate()[2..], &r[2..]);
+        assert!(b
+            .step_active(&[f64::NAN, 0.0, 0.0, 0.0], Some(&[true, false]))
+            .is_err());
     }
 
     #[test]

@@ -8,6 +8,7 @@
 
 pub mod batch;
 pub mod disturbance;
+pub mod env;
 pub mod envelope;
 pub mod error;
 pub mod friction;
@@ -18,6 +19,7 @@ pub mod params;
 pub mod perturbation;
 pub mod plant;
 pub mod reference;
+pub mod reward;
 pub mod scenario;
 pub mod validation;
 

@@ -1,0 +1,410 @@
+//! The batched task: a [`Batch`] of gimbals plus a [`Scenario`], with per-episode
+//! randomization, observations, rewards, envelope costs, time limits and autoreset.
+//!
+//! The Gymnasium single and vector environments and the SB3 VecEnv are thin Python views
+//! of this struct: each of their steps is one call to [`EnvBatch::step`], which writes into
+//! preallocated buffers.
+//!
+//! Randomness is counter-based: everything an episode draws is keyed by the instance's
+//! seed and its episode index (see [`crate::perturbation::uniform`]), so one seed
+//! reproduces a whole run whatever the thread count, and instance `i` of a vector env
+//! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
+
+use crate::batch::{Batch, AXES};
+use crate::disturbance::Sinusoid;
+use crate::envelope::Envelope;
+use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::observation::{self, AxisField};
+use crate::parallel::Parallelism;
+use crate::params::ParamScale;
+use crate::perturbation::{self, uniform};
+use crate::reference::Reference;
+use crate::reward;
+use crate::scenario::Scenario;
+
+/// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AutoresetMode {
+    /// The step after the end resets it, ignoring that step's action and returning the
+    /// first observation with reward 0 (Gymnasium's default).
+    NextStep,
+    /// The ending step resets it at once; the final observation is kept in
+    /// [`EnvBatch::final_obs`].
+    SameStep,
+}
+
+/// Above this |rate| (rad/s) or |torque| (N·m) the state counts as a numerical fault.
+pub const STATE_BOUND: f64 = 1e6;
+
+// Stream tags of the counter-based draws.
+const STREAM_SCALES: u64 = 0;
+const STREAM_DISTURBANCE: u64 = 1;
+const STREAM_NOISE: u64 = 2;
+
+/// A batch of task environments.
+#[derive(Debug)]
+pub struct EnvBatch {
+    scenario: Scenario,
+    sim: Batch,
+    envelope: Envelope,
+    reference: Reference,
+    episode_steps: u64,
+    obs_dim: usize,
+    autoreset: AutoresetMode,
+    seeds: Vec<u64>,
+    next_episode: Vec<u64>,
+    episode: Vec<u64>,
+    needs_reset: Vec<bool>,
+    active: Vec<bool>,
+    voltage: Vec<f64>,
+    action: Vec<f64>,
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    reward: Vec<f64>,
+    cost: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    ended: Vec<bool>,
+    numerical_fault: Vec<bool>,
+    normalized_error: Vec<f64>,
+    breach: Vec<bool>,
+}
+
+impl EnvBatch {
+    /// `num_envs` instances of `scenario`. Instance `i` starts with seed `seed + i` (as
+    /// Gymnasium seeds vector envs); call [`EnvBatch::reset`] before stepping.
+    pub fn new(
+        scenario: Scenario,
+        num_envs: usize,
+        parallelism: Parallelism,
+        autoreset: AutoresetMode,
+        seed: u64,
+    ) -> Result<Self> {
+        scenario.validate()?;
+        let mut sim = Batch::new(num_envs, scenario.dt, parallelism)?;
+        for axis in 0..AXES {
+            sim.set_plant_params(axis, scenario.plant(axis)?)?;
+        }
+        sim.set_voltage_limit(Some(scenario.u_max))?;
+        let zeros = vec![0.0; AXES * num_envs];
+        sim.set_disturbance(&zeros, &zeros, &zeros, 1)?;
+        let obs_dim = if scenario.privileged {
+            observation::PRIVILEGED_DIM
+        } else {
+            observation::BASE_DIM
+        };
+        let n = AXES * num_envs;
+        Ok(Self {
+            envelope: scenario.envelope(),
+            reference: scenario.rate_reference(),
+            episode_steps: scenario.episode_steps(),
+            scenario,
+            sim,
+            obs_dim,
+            autoreset,
+            seeds: (0..num_envs as u64).map(|i| seed.wrapping_add(i)).collect(),
+            next_episode: vec![0; num_envs],
+            episode: vec![0; num_envs],
+            needs_reset: vec![false; num_envs],
+            active: vec![true; num_envs],
+            voltage: vec![0.0; n],
+            action: vec![0.0; n],
+            obs: vec![0.0; num_envs * obs_dim],
+            final_obs: vec![0.0; num_envs * obs_dim],
+            reward: vec![0.0; num_envs],
+            cost: vec![0.0; num_envs],
+            terminated: vec![false; num_envs],
+            truncated: vec![false; num_envs],
+            ended: vec![false; num_envs],
+            numerical_fault: vec![false; num_envs],
+            normalized_error: vec![0.0; n],
+            breach: vec![false; n],
+        })
+    }
+
+    /// Starts new episodes where `mask` is true (all if `None`). With `seeds` (one per
+    /// instance) those instances are reseeded and their episode counters restart; without,
+    /// each draws its next episode.
+    pub fn reset(&mut self, seeds: Option<&[u64]>, mask: Option<&[bool]>) -> Result<()> {
+        let n = self.num_envs();
+        if let Some(s) = seeds {
+            if s.len() != n {
+                return Err(shape("seeds", n, s.len()));
+            }
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(shape("reset_mask", n, m.len()));
+            }
+        }
+        for env in 0..n {
+            if mask.is_some_and(|m| !m[env]) {
+                continue;
+            }
+            if let Some(s) = seeds {
+                self.seeds[env] = s[env];
+                self.next_episode[env] = 0;
+            }
+            self.restart(env)?;
+            self.ended[env] = false;
+        }
+        Ok(())
+    }
+
+    /// One control period for every instance. `actions` are `2 * num_envs` normalized
+    /// voltages, clipped to [-1, 1] and scaled by `u_max`. A non-finite action is an error
+    /// and no instance advances.
+    pub fn step(&mut self, actions: &[f64]) -> Result<()> {
+        let n = self.num_envs();
+        ensure_len("action", actions, AXES * n, &format!("({n}, {AXES})"))?;
+        ensure_finite("action", actions)?;
+        let u_max = self.scenario.u_max;
+        for (i, &a) in actions.iter().enumerate() {
+            let env = i / AXES;
+            // NextStep: the step after an episode's end only restarts it.
+            let restart = self.autoreset == AutoresetMode::NextStep && self.needs_reset[env];
+            self.active[env] = !restart;
+            let a = if restart { 0.0 } else { a.clamp(-1.0, 1.0) };
+            self.action[i] = a;
+            self.voltage[i] = a * u_max;
+        }
+        self.sim.step_active(&self.voltage, Some(&self.active))?;
+        for env in 0..n {
+            self.ended[env] = false;
+            if !self.active[env] {
+                self.restart(env)?;
+                continue;
+            }
+            self.finish_step(env)?;
+        }
+        Ok(())
+    }
+
+    fn restart(&mut self, env: usize) -> Result<()> {
+        self.begin_episode(env)?;
+        self.needs_reset[env] = false;
+        self.reward[env] = 0.0;
+        self.cost[env] = 0.0;
+        self.terminated[env] = false;
+        self.truncated[env] = false;
+        self.numerical_fault[env] = false;
+        self.write_errors(env);
+        Ok(())
+    }
+
+    fn finish_step(&mut self, env: usize) -> Result<()> {
+        let fault = (env * AXES..(env + 1) * AXES).any(|i| {
+            let (x1, x2) = (self.sim.rate()[i], self.sim.torque()[i]);
+            !(x1.abs() < STATE_BOUND && x2.abs() < STATE_BOUND)
+        });
+        self.numerical_fault[env] = fault;
+        let (nu, e) = self.write_errors(env);
+        let i = env * AXES;
+        let breaches = self.breach[i] as u8 + self.breach[i + 1] as u8;
+        self.cost[env] = f64::from(breaches);
+        self.reward[env] = if fault {
+            0.0
+        } else {
+            reward::reward(
+                self.scenario.reward,
+                nu,
+                e,
+                self.scenario.reference_amplitude,
+                [self.action[i], self.action[i + 1]],
+                self.scenario.effort_penalty,
+            )
+        };
+        self.terminated[env] = self.scenario.terminate_on_breach && breaches > 0 && !fault;
+        self.truncated[env] = fault || self.sim.steps()[env] >= self.episode_steps;
+        self.write_obs(env);
+        let done = self.terminated[env] || self.truncated[env];
+        self.ended[env] = done;
+        if done {
+            match self.autoreset {
+                AutoresetMode::NextStep => self.needs_reset[env] = true,
+                AutoresetMode::SameStep => {
+                    let r = env * self.obs_dim..(env + 1) * self.obs_dim;
+                    self.final_obs[r.clone()].copy_from_slice(&self.obs[r]);
+                    self.begin_episode(env)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Draws the next episode of `env` and resets its state; writes its first observation.
+    fn begin_episode(&mut self, env: usize) -> Result<()> {
+        let k = self.next_episode[env];
+        self.next_episode[env] += 1;
+        self.episode[env] = k;
+        let seed = self.seeds[env];
+        let s = &self.scenario;
+        let scales = perturbation::scales(seed, s.perturbation, STREAM_SCALES, k);
+        self.sim.set_env_scales(env, scales)?;
+        for axis in 0..AXES {
+            let draw = |what: u64| uniform(seed, &[STREAM_DISTURBANCE, k, axis as u64, what]);
+            let component = Sinusoid {
+                amplitude: s.disturbance_amplitude.at(draw(0)),
+                omega: s.disturbance_omega.at(draw(1)),
+                phase: s.disturbance_phase.at(draw(2)),
+            };
+            self.sim.set_axis_disturbance(env, axis, &[component])?;
+        }
+        self.sim.reset_env(env);
+        for i in env * AXES..(env + 1) * AXES {
+            self.action[i] = 0.0;
+        }
+        self.write_obs(env);
+        Ok(())
+    }
+
+    /// True normalized errors and breach flags of `env` at its current time; returns
+    /// `(ν, e1)` per axis.
+    fn write_errors(&mut self, env: usize) -> ([f64; 2], [f64; 2]) {
+        let t = self.sim.time()[env];
+        let (x_d, bound) = (self.reference.rate(t), self.envelope.bound(t));
+        let mut nu = [0.0; 2];
+        let mut e = [0.0; 2];
+        for axis in 0..AXES {
+            let i = env * AXES + axis;
+            e[axis] = self.sim.rate()[i] - x_d;
+            nu[axis] = e[axis] / bound;
+            self.normalized_error[i] = nu[axis];
+            self.breach[i] = reward::breached(nu[axis]);
+        }
+        (nu, e)
+    }
+
+    /// What a real controller measures, per the layout of [`crate::observation`].
+    fn write_obs(&mut self, env: usize) {
+        let t = self.sim.time()[env];
+        let (x_d, bound) = (self.reference.rate(t), self.envelope.bound(t));
+        let base = env * self.obs_dim;
+        let sigma = self.scenario.gyro_noise;
+        let step = self.sim.steps()[env];
+        for axis in 0..AXES {
+            let i = env * AXES + axis;
+            let noise = if sigma > 0.0 {
+                let key = [STREAM_NOISE, self.episode[env], step, axis as u64];
+                sigma * standard_normal(self.seeds[env], key)
+            } else {
+                0.0
+            };
+            let rate = self.sim.rate()[i] + noise;
+            let e = rate - x_d;
+            let o = &mut self.obs[base..base + self.obs_dim];
+            o[observation::index(axis, AxisField::RateError)] = e as f32;
+            o[observation::index(axis, AxisField::Reference)] = x_d as f32;
+            o[observation::index(axis, AxisField::Rate)] = rate as f32;
+            o[observation::index(axis, AxisField::Torque)] = self.sim.torque()[i] as f32;
+            o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
+            o[observation::index(axis, AxisField::NormalizedError)] = (e / bound) as f32;
+            o[observation::index(axis, AxisField::PreviousAction)] = self.action[i] as f32;
+            if self.scenario.privileged {
+                o[observation::carrier_rate(axis)] = self.sim.carrier_rate(i) as f32;
+            }
+        }
+        self.obs[base + observation::TIME] = t as f32;
+    }
+
+    /// Number of instances.
+    pub fn num_envs(&self) -> usize {
+        self.sim.num_envs()
+    }
+    /// Length of one observation.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    /// The task envelope.
+    pub fn envelope(&self) -> Envelope {
+        self.envelope
+    }
+    /// The rate reference.
+    pub fn reference(&self) -> Reference {
+        self.reference
+    }
+    /// Control periods per episode.
+    pub fn episode_steps(&self) -> u64 {
+        self.episode_steps
+    }
+    /// The autoreset mode.
+    pub fn autoreset_mode(&self) -> AutoresetMode {
+        self.autoreset
+    }
+    /// The underlying simulator.
+    pub fn sim(&self) -> &Batch {
+        &self.sim
+    }
+    /// Observations, `num_envs × obs_dim`, row-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Final observations of the episodes that ended this step (SameStep mode; rows where
+    /// [`EnvBatch::ended`] is true are meaningful).
+    pub fn final_obs(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// Rewards of this step.
+    pub fn reward(&self) -> &[f64] {
+        &self.reward
+    }
+    /// Envelope breaches this step (0, 1 or 2 axes).
+    pub fn cost(&self) -> &[f64] {
+        &self.cost
+    }
+    /// Episode ended by a breach (`terminate_on_breach`).
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    /// Episode ended by the time limit or a numerical fault.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    /// Episode ended this step (terminated or truncated).
+    pub fn ended(&self) -> &[bool] {
+        &self.ended
+    }
+    /// The state left physical bounds or turned non-finite this step.
+    pub fn numerical_fault(&self) -> &[bool] {
+        &self.numerical_fault
+    }
+    /// True e1 / (δ1 h1(t)) per `(env, axis)` after this step.
+    pub fn normalized_error(&self) -> &[f64] {
+        &self.normalized_error
+    }
+    /// Whether each `(env, axis)` is outside its envelope after this step.
+    pub fn breach(&self) -> &[bool] {
+        &self.breach
+    }
+    /// Index of each instance's current episode since its last seeding.
+    pub fn episode(&self) -> &[u64] {
+        &self.episode
+    }
+    /// Current seed of each instance.
+    pub fn seeds(&self) -> &[u64] {
+        &self.seeds
+    }
+    /// Multipliers of the current episode, per `(env, axis)`.
+    pub fn param_scale(&self, which: ParamScale) -> &[f64] {
+        self.sim.param_scale(which)
+    }
+}
+
+fn shape(name: &str, n: usize, got: usize) -> GimbalError {
+    GimbalError::Shape {
+        name: name.into(),
+        expected: format!("({n},) = {n} values"),
+        got: got.to_string(),
+    }
+}
+
+/// A standard normal draw keyed like [`uniform`] (Box-Muller).
+fn standard_normal(seed: u64, key: [u64; 4]) -> f64 {
+    let u1 = uniform(seed, &[key[0], key[1], key[2], key[3], 0]);
+    let u2 = uniform(seed, &[key[0], key[1], key[2], key[3], 1]);
+    (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}

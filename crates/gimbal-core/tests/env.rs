@@ -1,0 +1,192 @@
+//! The batched task environment: seeding, autoreset, signals and bad input.
+
+use gimbal_core::env::{AutoresetMode, EnvBatch};
+use gimbal_core::observation::{self, AxisField};
+use gimbal_core::perturbation::uniform;
+use gimbal_core::scenario::Scenario;
+use gimbal_core::{Parallelism, ParamScale};
+
+const PAPER_STEP: &str = r#"
+disturbance_amplitude = 1.0
+disturbance_omega = 3.0
+disturbance_phase = -0.5
+episode_seconds = 0.5
+"#;
+
+fn scenario(extra: &[(&str, toml::Value)]) -> Scenario {
+    let over: Vec<(String, toml::Value)> = extra
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect();
+    Scenario::parse(PAPER_STEP, &over).unwrap()
+}
+
+fn env(s: Scenario, n: usize, threads: usize, mode: AutoresetMode) -> EnvBatch {
+    EnvBatch::new(s, n, Parallelism::new(Some(threads)).unwrap(), mode, 0).unwrap()
+}
+
+/// Deterministic pseudo-random actions in [-1.2, 1.2] (some get clipped).
+fn actions(n: usize, k: u64) -> Vec<f64> {
+    (0..2 * n as u64)
+        .map(|i| 2.4 * uniform(99, &[k, i]) - 1.2)
+        .collect()
+}
+
+fn run(e: &mut EnvBatch, steps: u64) -> Vec<u32> {
+    let mut trace = Vec::new();
+    for k in 0..steps {
+        e.step(&actions(e.num_envs(), k)).unwrap();
+        trace.extend(e.obs().iter().map(|x| x.to_bits()));
+        trace.extend(e.reward().iter().map(|x| *x as f32).map(f32::to_bits));
+    }
+    trace
+}
+
+#[test]
+fn vector_instance_equals_single_env_with_its_seed() {
+    let s = scenario(&[("perturbation", toml::Value::Float(0.5))]);
+    let seeds = [11, 12, 13];
+    let mut vec_env = env(s.clone(), 3, 2, AutoresetMode::NextStep);
+    vec_env.reset(Some(&seeds), None).unwrap();
+    let mut singles: Vec<EnvBatch> = seeds
+        .iter()
+        .map(|&seed| {
+            let mut e = env(s.clone(), 1, 1, AutoresetMode::NextStep);
+            e.reset(Some(&[seed]), None).unwrap();
+            e
+        })
+        .collect();
+    let d = vec_env.obs_dim();
+    // 1200 steps cross two episode ends (500 steps each) and their autoresets.
+    for k in 0..1200 {
+        let a = actions(3, k);
+        vec_env.step(&a).unwrap();
+        for (i, single) in singles.iter_mut().enumerate() {
+            single.step(&a[2 * i..2 * i + 2]).unwrap();
+            assert_eq!(
+                &vec_env.obs()[i * d..(i + 1) * d],
+                single.obs(),
+                "step {k} env {i}"
+            );
+            assert_eq!(vec_env.reward()[i], single.reward()[0]);
+            assert_eq!(vec_env.truncated()[i], single.truncated()[0]);
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_run_for_any_thread_count_and_different_seed_differs() {
+    let s = scenario(&[("perturbation", toml::Value::Float(0.5))]);
+    let trace = |threads, seed| {
+        let mut e = env(s.clone(), 700, threads, AutoresetMode::NextStep);
+        e.reset(Some(&(seed..seed + 700).collect::<Vec<_>>()), None)
+            .unwrap();
+        run(&mut e, 60)
+    };
+    let one = trace(1, 0);
+    assert_eq!(one, trace(2, 0));
+    assert_eq!(one, trace(3, 0));
+    assert_ne!(one, trace(2, 1));
+}
+
+#[test]
+fn next_step_autoreset_returns_first_observation_with_zero_reward() {
+    let mut e = env(scenario(&[]), 2, 1, AutoresetMode::NextStep);
+    e.reset(Some(&[1, 2]), None).unwrap();
+    for _ in 0..499 {
+        e.step(&[0.3; 4]).unwrap();
+        assert!(!e.truncated()[0]);
+    }
+    e.step(&[0.3; 4]).unwrap();
+    assert_eq!(e.truncated(), &[true, true]);
+    assert!((e.obs()[observation::TIME] - 0.5).abs() < 1e-6);
+    e.step(&[0.3; 4]).unwrap();
+    assert_eq!(e.truncated(), &[false, false]);
+    assert_eq!(e.reward(), &[0.0, 0.0]);
+    assert_eq!(e.obs()[observation::TIME], 0.0);
+    assert_eq!(e.episode(), &[1, 1]);
+    assert_eq!(e.sim().rate()[0], 0.0);
+}
+
+#[test]
+fn same_step_autoreset_keeps_final_observation() {
+    let mut e = env(scenario(&[]), 1, 1, AutoresetMode::SameStep);
+    e.reset(Some(&[4]), None).unwrap();
+    for _ in 0..500 {
+        e.step(&[0.3; 2]).unwrap();
+    }
+    assert!(e.truncated()[0] && e.ended()[0]);
+    assert!((e.final_obs()[observation::TIME] - 0.5).abs() < 1e-6);
+    assert_eq!(e.obs()[observation::TIME], 0.0);
+    let rate = observation::index(0, AxisField::Rate);
+    assert!(e.final_obs()[rate] > 0.0);
+    assert_eq!(e.obs()[rate], 0.0);
+    e.step(&[0.3; 2]).unwrap();
+    assert!(!e.ended()[0]);
+    assert!(e.reward()[0] != 0.0);
+}
+
+#[test]
+fn perturbation_is_redrawn_each_episode_within_range() {
+    let s = scenario(&[("perturbation", toml::Value::Float(0.5))]);
+    let mut e = env(s, 50, 1, AutoresetMode::SameStep);
+    e.reset(None, None).unwrap();
+    let first = e.param_scale(ParamScale::BackEmf).to_vec();
+    assert!(first.iter().all(|s| (0.5..1.5).contains(s)));
+    for _ in 0..500 {
+        e.step(&[0.0; 100]).unwrap();
+    }
+    assert_ne!(first, e.param_scale(ParamScale::BackEmf));
+}
+
+#[test]
+fn zero_action_breaches_and_terminates_when_asked() {
+    let s = scenario(&[("terminate_on_breach", toml::Value::Boolean(true))]);
+    let mut e = env(s, 1, 1, AutoresetMode::NextStep);
+    e.reset(Some(&[0]), None).unwrap();
+    let mut steps = 0;
+    while !e.terminated()[0] {
+        e.step(&[0.0; 2]).unwrap();
+        steps += 1;
+        assert!(steps < 500, "never breached");
+    }
+    // Undriven, the axis sticks to the carrier (x1 = -w), so the first breach is the first
+    // period end where |-sin(3t - 0.5) - 1| >= δ1 h1(t).
+    let env_ = e.envelope();
+    let expect = (1..500)
+        .find(|k| {
+            let t = *k as f64 * 1e-3;
+            (-(3.0 * t - 0.5).sin() - 1.0).abs() >= env_.bound(t)
+        })
+        .unwrap();
+    assert_eq!(steps, expect);
+    assert_eq!(e.cost()[0], 2.0);
+    assert!(e.normalized_error()[0] <= -1.0);
+}
+
+#[test]
+fn bad_actions_are_rejected_and_nothing_advances() {
+    let mut e = env(scenario(&[]), 2, 1, AutoresetMode::NextStep);
+    e.reset(None, None).unwrap();
+    e.step(&[0.5; 4]).unwrap();
+    let before = e.obs().to_vec();
+    assert!(e.step(&[0.5, f64::NAN, 0.0, 0.0]).is_err());
+    assert!(e.step(&[0.5; 3]).is_err());
+    assert_eq!(before, e.obs());
+    assert_eq!(e.sim().steps(), &[1, 1]);
+}
+
+#[test]
+fn gyro_noise_perturbs_only_the_measurement() {
+    let s = scenario(&[("gyro_noise", toml::Value::Float(0.01))]);
+    let mut e = env(s, 1, 1, AutoresetMode::NextStep);
+    e.reset(Some(&[3]), None).unwrap();
+    e.step(&[0.5; 2]).unwrap();
+    let measured = e.obs()[observation::index(0, AxisField::Rate)] as f64;
+    let truth = e.sim().rate()[0];
+    assert!((measured - truth).abs() > 1e-6 && (measured - truth).abs() < 0.06);
+    // the reward's error is the true one
+    let nu = e.normalized_error()[0];
+    let bound = e.envelope().bound(e.sim().time()[0]);
+    assert!((nu * bound - (truth - 1.0)).abs() < 1e-12);
+}
