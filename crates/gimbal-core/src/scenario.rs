@@ -205,8 +205,7 @@ impl Scenario {
         let unknown = || GimbalError::UnknownName {
             kind: "scenario key".into(),
             name: key.into(),
-            valid: SCENARIO_KEYS.join(", ")
-                + ", pitch.<Table 1 symbol>, yaw.<Table 1 symbol>",
+            valid: SCENARIO_KEYS.join(", ") + ", pitch.<Table 1 symbol>, yaw.<Table 1 symbol>",
         };
         match key.split_once('.') {
             Some((axis @ ("pitch" | "yaw"), symbol)) => {
@@ -258,11 +257,14 @@ impl Scenario {
             }
         }
         if !self.reference_phase.is_finite() {
-            return Err(GimbalError::Scenario("reference_phase must be finite".into()));
+            return Err(GimbalError::Scenario(
+                "reference_phase must be finite".into(),
+            ));
         }
         perturbation::validate(self.perturbation)
             .map_err(|e| GimbalError::Scenario(e.to_string()))?;
-        self.disturbance_amplitude.validate("disturbance_amplitude")?;
+        self.disturbance_amplitude
+            .validate("disturbance_amplitude")?;
         self.disturbance_omega.validate("disturbance_omega")?;
         self.disturbance_phase.validate("disturbance_phase")?;
         self.envelope()
@@ -363,13 +365,21 @@ mod tests {
 
     #[test]
     fn unknown_keys_list_the_valid_ones() {
-        let err = Scenario::parse("pertubation = 0.5", &[]).unwrap_err().to_string();
-        assert!(err.contains("pertubation") && err.contains("perturbation"), "{err}");
+        let err = Scenario::parse("pertubation = 0.5", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("pertubation") && err.contains("perturbation"),
+            "{err}"
+        );
         let over = vec![("omega".to_string(), toml::Value::Float(1.0))];
         let err = Scenario::parse("", &over).unwrap_err().to_string();
         assert!(err.contains("disturbance_omega"), "{err}");
         let over = vec![("pitch.J".to_string(), toml::Value::Float(1.0))];
-        assert!(Scenario::parse("", &over).unwrap_err().to_string().contains("J_L"));
+        assert!(Scenario::parse("", &over)
+            .unwrap_err()
+            .to_string()
+            .contains("J_L"));
     }
 
     #[test]

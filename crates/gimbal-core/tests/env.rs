@@ -190,3 +190,17 @@ fn gyro_noise_perturbs_only_the_measurement() {
     let bound = e.envelope().bound(e.sim().time()[0]);
     assert!((nu * bound - (truth - 1.0)).abs() < 1e-12);
 }
+
+#[test]
+fn shipped_scenarios_parse() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../envs");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let s = Scenario::parse(&std::fs::read_to_string(&path).unwrap(), &[]).unwrap();
+        assert!((s.envelope().steady_bound() - 0.03 * s.reference_amplitude).abs() < 1e-12);
+        names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+    }
+    names.sort();
+    assert_eq!(names, ["paper-sine", "paper-sine-dr", "paper-step", "paper-step-dr"]);
+}
