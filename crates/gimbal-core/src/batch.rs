@@ -397,7 +397,8 @@ impl Batch {
             &mut self.relative_rate,
             &mut self.mode,
         );
-        if self.parallelism.threads() == 1 {
+        // One chunk gains nothing from the pool and would pay its dispatch latency.
+        if self.parallelism.threads() == 1 || chunk >= rate.len() {
             kernel.run(0, rate, torque, rel, mode);
         } else {
             self.parallelism.install(|| {

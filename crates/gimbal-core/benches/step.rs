@@ -1,0 +1,52 @@
+//! The Rust kernel alone: one `Batch::step` of N two-axis gimbals (env steps/s = N / time).
+//!
+//!     cargo bench -p gimbal-core --bench step
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use gimbal_core::perturbation::uniform;
+use gimbal_core::{Batch, Parallelism};
+
+fn paper_batch(n: usize, threads: usize) -> Batch {
+    let mut b = Batch::new(n, 1e-3, Parallelism::new(Some(threads)).unwrap()).unwrap();
+    b.perturb(0.5, 1, &vec![0; n], None).unwrap();
+    let ones = vec![1.0; 2 * n];
+    b.set_disturbance(&ones, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
+        .unwrap();
+    b.set_voltage_limit(Some(10.0)).unwrap();
+    b
+}
+
+fn step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("batch_step");
+    for &n in &[1usize, 256, 4096, 16384] {
+        for threads in [1usize, 2] {
+            let mut b = paper_batch(n, threads);
+            // Pre-generated random voltages, cycled so the kernel sees varied input.
+            let voltages: Vec<Vec<f64>> = (0..64u64)
+                .map(|k| {
+                    (0..2 * n as u64)
+                        .map(|i| 6.0 * uniform(5, &[k, i]) - 3.0)
+                        .collect()
+                })
+                .collect();
+            let mut k = 0;
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_with_input(
+                BenchmarkId::new(format!("threads{threads}"), n),
+                &n,
+                |bench, _| {
+                    bench.iter(|| {
+                        b.step(&voltages[k % voltages.len()]).unwrap();
+                        k += 1;
+                        if k % 5000 == 0 {
+                            b.reset(None).unwrap();
+                        }
+                    })
+                },
+            );
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);
