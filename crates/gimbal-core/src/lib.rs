@@ -13,6 +13,7 @@ pub mod envelope;
 pub mod error;
 pub mod friction;
 pub mod integrator;
+pub mod metrics;
 pub mod observation;
 pub mod parallel;
 pub mod params;
