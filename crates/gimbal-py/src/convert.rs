@@ -1,0 +1,202 @@
+//! Conversions between Python objects and the core's flat slices, with messages that say
+//! what was expected and what was given. Nothing here touches a simulator's state.
+
+use numpy::ndarray::{ArrayView, Dimension, ShapeBuilder};
+use numpy::{
+    Element, PyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::intern;
+use pyo3::prelude::*;
+
+use crate::errors::{DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, SHAPE_ERROR};
+
+/// `(4096, 2)`, `(4096,)` or `()`, as Python prints a shape.
+pub fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [one] => format!("({one},)"),
+        _ => {
+            let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+            format!("({})", dims.join(", "))
+        }
+    }
+}
+
+fn describe_array(array: &Bound<'_, PyUntypedArray>) -> String {
+    let dtype = array
+        .dtype()
+        .str()
+        .map_or_else(|_| "unknown dtype".to_string(), |s| s.to_string());
+    format!("{dtype} array of shape {}", shape_str(array.shape()))
+}
+
+/// `float32 array of shape (4096,)` for an array, else the Python type name.
+pub fn describe(obj: &Bound<'_, PyAny>) -> String {
+    match obj.cast::<PyUntypedArray>() {
+        Ok(array) => describe_array(array),
+        Err(_) => obj
+            .get_type()
+            .name()
+            .map_or_else(|_| "object".to_string(), |n| n.to_string()),
+    }
+}
+
+/// `obj` itself if it is an ndarray, else `numpy.asarray(obj)`.
+fn as_ndarray<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    expected: &str,
+) -> PyResult<Bound<'py, PyUntypedArray>> {
+    if let Ok(array) = obj.cast::<PyUntypedArray>() {
+        return Ok(array.clone());
+    }
+    let py = obj.py();
+    let converted = py
+        .import(intern!(py, "numpy"))?
+        .call_method1(intern!(py, "asarray"), (obj,));
+    match converted {
+        Ok(array) => Ok(array.cast_into::<PyUntypedArray>()?),
+        Err(e) => {
+            let message = format!(
+                "{name}: expected {expected}, got {} that numpy cannot convert ({e})",
+                describe(obj)
+            );
+            Err(if e.is_instance_of::<PyValueError>(py) {
+                SHAPE_ERROR.err(message)
+            } else {
+                DTYPE_ERROR.err(message)
+            })
+        }
+    }
+}
+
+fn cast_to<'py, T: Element + Copy>(array: &Bound<'py, PyUntypedArray>) -> PyResult<Vec<T>> {
+    let py = array.py();
+    let converted = array.call_method1(intern!(py, "astype"), (numpy::dtype::<T>(py),))?;
+    let typed = converted.cast_into::<PyArrayDyn<T>>()?;
+    let values = typed
+        .try_readonly()
+        .map_err(|e| PANIC_ERROR.err(e.to_string()))?;
+    Ok(values.as_array().iter().copied().collect())
+}
+
+/// A real-valued array argument, flattened in row-major order.
+pub struct RealArray {
+    /// Shape of the argument.
+    pub shape: Vec<usize>,
+    /// Its values as float64, row-major.
+    pub values: Vec<f64>,
+    /// How it was described in messages.
+    pub description: String,
+}
+
+/// Any array-like of bools, integers or floats, converted to float64. `expected` (e.g.
+/// "array of shape (4096, 2)") goes into the message when the dtype is wrong.
+pub fn real_array(obj: &Bound<'_, PyAny>, name: &str, expected: &str) -> PyResult<RealArray> {
+    let array = as_ndarray(obj, name, expected)?;
+    let description = describe_array(&array);
+    if !matches!(array.dtype().kind(), b'b' | b'i' | b'u' | b'f') {
+        return Err(DTYPE_ERROR.err(format!(
+            "{name}: expected real numbers ({expected}, convertible to float64), got {description}"
+        )));
+    }
+    Ok(RealArray {
+        shape: array.shape().to_vec(),
+        values: cast_to::<f64>(&array)?,
+        description,
+    })
+}
+
+/// A `ShapeError` "`name`: expected `expected`, got `got`".
+pub fn shape_error(name: &str, expected: &str, got: &str) -> PyErr {
+    SHAPE_ERROR.err(format!("{name}: expected {expected}, got {got}"))
+}
+
+/// A float64 ndarray of exactly `shape` (any strides), without conversion.
+pub fn f64_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let expected = format!("float64 array of shape {}", shape_str(shape));
+    let Ok(array) = obj.cast::<PyArrayDyn<f64>>() else {
+        return Err(DTYPE_ERROR.err(format!(
+            "{name}: expected {expected}, got {}",
+            describe(obj)
+        )));
+    };
+    if array.shape() != shape {
+        return Err(shape_error(name, &expected, &describe(obj)));
+    }
+    Ok(array.clone())
+}
+
+/// An optional per-instance array of `kind` (numpy dtype kinds) and length `n`.
+fn per_instance<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    n: usize,
+    what: &str,
+    kinds: &[u8],
+) -> PyResult<Bound<'py, PyUntypedArray>> {
+    let expected = format!("{what} array of shape ({n},)");
+    let array = as_ndarray(obj, name, &expected)?;
+    if !kinds.contains(&array.dtype().kind()) {
+        return Err(DTYPE_ERROR.err(format!(
+            "{name}: expected {expected}, got {}",
+            describe_array(&array)
+        )));
+    }
+    if array.shape() != [n] {
+        return Err(shape_error(name, &expected, &describe_array(&array)));
+    }
+    Ok(array)
+}
+
+/// A bool mask of shape `(n,)`; `None` stays `None` (all instances).
+pub fn mask(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<bool>>> {
+    obj.filter(|o| !o.is_none())
+        .map(|o| cast_to::<bool>(&per_instance(o, "mask", n, "bool", b"b")?))
+        .transpose()
+}
+
+/// Episode indices of shape `(n,)`, integers >= 0; `None` gives zeros.
+pub fn episodes(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Vec<u64>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(vec![0; n]);
+    };
+    let array = per_instance(obj, "episode", n, "integer", b"iu")?;
+    if array.dtype().kind() == b'u' {
+        return cast_to::<u64>(&array);
+    }
+    let signed = cast_to::<i64>(&array)?;
+    if let Some(i) = signed.iter().position(|&e| e < 0) {
+        return Err(OUT_OF_RANGE_ERROR.err(format!(
+            "episode: must be >= 0, got {} at index {i}",
+            signed[i]
+        )));
+    }
+    Ok(signed.into_iter().map(|e| e as u64).collect())
+}
+
+/// A read-only numpy view of `data` (row-major, `shape`) whose base is `owner`.
+///
+/// # Safety
+///
+/// `data` must be owned by `owner` and must not be freed or reallocated while `owner`
+/// lives. Its contents may change (the view is live).
+pub unsafe fn readonly_view<'py, T: Element, D: Dimension>(
+    owner: &Bound<'py, PyAny>,
+    data: &[T],
+    shape: D,
+) -> PyResult<Bound<'py, PyArray<T, D>>> {
+    let view = ArrayView::from_shape(shape.into_shape_with_order(), data)
+        .map_err(|e| PANIC_ERROR.err(format!("view of core buffer: {e}")))?;
+    // SAFETY: guaranteed by the caller; the array holds a reference to `owner`.
+    let array = unsafe { PyArray::borrow_from_array(&view, owner.clone()) };
+    let writable = array
+        .try_readwrite()
+        .map_err(|e| PANIC_ERROR.err(format!("view of core buffer: {e}")))?;
+    Ok((*writable.make_nonwriteable()).clone())
+}

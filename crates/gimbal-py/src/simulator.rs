@@ -1,0 +1,418 @@
+//! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
+
+use gimbal_core::params::PLANT_PARAM_NAMES;
+use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
+use numpy::ndarray::{Ix1, Ix2};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{self, readonly_view, shape_error};
+use crate::errors::{detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR};
+
+/// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
+/// bound used to refuse a `num_envs` that cannot be allocated instead of aborting.
+const BYTES_PER_ENV: usize = 512;
+
+/// A batch of `num_envs` independent two-axis gimbals (pitch = axis 0, yaw = axis 1),
+/// stepped together in Rust.
+///
+/// Starts with the nominal plant of Table 1 on both axes, zero state, zero clock, no
+/// disturbance and no voltage limit. Results are bitwise identical for every thread
+/// count.
+///
+/// Args:
+///     num_envs: number of instances, >= 1.
+///     dt: control period in seconds, finite and > 0 (default 1e-3, the paper's T); each
+///         step holds its voltage constant over it.
+///     num_threads: worker threads, >= 1 (1 runs on the calling thread), or None (the
+///         default) for all cores.
+///
+/// Raises:
+///     OutOfRangeError: num_envs < 1 (or too large to allocate), dt not finite and > 0,
+///         num_threads < 1.
+///     ThreadPoolError: the thread pool could not be created.
+///
+/// `rate`, `torque`, `relative_rate`, `friction_mode` and `time` are live, read-only,
+/// zero-copy numpy views of the simulator's buffers: they change in place on every
+/// `step`/`reset`; `.copy()` them to keep a snapshot. A view keeps the simulator alive.
+/// While `step` runs with the GIL released, other threads must not call the simulator
+/// (they get a RuntimeError "already borrowed") nor read the views.
+///
+/// Every method checks all of its input before changing anything: an exception leaves
+/// the state exactly as it was (except `PanicError`, which signals a bug).
+#[pyclass(module = "gimbal_gym")]
+pub struct Simulator {
+    batch: Batch,
+    /// Row-major copy of a voltage array that is not C-contiguous or that aliases the
+    /// simulator's own buffers.
+    scratch: Vec<f64>,
+}
+
+/// A count argument that must be >= 1.
+fn count(value: i64, name: &str, hint: &str) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1{hint}, got {value}"))),
+    }
+}
+
+fn ensure_allocatable(num_envs: usize) -> PyResult<()> {
+    let bytes = num_envs.checked_mul(BYTES_PER_ENV);
+    let probe = bytes.map(|b| Vec::<u8>::new().try_reserve_exact(b));
+    match probe {
+        Some(Ok(())) => Ok(()),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+            "num_envs: {num_envs} instances need about {} GB, which cannot be allocated",
+            num_envs as f64 * BYTES_PER_ENV as f64 / 1e9
+        ))),
+    }
+}
+
+fn overlaps(a: &[f64], b: &[f64]) -> bool {
+    let (a, b) = (a.as_ptr_range(), b.as_ptr_range());
+    a.start < b.end && b.start < a.end
+}
+
+impl Simulator {
+    fn axis_shape(&self) -> [usize; 2] {
+        [self.batch.num_envs(), AXES]
+    }
+
+    fn check_axis(axis: i64) -> PyResult<usize> {
+        match usize::try_from(axis) {
+            Ok(a) if a < AXES => Ok(a),
+            _ => {
+                Err(OUT_OF_RANGE_ERROR
+                    .err(format!("axis: must be 0 (pitch) or 1 (yaw), got {axis}")))
+            }
+        }
+    }
+
+    /// The values of an `(num_envs, 2)` real array argument.
+    fn axis_values(&self, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+        let shape = self.axis_shape();
+        let expected = format!("array of shape {}", convert::shape_str(&shape));
+        let array = convert::real_array(obj, name, &expected)?;
+        if array.shape != shape {
+            return Err(shape_error(name, &expected, &array.description));
+        }
+        Ok(array.values)
+    }
+
+    /// True if `v` shares memory with a buffer that a step writes or reads as state.
+    fn aliases_state(&self, v: &[f64]) -> bool {
+        let b = &self.batch;
+        [b.rate(), b.torque(), b.relative_rate(), b.time()]
+            .iter()
+            .any(|s| overlaps(v, s))
+    }
+}
+
+fn view2<'py, T: numpy::Element>(
+    slf: &Bound<'py, Simulator>,
+    data: impl FnOnce(&Batch) -> &[T],
+) -> PyResult<Bound<'py, PyArray2<T>>> {
+    let sim = slf.try_borrow()?;
+    let shape = Ix2(sim.batch.num_envs(), AXES);
+    // SAFETY: the batch owns the buffer and never reallocates it after construction.
+    unsafe { readonly_view(slf.as_any(), data(&sim.batch), shape) }
+}
+
+#[pymethods]
+impl Simulator {
+    #[new]
+    #[pyo3(signature = (num_envs, dt = 1e-3, num_threads = None))]
+    fn new(py: Python<'_>, num_envs: i64, dt: f64, num_threads: Option<i64>) -> PyResult<Self> {
+        let n = count(num_envs, "num_envs", "")?;
+        ensure_allocatable(n)?;
+        let threads = num_threads
+            .map(|t| count(t, "num_threads", " (or None for all cores)"))
+            .transpose()?;
+        let batch = detached(py, || Batch::new(n, dt, Parallelism::new(threads)?))?;
+        let scratch = vec![0.0; AXES * n];
+        Ok(Self { batch, scratch })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Simulator(num_envs={}, dt={:?}, num_threads={})",
+            self.batch.num_envs(),
+            self.batch.dt(),
+            self.batch.num_threads()
+        )
+    }
+
+    /// Number of instances.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.num_envs()
+    }
+
+    /// Control period, s.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.batch.dt()
+    }
+
+    /// Worker threads used by step (1 = the calling thread only).
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.batch.num_threads()
+    }
+
+    /// Voltage limit u_max in V: every step clamps |u| to it. None (the default) runs
+    /// unlimited. Setting a value that is not finite and > 0 raises OutOfRangeError.
+    #[getter]
+    fn get_u_max(&self) -> Option<f64> {
+        self.batch.voltage_limit()
+    }
+
+    #[setter]
+    fn set_u_max(&mut self, u_max: Option<f64>) -> PyResult<()> {
+        self.batch.set_voltage_limit(u_max).map_err(to_py)
+    }
+
+    /// Inertial angular rate x1 per (env, axis), rad/s: a live read-only float64 view of
+    /// shape (num_envs, 2) that changes on every step and reset.
+    #[getter]
+    fn rate<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view2(slf, Batch::rate)
+    }
+
+    /// Motor torque x2 per (env, axis), N·m: a live read-only float64 view of shape
+    /// (num_envs, 2) that changes on every step and reset.
+    #[getter]
+    fn torque<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view2(slf, Batch::torque)
+    }
+
+    /// Relative rate v = x1 + w(t) seen by the bearing per (env, axis), rad/s: a live
+    /// read-only float64 view of shape (num_envs, 2).
+    #[getter]
+    fn relative_rate<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view2(slf, Batch::relative_rate)
+    }
+
+    /// Friction mode per (env, axis): 0 stuck to the carrier, -1 or +1 slipping in that
+    /// direction of v. A live read-only int8 view of shape (num_envs, 2).
+    #[getter]
+    fn friction_mode<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<i8>>> {
+        view2(slf, Batch::friction_mode)
+    }
+
+    /// Seconds since each instance's last reset (its episode clock): a live read-only
+    /// float64 view of shape (num_envs,).
+    #[getter]
+    fn time<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let sim = slf.try_borrow()?;
+        let shape = Ix1(sim.batch.num_envs());
+        // SAFETY: the batch owns the buffer and never reallocates it after construction.
+        unsafe { readonly_view(slf.as_any(), sim.batch.time(), shape) }
+    }
+
+    /// Advances every instance by one control period dt.
+    ///
+    /// Args:
+    ///     voltage: float64 numpy array of shape (num_envs, 2), volts, held constant over
+    ///         the period (clamped to ±u_max if set). Any strides; C-contiguous input is
+    ///         read in place, anything else is copied into a preallocated buffer.
+    ///
+    /// Raises:
+    ///     DTypeError: not a float64 ndarray. ShapeError: wrong shape.
+    ///     NonFiniteError: a NaN or infinite voltage.
+    fn step(&mut self, py: Python<'_>, voltage: &Bound<'_, PyAny>) -> PyResult<()> {
+        let array = convert::f64_array(voltage, "voltage", &self.axis_shape())?;
+        let values = array
+            .try_readonly()
+            .map_err(|e| PANIC_ERROR.err(format!("voltage: cannot be read ({e})")))?;
+        let in_place = values
+            .as_slice()
+            .ok()
+            .filter(|v| values.is_c_contiguous() && !self.aliases_state(v));
+        let Self { batch, scratch } = self;
+        let voltage: &[f64] = match in_place {
+            Some(v) => v,
+            None => {
+                scratch
+                    .iter_mut()
+                    .zip(values.as_array().iter())
+                    .for_each(|(d, s)| *d = *s);
+                scratch
+            }
+        };
+        detached(py, || batch.step(voltage))
+    }
+
+    /// Zeroes state and episode clock of every instance, or only where `mask` is True.
+    ///
+    /// Args:
+    ///     mask: None (all instances) or a bool array-like of shape (num_envs,).
+    ///
+    /// Raises:
+    ///     DTypeError: mask is not bool. ShapeError: mask has the wrong shape.
+    #[pyo3(signature = (mask = None))]
+    fn reset(&mut self, py: Python<'_>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mask = convert::mask(mask, self.batch.num_envs())?;
+        detached(py, || self.batch.reset(mask.as_deref()))
+    }
+
+    /// Sets one of the three perturbed coefficients' multipliers (nominal 1).
+    ///
+    /// Args:
+    ///     name: "inv_inertia" (s_J, multiplies 1/J_L), "back_emf" (s_E, multiplies
+    ///         C_m C_e / L_a) or "resistance" (s_R, multiplies R_a / L_a).
+    ///     values: array-like of shape (num_envs, 2), each finite and > 0.
+    ///
+    /// Raises:
+    ///     UnknownNameError, DTypeError, ShapeError, NonFiniteError, OutOfRangeError.
+    fn set_param_scale(
+        &mut self,
+        py: Python<'_>,
+        name: &str,
+        values: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let which = ParamScale::from_name(name).map_err(to_py)?;
+        let values = self.axis_values(values, name)?;
+        detached(py, || self.batch.set_param_scale(which, &values))
+    }
+
+    /// A copy (num_envs, 2) float64 of the multipliers named `name` (see set_param_scale).
+    fn param_scale<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let which = ParamScale::from_name(name).map_err(to_py)?;
+        let flat = PyArray1::from_slice(py, self.batch.param_scale(which));
+        flat.reshape(self.axis_shape())
+    }
+
+    /// Draws s_J, s_E and s_R independently per coefficient, axis and instance from
+    /// U[1 - perturbation, 1 + perturbation] (the paper's "50% perturbation" is 0.5).
+    ///
+    /// The draw of each instance is keyed by (seed, instance index, episode[instance]),
+    /// so it does not depend on thread count or on which instances reset together.
+    ///
+    /// Args:
+    ///     perturbation: in [0, 1); 0 restores the nominal multipliers.
+    ///     seed: integer in [0, 2**64).
+    ///     episode: None (all zeros) or an integer array-like of shape (num_envs,), >= 0.
+    ///     mask: None (all instances) or a bool array-like of shape (num_envs,).
+    ///
+    /// Raises:
+    ///     OutOfRangeError, DTypeError, ShapeError.
+    #[pyo3(signature = (perturbation, seed, episode = None, mask = None))]
+    fn perturb(
+        &mut self,
+        py: Python<'_>,
+        perturbation: f64,
+        seed: u64,
+        episode: Option<&Bound<'_, PyAny>>,
+        mask: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let n = self.batch.num_envs();
+        let episodes = convert::episodes(episode, n)?;
+        let mask = convert::mask(mask, n)?;
+        detached(py, || {
+            self.batch
+                .perturb(perturbation, seed, &episodes, mask.as_deref())
+        })
+    }
+
+    /// Sets the carrier angular-rate disturbance w(t) = sum_k A_k sin(omega_k t + phi_k),
+    /// with t each instance's episode clock. The inertial rate is continuous across the
+    /// change (the relative rate follows).
+    ///
+    /// Args:
+    ///     amplitude: A, rad/s. omega: angular frequency, rad/s. phase: phi, rad.
+    ///         All three array-like of the same shape: (num_envs, 2) for one sinusoid per
+    ///         axis, or (num_envs, 2, K) for K summed components (K = 0: none).
+    ///
+    /// Raises:
+    ///     DTypeError, ShapeError, NonFiniteError.
+    fn set_disturbance(
+        &mut self,
+        py: Python<'_>,
+        amplitude: &Bound<'_, PyAny>,
+        omega: &Bound<'_, PyAny>,
+        phase: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let axes = convert::shape_str(&self.axis_shape());
+        let k_shape = format!("({}, {AXES}, K)", self.batch.num_envs());
+        let expected = format!("array of shape {axes} or {k_shape}");
+        let a = convert::real_array(amplitude, "amplitude", &expected)?;
+        let components = match a.shape[..] {
+            [n, AXES] if n == self.batch.num_envs() => 1,
+            [n, AXES, k] if n == self.batch.num_envs() => k,
+            _ => return Err(shape_error("amplitude", &expected, &a.description)),
+        };
+        let same = format!("the shape of amplitude, {}", convert::shape_str(&a.shape));
+        let mut rest = Vec::with_capacity(2);
+        for (obj, name) in [(omega, "omega"), (phase, "phase")] {
+            let v = convert::real_array(obj, name, &same)?;
+            if v.shape != a.shape {
+                return Err(shape_error(name, &same, &v.description));
+            }
+            rest.push(v.values);
+        }
+        let (w, p) = (&rest[0], &rest[1]);
+        detached(py, || {
+            self.batch.set_disturbance(&a.values, w, p, components)
+        })
+    }
+
+    /// Replaces nominal plant parameters of `axis` (0 pitch, 1 yaw) for every instance.
+    ///
+    /// Args:
+    ///     axis: 0 or 1.
+    ///     params: dict from Table 1 symbols ("J_L", "C_m", "L_a", "R_a", "k_PWM", "C_e",
+    ///         "F_c", "F_s", "B_v", "v_s"; SI units) to values. Symbols left out keep
+    ///         their current value. Friction terms F_c, F_s, B_v must be >= 0, the rest
+    ///         > 0, all finite.
+    ///
+    /// Raises:
+    ///     OutOfRangeError, UnknownNameError, DTypeError.
+    fn set_plant_params(
+        &mut self,
+        py: Python<'_>,
+        axis: i64,
+        params: &Bound<'_, PyDict>,
+    ) -> PyResult<()> {
+        let axis = Self::check_axis(axis)?;
+        let mut new = self.batch.plant_params(axis);
+        for (key, value) in params.iter() {
+            let key: String = key.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "params: keys must be str symbols, got {}",
+                    convert::describe(&key)
+                ))
+            })?;
+            let value: f64 = value.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "{key}: expected a real number, got {}",
+                    convert::describe(&value)
+                ))
+            })?;
+            new.set(&key, value).map_err(to_py)?;
+        }
+        detached(py, || self.batch.set_plant_params(axis, new))
+    }
+
+    /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) as a dict from Table 1
+    /// symbol to value (SI units).
+    fn plant_params<'py>(&self, py: Python<'py>, axis: i64) -> PyResult<Bound<'py, PyDict>> {
+        let params: PlantParams = self.batch.plant_params(Self::check_axis(axis)?);
+        let dict = PyDict::new(py);
+        for (name, value) in params.values() {
+            dict.set_item(name, value)?;
+        }
+        debug_assert_eq!(dict.len(), PLANT_PARAM_NAMES.len());
+        Ok(dict)
+    }
+}
+
+/// Raises PanicError through the same guard as every simulator call, so the tests can
+/// check that a panic becomes an exception. Not part of the public API.
+#[pyfunction(name = "_panic_for_tests")]
+pub fn panic_for_tests(py: Python<'_>, message: String) -> PyResult<()> {
+    detached(py, move || -> Result<(), gimbal_core::GimbalError> {
+        panic!("{message}")
+    })
+}
