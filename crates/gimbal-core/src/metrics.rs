@@ -305,10 +305,10 @@ pub fn steady_state_error(error: &[f64], dt: f64, window: f64, amplitude: f64) -
 /// SettlingTimeThreshold=settling_threshold)`:
 ///
 /// * Y = `final_value`, or the last sample if `None`; it must be finite and nonzero;
-/// * rise time: T[first k with sgn(Y)(y_k - 0.1 Y) >= 0] to T[first k with
-///   sgn(Y)(y_k - 0.9 Y) >= 0];
-/// * settling time: T[j + 1] for the last j with |y_j / Y - 1| >= threshold, T[0] if
-///   there is none, `None` (NaN there) if j is the last sample;
+/// * rise time: `T[first k with sgn(Y)(y_k - 0.1 Y) >= 0]` to
+///   `T[first k with sgn(Y)(y_k - 0.9 Y) >= 0]`;
+/// * settling time: `T[j + 1]` for the last j with |y_j / Y - 1| >= threshold, `T[0]`
+///   if there is none, `None` (NaN there) if j is the last sample;
 /// * overshoot: 100 (max_k sgn(Y) y_k - |Y|) / |Y| when positive, else 0;
 /// * peak, peak time: the largest |y_k| and the T of its first occurrence.
 pub fn step_info(
