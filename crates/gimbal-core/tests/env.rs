@@ -202,5 +202,8 @@ fn shipped_scenarios_parse() {
         names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
     }
     names.sort();
-    assert_eq!(names, ["paper-sine", "paper-sine-dr", "paper-step", "paper-step-dr"]);
+    assert_eq!(
+        names,
+        ["paper-sine", "paper-sine-dr", "paper-step", "paper-step-dr"]
+    );
 }
