@@ -1,0 +1,133 @@
+"""Type stub of the compiled extension ``gimbal_gym._core`` (crate ``gimbal-py``)."""
+
+from typing import final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "DTypeError",
+    "GimbalError",
+    "NonFiniteError",
+    "OutOfRangeError",
+    "PanicError",
+    "ScenarioError",
+    "ShapeError",
+    "Simulator",
+    "ThreadPoolError",
+    "UnknownNameError",
+    "__version__",
+    "_panic_for_tests",
+]
+
+__version__: str
+
+class GimbalError(Exception):
+    """Base class of every error raised by gimbal_gym."""
+
+class ShapeError(GimbalError, ValueError):
+    """An array argument has the wrong shape (or number of elements)."""
+
+class NonFiniteError(GimbalError, ValueError):
+    """An input holds NaN or infinity."""
+
+class OutOfRangeError(GimbalError, ValueError):
+    """A value is outside its allowed range (e.g. num_envs <= 0, dt <= 0, a scale <= 0)."""
+
+class UnknownNameError(GimbalError, ValueError):
+    """A parameter or scale name that does not exist; the message lists the valid names."""
+
+class DTypeError(GimbalError, TypeError):
+    """An argument has the wrong type or dtype (e.g. float32 where float64 is required)."""
+
+class ScenarioError(GimbalError, ValueError):
+    """A scenario (TOML file or keyword override) that cannot be used."""
+
+class ThreadPoolError(GimbalError, RuntimeError):
+    """The worker thread pool could not be created."""
+
+class PanicError(GimbalError, RuntimeError):
+    """An internal error (a Rust panic) inside the simulator: a bug."""
+
+@final
+class Simulator:
+    """A batch of ``num_envs`` independent two-axis gimbals (axis 0 pitch, 1 yaw).
+
+    ``rate``, ``torque``, ``relative_rate``, ``friction_mode`` and ``time`` are live,
+    read-only, zero-copy views of the simulator's buffers that change on every step.
+    """
+
+    def __new__(cls, num_envs: int, dt: float = 1e-3, num_threads: int | None = None) -> Simulator:
+        """Nominal plant on both axes, zero state and clock, no disturbance, no voltage
+        limit. ``dt`` in seconds (> 0); ``num_threads`` >= 1 or None for all cores."""
+
+    @property
+    def num_envs(self) -> int:
+        """Number of instances."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def num_threads(self) -> int:
+        """Worker threads used by step."""
+
+    @property
+    def u_max(self) -> float | None:
+        """Voltage limit in V (None: unlimited, the default)."""
+
+    @u_max.setter
+    def u_max(self, u_max: float | None) -> None: ...
+    @property
+    def rate(self) -> NDArray[np.float64]:
+        """Inertial rate x1, rad/s, (num_envs, 2): live read-only view."""
+
+    @property
+    def torque(self) -> NDArray[np.float64]:
+        """Motor torque x2, N·m, (num_envs, 2): live read-only view."""
+
+    @property
+    def relative_rate(self) -> NDArray[np.float64]:
+        """Relative rate v = x1 + w, rad/s, (num_envs, 2): live read-only view."""
+
+    @property
+    def friction_mode(self) -> NDArray[np.int8]:
+        """0 stuck, -1/+1 slipping, (num_envs, 2) int8: live read-only view."""
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Seconds since each instance's last reset, (num_envs,): live read-only view."""
+
+    def step(self, voltage: NDArray[np.float64]) -> None:
+        """Advance one period with ``voltage`` (float64, (num_envs, 2), V)."""
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Zero state and clock of all instances, or where the bool ``mask`` is True."""
+
+    def set_param_scale(self, name: str, values: ArrayLike) -> None:
+        """Set s_J ("inv_inertia"), s_E ("back_emf") or s_R ("resistance"), (num_envs, 2)."""
+
+    def param_scale(self, name: str) -> NDArray[np.float64]:
+        """A (num_envs, 2) copy of one set of multipliers."""
+
+    def perturb(
+        self,
+        perturbation: float,
+        seed: int,
+        episode: ArrayLike | None = None,
+        mask: ArrayLike | None = None,
+    ) -> None:
+        """Draw all three multipliers from U[1 - p, 1 + p], keyed by seed and episode."""
+
+    def set_disturbance(self, amplitude: ArrayLike, omega: ArrayLike, phase: ArrayLike) -> None:
+        """w = sum_k A sin(omega t + phase); each (num_envs, 2) or (num_envs, 2, K)."""
+
+    def set_plant_params(self, axis: int, params: dict[str, float]) -> None:
+        """Replace Table 1 parameters ("J_L", "C_m", ...) of ``axis`` for every instance."""
+
+    def plant_params(self, axis: int) -> dict[str, float]:
+        """The Table 1 parameters of ``axis`` by symbol."""
+
+def _panic_for_tests(message: str) -> None:
+    """Panic inside the guard used by every simulator call (raises PanicError)."""
