@@ -3,7 +3,7 @@
 #   make demo   set up .venv, build the release extension, run python -m gimbal_gym.demo
 #   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check and pytest
 #   make dev    set up and (re)build the extension only
-#   make clean  remove .venv, the built extension and cargo's target/
+#   make clean  remove .venv and the built extension (cargo clean removes target/)
 #
 # Set-up is incremental: .venv is created once and reused, packages are reinstalled only
 # when requirements-dev.txt changes, the extension is rebuilt only when Rust sources,
@@ -22,11 +22,12 @@ RUST_INPUTS := Cargo.toml Cargo.lock pyproject.toml \
 PY_DIRS := $(wildcard python tests benchmarks)
 
 # cargo and maturin must see the same PyO3 configuration, or each would invalidate the
-# other's build of pyo3 (its build script reruns when these change).
-PYO3_ENV = PYO3_PYTHON="$(abspath $(PYTHON))" PYO3_BUILD_EXTENSION_MODULE=1 \
-	PYO3_ENVIRONMENT_SIGNATURE="$$("$(PYTHON)" -c 'import struct, sys; \
-	print(f"cpython-{sys.version_info[0]}.{sys.version_info[1]}-{8 * struct.calcsize(\"P\")}bit")')"
-CARGO = $(PYO3_ENV) cargo
+# other's build of pyo3 (its build script reruns when these change). The venv's Python is
+# the python3 that created it.
+export PYO3_PYTHON := $(abspath $(PYTHON))
+export PYO3_BUILD_EXTENSION_MODULE := 1
+export PYO3_ENVIRONMENT_SIGNATURE := $(shell python3 -c 'import struct, sys; \
+	print("cpython-%d.%d-%dbit" % (*sys.version_info[:2], 8 * struct.calcsize("P")))')
 
 .PHONY: test demo dev clean
 
@@ -37,7 +38,7 @@ $(PACKAGES): requirements-dev.txt
 
 $(EXTENSION): $(PACKAGES) $(RUST_INPUTS)
 	VIRTUAL_ENV="$(abspath $(VENV))" PATH="$(abspath $(VENV))/bin:$$PATH" \
-		$(PYO3_ENV) maturin develop --release --quiet
+		maturin develop --release --quiet
 	@touch "$@"
 
 dev: $(EXTENSION)
@@ -46,13 +47,13 @@ demo: $(EXTENSION)
 	"$(PYTHON)" -m gimbal_gym.demo
 
 test: $(EXTENSION)
-	$(CARGO) fmt --all --check
-	$(CARGO) clippy --workspace --all-targets -- -D warnings
-	$(CARGO) test --release --workspace
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	cargo test --release --workspace
 	"$(VENV)/bin/ruff" check $(PY_DIRS)
 	"$(VENV)/bin/ruff" format --check $(PY_DIRS)
 	"$(PYTHON)" -m mypy.stubtest gimbal_gym._core
 	"$(PYTHON)" -m pytest tests -q
 
 clean:
-	rm -rf "$(VENV)" target python/gimbal_gym/_core.*.so
+	rm -rf "$(VENV)" python/gimbal_gym/_core.*.so

@@ -1,6 +1,7 @@
 //! Conversions between Python objects and the core's flat slices, with messages that say
 //! what was expected and what was given. Nothing here touches a simulator's state.
 
+use gimbal_core::{PlantParams, AXES};
 use numpy::ndarray::{ArrayView, Dimension, ShapeBuilder};
 use numpy::{
     Element, PyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
@@ -9,8 +10,9 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::intern;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-use crate::errors::{DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, SHAPE_ERROR};
+use crate::errors::{to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, SHAPE_ERROR};
 
 /// `(4096, 2)`, `(4096,)` or `()`, as Python prints a shape.
 pub fn shape_str(shape: &[usize]) -> String {
@@ -111,6 +113,71 @@ pub fn real_array(obj: &Bound<'_, PyAny>, name: &str, expected: &str) -> PyResul
 /// A `ShapeError` "`name`: expected `expected`, got `got`".
 pub fn shape_error(name: &str, expected: &str, got: &str) -> PyErr {
     SHAPE_ERROR.err(format!("{name}: expected {expected}, got {got}"))
+}
+
+/// The three arrays of a sinusoidal disturbance, flattened in `(env, axis, k)` order.
+pub struct DisturbanceArrays {
+    /// Amplitudes, rad/s.
+    pub amplitude: Vec<f64>,
+    /// Angular frequencies, rad/s.
+    pub omega: Vec<f64>,
+    /// Phases, rad.
+    pub phase: Vec<f64>,
+    /// Components per axis, K.
+    pub components: usize,
+}
+
+/// Amplitude, omega and phase of one shape, `(n, 2)` (K = 1) or `(n, 2, K)`.
+pub fn disturbance(
+    amplitude: &Bound<'_, PyAny>,
+    omega: &Bound<'_, PyAny>,
+    phase: &Bound<'_, PyAny>,
+    n: usize,
+) -> PyResult<DisturbanceArrays> {
+    let expected = format!("array of shape ({n}, {AXES}) or ({n}, {AXES}, K)");
+    let a = real_array(amplitude, "amplitude", &expected)?;
+    let components = match a.shape[..] {
+        [rows, AXES] if rows == n => 1,
+        [rows, AXES, k] if rows == n => k,
+        _ => return Err(shape_error("amplitude", &expected, &a.description)),
+    };
+    let same = format!("the shape of amplitude, {}", shape_str(&a.shape));
+    let like_amplitude = |obj, name| {
+        let v = real_array(obj, name, &same)?;
+        if v.shape == a.shape {
+            Ok(v.values)
+        } else {
+            Err(shape_error(name, &same, &v.description))
+        }
+    };
+    let omega = like_amplitude(omega, "omega")?;
+    let phase = like_amplitude(phase, "phase")?;
+    Ok(DisturbanceArrays {
+        amplitude: a.values,
+        omega,
+        phase,
+        components,
+    })
+}
+
+/// `base` with the entries of `params` (Table 1 symbol -> value) replaced; not validated.
+pub fn plant_params(mut base: PlantParams, params: &Bound<'_, PyDict>) -> PyResult<PlantParams> {
+    for (key, value) in params.iter() {
+        let key: String = key.extract().map_err(|_| {
+            DTYPE_ERROR.err(format!(
+                "params: keys must be str symbols, got {}",
+                describe(&key)
+            ))
+        })?;
+        let value: f64 = value.extract().map_err(|_| {
+            DTYPE_ERROR.err(format!(
+                "{key}: expected a real number, got {}",
+                describe(&value)
+            ))
+        })?;
+        base.set(&key, value).map_err(to_py)?;
+    }
+    Ok(base)
 }
 
 /// A float64 ndarray of exactly `shape` (any strides), without conversion.

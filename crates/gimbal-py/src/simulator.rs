@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, readonly_view, shape_error};
-use crate::errors::{detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR};
+use crate::errors::{detached, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR};
 
 /// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
 /// bound used to refuse a `num_envs` that cannot be allocated instead of aborting.
@@ -37,7 +37,7 @@ const BYTES_PER_ENV: usize = 512;
 /// zero-copy numpy views of the simulator's buffers: they change in place on every
 /// `step`/`reset`; `.copy()` them to keep a snapshot. A view keeps the simulator alive.
 /// While `step` runs with the GIL released, other threads must not call the simulator
-/// (they get a RuntimeError "already borrowed") nor read the views.
+/// (they get RuntimeError "Already mutably borrowed") nor read the views.
 ///
 /// Every method checks all of its input before changing anything: an exception leaves
 /// the state exactly as it was (except `PanicError`, which signals a bug).
@@ -334,27 +334,10 @@ impl Simulator {
         omega: &Bound<'_, PyAny>,
         phase: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let axes = convert::shape_str(&self.axis_shape());
-        let k_shape = format!("({}, {AXES}, K)", self.batch.num_envs());
-        let expected = format!("array of shape {axes} or {k_shape}");
-        let a = convert::real_array(amplitude, "amplitude", &expected)?;
-        let components = match a.shape[..] {
-            [n, AXES] if n == self.batch.num_envs() => 1,
-            [n, AXES, k] if n == self.batch.num_envs() => k,
-            _ => return Err(shape_error("amplitude", &expected, &a.description)),
-        };
-        let same = format!("the shape of amplitude, {}", convert::shape_str(&a.shape));
-        let mut rest = Vec::with_capacity(2);
-        for (obj, name) in [(omega, "omega"), (phase, "phase")] {
-            let v = convert::real_array(obj, name, &same)?;
-            if v.shape != a.shape {
-                return Err(shape_error(name, &same, &v.description));
-            }
-            rest.push(v.values);
-        }
-        let (w, p) = (&rest[0], &rest[1]);
+        let d = convert::disturbance(amplitude, omega, phase, self.batch.num_envs())?;
         detached(py, || {
-            self.batch.set_disturbance(&a.values, w, p, components)
+            self.batch
+                .set_disturbance(&d.amplitude, &d.omega, &d.phase, d.components)
         })
     }
 
@@ -376,22 +359,7 @@ impl Simulator {
         params: &Bound<'_, PyDict>,
     ) -> PyResult<()> {
         let axis = Self::check_axis(axis)?;
-        let mut new = self.batch.plant_params(axis);
-        for (key, value) in params.iter() {
-            let key: String = key.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!(
-                    "params: keys must be str symbols, got {}",
-                    convert::describe(&key)
-                ))
-            })?;
-            let value: f64 = value.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!(
-                    "{key}: expected a real number, got {}",
-                    convert::describe(&value)
-                ))
-            })?;
-            new.set(&key, value).map_err(to_py)?;
-        }
+        let new = convert::plant_params(self.batch.plant_params(axis), params)?;
         detached(py, || self.batch.set_plant_params(axis, new))
     }
 
