@@ -3,6 +3,7 @@
 //!     cargo bench -p gimbal-core --bench step
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use gimbal_core::perturbation::uniform;
+use gimbal_core::validation::{event_integrator, fixed_step_rk4, OpenLoopRun, RUN_DT};
 use gimbal_core::{Batch, Parallelism};
 
 fn paper_batch(n: usize, threads: usize) -> Batch {
@@ -48,5 +49,23 @@ fn step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, step);
+/// Cost of one 2 s validation run (2000 control periods of one axis) per integrator.
+fn integrators(c: &mut Criterion) {
+    let mut group = c.benchmark_group("open_loop_run_2s");
+    for (r, run) in OpenLoopRun::all().iter().enumerate() {
+        run.with_model(|model| {
+            group.bench_function(BenchmarkId::new("event", r), |b| {
+                b.iter(|| event_integrator(model, &run.voltage, RUN_DT))
+            });
+            for substeps in [1, 30] {
+                group.bench_function(BenchmarkId::new(format!("rk4x{substeps}"), r), |b| {
+                    b.iter(|| fixed_step_rk4(model, &run.voltage, RUN_DT, substeps))
+                });
+            }
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step, integrators);
 criterion_main!(benches);

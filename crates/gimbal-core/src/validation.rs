@@ -157,14 +157,14 @@ impl OpenLoopRun {
         ]
     }
 
-    /// Runs the default integrator, the fixed-step baselines and the reference.
-    pub fn report(&self) -> FidelityReport {
+    /// Calls `f` with this run's axis model.
+    pub fn with_model<R>(&self, f: impl FnOnce(&AxisModel<'_>) -> R) -> R {
         let p = PlantParams::default();
         let [sj, se, sr] = self.scales;
         let amplitude: Vec<f64> = self.disturbance.iter().map(|c| c.amplitude).collect();
         let omega: Vec<f64> = self.disturbance.iter().map(|c| c.omega).collect();
         let phase: Vec<f64> = self.disturbance.iter().map(|c| c.phase).collect();
-        let model = AxisModel {
+        f(&AxisModel {
             coefficients: AxisCoefficients::new(&p, sj, se, sr),
             friction: Stribeck::from(&p),
             disturbance: Disturbance {
@@ -172,19 +172,24 @@ impl OpenLoopRun {
                 omega: &omega,
                 phase: &phase,
             },
-        };
-        let reference = fixed_step_rk4(&model, &self.voltage, RUN_DT, REFERENCE_SUBSTEPS);
-        let finer = fixed_step_rk4(&model, &self.voltage, RUN_DT, 2 * REFERENCE_SUBSTEPS);
-        let (default, modes) = event_integrator(&model, &self.voltage, RUN_DT);
+        })
+    }
+
+    /// Runs the default integrator, the fixed-step baselines and the reference.
+    pub fn report(&self) -> FidelityReport {
+        self.with_model(|model| self.report_on(model))
+    }
+
+    fn report_on(&self, model: &AxisModel<'_>) -> FidelityReport {
+        let reference = fixed_step_rk4(model, &self.voltage, RUN_DT, REFERENCE_SUBSTEPS);
+        let finer = fixed_step_rk4(model, &self.voltage, RUN_DT, 2 * REFERENCE_SUBSTEPS);
+        let (default, modes) = event_integrator(model, &self.voltage, RUN_DT);
         let stuck = modes.iter().filter(|m| **m == FrictionMode::Stick).count();
         FidelityReport {
             default: normalized_rms(&default, &reference),
-            rk4: normalized_rms(
-                &fixed_step_rk4(&model, &self.voltage, RUN_DT, 1),
-                &reference,
-            ),
+            rk4: normalized_rms(&fixed_step_rk4(model, &self.voltage, RUN_DT, 1), &reference),
             rk4_30: normalized_rms(
-                &fixed_step_rk4(&model, &self.voltage, RUN_DT, 30),
+                &fixed_step_rk4(model, &self.voltage, RUN_DT, 30),
                 &reference,
             ),
             reference_convergence: normalized_rms(&reference, &finer),
