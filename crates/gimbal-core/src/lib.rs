@@ -24,6 +24,7 @@ pub mod policy;
 pub mod ppc;
 pub mod reference;
 pub mod reward;
+pub mod rollout;
 pub mod scenario;
 pub mod validation;
 

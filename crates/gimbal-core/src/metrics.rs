@@ -119,6 +119,20 @@ pub struct Run<'a> {
     pub carrier_rate: Option<&'a [f64]>,
 }
 
+/// Which series [`RunMetrics::compute`] measures disturbance isolation on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IsolationSignal {
+    /// The inertial rate x1 (DESIGN.md section 5's X1). With a constant reference this is
+    /// the same as [`IsolationSignal::RateError`], since the window's mean is removed.
+    #[default]
+    Rate,
+    /// The rate error e1 = x1 - x_d: what the rate does that was not commanded. Use it for
+    /// a time-varying reference whose frequency is close to the disturbance's (the paper's
+    /// sine task: π rad/s reference, 3 rad/s disturbance), where a window of a few seconds
+    /// cannot separate the two in x1.
+    RateError,
+}
+
 /// What [`RunMetrics::compute`] measures against: the task's specification.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricsSpec {
@@ -138,6 +152,8 @@ pub struct MetricsSpec {
     /// Whole disturbance periods in the isolation window, ending at the last sample.
     /// Default 1.
     pub isolation_periods: usize,
+    /// The series isolation is measured on. Default [`IsolationSignal::Rate`].
+    pub isolation_signal: IsolationSignal,
 }
 
 impl MetricsSpec {
@@ -152,6 +168,7 @@ impl MetricsSpec {
             settling_threshold: SETTLING_THRESHOLD,
             disturbance_omega: None,
             isolation_periods: 1,
+            isolation_signal: IsolationSignal::Rate,
         }
     }
 }
@@ -232,8 +249,21 @@ impl RunMetrics {
                     name: "carrier_rate".into(),
                     message: "isolation needs the recorded carrier rate".into(),
                 })?;
+                let error: Vec<f64>;
+                let response = match spec.isolation_signal {
+                    IsolationSignal::Rate => run.rate,
+                    IsolationSignal::RateError => {
+                        error = run
+                            .rate
+                            .iter()
+                            .zip(run.reference)
+                            .map(|(x, r)| x - r)
+                            .collect();
+                        &error
+                    }
+                };
                 Some(disturbance_isolation(
-                    run.rate,
+                    response,
                     w,
                     run.dt,
                     omega,
@@ -531,7 +561,7 @@ fn check_series(name: &str, values: &[f64], expected: usize) -> Result<()> {
                 "{} samples (> 0, one per sample of the run)",
                 expected.max(1)
             ),
-            got: values.len().to_string(),
+            got: format!("{} values", values.len()),
         });
     }
     ensure_finite(name, values)
@@ -783,6 +813,48 @@ mod tests {
         );
         let iso = m.isolation.unwrap();
         assert!((iso.isolation_pct - 99.0).abs() < 0.05, "{iso:?}");
+        // A constant reference: the error gives the same isolation as the rate.
+        let on_error = RunMetrics::compute(
+            &run,
+            &MetricsSpec {
+                isolation_signal: IsolationSignal::RateError,
+                ..spec
+            },
+        )
+        .unwrap();
+        let e_iso = on_error.isolation.unwrap();
+        assert!((e_iso.isolation_pct - iso.isolation_pct).abs() < 1e-9);
+        // A sine reference near the disturbance frequency leaks into x1's bin, not e1's.
+        let sine: Vec<f64> = sampled(n, |t| (std::f64::consts::PI * t).sin());
+        let tracked: Vec<f64> = sine.iter().zip(&rate).map(|(s, x)| s + x - 1.0).collect();
+        let sine_run = Run {
+            reference: &sine,
+            rate: &tracked,
+            ..run
+        };
+        let sine_spec = MetricsSpec {
+            step: false,
+            ..spec
+        };
+        let leaky = RunMetrics::compute(&sine_run, &sine_spec)
+            .unwrap()
+            .isolation
+            .unwrap();
+        let clean = RunMetrics::compute(
+            &sine_run,
+            &MetricsSpec {
+                isolation_signal: IsolationSignal::RateError,
+                ..sine_spec
+            },
+        )
+        .unwrap()
+        .isolation
+        .unwrap();
+        assert!(leaky.isolation_pct < 90.0, "{leaky:?}");
+        assert!(
+            (clean.isolation_pct - iso.isolation_pct).abs() < 0.5,
+            "{clean:?}"
+        );
         // Missing carrier rate, mismatched lengths.
         let bad = Run {
             carrier_rate: None,
