@@ -60,7 +60,9 @@ impl Batch {
                 message: format!("must be a finite number of seconds > 0, got {dt}"),
             });
         }
-        let n = AXES * num_envs;
+        let n = num_envs
+            .checked_mul(AXES)
+            .ok_or_else(|| too_many(num_envs))?;
         let params = [PlantParams::default(); AXES];
         let nominal = AxisCoefficients::new(&params[0], 1.0, 1.0, 1.0);
         Ok(Self {
@@ -69,18 +71,18 @@ impl Batch {
             parallelism,
             params,
             voltage_limit: None,
-            rate: vec![0.0; n],
-            torque: vec![0.0; n],
-            relative_rate: vec![0.0; n],
-            mode: vec![FrictionMode::Stick as i8; n],
-            scales: std::array::from_fn(|_| vec![1.0; n]),
-            coefficients: vec![nominal; n],
+            rate: filled(n, 0.0)?,
+            torque: filled(n, 0.0)?,
+            relative_rate: filled(n, 0.0)?,
+            mode: filled(n, FrictionMode::Stick as i8)?,
+            scales: [filled(n, 1.0)?, filled(n, 1.0)?, filled(n, 1.0)?],
+            coefficients: filled(n, nominal)?,
             components: 0,
             amplitude: Vec::new(),
             omega: Vec::new(),
             phase: Vec::new(),
-            steps: vec![0; num_envs],
-            time: vec![0.0; num_envs],
+            steps: filled(num_envs, 0)?,
+            time: filled(num_envs, 0.0)?,
         })
     }
 
@@ -134,9 +136,10 @@ impl Batch {
         &self.scales[which as usize]
     }
 
-    /// Nominal plant parameters of `axis`.
-    pub fn plant_params(&self, axis: usize) -> PlantParams {
-        self.params[axis]
+    /// Nominal plant parameters of `axis` (0 pitch, 1 yaw).
+    pub fn plant_params(&self, axis: usize) -> Result<PlantParams> {
+        Self::check_axis(axis)?;
+        Ok(self.params[axis])
     }
 
     /// The voltage limit, if any, V.
@@ -165,12 +168,7 @@ impl Batch {
 
     /// Replaces the nominal parameters of `axis` (0 pitch, 1 yaw) for every instance.
     pub fn set_plant_params(&mut self, axis: usize, params: PlantParams) -> Result<()> {
-        if axis >= AXES {
-            return Err(GimbalError::OutOfRange {
-                name: "axis".into(),
-                message: format!("must be 0 (pitch) or 1 (yaw), got {axis}"),
-            });
-        }
+        Self::check_axis(axis)?;
         params.validate()?;
         self.params[axis] = params;
         for i in (axis..self.coefficients.len()).step_by(AXES) {
@@ -452,7 +450,18 @@ impl Batch {
         GimbalError::Shape {
             name: name.into(),
             expected: format!("({},) = {} values", self.num_envs, self.num_envs),
-            got: got.to_string(),
+            got: format!("{got} values"),
+        }
+    }
+
+    fn check_axis(axis: usize) -> Result<()> {
+        if axis < AXES {
+            Ok(())
+        } else {
+            Err(GimbalError::OutOfRange {
+                name: "axis".into(),
+                message: format!("must be 0 (pitch) or 1 (yaw), got {axis}"),
+            })
         }
     }
 
@@ -472,6 +481,21 @@ impl Batch {
             Some(m) if m.len() != self.num_envs => Err(self.env_shape_error("mask", m.len())),
             _ => Ok(()),
         }
+    }
+}
+
+/// A vector of `n` copies of `value`, or an error (not an abort) if memory runs out.
+pub(crate) fn filled<T: Clone>(n: usize, value: T) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| too_many(n))?;
+    v.resize(n, value);
+    Ok(v)
+}
+
+fn too_many(n: usize) -> GimbalError {
+    GimbalError::OutOfRange {
+        name: "num_envs".into(),
+        message: format!("cannot allocate storage for {n} instances"),
     }
 }
 
@@ -544,6 +568,8 @@ mod tests {
     #[test]
     fn rejects_bad_construction() {
         assert!(Batch::new(0, 1e-3, Parallelism::sequential()).is_err());
+        assert!(Batch::new(usize::MAX / 4, 1e-3, Parallelism::sequential()).is_err());
+        assert!(batch(1, 1).plant_params(2).is_err());
         for dt in [0.0, -1e-3, f64::NAN] {
             assert!(Batch::new(4, dt, Parallelism::sequential()).is_err());
         }

@@ -398,7 +398,7 @@ fn shape(name: &str, n: usize, got: usize) -> GimbalError {
     GimbalError::Shape {
         name: name.into(),
         expected: format!("({n},) = {n} values"),
-        got: got.to_string(),
+        got: format!("{got} values"),
     }
 }
 

@@ -10,7 +10,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum GimbalError {
     /// An input array has the wrong number of elements.
-    #[error("{name}: expected {expected} values, got {got}")]
+    #[error("{name}: expected {expected}, got {got}")]
     Shape {
         /// Which argument.
         name: String,
@@ -83,7 +83,7 @@ pub fn ensure_len(name: &str, values: &[f64], expected: usize, shape: &str) -> R
         Err(GimbalError::Shape {
             name: name.to_string(),
             expected: format!("{shape} = {expected} values"),
-            got: values.len().to_string(),
+            got: format!("{} values", values.len()),
         })
     }
 }

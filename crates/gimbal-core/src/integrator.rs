@@ -25,6 +25,12 @@ use crate::plant::AxisCoefficients;
 /// need more (pathological parameters) finishes in its last phase without further events.
 pub const MAX_EVENTS_PER_STEP: usize = 8;
 
+/// Largest ρ h of one RK4 slip step, ρ a bound on the Jacobian's spectral radius (RK4 is
+/// stable to about 2.8 on the real and imaginary axes; this keeps a margin).
+pub const STABLE_STEP: f64 = 2.0;
+/// Cap on the substeps of one control period.
+pub const MAX_SUBSTEPS: usize = 10_000;
+
 /// Zero-crossing tolerance on the relative rate, rad/s.
 const RATE_TOLERANCE: f64 = 1e-12;
 /// Event-time tolerance, s.
@@ -67,7 +73,43 @@ impl AxisModel<'_> {
     }
 
     /// Advances `state` from episode time `t0` by `h` seconds under constant voltage `u`.
+    ///
+    /// With the paper's plant and multipliers in [0.5, 1.5] one RK4 step per slip phase is
+    /// well inside its stability region at h = 1 ms; stiffer configurations (a long period,
+    /// a tiny inductance or inertia) are split into equal substeps so that they stay
+    /// stable instead of diverging.
     pub fn advance(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
+        let n = self.substeps(h);
+        if n == 1 {
+            return self.advance_interval(state, u, t0, h);
+        }
+        let hs = h / n as f64;
+        for j in 0..n {
+            self.advance_interval(state, u, t0 + j as f64 * hs, hs);
+        }
+    }
+
+    /// Substeps needed so that ρ h_sub <= [`STABLE_STEP`], where ρ bounds the spectral
+    /// radius of the slip dynamics' Jacobian: c + a (B_v + max Stribeck slope) + sqrt(a b).
+    pub fn substeps(&self, h: f64) -> usize {
+        let (c, f) = (&self.coefficients, &self.friction);
+        // max over v of |d/dv (F_s - F_c) exp(-(v/v_s)^2)| = sqrt(2/e) |F_s - F_c| / v_s
+        let stribeck =
+            0.857_763_884_960_706_8 * (f.stiction - f.coulomb).abs() / f.stribeck_velocity;
+        let rho = c.resistance
+            + c.inv_inertia * (f.viscous + stribeck)
+            + (c.inv_inertia * c.back_emf).sqrt();
+        let x = rho * h / STABLE_STEP;
+        if x <= 1.0 {
+            1
+        } else if x.is_finite() {
+            (x.ceil() as usize).min(MAX_SUBSTEPS)
+        } else {
+            MAX_SUBSTEPS
+        }
+    }
+
+    fn advance_interval(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
         let mut elapsed = 0.0;
         for event in 0..MAX_EVENTS_PER_STEP {
             let remaining = h - elapsed;
@@ -360,6 +402,40 @@ mod tests {
         assert!(stopped_at.is_some());
         assert_eq!(s.relative_rate, 0.0);
         assert!(s.torque.abs() < 0.3);
+    }
+
+    #[test]
+    fn nominal_plant_needs_no_substeps_and_stiff_ones_stay_finite() {
+        let m = model(Disturbance::NONE);
+        assert_eq!(m.substeps(1e-3), 1);
+        let p = PlantParams {
+            inductance: 0.062e-3,
+            ..PlantParams::default()
+        };
+        let stiff = AxisModel {
+            coefficients: AxisCoefficients::new(&p, 1.0, 1.0, 1.0),
+            ..m
+        };
+        assert!(stiff.substeps(1e-3) > 1);
+        let mut s = stiff.state_at(0.0, 0.0, 0.0);
+        for k in 0..2000 {
+            stiff.advance(&mut s, 3.0, k as f64 * 1e-3, 1e-3);
+        }
+        let expect = stiff.coefficients.steady_rate(&stiff.friction, 3.0);
+        assert!(
+            (s.relative_rate - expect).abs() < 1e-6 * expect,
+            "{s:?} vs {expect}"
+        );
+        // A 0.1 s control period on the nominal plant also stays on the equilibrium.
+        let mut s = m.state_at(0.0, 0.0, 0.0);
+        for k in 0..100 {
+            m.advance(&mut s, 3.0, k as f64 * 0.1, 0.1);
+        }
+        let expect = m.coefficients.steady_rate(&m.friction, 3.0);
+        assert!(
+            (s.relative_rate - expect).abs() < 1e-6 * expect,
+            "{s:?} vs {expect}"
+        );
     }
 
     #[test]

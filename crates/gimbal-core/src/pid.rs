@@ -262,7 +262,7 @@ impl PidPolicy {
                 return Err(GimbalError::Shape {
                     name: "mask".into(),
                     expected: format!("({},) = {} values", self.num_envs, self.num_envs),
-                    got: m.len().to_string(),
+                    got: format!("{} values", m.len()),
                 });
             }
         }

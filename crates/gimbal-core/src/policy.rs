@@ -57,14 +57,14 @@ pub fn check_io<A>(
         return Err(GimbalError::Shape {
             name: "obs".into(),
             expected: format!("({num_envs}, {obs_dim}) = {} values", num_envs * obs_dim),
-            got: obs.len().to_string(),
+            got: format!("{} values", obs.len()),
         });
     }
     if out.len() != num_envs * AXES {
         return Err(GimbalError::Shape {
             name: "action".into(),
             expected: format!("({num_envs}, {AXES}) = {} values", num_envs * AXES),
-            got: out.len().to_string(),
+            got: format!("{} values", out.len()),
         });
     }
     for (env, o) in obs.chunks_exact(obs_dim).enumerate() {

@@ -359,14 +359,17 @@ impl Simulator {
         params: &Bound<'_, PyDict>,
     ) -> PyResult<()> {
         let axis = Self::check_axis(axis)?;
-        let new = convert::plant_params(self.batch.plant_params(axis), params)?;
+        let new = convert::plant_params(self.batch.plant_params(axis).map_err(to_py)?, params)?;
         detached(py, || self.batch.set_plant_params(axis, new))
     }
 
     /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) as a dict from Table 1
     /// symbol to value (SI units).
     fn plant_params<'py>(&self, py: Python<'py>, axis: i64) -> PyResult<Bound<'py, PyDict>> {
-        let params: PlantParams = self.batch.plant_params(Self::check_axis(axis)?);
+        let params: PlantParams = self
+            .batch
+            .plant_params(Self::check_axis(axis)?)
+            .map_err(to_py)?;
         let dict = PyDict::new(py);
         for (name, value) in params.values() {
             dict.set_item(name, value)?;
