@@ -3,7 +3,7 @@
 //!     cargo bench -p gimbal-core --bench step
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use gimbal_core::perturbation::uniform;
-use gimbal_core::validation::{event_integrator, fixed_step_rk4, OpenLoopRun, RUN_DT};
+use gimbal_core::validation::{fixed_step_rk4, OpenLoopRun, RUN_DT};
 use gimbal_core::{Batch, Parallelism};
 
 fn paper_batch(n: usize, threads: usize) -> Batch {
@@ -54,9 +54,7 @@ fn integrators(c: &mut Criterion) {
     let mut group = c.benchmark_group("open_loop_run_2s");
     for (r, run) in OpenLoopRun::all().iter().enumerate() {
         run.with_model(|model| {
-            group.bench_function(BenchmarkId::new("event", r), |b| {
-                b.iter(|| event_integrator(model, &run.voltage, RUN_DT))
-            });
+            group.bench_function(BenchmarkId::new("event", r), |b| b.iter(|| run.simulate()));
             for substeps in [1, 30] {
                 group.bench_function(BenchmarkId::new(format!("rk4x{substeps}"), r), |b| {
                     b.iter(|| fixed_step_rk4(model, &run.voltage, RUN_DT, substeps))

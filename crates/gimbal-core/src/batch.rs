@@ -36,9 +36,16 @@ pub struct Batch {
     coefficients: Vec<AxisCoefficients>,
     // Per axis and component (len 2N·K).
     components: usize,
+    /// Stored components per axis: `components`, or 1 (of zero amplitude) when that is 0,
+    /// so every axis owns a slot.
+    stride: usize,
     amplitude: Vec<f64>,
     omega: Vec<f64>,
     phase: Vec<f64>,
+    /// (sin, cos) of ω t + φ at each instance's current time, advanced by rotations.
+    rotor: Vec<[f64; 2]>,
+    /// (cos, sin) of ω dt / 2: the half-period rotation.
+    half_turn: Vec<[f64; 2]>,
     // Per instance (len N).
     steps: Vec<u64>,
     time: Vec<f64>,
@@ -78,9 +85,12 @@ impl Batch {
             scales: [filled(n, 1.0)?, filled(n, 1.0)?, filled(n, 1.0)?],
             coefficients: filled(n, nominal)?,
             components: 0,
-            amplitude: Vec::new(),
-            omega: Vec::new(),
-            phase: Vec::new(),
+            stride: 1,
+            amplitude: filled(n, 0.0)?,
+            omega: filled(n, 0.0)?,
+            phase: filled(n, 0.0)?,
+            rotor: filled(n, [0.0, 1.0])?,
+            half_turn: filled(n, [1.0, 0.0])?,
             steps: filled(num_envs, 0)?,
             time: filled(num_envs, 0.0)?,
         })
@@ -247,6 +257,8 @@ impl Batch {
             ensure_finite(name, v)?;
         }
         self.components = components;
+        self.stride = components.max(1);
+        let stored = self.rate.len() * self.stride;
         for (dst, src) in [
             (&mut self.amplitude, amplitude),
             (&mut self.omega, omega),
@@ -254,8 +266,12 @@ impl Batch {
         ] {
             dst.clear();
             dst.extend_from_slice(src);
+            dst.resize(stored, 0.0);
         }
+        self.rotor.resize(stored, [0.0, 1.0]);
+        self.half_turn.resize(stored, [1.0, 0.0]);
         for i in 0..self.rate.len() {
+            self.sync_rotor(i);
             let t = self.time[i / AXES];
             let s = self.model(i).state_at(self.rate[i], self.torque[i], t);
             self.store(i, s);
@@ -280,6 +296,7 @@ impl Batch {
         self.time[env] = 0.0;
         for i in env * AXES..(env + 1) * AXES {
             self.rate[i] = 0.0;
+            self.sync_rotor(i);
             let s = self.model(i).state_at(0.0, 0.0, 0.0);
             self.store(i, s);
         }
@@ -332,6 +349,7 @@ impl Batch {
             self.omega[i * k + j] = c.omega;
             self.phase[i * k + j] = c.phase;
         }
+        self.sync_rotor(i);
         let s = self
             .model(i)
             .state_at(self.rate[i], self.torque[i], self.time[env]);
@@ -381,31 +399,46 @@ impl Batch {
             limit: self.voltage_limit.unwrap_or(f64::INFINITY),
             params: &self.params,
             coefficients: &self.coefficients,
-            components: self.components,
+            stride: self.stride,
             amplitude: &self.amplitude,
             omega: &self.omega,
             phase: &self.phase,
+            half_turn: &self.half_turn,
             steps: &self.steps,
             voltage,
             active,
         };
-        let (rate, torque, rel, mode) = (
-            &mut self.rate,
-            &mut self.torque,
-            &mut self.relative_rate,
-            &mut self.mode,
-        );
+        let state = AxisSlices {
+            rate: &mut self.rate,
+            torque: &mut self.torque,
+            relative_rate: &mut self.relative_rate,
+            mode: &mut self.mode,
+            rotor: &mut self.rotor,
+        };
         // One chunk gains nothing from the pool and would pay its dispatch latency.
-        if self.parallelism.threads() == 1 || chunk >= rate.len() {
-            kernel.run(0, rate, torque, rel, mode);
+        if self.parallelism.threads() == 1 || chunk >= state.rate.len() {
+            kernel.run(0, state);
         } else {
+            let stride = self.stride;
             self.parallelism.install(|| {
-                rate.par_chunks_mut(chunk)
-                    .zip(torque.par_chunks_mut(chunk))
-                    .zip(rel.par_chunks_mut(chunk))
-                    .zip(mode.par_chunks_mut(chunk))
+                state
+                    .rate
+                    .par_chunks_mut(chunk)
+                    .zip(state.torque.par_chunks_mut(chunk))
+                    .zip(state.relative_rate.par_chunks_mut(chunk))
+                    .zip(state.mode.par_chunks_mut(chunk))
+                    .zip(state.rotor.par_chunks_mut(chunk * stride))
                     .enumerate()
-                    .for_each(|(c, (((r, t), v), m))| kernel.run(c * chunk, r, t, v, m));
+                    .for_each(|(c, ((((rate, torque), relative_rate), mode), rotor))| {
+                        let chunk_state = AxisSlices {
+                            rate,
+                            torque,
+                            relative_rate,
+                            mode,
+                            rotor,
+                        };
+                        kernel.run(c * chunk, chunk_state)
+                    });
             });
         }
         for (env, (k, t)) in self.steps.iter_mut().zip(&mut self.time).enumerate() {
@@ -417,8 +450,19 @@ impl Batch {
         Ok(())
     }
 
+    /// Sets the rotors of axis `i` to the exact phase at its instance's clock.
+    fn sync_rotor(&mut self, i: usize) {
+        let t = self.time[i / AXES];
+        for g in i * self.stride..(i + 1) * self.stride {
+            let (s, c) = (self.omega[g] * t + self.phase[g]).sin_cos();
+            self.rotor[g] = [s, c];
+            let (hs, hc) = (0.5 * self.omega[g] * self.dt).sin_cos();
+            self.half_turn[g] = [hc, hs];
+        }
+    }
+
     fn model(&self, i: usize) -> AxisModel<'_> {
-        let k = self.components;
+        let k = self.stride;
         let r = i * k..(i + 1) * k;
         AxisModel {
             coefficients: self.coefficients[i],
@@ -499,36 +543,44 @@ fn too_many(n: usize) -> GimbalError {
     }
 }
 
+/// Rotors are re-synchronized with sin_cos every this many steps, so rounding in the
+/// rotations never accumulates over long runs.
+const ROTOR_RESYNC_STEPS: u64 = 4096;
+
+/// The mutable per-axis state of a contiguous range of axes.
+struct AxisSlices<'a> {
+    rate: &'a mut [f64],
+    torque: &'a mut [f64],
+    relative_rate: &'a mut [f64],
+    mode: &'a mut [i8],
+    rotor: &'a mut [[f64; 2]],
+}
+
 /// Read-only inputs of one step, shared by all workers.
 struct StepKernel<'a> {
     dt: f64,
     limit: f64,
     params: &'a [PlantParams; AXES],
     coefficients: &'a [AxisCoefficients],
-    components: usize,
+    stride: usize,
     amplitude: &'a [f64],
     omega: &'a [f64],
     phase: &'a [f64],
+    half_turn: &'a [[f64; 2]],
     steps: &'a [u64],
     voltage: &'a [f64],
     active: Option<&'a [bool]>,
 }
 
 impl StepKernel<'_> {
-    /// Advances the axes `start..start + rate.len()`.
-    fn run(
-        &self,
-        start: usize,
-        rate: &mut [f64],
-        torque: &mut [f64],
-        rel: &mut [f64],
-        mode: &mut [i8],
-    ) {
+    /// Advances the axes `start..start + state.rate.len()`.
+    fn run(&self, start: usize, state: AxisSlices<'_>) {
         let friction = [0, 1].map(|a| Stribeck::from(&self.params[a]));
-        let k = self.components;
-        for j in 0..rate.len() {
+        let k = self.stride;
+        for j in 0..state.rate.len() {
             let i = start + j;
-            if self.active.is_some_and(|m| !m[i / AXES]) {
+            let env = i / AXES;
+            if self.active.is_some_and(|m| !m[env]) {
                 continue;
             }
             let r = i * k..(i + 1) * k;
@@ -538,22 +590,56 @@ impl StepKernel<'_> {
                 disturbance: Disturbance {
                     amplitude: &self.amplitude[r.clone()],
                     omega: &self.omega[r.clone()],
-                    phase: &self.phase[r],
+                    phase: &self.phase[r.clone()],
                 },
             };
+            let t0 = self.steps[env] as f64 * self.dt;
+            let resync = (self.steps[env] + 1) % ROTOR_RESYNC_STEPS == 0;
+            let rotor = &mut state.rotor[j * k..(j + 1) * k];
+            let (accel, carrier_end) = self.advance_rotors(r.start, rotor, t0, resync);
             let mut s = AxisState {
-                relative_rate: rel[j],
-                torque: torque[j],
-                mode: FrictionMode::from_i8(mode[j]),
+                relative_rate: state.relative_rate[j],
+                torque: state.torque[j],
+                mode: FrictionMode::from_i8(state.mode[j]),
             };
-            let t0 = self.steps[i / AXES] as f64 * self.dt;
             let u = self.voltage[i].clamp(-self.limit, self.limit);
-            model.advance(&mut s, u, t0, self.dt);
-            rel[j] = s.relative_rate;
-            torque[j] = s.torque;
-            mode[j] = s.mode as i8;
-            rate[j] = s.relative_rate - model.disturbance.rate(t0 + self.dt);
+            model.advance_sampled(&mut s, u, t0, self.dt, Some(accel));
+            state.relative_rate[j] = s.relative_rate;
+            state.torque[j] = s.torque;
+            state.mode[j] = s.mode as i8;
+            state.rate[j] = s.relative_rate - carrier_end;
         }
+    }
+
+    /// Turns the rotors of one axis (components from flat index `g0`) through one period,
+    /// returning dw/dt at t0, t0 + dt/2, t0 + dt and w(t0 + dt): no trigonometric calls.
+    #[inline(always)]
+    fn advance_rotors(
+        &self,
+        g0: usize,
+        rotor: &mut [[f64; 2]],
+        t0: f64,
+        resync: bool,
+    ) -> ([f64; 3], f64) {
+        let mut accel = [0.0; 3];
+        let mut carrier = 0.0;
+        for (q, slot) in rotor.iter_mut().enumerate() {
+            let g = g0 + q;
+            let (a, w) = (self.amplitude[g], self.omega[g]);
+            let [hc, hs] = self.half_turn[g];
+            let [mut sn, mut cs] = *slot;
+            accel[0] += a * w * cs;
+            (sn, cs) = (sn * hc + cs * hs, cs * hc - sn * hs);
+            accel[1] += a * w * cs;
+            (sn, cs) = (sn * hc + cs * hs, cs * hc - sn * hs);
+            if resync {
+                (sn, cs) = (w * (t0 + self.dt) + self.phase[g]).sin_cos();
+            }
+            accel[2] += a * w * cs;
+            carrier += a * sn;
+            *slot = [sn, cs];
+        }
+        (accel, carrier)
     }
 }
 
@@ -647,6 +733,25 @@ mod tests {
         let t = b.time()[0];
         assert!((b.rate()[0] + 0.1 * (3.0 * t).sin()).abs() < 1e-15);
         assert_eq!(b.rate()[1], 0.0);
+    }
+
+    #[test]
+    fn rotated_disturbance_stays_on_the_exact_sinusoid() {
+        let mut b = batch(1, 1);
+        b.set_disturbance(
+            &[0.7, 0.2, 0.1, 0.0],
+            &[3.0, 30.0, 7.0, 0.0],
+            &[-0.5, 1.0, 0.2, 0.0],
+            2,
+        )
+        .unwrap();
+        // 10 000 steps cross two rotor re-synchronizations.
+        for _ in 0..10_000 {
+            b.step(&[4.0, -4.0]).unwrap();
+            let t = b.time()[0];
+            let exact = 0.7 * (3.0 * t - 0.5).sin() + 0.2 * (30.0 * t + 1.0).sin();
+            assert!((b.carrier_rate(0) - exact).abs() < 1e-11, "t = {t}");
+        }
     }
 
     #[test]

@@ -6,9 +6,12 @@
 //! enough step it converges to the Filippov solution, which is what the event integrator
 //! computes directly.
 
-use crate::disturbance::Disturbance;
+use crate::batch::Batch;
+use crate::disturbance::{Disturbance, Sinusoid};
 use crate::friction::{FrictionMode, Stribeck};
 use crate::integrator::AxisModel;
+use crate::parallel::Parallelism;
+use crate::params::ParamScale;
 use crate::params::PlantParams;
 use crate::plant::AxisCoefficients;
 
@@ -51,26 +54,6 @@ pub fn fixed_step_rk4(
     out
 }
 
-/// The default event-resolving integrator on the same run (one call per control period,
-/// exactly as the batch steps), from rest at t = 0. Also returns the friction mode at the
-/// end of each period.
-pub fn event_integrator(
-    model: &AxisModel<'_>,
-    voltage: &[f64],
-    dt: f64,
-) -> (Trajectory, Vec<FrictionMode>) {
-    let mut s = model.state_at(0.0, 0.0, 0.0);
-    let mut out = Vec::with_capacity(voltage.len());
-    let mut modes = Vec::with_capacity(voltage.len());
-    for (k, &u) in voltage.iter().enumerate() {
-        let t0 = k as f64 * dt;
-        model.advance(&mut s, u, t0, dt);
-        out.push([s.relative_rate - model.disturbance.rate(t0 + dt), s.torque]);
-        modes.push(s.mode);
-    }
-    (out, modes)
-}
-
 /// One open-loop validation run of 2 s at a 1 ms control period, from rest.
 #[derive(Debug, Clone)]
 pub struct OpenLoopRun {
@@ -79,7 +62,7 @@ pub struct OpenLoopRun {
     /// Multipliers (s_J, s_E, s_R).
     pub scales: [f64; 3],
     /// Carrier-rate disturbance components.
-    pub disturbance: Vec<crate::disturbance::Sinusoid>,
+    pub disturbance: Vec<Sinusoid>,
     /// Voltage held over each period, V.
     pub voltage: Vec<f64>,
 }
@@ -113,7 +96,6 @@ impl OpenLoopRun {
     /// carrier rate larger than the axis rate; a voltage that changes sign; a square wave;
     /// and all three coefficients perturbed by ±50 %.
     pub fn all() -> Vec<OpenLoopRun> {
-        use crate::disturbance::Sinusoid;
         let sine = |a, w, p| Sinusoid {
             amplitude: a,
             omega: w,
@@ -175,6 +157,38 @@ impl OpenLoopRun {
         })
     }
 
+    /// The default integrator on this run, exactly as users step it: a one-instance
+    /// [`Batch`] (both axes driven alike; axis 0 is returned), from rest. Also returns the
+    /// friction mode at the end of each period.
+    pub fn simulate(&self) -> (Trajectory, Vec<FrictionMode>) {
+        let mut batch = Batch::new(1, RUN_DT, Parallelism::sequential()).expect("valid batch");
+        for (which, s) in ParamScale::ALL.into_iter().zip(self.scales) {
+            batch.set_param_scale(which, &[s, s]).expect("valid scales");
+        }
+        let k = self.disturbance.len();
+        let both = |f: fn(&Sinusoid) -> f64| -> Vec<f64> {
+            (0..2)
+                .flat_map(|_| self.disturbance.iter().map(f))
+                .collect()
+        };
+        batch
+            .set_disturbance(
+                &both(|c| c.amplitude),
+                &both(|c| c.omega),
+                &both(|c| c.phase),
+                k,
+            )
+            .expect("valid disturbance");
+        let mut out = Vec::with_capacity(self.voltage.len());
+        let mut modes = Vec::with_capacity(self.voltage.len());
+        for &u in &self.voltage {
+            batch.step(&[u, u]).expect("finite voltage");
+            out.push([batch.rate()[0], batch.torque()[0]]);
+            modes.push(FrictionMode::from_i8(batch.friction_mode()[0]));
+        }
+        (out, modes)
+    }
+
     /// Runs the default integrator, the fixed-step baselines and the reference.
     pub fn report(&self) -> FidelityReport {
         self.with_model(|model| self.report_on(model))
@@ -183,7 +197,7 @@ impl OpenLoopRun {
     fn report_on(&self, model: &AxisModel<'_>) -> FidelityReport {
         let reference = fixed_step_rk4(model, &self.voltage, RUN_DT, REFERENCE_SUBSTEPS);
         let finer = fixed_step_rk4(model, &self.voltage, RUN_DT, 2 * REFERENCE_SUBSTEPS);
-        let (default, modes) = event_integrator(model, &self.voltage, RUN_DT);
+        let (default, modes) = self.simulate();
         let stuck = modes.iter().filter(|m| **m == FrictionMode::Stick).count();
         FidelityReport {
             default: normalized_rms(&default, &reference),
