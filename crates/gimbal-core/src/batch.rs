@@ -594,7 +594,7 @@ impl StepKernel<'_> {
                 },
             };
             let t0 = self.steps[env] as f64 * self.dt;
-            let resync = (self.steps[env] + 1) % ROTOR_RESYNC_STEPS == 0;
+            let resync = (self.steps[env] + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
             let rotor = &mut state.rotor[j * k..(j + 1) * k];
             let (accel, carrier_end) = self.advance_rotors(r.start, rotor, t0, resync);
             let mut s = AxisState {
