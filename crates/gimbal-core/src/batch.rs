@@ -472,6 +472,7 @@ impl Batch {
                 omega: &self.omega[r.clone()],
                 phase: &self.phase[r],
             },
+            period: None,
         }
     }
 
@@ -592,6 +593,7 @@ impl StepKernel<'_> {
                     omega: &self.omega[r.clone()],
                     phase: &self.phase[r.clone()],
                 },
+                period: None,
             };
             let t0 = self.steps[env] as f64 * self.dt;
             let resync = (self.steps[env] + 1).is_multiple_of(ROTOR_RESYNC_STEPS);

@@ -57,6 +57,31 @@ pub struct AxisModel<'a> {
     pub friction: Stribeck,
     /// Carrier-rate disturbance.
     pub disturbance: Disturbance<'a>,
+    /// dw/dt sampled over the current control period, if known; queries inside the period
+    /// then interpolate instead of evaluating cos.
+    pub period: Option<PeriodSamples>,
+}
+
+/// dw/dt at the start, middle and end of one control period `[t0, t0 + h]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeriodSamples {
+    /// Period start, s.
+    pub t0: f64,
+    /// Period length, s.
+    pub h: f64,
+    /// dw/dt at t0, t0 + h/2 and t0 + h, rad/s².
+    pub accel: [f64; 3],
+}
+
+impl PeriodSamples {
+    /// Quadratic interpolation of dw/dt at `t` in the period: exact at the three samples,
+    /// within (ω h)³ / 12 of A ω elsewhere (3e-6 relative at ω = 30 rad/s, h = 1 ms).
+    #[inline(always)]
+    pub fn at(&self, t: f64) -> f64 {
+        let x = (t - self.t0) / self.h;
+        let [a0, am, a1] = self.accel;
+        a0 * ((1.0 - x) * (1.0 - 2.0 * x)) + am * (4.0 * x * (1.0 - x)) + a1 * (x * (2.0 * x - 1.0))
+    }
 }
 
 impl AxisModel<'_> {
@@ -82,6 +107,15 @@ impl AxisModel<'_> {
         self.advance_sampled(state, u, t0, h, None);
     }
 
+    /// dw/dt at `t`: interpolated within a sampled period, else evaluated.
+    #[inline(always)]
+    fn accel(&self, t: f64) -> f64 {
+        match &self.period {
+            Some(p) => p.at(t),
+            None => self.disturbance.acceleration(t),
+        }
+    }
+
     /// [`AxisModel::advance`] with the carrier acceleration dw/dt at t0, t0 + h/2 and
     /// t0 + h already known (the batch advances the disturbance by rotations instead of
     /// calling cos). They serve the period's first phase; event sub-intervals and stiff
@@ -96,11 +130,16 @@ impl AxisModel<'_> {
     ) {
         let n = self.substeps(h);
         if n == 1 {
-            return self.advance_interval(state, u, t0, h, accel);
+            let period = accel.map(|accel| PeriodSamples { t0, h, accel });
+            return AxisModel { period, ..*self }.advance_interval(state, u, t0, h);
         }
         let hs = h / n as f64;
+        let exact = AxisModel {
+            period: None,
+            ..*self
+        };
         for j in 0..n {
-            self.advance_interval(state, u, t0 + j as f64 * hs, hs, None);
+            exact.advance_interval(state, u, t0 + j as f64 * hs, hs);
         }
     }
 
@@ -124,14 +163,7 @@ impl AxisModel<'_> {
         }
     }
 
-    fn advance_interval(
-        &self,
-        state: &mut AxisState,
-        u: f64,
-        t0: f64,
-        h: f64,
-        accel: Option<[f64; 3]>,
-    ) {
+    fn advance_interval(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
         let mut elapsed = 0.0;
         for event in 0..MAX_EVENTS_PER_STEP {
             let remaining = h - elapsed;
@@ -140,10 +172,9 @@ impl AxisModel<'_> {
             }
             let last = event + 1 == MAX_EVENTS_PER_STEP;
             let t = t0 + elapsed;
-            let samples = if elapsed == 0.0 { accel } else { None };
             let phase = match state.mode {
-                FrictionMode::Stick => self.stick(state, u, t, remaining, last, samples),
-                _ => self.slip(state, u, t, remaining, last, samples),
+                FrictionMode::Stick => self.stick(state, u, t, remaining, last),
+                _ => self.slip(state, u, t, remaining, last),
             };
             match phase {
                 Some(duration) => elapsed += duration,
@@ -154,35 +185,22 @@ impl AxisModel<'_> {
 
     /// Holds v = 0 for up to `h`. Returns the time to break-away, or `None` if the axis
     /// stays stuck to the end.
-    fn stick(
-        &self,
-        s: &mut AxisState,
-        u: f64,
-        t: f64,
-        h: f64,
-        last: bool,
-        samples: Option<[f64; 3]>,
-    ) -> Option<f64> {
+    fn stick(&self, s: &mut AxisState, u: f64, t: f64, h: f64, last: bool) -> Option<f64> {
         let c = &self.coefficients;
         let target = c.stuck_torque_equilibrium(u);
         let x2_0 = s.torque;
         let torque_at = |tau: f64| target + (x2_0 - target) * (-c.resistance * tau).exp();
-        let excess_with = |tau: f64, accel: f64| {
-            let n = c.stick_torque(torque_at(tau), accel);
+        let excess = |tau: f64| {
+            let n = c.stick_torque(torque_at(tau), self.accel(t + tau));
             (n, n.abs() - self.friction.stiction)
         };
-        let excess = |tau: f64| excess_with(tau, self.disturbance.acceleration(t + tau));
-        let [a0, _, a1] = samples.unwrap_or_else(|| {
-            let d = &self.disturbance;
-            [d.acceleration(t), 0.0, d.acceleration(t + h)]
-        });
         s.relative_rate = 0.0;
-        let (n0, e0) = excess_with(0.0, a0);
+        let (n0, e0) = excess(0.0);
         if e0 > 0.0 {
             s.mode = FrictionMode::from_i8(n0.signum() as i8);
             return Some(0.0);
         }
-        let (n1, e1) = excess_with(h, a1);
+        let (n1, e1) = excess(h);
         if e1 <= 0.0 || last {
             s.torque = torque_at(h);
             return None;
@@ -196,25 +214,15 @@ impl AxisModel<'_> {
 
     /// One RK4 step of length `h` on the frozen friction branch; if v crosses zero, cuts
     /// the step at the crossing and returns its time.
-    fn slip(
-        &self,
-        s: &mut AxisState,
-        u: f64,
-        t: f64,
-        h: f64,
-        last: bool,
-        samples: Option<[f64; 3]>,
-    ) -> Option<f64> {
+    fn slip(&self, s: &mut AxisState, u: f64, t: f64, h: f64, last: bool) -> Option<f64> {
         let sign = s.mode.sign();
         let y0 = Vector2::new(s.relative_rate, s.torque);
-        let (y1, dv0) = self.rk4(sign, y0, u, t, h, samples);
+        let (y1, dv0) = self.rk4(sign, y0, u, t, h);
         let phi = |v: f64| sign * v;
         if last {
             s.relative_rate = y1.x;
             s.torque = y1.y;
-            let n = self
-                .coefficients
-                .stick_torque(y1.y, self.disturbance.acceleration(t + h));
+            let n = self.coefficients.stick_torque(y1.y, self.accel(t + h));
             s.mode = self.friction.mode_at(y1.x, n);
             return None;
         }
@@ -227,7 +235,7 @@ impl AxisModel<'_> {
             let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
             let dip = y0.x + dv0 * tau + q * tau * tau;
             if tau > 0.0 && tau < h && phi(dip) < 0.0 {
-                let (y_dip, _) = self.rk4(sign, y0, u, t, tau, None);
+                let (y_dip, _) = self.rk4(sign, y0, u, t, tau);
                 (phi(y_dip.x) < 0.0).then_some((tau, y_dip))
             } else {
                 None
@@ -247,7 +255,7 @@ impl AxisModel<'_> {
         s.torque = y_cross.y;
         let n = self
             .coefficients
-            .stick_torque(s.torque, self.disturbance.acceleration(t + tau));
+            .stick_torque(s.torque, self.accel(t + tau));
         let next = self.friction.mode_at(0.0, n);
         // Arriving at v = 0 from the `sign` side means the net torque points back, so a
         // break-away in the same direction is only round-off: stick instead.
@@ -281,7 +289,7 @@ impl AxisModel<'_> {
         let mut tau = seed.clamp(0.0, hi);
         let mut side = 0i8;
         for _ in 0..ROOT_ITERATIONS {
-            let (y, _) = self.rk4(sign, y0, u, t, tau, None);
+            let (y, _) = self.rk4(sign, y0, u, t, tau);
             let f = sign * y.x;
             if f.abs() <= RATE_TOLERANCE {
                 return (tau, y);
@@ -314,25 +322,12 @@ impl AxisModel<'_> {
     /// Classical RK4 from `y0` at time `t` over `h` on branch `sign`; also returns dv/dt at
     /// the start.
     #[inline(always)]
-    fn rk4(
-        &self,
-        sign: f64,
-        y0: Vector2<f64>,
-        u: f64,
-        t: f64,
-        h: f64,
-        samples: Option<[f64; 3]>,
-    ) -> (Vector2<f64>, f64) {
+    fn rk4(&self, sign: f64, y0: Vector2<f64>, u: f64, t: f64, h: f64) -> (Vector2<f64>, f64) {
         let c = &self.coefficients;
         let f = &self.friction;
-        let [a0, am, a1] = samples.unwrap_or_else(|| {
-            let d = &self.disturbance;
-            [
-                d.acceleration(t),
-                d.acceleration(t + 0.5 * h),
-                d.acceleration(t + h),
-            ]
-        });
+        let a0 = self.accel(t);
+        let am = self.accel(t + 0.5 * h);
+        let a1 = self.accel(t + h);
         let k1 = c.slip_derivative(f, sign, y0, a0, u);
         let k2 = c.slip_derivative(f, sign, y0 + k1 * (0.5 * h), am, u);
         let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
@@ -405,6 +400,7 @@ mod tests {
             coefficients: AxisCoefficients::new(&p, 1.0, 1.0, 1.0),
             friction: Stribeck::from(&p),
             disturbance: d,
+            period: None,
         }
     }
 

@@ -154,6 +154,7 @@ impl OpenLoopRun {
                 omega: &omega,
                 phase: &phase,
             },
+            period: None,
         })
     }
 
