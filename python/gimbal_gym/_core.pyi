@@ -1,19 +1,23 @@
 """Type stub of the compiled extension ``gimbal_gym._core`` (crate ``gimbal-py``)."""
 
-from typing import final
+from typing import Any, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "ClosedEnvironmentError",
     "DTypeError",
+    "EnvBatch",
     "GimbalError",
     "NonFiniteError",
     "OutOfRangeError",
     "PanicError",
+    "ResetNeededError",
     "ScenarioError",
     "ShapeError",
     "Simulator",
+    "SimulatorView",
     "ThreadPoolError",
     "UnknownNameError",
     "__version__",
@@ -131,3 +135,178 @@ class Simulator:
 
 def _panic_for_tests(message: str) -> None:
     """Panic inside the guard used by every simulator call (raises PanicError)."""
+
+# --- Task environments (crates/gimbal-py/src/env.rs) ---------------------------------------
+
+class ResetNeededError(GimbalError, RuntimeError):
+    """An environment was stepped before reset() (or after its episode ended)."""
+
+class ClosedEnvironmentError(GimbalError, RuntimeError):
+    """An environment was used after close()."""
+
+@final
+class EnvBatch:
+    """``num_envs`` task environments of one scenario, stepped together in Rust.
+
+    Every output is a live, read-only, zero-copy view that changes on each step/reset.
+    """
+
+    def __new__(
+        cls,
+        scenario: str,
+        overrides: dict[str, Any] | None = None,
+        num_envs: int = 1,
+        num_threads: int | None = None,
+        autoreset: str = "next_step",
+        seed: int = 0,
+    ) -> EnvBatch:
+        """``scenario`` is TOML text; ``autoreset`` "next_step" or "same_step"; instance i
+        starts with seed ``seed + i``."""
+
+    def reset(self, seeds: ArrayLike | None = None, mask: ArrayLike | None = None) -> None:
+        """New episodes everywhere or where ``mask``; ``seeds`` (num_envs,) reseeds them."""
+
+    def step(self, actions: NDArray[np.float64] | NDArray[np.float32]) -> None:
+        """One control period with (num_envs, 2) normalized voltages (GIL released)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Number of instances."""
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of one observation."""
+
+    @property
+    def episode_steps(self) -> int:
+        """Control periods per episode."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def num_threads(self) -> int:
+        """Worker threads used by step."""
+
+    @property
+    def autoreset(self) -> str:
+        """The autoreset mode: "next_step" or "same_step"."""
+
+    @property
+    def field_names(self) -> list[str]:
+        """Observation field names in index order."""
+
+    @property
+    def scenario(self) -> dict[str, Any]:
+        """The scenario in effect (every key; h_inf1 resolved)."""
+
+    @property
+    def obs(self) -> NDArray[np.float32]:
+        """(num_envs, obs_dim) observations."""
+
+    @property
+    def final_obs(self) -> NDArray[np.float32]:
+        """(num_envs, obs_dim) last observations of episodes ended by the last step."""
+
+    @property
+    def reward(self) -> NDArray[np.float64]:
+        """(num_envs,) rewards of the last step."""
+
+    @property
+    def cost(self) -> NDArray[np.float64]:
+        """(num_envs,) axes outside the envelope in the last step."""
+
+    @property
+    def terminated(self) -> NDArray[np.bool_]:
+        """(num_envs,) ended by a breach."""
+
+    @property
+    def truncated(self) -> NDArray[np.bool_]:
+        """(num_envs,) ended by the time limit or a numerical fault."""
+
+    @property
+    def ended(self) -> NDArray[np.bool_]:
+        """(num_envs,) ended in the last step."""
+
+    @property
+    def numerical_fault(self) -> NDArray[np.bool_]:
+        """(num_envs,) state left physical bounds in the last step."""
+
+    @property
+    def normalized_error(self) -> NDArray[np.float64]:
+        """(num_envs, 2) e1 / (delta1 h1(t))."""
+
+    @property
+    def breach(self) -> NDArray[np.bool_]:
+        """(num_envs, 2) outside the envelope."""
+
+    @property
+    def episode(self) -> NDArray[np.uint64]:
+        """(num_envs,) episode index since the last seeding."""
+
+    @property
+    def seeds(self) -> NDArray[np.uint64]:
+        """(num_envs,) current seeds."""
+
+    @property
+    def inv_inertia(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_J of the current episode."""
+
+    @property
+    def back_emf(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_E of the current episode."""
+
+    @property
+    def resistance(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_R of the current episode."""
+
+    @property
+    def sim(self) -> SimulatorView:
+        """Read-only Simulator-like view of the plant."""
+
+@final
+class SimulatorView:
+    """Read-only view of the simulator inside an EnvBatch (live zero-copy arrays)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Number of instances."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def num_threads(self) -> int:
+        """Worker threads used by step."""
+
+    @property
+    def u_max(self) -> float | None:
+        """Voltage limit in V."""
+
+    @property
+    def rate(self) -> NDArray[np.float64]:
+        """Inertial rate x1, rad/s, (num_envs, 2)."""
+
+    @property
+    def torque(self) -> NDArray[np.float64]:
+        """Motor torque x2, N·m, (num_envs, 2)."""
+
+    @property
+    def relative_rate(self) -> NDArray[np.float64]:
+        """Relative rate v = x1 + w, rad/s, (num_envs, 2)."""
+
+    @property
+    def friction_mode(self) -> NDArray[np.int8]:
+        """0 stuck, -1/+1 slipping, (num_envs, 2)."""
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Seconds since each instance's last reset, (num_envs,)."""
+
+    def param_scale(self, name: str) -> NDArray[np.float64]:
+        """A (num_envs, 2) copy of one set of multipliers."""
+
+    def plant_params(self, axis: int) -> dict[str, float]:
+        """The Table 1 parameters of ``axis`` by symbol."""

@@ -247,6 +247,25 @@ pub fn episodes(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Vec<u64>> 
     Ok(signed.into_iter().map(|e| e as u64).collect())
 }
 
+/// Seeds of shape `(n,)`, integers in [0, 2**64); `None` stays `None` (no reseeding).
+pub fn seeds(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u64>>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    let array = per_instance(obj, "seeds", n, "integer", b"iu")?;
+    if array.dtype().kind() == b'u' {
+        return cast_to::<u64>(&array).map(Some);
+    }
+    let signed = cast_to::<i64>(&array)?;
+    if let Some(i) = signed.iter().position(|&s| s < 0) {
+        return Err(OUT_OF_RANGE_ERROR.err(format!(
+            "seeds: must be >= 0, got {} at index {i}",
+            signed[i]
+        )));
+    }
+    Ok(Some(signed.into_iter().map(|s| s as u64).collect()))
+}
+
 /// A read-only numpy view of `data` (row-major, `shape`) whose base is `owner`.
 ///
 /// # Safety

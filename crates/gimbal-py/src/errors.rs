@@ -130,8 +130,22 @@ pub static PANIC_ERROR: Subclass = Subclass::new(
     runtime_error,
 );
 
+/// An environment stepped before its first reset (or after its episode ended).
+pub static RESET_NEEDED_ERROR: Subclass = Subclass::new(
+    "ResetNeededError",
+    "An environment was stepped before reset() (or, for a single env, after its episode \
+     ended without a reset).",
+    runtime_error,
+);
+/// An environment used after close().
+pub static CLOSED_ENVIRONMENT_ERROR: Subclass = Subclass::new(
+    "ClosedEnvironmentError",
+    "An environment was used after close().",
+    runtime_error,
+);
+
 /// Every subclass, for module registration.
-pub static SUBCLASSES: [&Subclass; 8] = [
+pub static SUBCLASSES: [&Subclass; 10] = [
     &SHAPE_ERROR,
     &NON_FINITE_ERROR,
     &OUT_OF_RANGE_ERROR,
@@ -140,6 +154,8 @@ pub static SUBCLASSES: [&Subclass; 8] = [
     &SCENARIO_ERROR,
     &THREAD_POOL_ERROR,
     &PANIC_ERROR,
+    &RESET_NEEDED_ERROR,
+    &CLOSED_ENVIRONMENT_ERROR,
 ];
 
 /// Adds `GimbalError` and its subclasses to `module`.

@@ -3,6 +3,7 @@
 //! work, catches panics and maps errors; the simulation lives in `gimbal-core`.
 
 mod convert;
+mod env;
 mod errors;
 mod simulator;
 
@@ -14,5 +15,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<simulator::Simulator>()?;
     m.add_function(wrap_pyfunction!(simulator::panic_for_tests, m)?)?;
+    m.add_class::<env::EnvBatch>()?;
+    m.add_class::<env::SimulatorView>()?;
     errors::register(m)
 }

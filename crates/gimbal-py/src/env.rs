@@ -1,0 +1,634 @@
+//! `gimbal_gym._core.EnvBatch`: the core task batch (`gimbal_core::env::EnvBatch`) behind a
+//! Python class, and `SimulatorView`, a read-only `Simulator`-like view of its plant.
+//!
+//! The Gymnasium environments and the SB3 VecEnv (`python/gimbal_gym/envs.py`, `sb3.py`)
+//! are thin Python layers over this class: each of their steps is one `EnvBatch.step` call,
+//! which copies the actions into a preallocated buffer, releases the GIL and writes every
+//! output into buffers that numpy sees through the live read-only views below.
+
+use gimbal_core::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
+use gimbal_core::observation;
+use gimbal_core::params::ParamScale;
+use gimbal_core::scenario::Scenario;
+use gimbal_core::{Parallelism, PlantParams, AXES};
+use numpy::ndarray::{Ix1, Ix2};
+use numpy::{
+    Element, PyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
+use crate::errors::{
+    detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, RESET_NEEDED_ERROR,
+};
+
+/// Upper bound on the bytes one instance needs (simulator, observation and output
+/// buffers), used to refuse a `num_envs` that cannot be allocated instead of aborting.
+const BYTES_PER_ENV: usize = 1024;
+
+/// A batch of `num_envs` gimbal task environments (scenario, per-episode randomization,
+/// observations, rewards, envelope cost, time limit and autoreset), stepped together in
+/// Rust. This is the engine under `gimbal_gym.envs` and `gimbal_gym.sb3`; use those.
+///
+/// Args:
+///     scenario: the scenario as TOML text (the contents of an `envs/*.toml` file).
+///     overrides: None or a dict from scenario key (or `pitch.<symbol>` / `yaw.<symbol>`)
+///         to a bool, int, float, str, list or dict; applied before validation.
+///     num_envs: number of instances, >= 1.
+///     num_threads: worker threads, >= 1, or None (the default) for all cores.
+///     autoreset: "next_step" (the step after an episode's end restarts it, ignoring its
+///         action) or "same_step" (the ending step restarts it at once; the final
+///         observation is kept in `final_obs`).
+///     seed: instance i starts with seed `seed + i`.
+///
+/// Call `reset` before the first `step`. Every output (`obs`, `reward`, `cost`, ...) is a
+/// live, read-only, zero-copy numpy view of the batch's buffers that changes in place on
+/// every `step` and `reset`; `.copy()` it to keep a snapshot. A view keeps the batch alive.
+///
+/// Raises:
+///     ScenarioError, UnknownNameError: a scenario or override that cannot be used (the
+///         message lists the valid keys). DTypeError: an override of an unsupported type.
+///     OutOfRangeError: num_envs < 1 or num_threads < 1. ValueError: unknown autoreset.
+#[pyclass(module = "gimbal_gym._core")]
+pub struct EnvBatch {
+    env: CoreEnvBatch,
+    /// Row-major float64 copy of the actions of the current step.
+    actions: Vec<f64>,
+    /// Instances that have never been reset (they cannot step).
+    unstarted: Vec<bool>,
+}
+
+fn count(value: i64, name: &str, hint: &str) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1{hint}, got {value}"))),
+    }
+}
+
+fn ensure_allocatable(num_envs: usize) -> PyResult<()> {
+    let probe = num_envs
+        .checked_mul(BYTES_PER_ENV)
+        .map(|b| Vec::<u8>::new().try_reserve_exact(b));
+    match probe {
+        Some(Ok(())) => Ok(()),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+            "num_envs: {num_envs} instances need about {} GB, which cannot be allocated",
+            num_envs as f64 * BYTES_PER_ENV as f64 / 1e9
+        ))),
+    }
+}
+
+/// A Python override value as TOML.
+fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
+    let unsupported = || {
+        DTYPE_ERROR.err(format!(
+            "{key}: expected a bool, int, float, str, list or dict, got {}",
+            describe(obj)
+        ))
+    };
+    if let Ok(b) = obj.cast::<PyBool>() {
+        return Ok(toml::Value::Boolean(b.is_true()));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return obj.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
+            OUT_OF_RANGE_ERROR.err(format!("{key}: integer {obj} does not fit in 64 bits"))
+        });
+    }
+    if let Ok(f) = obj.cast::<PyFloat>() {
+        return Ok(toml::Value::Float(f.value()));
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut table = toml::Table::new();
+        for (k, v) in d.iter() {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "{key}: table keys must be str, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let value = toml_value(&v, &format!("{key}.{k}"))?;
+            table.insert(k, value);
+        }
+        return Ok(toml::Value::Table(table));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let items = obj
+            .try_iter()?
+            .enumerate()
+            .map(|(i, item)| toml_value(&item?, &format!("{key}[{i}]")))
+            .collect::<PyResult<Vec<_>>>()?;
+        return Ok(toml::Value::Array(items));
+    }
+    // numpy scalars and other numbers: numpy.bool_, then __index__, then __float__.
+    let numpy_bool = obj
+        .get_type()
+        .name()
+        .is_ok_and(|n| n.to_str().is_ok_and(|n| n == "bool" || n == "bool_"));
+    if numpy_bool {
+        if let Ok(b) = obj.extract::<bool>() {
+            return Ok(toml::Value::Boolean(b));
+        }
+    }
+    if obj.hasattr("__index__")? {
+        return obj
+            .extract::<i64>()
+            .map(toml::Value::Integer)
+            .map_err(|_| unsupported());
+    }
+    if obj.hasattr("__float__")? {
+        return obj
+            .extract::<f64>()
+            .map(toml::Value::Float)
+            .map_err(|_| unsupported());
+    }
+    Err(unsupported())
+}
+
+/// A TOML value as the matching Python object.
+fn py_value<'py>(py: Python<'py>, value: &toml::Value) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match value {
+        toml::Value::String(s) => PyString::new(py, s).into_any(),
+        toml::Value::Integer(i) => i.into_pyobject(py)?.into_any(),
+        toml::Value::Float(f) => PyFloat::new(py, *f).into_any(),
+        toml::Value::Boolean(b) => PyBool::new(py, *b).to_owned().into_any(),
+        toml::Value::Datetime(d) => PyString::new(py, &d.to_string()).into_any(),
+        toml::Value::Array(items) => {
+            let list = PyList::empty(py);
+            for item in items {
+                list.append(py_value(py, item)?)?;
+            }
+            list.into_any()
+        }
+        toml::Value::Table(table) => {
+            let dict = PyDict::new(py);
+            for (k, v) in table {
+                dict.set_item(k, py_value(py, v)?)?;
+            }
+            dict.into_any()
+        }
+    })
+}
+
+fn autoreset_mode(name: &str) -> PyResult<AutoresetMode> {
+    match name {
+        "next_step" => Ok(AutoresetMode::NextStep),
+        "same_step" => Ok(AutoresetMode::SameStep),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+            "autoreset: expected \"next_step\" or \"same_step\", got {name:?}"
+        ))),
+    }
+}
+
+/// A live read-only view of a buffer of `slf`'s batch.
+fn view<'py, T: Element, D: numpy::ndarray::Dimension>(
+    slf: &Bound<'py, EnvBatch>,
+    shape: impl FnOnce(usize, usize) -> D,
+    data: impl FnOnce(&CoreEnvBatch) -> &[T],
+) -> PyResult<Bound<'py, PyArray<T, D>>> {
+    let batch = slf.try_borrow()?;
+    let shape = shape(batch.env.num_envs(), batch.env.obs_dim());
+    // SAFETY: the core batch allocates every buffer at construction and never reallocates
+    // it; the view holds a reference to `slf`, which owns the batch.
+    unsafe { readonly_view(slf.as_any(), data(&batch.env), shape) }
+}
+
+fn per_env(n: usize, _: usize) -> Ix1 {
+    Ix1(n)
+}
+fn per_axis(n: usize, _: usize) -> Ix2 {
+    Ix2(n, AXES)
+}
+fn per_obs(n: usize, dim: usize) -> Ix2 {
+    Ix2(n, dim)
+}
+
+impl EnvBatch {
+    /// Copies `actions` ((num_envs, 2) float64 or float32, any strides) into `self.actions`.
+    fn load_actions(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+        let shape = [self.env.num_envs(), AXES];
+        let expected = format!("float64 or float32 array of shape {}", shape_str(&shape));
+        let wrong_shape = |got: &[usize]| {
+            shape_error(
+                "actions",
+                &expected,
+                &format!("an array of shape {}", shape_str(got)),
+            )
+        };
+        let unreadable = |e: numpy::BorrowError| {
+            PANIC_ERROR.err(format!("actions: the array cannot be read ({e})"))
+        };
+        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
+            if a.shape() != shape {
+                return Err(wrong_shape(a.shape()));
+            }
+            let a = a.try_readonly().map_err(unreadable)?;
+            match a.as_slice() {
+                Ok(s) => self.actions.copy_from_slice(s),
+                Err(_) => self
+                    .actions
+                    .iter_mut()
+                    .zip(a.as_array().iter())
+                    .for_each(|(d, s)| *d = *s),
+            }
+            return Ok(());
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
+            if a.shape() != shape {
+                return Err(wrong_shape(a.shape()));
+            }
+            let a = a.try_readonly().map_err(unreadable)?;
+            self.actions
+                .iter_mut()
+                .zip(a.as_array().iter())
+                .for_each(|(d, s)| *d = f64::from(*s));
+            return Ok(());
+        }
+        Err(DTYPE_ERROR.err(format!(
+            "actions: expected {expected}, got {}",
+            describe(actions)
+        )))
+    }
+}
+
+#[pymethods]
+impl EnvBatch {
+    #[new]
+    #[pyo3(signature = (scenario, overrides = None, num_envs = 1, num_threads = None,
+                        autoreset = "next_step", seed = 0))]
+    fn new(
+        py: Python<'_>,
+        scenario: &str,
+        overrides: Option<&Bound<'_, PyDict>>,
+        num_envs: i64,
+        num_threads: Option<i64>,
+        autoreset: &str,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let n = count(num_envs, "num_envs", "")?;
+        ensure_allocatable(n)?;
+        let threads = num_threads
+            .map(|t| count(t, "num_threads", " (or None for all cores)"))
+            .transpose()?;
+        let mode = autoreset_mode(autoreset)?;
+        let mut pairs = Vec::new();
+        if let Some(overrides) = overrides {
+            for (key, value) in overrides.iter() {
+                let key: String = key.extract().map_err(|_| {
+                    DTYPE_ERROR.err(format!(
+                        "overrides: keys must be str scenario keys, got {}",
+                        describe(&key)
+                    ))
+                })?;
+                let value = toml_value(&value, &key)?;
+                pairs.push((key, value));
+            }
+        }
+        let env = detached(py, || {
+            let scenario = Scenario::parse(scenario, &pairs)?;
+            CoreEnvBatch::new(scenario, n, Parallelism::new(threads)?, mode, seed)
+        })?;
+        Ok(Self {
+            env,
+            actions: vec![0.0; AXES * n],
+            unstarted: vec![true; n],
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "EnvBatch(num_envs={}, obs_dim={}, episode_steps={}, autoreset={:?}, num_threads={})",
+            self.env.num_envs(),
+            self.env.obs_dim(),
+            self.env.episode_steps(),
+            self.autoreset(),
+            self.env.sim().num_threads()
+        )
+    }
+
+    /// Starts new episodes of every instance, or only where `mask` is True.
+    ///
+    /// Args:
+    ///     seeds: None (each instance draws its next episode from its current seed) or an
+    ///         integer array-like of shape (num_envs,), each in [0, 2**64): the instances
+    ///         that reset are reseeded and their episode counters restart at 0.
+    ///     mask: None (all instances) or a bool array-like of shape (num_envs,).
+    ///
+    /// Raises:
+    ///     DTypeError, ShapeError, OutOfRangeError (a negative seed).
+    #[pyo3(signature = (seeds = None, mask = None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        seeds: Option<&Bound<'_, PyAny>>,
+        mask: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let n = self.env.num_envs();
+        let seeds = convert::seeds(seeds, n)?;
+        let mask = convert::mask(mask, n)?;
+        let Self { env, unstarted, .. } = self;
+        detached(py, || env.reset(seeds.as_deref(), mask.as_deref()))?;
+        match &mask {
+            None => unstarted.fill(false),
+            Some(m) => unstarted
+                .iter_mut()
+                .zip(m)
+                .for_each(|(u, &reset)| *u &= !reset),
+        }
+        Ok(())
+    }
+
+    /// One control period for every instance, with the GIL released.
+    ///
+    /// Args:
+    ///     actions: float64 or float32 numpy array of shape (num_envs, 2), any strides:
+    ///         normalized voltages, clipped to [-1, 1] and scaled by the scenario's u_max.
+    ///         They are copied into a preallocated float64 buffer (no allocation).
+    ///
+    /// Raises:
+    ///     ResetNeededError: an instance has never been reset.
+    ///     DTypeError, ShapeError. NonFiniteError: a NaN or infinite action (nothing
+    ///     advances).
+    fn step(&mut self, py: Python<'_>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+        if let Some(i) = self.unstarted.iter().position(|&u| u) {
+            return Err(RESET_NEEDED_ERROR.err(format!(
+                "step: instance {i} has never been reset; call reset() first"
+            )));
+        }
+        self.load_actions(actions)?;
+        let Self { env, actions, .. } = self;
+        detached(py, || env.step(actions))
+    }
+
+    /// Number of instances.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.env.num_envs()
+    }
+
+    /// Length of one observation (15, or 17 with `privileged`).
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+
+    /// Control periods per episode (episode_seconds / dt, rounded).
+    #[getter]
+    fn episode_steps(&self) -> u64 {
+        self.env.episode_steps()
+    }
+
+    /// Control period, s.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.env.sim().dt()
+    }
+
+    /// Worker threads used by step.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.env.sim().num_threads()
+    }
+
+    /// "next_step" or "same_step".
+    #[getter]
+    fn autoreset(&self) -> &'static str {
+        match self.env.autoreset_mode() {
+            AutoresetMode::NextStep => "next_step",
+            AutoresetMode::SameStep => "same_step",
+        }
+    }
+
+    /// Names of the observation fields in index order ("pitch.rate_error", ..., "time").
+    #[getter]
+    fn field_names(&self) -> Vec<String> {
+        observation::field_names(self.env.scenario().privileged)
+    }
+
+    /// The scenario in effect, as a dict of every key (TOML types: str, float, bool,
+    /// {"min", "max"} tables for ranges, tables for `pitch`/`yaw`), with `h_inf1`
+    /// resolved to the value in use.
+    #[getter]
+    fn scenario<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let scenario = self.env.scenario();
+        let value = toml::Value::try_from(scenario)
+            .map_err(|e| PANIC_ERROR.err(format!("scenario cannot be serialized: {e}")))?;
+        let dict = py_value(py, &value)?.cast_into::<PyDict>()?;
+        dict.set_item("h_inf1", scenario.envelope().h_inf)?;
+        Ok(dict)
+    }
+
+    /// Observations, (num_envs, obs_dim) float32: live read-only view.
+    #[getter]
+    fn obs<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        view(slf, per_obs, CoreEnvBatch::obs)
+    }
+
+    /// Final observations of the episodes that ended in the last step (same_step mode;
+    /// rows where `ended` is True), (num_envs, obs_dim) float32: live read-only view.
+    #[getter]
+    fn final_obs<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        view(slf, per_obs, CoreEnvBatch::final_obs)
+    }
+
+    /// Rewards of the last step, (num_envs,) float64: live read-only view.
+    #[getter]
+    fn reward<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        view(slf, per_env, CoreEnvBatch::reward)
+    }
+
+    /// Envelope breaches (axes outside, 0, 1 or 2) of the last step, (num_envs,) float64.
+    #[getter]
+    fn cost<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        view(slf, per_env, CoreEnvBatch::cost)
+    }
+
+    /// Episode ended by a breach (terminate_on_breach), (num_envs,) bool.
+    #[getter]
+    fn terminated<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::terminated)
+    }
+
+    /// Episode ended by the time limit or a numerical fault, (num_envs,) bool.
+    #[getter]
+    fn truncated<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::truncated)
+    }
+
+    /// Episode ended in the last step (terminated or truncated), (num_envs,) bool.
+    #[getter]
+    fn ended<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::ended)
+    }
+
+    /// The state left physical bounds or became non-finite in the last step, (num_envs,).
+    #[getter]
+    fn numerical_fault<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::numerical_fault)
+    }
+
+    /// True e1 / (delta1 h1(t)) per (env, axis), (num_envs, 2) float64.
+    #[getter]
+    fn normalized_error<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, CoreEnvBatch::normalized_error)
+    }
+
+    /// Whether each (env, axis) is outside its envelope, (num_envs, 2) bool.
+    #[getter]
+    fn breach<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<bool>>> {
+        view(slf, per_axis, CoreEnvBatch::breach)
+    }
+
+    /// Index of each instance's current episode since its last seeding, (num_envs,) uint64.
+    #[getter]
+    fn episode<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<u64>>> {
+        view(slf, per_env, CoreEnvBatch::episode)
+    }
+
+    /// Current seed of each instance, (num_envs,) uint64.
+    #[getter]
+    fn seeds<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<u64>>> {
+        view(slf, per_env, CoreEnvBatch::seeds)
+    }
+
+    /// s_J of the current episode per (env, axis), (num_envs, 2) float64.
+    #[getter]
+    fn inv_inertia<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| e.param_scale(ParamScale::InvInertia))
+    }
+
+    /// s_E of the current episode per (env, axis), (num_envs, 2) float64.
+    #[getter]
+    fn back_emf<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| e.param_scale(ParamScale::BackEmf))
+    }
+
+    /// s_R of the current episode per (env, axis), (num_envs, 2) float64.
+    #[getter]
+    fn resistance<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| e.param_scale(ParamScale::Resistance))
+    }
+
+    /// A read-only `Simulator`-like view of the plant under the task (rate, torque, time,
+    /// ...), sharing this batch's memory.
+    #[getter]
+    fn sim(slf: &Bound<'_, Self>) -> SimulatorView {
+        SimulatorView {
+            env: slf.clone().unbind(),
+        }
+    }
+}
+
+/// Read-only view of the simulator inside an `EnvBatch`: the attributes of
+/// `gimbal_gym.Simulator` that read state, without the ones that change it (the task owns
+/// the plant: change it through the scenario). `rate`, `torque`, `relative_rate`,
+/// `friction_mode` and `time` are live read-only zero-copy views, as on `Simulator`.
+#[pyclass(module = "gimbal_gym._core", frozen)]
+pub struct SimulatorView {
+    env: Py<EnvBatch>,
+}
+
+impl SimulatorView {
+    fn view<'py, T: Element, D: numpy::ndarray::Dimension>(
+        &self,
+        py: Python<'py>,
+        shape: impl FnOnce(usize, usize) -> D,
+        data: impl FnOnce(&gimbal_core::Batch) -> &[T],
+    ) -> PyResult<Bound<'py, PyArray<T, D>>> {
+        view(self.env.bind(py), shape, |e| data(e.sim()))
+    }
+
+    fn with<R>(&self, py: Python<'_>, f: impl FnOnce(&gimbal_core::Batch) -> R) -> PyResult<R> {
+        Ok(f(self.env.bind(py).try_borrow()?.env.sim()))
+    }
+}
+
+#[pymethods]
+impl SimulatorView {
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        self.with(py, |b| {
+            format!(
+                "SimulatorView(num_envs={}, dt={:?}, num_threads={})",
+                b.num_envs(),
+                b.dt(),
+                b.num_threads()
+            )
+        })
+    }
+
+    /// Number of instances.
+    #[getter]
+    fn num_envs(&self, py: Python<'_>) -> PyResult<usize> {
+        self.with(py, gimbal_core::Batch::num_envs)
+    }
+
+    /// Control period, s.
+    #[getter]
+    fn dt(&self, py: Python<'_>) -> PyResult<f64> {
+        self.with(py, gimbal_core::Batch::dt)
+    }
+
+    /// Worker threads used by step.
+    #[getter]
+    fn num_threads(&self, py: Python<'_>) -> PyResult<usize> {
+        self.with(py, gimbal_core::Batch::num_threads)
+    }
+
+    /// Voltage limit u_max in V (the scenario's).
+    #[getter]
+    fn u_max(&self, py: Python<'_>) -> PyResult<Option<f64>> {
+        self.with(py, gimbal_core::Batch::voltage_limit)
+    }
+
+    /// Inertial rate x1 per (env, axis), rad/s, (num_envs, 2) float64: live read-only view.
+    #[getter]
+    fn rate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.view(py, per_axis, gimbal_core::Batch::rate)
+    }
+
+    /// Motor torque x2 per (env, axis), N·m, (num_envs, 2) float64: live read-only view.
+    #[getter]
+    fn torque<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.view(py, per_axis, gimbal_core::Batch::torque)
+    }
+
+    /// Relative rate v = x1 + w per (env, axis), rad/s: live read-only view.
+    #[getter]
+    fn relative_rate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.view(py, per_axis, gimbal_core::Batch::relative_rate)
+    }
+
+    /// Friction mode per (env, axis): 0 stuck, -1/+1 slipping, int8: live read-only view.
+    #[getter]
+    fn friction_mode<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i8>>> {
+        self.view(py, per_axis, gimbal_core::Batch::friction_mode)
+    }
+
+    /// Seconds since each instance's last reset, (num_envs,) float64: live read-only view.
+    #[getter]
+    fn time<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.view(py, per_env, gimbal_core::Batch::time)
+    }
+
+    /// A (num_envs, 2) float64 copy of the multipliers named `name` ("inv_inertia",
+    /// "back_emf" or "resistance").
+    fn param_scale<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let which = ParamScale::from_name(name).map_err(to_py)?;
+        let (values, n) = self.with(py, |b| (b.param_scale(which).to_vec(), b.num_envs()))?;
+        PyArray1::from_vec(py, values).reshape([n, AXES])
+    }
+
+    /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) by Table 1 symbol.
+    fn plant_params<'py>(&self, py: Python<'py>, axis: i64) -> PyResult<Bound<'py, PyDict>> {
+        let axis = usize::try_from(axis).unwrap_or(usize::MAX);
+        let params: PlantParams = self.with(py, |b| b.plant_params(axis))?.map_err(to_py)?;
+        let dict = PyDict::new(py);
+        for (name, value) in params.values() {
+            dict.set_item(name, value)?;
+        }
+        Ok(dict)
+    }
+}
