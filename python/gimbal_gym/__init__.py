@@ -32,3 +32,24 @@ __all__ = [
     "UnknownNameError",
     "__version__",
 ]
+
+# Gymnasium environments: `gym.make("gimbal_gym/Gimbal-v0", scenario=...)` after import.
+# (gimbal_gym.sb3 is not imported here: it imports stable_baselines3 and torch.)
+from gimbal_gym._core import (
+    ClosedEnvironmentError,
+    EnvBatch,
+    ResetNeededError,
+    SimulatorView,
+)
+from gimbal_gym.envs import ENV_ID, GimbalEnv, GimbalVectorEnv, register_envs
+
+register_envs()
+__all__ += [
+    "ENV_ID",
+    "ClosedEnvironmentError",
+    "EnvBatch",
+    "GimbalEnv",
+    "GimbalVectorEnv",
+    "ResetNeededError",
+    "SimulatorView",
+]

@@ -1,0 +1,591 @@
+"""Gymnasium environments over the Rust task batch (`gimbal_gym._core.EnvBatch`).
+
+``import gimbal_gym`` registers ``"gimbal_gym/Gimbal-v0"``::
+
+    env = gym.make("gimbal_gym/Gimbal-v0", scenario="paper-step", perturbation=0.5)
+    venv = gym.make_vec("gimbal_gym/Gimbal-v0", num_envs=4096,
+                        vectorization_mode="vector_entry_point", scenario="paper-step")
+
+:class:`GimbalEnv` is a ``gymnasium.Env`` over a one-instance batch; :class:`GimbalVectorEnv`
+is a native ``gymnasium.vector.VectorEnv`` whose step is one call into Rust. Instance ``i``
+of a vector env seeded ``s`` (or ``[s_0, s_1, ...]``) equals a single env seeded ``s + i``
+(or ``s_i``), step for step, bit for bit, in both autoreset modes.
+
+The README section "Environments" documents the observation, reward, cost, info keys,
+autoreset and copy semantics.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from gimbal_gym._core import (
+    ClosedEnvironmentError,
+    DTypeError,
+    EnvBatch,
+    OutOfRangeError,
+    ResetNeededError,
+    ScenarioError,
+    ShapeError,
+    SimulatorView,
+    UnknownNameError,
+)
+
+__all__ = [
+    "ENV_ID",
+    "SCALE_NAMES",
+    "GimbalEnv",
+    "GimbalVectorEnv",
+    "load_scenario",
+    "observation_space",
+    "register_envs",
+    "scenario_names",
+]
+
+ENV_ID = "gimbal_gym/Gimbal-v0"
+"""The Gymnasium id of the environment."""
+
+SCALE_NAMES = ("inv_inertia", "back_emf", "resistance")
+"""The episode's plant multipliers s_J, s_E, s_R, reported in every info."""
+
+STEP_INFO_KEYS = ("cost", "normalized_error", "breach", "numerical_fault")
+"""Info keys of a step (with SCALE_NAMES); a reset's info has SCALE_NAMES only."""
+
+_PACKAGE_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+_REPO_SCENARIOS = Path(__file__).resolve().parent.parent.parent / "envs"
+SCENARIO_DIRS = tuple(d for d in (_PACKAGE_SCENARIOS, _REPO_SCENARIOS) if d.is_dir())
+"""Where scenario names are looked up: the copies shipped in the package
+(``gimbal_gym/scenarios``, links to ``envs/`` in the repository), then ``envs/`` of a
+source checkout."""
+
+_F32_MAX = float(np.finfo(np.float32).max)
+_U64 = 2**64
+
+
+def scenario_names() -> list[str]:
+    """The names accepted as ``scenario=`` (the ``envs/*.toml`` files, without suffix)."""
+    return sorted({p.stem for d in SCENARIO_DIRS for p in d.glob("*.toml")})
+
+
+def _scenario_file(scenario: str | os.PathLike[str]) -> Path:
+    text = os.fspath(scenario)
+    if isinstance(scenario, os.PathLike) or text.endswith(".toml") or os.sep in text:
+        path = Path(text)
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {text!r} does not exist")
+        return path
+    for d in SCENARIO_DIRS:
+        path = d / f"{text}.toml"
+        if path.is_file():
+            return path
+    raise UnknownNameError(
+        f"unknown scenario {text!r}; valid names are: {', '.join(scenario_names())} "
+        "(or give a path to a .toml file)"
+    )
+
+
+def load_scenario(scenario: str | os.PathLike[str]) -> str:
+    """The TOML text of ``scenario``: a name in ``envs/`` (e.g. ``"paper-step"``) or a path
+    to a ``.toml`` file.
+
+    Raises:
+        UnknownNameError: an unknown name (the message lists the valid ones).
+        ScenarioError: a path that does not exist.
+    """
+    return _scenario_file(scenario).read_text(encoding="utf-8")
+
+
+def observation_space(batch: EnvBatch) -> spaces.Box:
+    """The float32 Box of one observation of ``batch``.
+
+    Previous actions are in [-1, 1], time in [0, episode_seconds + dt], the envelope
+    half-width in [0, its value at t = 0] and the reference within +-reference_amplitude.
+    Rates, torques and errors have no physical bound short of the numerical-fault limit,
+    so they span the finite float32 range. (An observation of a step that reports a
+    numerical fault may hold inf or NaN; that step is truncated.)
+    """
+    s = batch.scenario
+    low = np.full(batch.obs_dim, -_F32_MAX, dtype=np.float64)
+    high = np.full(batch.obs_dim, _F32_MAX, dtype=np.float64)
+    bound0 = s["delta1"] * (1.0 / np.sinh(s["theta1"]) + s["h_inf1"])
+    amplitude = abs(s["reference_amplitude"])
+    for i, name in enumerate(batch.field_names):
+        field = name.rsplit(".", 1)[-1]
+        if field == "previous_action":
+            low[i], high[i] = -1.0, 1.0
+        elif field == "time":
+            low[i], high[i] = 0.0, (batch.episode_steps + 1) * batch.dt
+        elif field == "envelope_bound":
+            low[i], high[i] = 0.0, 1.001 * bound0
+        elif field == "reference":
+            low[i], high[i] = -amplitude, amplitude
+    return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    """Normalized voltages of pitch and yaw, [-1, 1]^2 (times u_max volts)."""
+    return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
+def _new_batch(
+    scenario: str | os.PathLike[str],
+    overrides: dict[str, Any],
+    num_envs: int,
+    num_threads: int | None,
+    autoreset: str,
+) -> EnvBatch:
+    # Unseeded environments are random, as in Gymnasium; reset(seed=...) reseeds.
+    seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
+    return EnvBatch(
+        load_scenario(scenario),
+        overrides,
+        num_envs=num_envs,
+        num_threads=num_threads,
+        autoreset=autoreset,
+        seed=seed,
+    )
+
+
+def _check_render_mode(render_mode: str | None) -> None:
+    if render_mode is not None:
+        raise ValueError(
+            f"render_mode={render_mode!r} is not supported: gimbal_gym environments do not "
+            "render (metadata['render_modes'] is empty); use render_mode=None"
+        )
+
+
+def _seed_value(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise DTypeError(f"seed: expected an int in [0, 2**64) or None, got {seed!r}")
+    if not 0 <= int(seed) < _U64:
+        raise OutOfRangeError(f"seed: must be in [0, 2**64), got {seed}")
+    return int(seed)
+
+
+def _as_actions(actions: Any) -> NDArray[np.floating[Any]]:
+    """float32/float64 arrays as they are; other real arrays and array-likes as float64."""
+    a = np.asarray(actions)
+    if a.dtype == np.float64 or a.dtype == np.float32:
+        return a
+    if a.dtype.kind in "biu":
+        return a.astype(np.float64)
+    raise DTypeError(f"actions: expected real numbers, got a {a.dtype} array of shape {a.shape}")
+
+
+class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """One two-axis gimbal tracking a rate reference inside its PPC envelope.
+
+    Args:
+        scenario: a name in ``envs/`` (``"paper-step"``, ``"paper-step-dr"``,
+            ``"paper-sine"``, ``"paper-sine-dr"``) or a path to a ``.toml`` file.
+        num_threads: worker threads of the underlying batch (default 1: one instance).
+        render_mode: only None (no rendering).
+        **overrides: scenario keys replacing the file's values, e.g. ``perturbation=0.5``,
+            ``reward="tracking"``, ``terminate_on_breach=True``, ``privileged=True``,
+            ``gyro_noise=0.01``, ``episode_seconds=1.0``, ``**{"pitch.J_L": 0.002}``.
+
+    Observations are float32 (see ``field_names``), actions two normalized voltages in
+    [-1, 1] (values outside are clipped, then scaled by ``u_max``). ``reset`` and ``step``
+    return fresh copies. ``step`` after the episode ended, before the first ``reset`` or
+    after ``close`` raises ``ResetNeededError`` / ``ClosedEnvironmentError``.
+
+    Info of ``reset``: the episode's multipliers ``inv_inertia``, ``back_emf``,
+    ``resistance`` (each (2,) float64, pitch and yaw). Info of ``step``: those plus ``cost``
+    (float, axes outside the envelope: 0, 1 or 2), ``normalized_error`` ((2,) float64,
+    e1 / (delta1 h1(t))), ``breach`` ((2,) bool) and ``numerical_fault`` (bool).
+
+    Raises:
+        UnknownNameError: unknown scenario name or key (the message lists the valid ones).
+        ScenarioError: a value out of range; DTypeError: an override of the wrong type.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenario: str | os.PathLike[str] = "paper-step",
+        *,
+        num_threads: int | None = 1,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        _check_render_mode(render_mode)
+        self.render_mode = render_mode
+        self._batch: EnvBatch | None = _new_batch(scenario, overrides, 1, num_threads, "next_step")
+        batch = self._batch
+        self.observation_space = observation_space(batch)
+        self.action_space = action_space()
+        self.field_names: list[str] = batch.field_names
+        self.scenario: dict[str, Any] = batch.scenario
+        self.episode_steps: int = batch.episode_steps
+        self._sim = batch.sim
+        self._action = np.zeros((1, 2), dtype=np.float64)
+        self._obs = batch.obs
+        self._reward = batch.reward
+        self._cost = batch.cost
+        self._terminated = batch.terminated
+        self._truncated = batch.truncated
+        self._fault = batch.numerical_fault
+        self._normalized_error = batch.normalized_error
+        self._breach = batch.breach
+        self._scales = [getattr(batch, name) for name in SCALE_NAMES]
+        self._seeded = False
+        self._needs_reset = True
+
+    @property
+    def sim(self) -> SimulatorView:
+        """Read-only ``Simulator``-like view of the plant (rate, torque, time: (1, 2)/(1,))."""
+        self._live()
+        return self._sim
+
+    @property
+    def batch(self) -> EnvBatch:
+        """The underlying one-instance ``gimbal_gym._core.EnvBatch``."""
+        return self._live()
+
+    def _live(self) -> EnvBatch:
+        if self._batch is None:
+            raise ClosedEnvironmentError("this GimbalEnv is closed")
+        return self._batch
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Starts an episode. ``seed`` reseeds the instance (its episodes restart); without
+        it the next episode of the current seed is drawn (the first reset of an unseeded
+        env derives its seed from ``self.np_random``). ``options`` are ignored."""
+        batch = self._live()
+        super().reset(seed=seed)
+        if seed is not None:
+            seeds: NDArray[np.uint64] | None = np.array([_seed_value(seed)], dtype=np.uint64)
+        elif not self._seeded:
+            seeds = self.np_random.integers(0, _U64, size=1, dtype=np.uint64)
+        else:
+            seeds = None
+        batch.reset(seeds=seeds)
+        self._seeded = True
+        self._needs_reset = False
+        return self._obs[0].copy(), self._scale_info()
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """One control period (dt) with ``action`` (shape (2,), clipped to [-1, 1]).
+
+        Raises:
+            ShapeError: not of shape (2,). DTypeError: not real numbers.
+            NonFiniteError: NaN or infinity (nothing advances).
+            ResetNeededError: before reset or after the episode ended.
+        """
+        batch = self._live()
+        if self._needs_reset:
+            raise ResetNeededError("step() needs reset() first (never reset, or the episode ended)")
+        a = np.asarray(action)
+        if a.shape != (2,):
+            raise ShapeError(f"action: expected shape (2,), got shape {a.shape}")
+        if a.dtype.kind not in "biuf":
+            raise DTypeError(f"action: expected real numbers, got dtype {a.dtype}")
+        self._action[0] = a
+        batch.step(self._action)
+        terminated = bool(self._terminated[0])
+        truncated = bool(self._truncated[0])
+        self._needs_reset = terminated or truncated
+        info = {
+            "cost": float(self._cost[0]),
+            "normalized_error": self._normalized_error[0].copy(),
+            "breach": self._breach[0].copy(),
+            "numerical_fault": bool(self._fault[0]),
+            **self._scale_info(),
+        }
+        return self._obs[0].copy(), float(self._reward[0]), terminated, truncated, info
+
+    def _scale_info(self) -> dict[str, Any]:
+        return {name: s[0].copy() for name, s in zip(SCALE_NAMES, self._scales, strict=True)}
+
+    def render(self) -> None:
+        """No rendering (render_mode is always None)."""
+        return None
+
+    def close(self) -> None:
+        """Releases the batch; later calls raise ClosedEnvironmentError. Idempotent."""
+        self._batch = None
+
+
+class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` gimbals stepped together in Rust: a native Gymnasium vector env.
+
+    Args:
+        num_envs: number of instances.
+        scenario: as for :class:`GimbalEnv`.
+        num_threads: worker threads, or None (the default) for all cores.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default; the step after an episode's
+            end resets that instance, ignores its action and returns reward 0) or
+            ``AutoresetMode.SAME_STEP`` (the ending step resets it and returns the new
+            episode's first observation; the last one is in ``infos["final_obs"]``, its
+            info in ``infos["final_info"]``). Strings "NextStep"/"SameStep" work too.
+        copy: True (default): ``reset``/``step`` return fresh arrays. False: they return
+            the batch's live read-only views (obs, rewards, terminations, truncations),
+            which the next ``step``/``reset`` overwrites in place.
+        render_mode: only None.
+        **overrides: scenario keys, as for :class:`GimbalEnv`.
+
+    ``reset(seed=s)`` seeds instance i with s + i (a list gives one seed per instance, None
+    entries keep theirs); ``options={"reset_mask": mask}`` resets only where the bool
+    ``mask`` is True. Infos are dicts of arrays with ``_key`` masks, exactly as
+    ``SyncVectorEnv`` builds them from :class:`GimbalEnv` infos. ``sim`` is a read-only
+    ``Simulator``-like view of the plant state.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | os.PathLike[str] = "paper-step",
+        *,
+        num_threads: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        copy: bool = True,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        _check_render_mode(render_mode)
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(
+                f"autoreset_mode={mode} is not supported; use AutoresetMode.NEXT_STEP or "
+                "AutoresetMode.SAME_STEP"
+            )
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = render_mode
+        self.copy = copy
+        autoreset = "next_step" if mode == AutoresetMode.NEXT_STEP else "same_step"
+        self._batch: EnvBatch | None = _new_batch(
+            scenario, overrides, num_envs, num_threads, autoreset
+        )
+        batch = self._batch
+        self.num_envs = batch.num_envs
+        self.single_observation_space = observation_space(batch)
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.field_names: list[str] = batch.field_names
+        self.scenario: dict[str, Any] = batch.scenario
+        self.episode_steps: int = batch.episode_steps
+        self._sim = batch.sim
+        self._obs = batch.obs
+        self._final_obs = batch.final_obs
+        self._reward = batch.reward
+        self._cost = batch.cost
+        self._terminated = batch.terminated
+        self._truncated = batch.truncated
+        self._ended = batch.ended
+        self._fault = batch.numerical_fault
+        self._normalized_error = batch.normalized_error
+        self._breach = batch.breach
+        self._scales = [getattr(batch, name) for name in SCALE_NAMES]
+        # NEXT_STEP: instances whose next step is an autoreset (the last step ended them).
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        # SAME_STEP: the multipliers of each instance's running episode (the batch already
+        # holds the next episode's when an episode ends).
+        self._episode_scales = [s.copy() for s in self._scales]
+        self._started = False
+
+    @property
+    def sim(self) -> SimulatorView:
+        """Read-only ``Simulator``-like view of the plant: ``rate``, ``torque`` (num_envs, 2),
+        ``time`` (num_envs,), ... as live zero-copy views."""
+        self._live()
+        return self._sim
+
+    @property
+    def batch(self) -> EnvBatch:
+        """The underlying ``gimbal_gym._core.EnvBatch``."""
+        return self._live()
+
+    def _live(self) -> EnvBatch:
+        if self._batch is None:
+            raise ClosedEnvironmentError("this GimbalVectorEnv is closed")
+        return self._batch
+
+    def reset(
+        self,
+        *,
+        seed: int | list[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Resets all instances, or those of ``options["reset_mask"]`` (a bool ndarray of
+        shape (num_envs,) with at least one True). ``seed``: None (each draws its next
+        episode), an int s (instance i gets s + i) or a list of num_envs ints or Nones."""
+        batch = self._live()
+        n = self.num_envs
+        mask = self._reset_mask(options)
+        if seed is None:
+            batch.reset(seeds=None, mask=mask)
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            base = _seed_value(seed)
+            _seed_value(base + n - 1)
+            super().reset(seed=base)
+            batch.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(base), mask=mask)
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ShapeError(
+                    f"seed: a list of seeds must have num_envs = {n} entries, got {len(seeds)}"
+                )
+            given = np.array([s is not None for s in seeds])
+            values = np.array([0 if s is None else _seed_value(s) for s in seeds], dtype=np.uint64)
+            everywhere = np.ones(n, dtype=bool) if mask is None else mask
+            if np.any(given & everywhere):
+                batch.reset(seeds=values, mask=given & everywhere)
+            if np.any(~given & everywhere):
+                batch.reset(seeds=None, mask=~given & everywhere)
+        self._started = True
+        if mask is None:
+            self._autoreset[:] = False
+            for cached, s in zip(self._episode_scales, self._scales, strict=True):
+                cached[:] = s
+            infos = {}
+            for name, s in zip(SCALE_NAMES, self._scales, strict=True):
+                infos[name] = s.copy()
+                infos[f"_{name}"] = np.ones(n, dtype=bool)
+        else:
+            self._autoreset[mask] = False
+            for cached, s in zip(self._episode_scales, self._scales, strict=True):
+                cached[mask] = s[mask]
+            infos = {}
+            for name, s in zip(SCALE_NAMES, self._scales, strict=True):
+                infos[name] = np.where(mask[:, None], s, 0.0)
+                infos[f"_{name}"] = mask.copy()
+        return (self._obs.copy() if self.copy else self._obs), infos
+
+    def _reset_mask(self, options: dict[str, Any] | None) -> NDArray[np.bool_] | None:
+        if not options or "reset_mask" not in options:
+            return None
+        mask = options["reset_mask"]
+        if not isinstance(mask, np.ndarray):
+            raise DTypeError(
+                f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}"
+            )
+        if mask.shape != (self.num_envs,):
+            raise ShapeError(
+                f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}"
+            )
+        if mask.dtype != np.bool_:
+            raise DTypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must contain at least one True value")
+        return mask.copy()
+
+    def step(
+        self, actions: Any
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict
+    ]:
+        """One control period for every instance: one call into Rust with the GIL
+        released. ``actions``: (num_envs, 2) normalized voltages (float32 or float64 read
+        without conversion), clipped to [-1, 1].
+
+        Raises:
+            ShapeError, DTypeError, NonFiniteError (nothing advances), ResetNeededError,
+            ClosedEnvironmentError.
+        """
+        batch = self._live()
+        if not self._started:
+            raise ResetNeededError("step() needs reset() first")
+        batch.step(_as_actions(actions))
+        n = self.num_envs
+        infos: dict[str, Any] = {}
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            # Instances restarted by this step report their reset info only.
+            without_step_info = self._autoreset.copy()
+            np.copyto(self._autoreset, self._ended)
+        else:
+            ended = self._ended.copy()
+            without_step_info = ended
+            if ended.any():
+                final_obs = np.full(n, None, dtype=object)
+                for i in np.flatnonzero(ended):
+                    final_obs[i] = self._final_obs[i].copy()
+                final_info = self._step_info(ended)
+                for name, cached, s in zip(
+                    SCALE_NAMES, self._episode_scales, self._scales, strict=True
+                ):
+                    final_info[name] = np.where(ended[:, None], cached, 0.0)
+                    final_info[f"_{name}"] = ended.copy()
+                    cached[ended] = s[ended]
+                infos["final_obs"] = final_obs
+                infos["_final_obs"] = ended.copy()
+                infos["final_info"] = final_info
+                infos["_final_info"] = ended.copy()
+        if not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
+            infos.update(self._step_info(~without_step_info))
+        for name, s in zip(SCALE_NAMES, self._scales, strict=True):
+            infos[name] = s.copy()
+            infos[f"_{name}"] = np.ones(n, dtype=bool)
+        if self.copy:
+            return (
+                self._obs.copy(),
+                self._reward.copy(),
+                self._terminated.copy(),
+                self._truncated.copy(),
+                infos,
+            )
+        return self._obs, self._reward, self._terminated, self._truncated, infos
+
+    def _step_info(self, where: NDArray[np.bool_]) -> dict[str, Any]:
+        """The step keys, with values where ``where`` is True and zeros elsewhere."""
+        if where.all():
+            return {
+                "cost": self._cost.copy(),
+                "_cost": where.copy(),
+                "normalized_error": self._normalized_error.copy(),
+                "_normalized_error": where.copy(),
+                "breach": self._breach.copy(),
+                "_breach": where.copy(),
+                "numerical_fault": self._fault.copy(),
+                "_numerical_fault": where.copy(),
+            }
+        column = where[:, None]
+        return {
+            "cost": np.where(where, self._cost, 0.0),
+            "_cost": where.copy(),
+            "normalized_error": np.where(column, self._normalized_error, 0.0),
+            "_normalized_error": where.copy(),
+            "breach": self._breach & column,
+            "_breach": where.copy(),
+            "numerical_fault": self._fault & where,
+            "_numerical_fault": where.copy(),
+        }
+
+    def render(self) -> None:
+        """No rendering (render_mode is always None)."""
+        return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Releases the batch; later calls raise ClosedEnvironmentError."""
+        self._batch = None
+
+    def __repr__(self) -> str:
+        return f"GimbalVectorEnv(num_envs={self.num_envs}, autoreset_mode={self.autoreset_mode})"
+
+
+def register_envs() -> None:
+    """Registers ``gimbal_gym/Gimbal-v0`` with Gymnasium (done by ``import gimbal_gym``)."""
+    if ENV_ID not in gym.registry:
+        gym.register(
+            id=ENV_ID,
+            entry_point="gimbal_gym.envs:GimbalEnv",
+            vector_entry_point="gimbal_gym.envs:GimbalVectorEnv",
+        )
