@@ -58,6 +58,17 @@ pub const fn carrier_rate(axis: usize) -> usize {
     BASE_DIM + axis
 }
 
+/// Marks, for each observation of `obs` (`obs_dim` entries each), whether it is the first of
+/// an episode: its [`TIME`] field is exactly 0, as the environment writes it at every reset
+/// (a clock that has run one step is at least dt > 0). Stateful policies use it to clear
+/// their memory without being told about resets. `out` gets one entry per observation;
+/// extra entries are left alone.
+pub fn episode_starts(obs: &[f32], obs_dim: usize, out: &mut [bool]) {
+    for (o, start) in obs.chunks_exact(obs_dim).zip(out.iter_mut()) {
+        *start = o[TIME] == 0.0;
+    }
+}
+
 /// Field names in index order, for documentation and the Python side.
 pub fn field_names(privileged: bool) -> Vec<String> {
     const AXIS: [&str; 2] = ["pitch", "yaw"];
@@ -97,5 +108,15 @@ mod tests {
         assert_eq!(names[TIME], "time");
         assert_eq!(names[carrier_rate(1)], "yaw.carrier_rate");
         assert_eq!(field_names(false).len(), BASE_DIM);
+    }
+
+    #[test]
+    fn episode_starts_read_the_clock() {
+        let mut obs = vec![0.0f32; 3 * BASE_DIM];
+        obs[BASE_DIM + TIME] = 1e-3;
+        obs[2 * BASE_DIM + TIME] = -0.0;
+        let mut out = [false, true, false];
+        episode_starts(&obs, BASE_DIM, &mut out);
+        assert_eq!(out, [true, false, true]);
     }
 }

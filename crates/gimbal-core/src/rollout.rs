@@ -192,12 +192,15 @@ impl Default for Fields {
 }
 
 /// How a rollout runs.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct RolloutOptions {
     /// Early episode ends: restart or stop. Default [`EpisodeEnd::Autoreset`].
     pub end: EpisodeEnd,
     /// The signals to record. Default all.
     pub fields: Fields,
+    /// One seed per instance, replacing `seed + i` (e.g. the same perturbed plants for
+    /// every gain candidate of a search). Default `None`.
+    pub seeds: Option<Vec<u64>>,
 }
 
 /// The recorded signals of a rollout; see the module docs for layout and sampling.
@@ -322,7 +325,8 @@ fn buffer<T: Clone + Default>(on: bool, len: usize) -> Result<Vec<T>> {
 }
 
 /// Runs `controller` on `num_envs` instances of `scenario` (instance `i` seeded
-/// `seed + i`, as [`EnvBatch::new`]) for one episode and returns the recorded trace.
+/// `seed + i`, as [`EnvBatch::new`], unless [`RolloutOptions::seeds`] gives its seed) for
+/// one episode and returns the recorded trace.
 ///
 /// Errors (before anything runs) on an invalid scenario or policy parameters, a parameter
 /// count other than 1 or `num_envs`, or a trace too large to allocate.
@@ -375,7 +379,7 @@ pub fn rollout(
     };
     let (envelope, reference) = (env.envelope(), env.reference());
     let mut action = vec![0.0f64; num_envs * AXES];
-    env.reset(None, None)?;
+    env.reset(options.seeds.as_deref(), None)?;
     let mut recorded = steps;
     for k in 0..steps {
         let row = k * num_envs;
@@ -837,6 +841,37 @@ mod tests {
         .unwrap();
         assert!(partial.rate.is_empty() && partial.rate_error.len() == 2500 * 2);
         assert!(partial.metrics(&spec).is_err());
+    }
+
+    #[test]
+    fn explicit_seeds_replace_seed_plus_index() {
+        let c = Controller::Pid(vec![PidParams::default()]);
+        let with = |seeds: Option<Vec<u64>>| {
+            rollout(
+                scenario(STEP),
+                3,
+                Parallelism::sequential(),
+                7,
+                &c,
+                &RolloutOptions {
+                    seeds,
+                    ..RolloutOptions::default()
+                },
+            )
+        };
+        assert_eq!(with(Some(vec![7, 8, 9])).unwrap(), with(None).unwrap());
+        // The same seed on every instance gives the same instance three times.
+        let same = with(Some(vec![8, 8, 8])).unwrap();
+        let single = run(&c, 3, 1);
+        for k in [0, 100, 299] {
+            for e in 0..3 {
+                assert_eq!(
+                    same.at(&same.rate, k, e, 1),
+                    single.at(&single.rate, k, 1, 1)
+                );
+            }
+        }
+        assert!(with(Some(vec![1, 2])).is_err());
     }
 
     #[test]

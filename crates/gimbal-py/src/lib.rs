@@ -5,6 +5,8 @@
 mod convert;
 mod env;
 mod errors;
+mod metrics;
+mod policies;
 mod simulator;
 
 use pyo3::prelude::*;
@@ -17,5 +19,19 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulator::panic_for_tests, m)?)?;
     m.add_class::<env::EnvBatch>()?;
     m.add_class::<env::SimulatorView>()?;
+    m.add_class::<policies::PpcPolicy>()?;
+    m.add_class::<policies::PidPolicy>()?;
+    m.add_function(wrap_pyfunction!(policies::rollout, m)?)?;
+    for f in [
+        wrap_pyfunction!(metrics::run_metrics, m)?,
+        wrap_pyfunction!(metrics::step_info, m)?,
+        wrap_pyfunction!(metrics::tracking_errors, m)?,
+        wrap_pyfunction!(metrics::disturbance_isolation, m)?,
+        wrap_pyfunction!(metrics::envelope_breaches, m)?,
+        wrap_pyfunction!(metrics::control_effort, m)?,
+        wrap_pyfunction!(metrics::steady_state_error, m)?,
+    ] {
+        m.add_function(f)?;
+    }
     errors::register(m)
 }

@@ -1,0 +1,621 @@
+//! `gimbal_gym._core.PpcPolicy`, `PidPolicy` and `rollout`: the core's reference policies
+//! acting on observation arrays, and closed-loop rollouts with no Python per step
+//! (`gimbal_core::rollout`). The public Python API is `gimbal_gym.policies`, which loads
+//! the tuned default gains and handles single observations.
+
+use gimbal_core::observation::{self, BASE_DIM};
+use gimbal_core::pid::{PidParams, PidPolicy as CorePid, PID_PARAM_NAMES};
+use gimbal_core::ppc::{PpcParams, PpcPolicy as CorePpc, PPC_PARAM_NAMES};
+use gimbal_core::rollout::{
+    self as core_rollout, Controller, EpisodeEnd, Fields, RolloutOptions, Trace,
+};
+use gimbal_core::scenario::{Drawn, ReferenceKind, Scenario};
+use gimbal_core::{Parallelism, AXES};
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+
+use crate::convert::{self, describe, shape_error, shape_str};
+use crate::errors::{detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR};
+
+fn count(value: i64, name: &str) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1, got {value}"))),
+    }
+}
+
+fn obs_dim_arg(value: i64) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if n >= BASE_DIM => Ok(n),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+            "obs_dim: must be >= {BASE_DIM} (the observation layout), got {value}"
+        ))),
+    }
+}
+
+/// `(name, value)` pairs of a params dict, values as float.
+fn param_pairs(params: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, f64)>> {
+    let Some(params) = params else {
+        return Ok(Vec::new());
+    };
+    params
+        .iter()
+        .map(|(k, v)| {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "params: keys must be str parameter names, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let v: f64 = v.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!("{k}: expected a real number, got {}", describe(&v)))
+            })?;
+            Ok((k, v))
+        })
+        .collect()
+}
+
+fn ppc_with(mut base: PpcParams, pairs: &[(String, f64)]) -> PyResult<PpcParams> {
+    for (name, value) in pairs {
+        base.set(name, *value).map_err(to_py)?;
+    }
+    base.validate().map_err(to_py)?;
+    Ok(base)
+}
+
+fn pid_with(mut base: PidParams, pairs: &[(String, f64)]) -> PyResult<PidParams> {
+    for (name, value) in pairs {
+        base.set(name, *value).map_err(to_py)?;
+    }
+    base.validate().map_err(to_py)?;
+    Ok(base)
+}
+
+fn params_dict<'py>(py: Python<'py>, values: &[(&str, f64)]) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    for (name, value) in values {
+        dict.set_item(name, value)?;
+    }
+    Ok(dict)
+}
+
+/// An observation batch `(num_envs, obs_dim)` as float32, row-major.
+fn observations(obj: &Bound<'_, PyAny>, num_envs: usize, obs_dim: usize) -> PyResult<Vec<f32>> {
+    let shape = [num_envs, obs_dim];
+    let expected = format!(
+        "observations of shape {} (a policy built for {num_envs} environment(s))",
+        shape_str(&shape)
+    );
+    let array = convert::real_array(obj, "obs", &expected)?;
+    if array.shape != shape {
+        return Err(shape_error("obs", &expected, &array.description));
+    }
+    Ok(array.values.iter().map(|&v| v as f32).collect())
+}
+
+fn actions<'py>(py: Python<'py>, values: Vec<f64>, n: usize) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, values)
+        .reshape([n, AXES])?
+        .into_any())
+}
+
+/// The paper's Prescribed Performance Controller (DESIGN.md section 2) on a batch of
+/// `num_envs` observations, stateless. Use `gimbal_gym.policies.PPC`, which loads the tuned
+/// default gains.
+///
+/// Args:
+///     num_envs: environments per call, >= 1.
+///     obs_dim: entries per observation, >= 15 (privileged fields beyond are ignored).
+///     params: None or a dict of section 2 names ("k1", "k2", "kappa1", "theta1",
+///         "h_inf1", "delta1", "kappa2", "theta2", "h_inf2", "delta2", "u_max") to values
+///         replacing the core's hand-designed defaults; each must be finite and > 0.
+///
+/// Raises:
+///     OutOfRangeError: a parameter <= 0 or not finite, num_envs < 1, obs_dim < 15.
+///     UnknownNameError: a name that is not a parameter. DTypeError: a non-number value.
+#[pyclass(module = "gimbal_gym._core")]
+pub struct PpcPolicy {
+    policy: CorePpc,
+}
+
+#[pymethods]
+impl PpcPolicy {
+    #[new]
+    #[pyo3(signature = (num_envs, obs_dim = BASE_DIM as i64, params = None))]
+    fn new(num_envs: i64, obs_dim: i64, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
+        let p = ppc_with(PpcParams::default(), &param_pairs(params)?)?;
+        Ok(Self {
+            policy: CorePpc::new(p, n, d).map_err(to_py)?,
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "PpcPolicy(num_envs={}, obs_dim={})",
+            self.policy.num_envs(),
+            self.policy.obs_dim()
+        )
+    }
+
+    /// Environments per call.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.policy.num_envs()
+    }
+
+    /// Entries per observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.policy.obs_dim()
+    }
+
+    /// The parameters, a new dict of the section 2 names (SI units: N·m, V, rad/s, 1/s).
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        params_dict(py, &self.policy.law().params().values())
+    }
+
+    /// Replaces the parameters named in `params` (a dict name -> value); all are checked
+    /// first, so an error changes nothing.
+    ///
+    /// Raises:
+    ///     OutOfRangeError, UnknownNameError, DTypeError.
+    fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
+        let p = ppc_with(*self.policy.law().params(), &param_pairs(Some(params))?)?;
+        self.policy =
+            CorePpc::new(p, self.policy.num_envs(), self.policy.obs_dim()).map_err(to_py)?;
+        Ok(())
+    }
+
+    /// Normalized actions u / u_max in [-1, 1], float64 (num_envs, 2), for `obs`, a real
+    /// array of shape (num_envs, obs_dim) (read as float32, the environments' dtype).
+    ///
+    /// Raises:
+    ///     ShapeError: obs has the wrong shape. NonFiniteError: a field PPC reads (rate
+    ///     error, torque, time) is NaN or infinite. DTypeError: not real numbers.
+    fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.policy.num_envs();
+        let obs = observations(obs, n, self.policy.obs_dim())?;
+        let policy = &self.policy;
+        let out = detached(py, || {
+            let mut out = vec![0.0f64; n * AXES];
+            policy.act(&obs, &mut out).map(|()| out)
+        })?;
+        actions(py, out, n)
+    }
+}
+
+/// The discrete PID on the rate error (DESIGN.md section 2; filtered derivative,
+/// conditional-integration anti-windup, |u| <= u_max) for `num_envs` environments, each
+/// axis with its own state. Use `gimbal_gym.policies.PID`, which loads the tuned gains.
+///
+/// Args:
+///     num_envs: environments per call, >= 1.
+///     obs_dim: entries per observation, >= 15.
+///     dt: control period, s (> 0): the environment's dt.
+///     params: None or a dict of "kp" (V/(rad/s)), "ki" (V/rad), "kd" (V·s/(rad/s)),
+///         "derivative_filter" (s), "u_max" (V) replacing the core's defaults; gains and
+///         filter finite and >= 0 (not all gains 0), u_max > 0.
+///
+/// Raises:
+///     OutOfRangeError, UnknownNameError, DTypeError.
+#[pyclass(module = "gimbal_gym._core")]
+pub struct PidPolicy {
+    policy: CorePid,
+    dt: f64,
+    starts: Vec<bool>,
+}
+
+#[pymethods]
+impl PidPolicy {
+    #[new]
+    #[pyo3(signature = (num_envs, obs_dim = BASE_DIM as i64, dt = 1e-3, params = None))]
+    fn new(
+        num_envs: i64,
+        obs_dim: i64,
+        dt: f64,
+        params: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(OUT_OF_RANGE_ERROR.err(format!(
+                "dt: must be a finite number of seconds > 0, got {dt}"
+            )));
+        }
+        let p = pid_with(PidParams::default(), &param_pairs(params)?)?;
+        Ok(Self {
+            policy: CorePid::new(p, n, d).map_err(to_py)?,
+            dt,
+            starts: vec![false; n],
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "PidPolicy(num_envs={}, obs_dim={}, dt={:?})",
+            self.policy.num_envs(),
+            self.policy.obs_dim(),
+            self.dt
+        )
+    }
+
+    /// Environments per call.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.policy.num_envs()
+    }
+
+    /// Entries per observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.policy.obs_dim()
+    }
+
+    /// Control period, s.
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The parameters, a new dict ("kp", "ki", "kd", "derivative_filter", "u_max").
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        params_dict(py, &self.policy.params().values())
+    }
+
+    /// Replaces the parameters named in `params`, checked first; the state is cleared.
+    ///
+    /// Raises:
+    ///     OutOfRangeError, UnknownNameError, DTypeError.
+    fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
+        let p = pid_with(*self.policy.params(), &param_pairs(Some(params))?)?;
+        self.policy =
+            CorePid::new(p, self.policy.num_envs(), self.policy.obs_dim()).map_err(to_py)?;
+        Ok(())
+    }
+
+    /// Integral term I of every (env, axis), V: a float64 (num_envs, 2) copy (|I| <=
+    /// u_max always, by the anti-windup).
+    #[getter]
+    fn integral<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let values = self.policy.state().iter().map(|s| s.integral).collect();
+        actions(py, values, self.policy.num_envs())
+    }
+
+    /// Clears the state of every environment, or where the bool `mask` (num_envs,) is True.
+    ///
+    /// Raises:
+    ///     DTypeError, ShapeError.
+    #[pyo3(signature = (mask = None))]
+    fn reset(&mut self, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mask = convert::mask(mask, self.policy.num_envs())?;
+        self.policy.reset(mask.as_deref()).map_err(to_py)
+    }
+
+    /// Advances every axis by one period and returns the normalized actions u / u_max,
+    /// float64 (num_envs, 2), for `obs` (real, (num_envs, obs_dim), read as float32).
+    ///
+    /// Before acting, the state of an environment is cleared where `reset_mask` (bool,
+    /// (num_envs,)) is True, and, if `detect_episode_starts`, where the observation's time
+    /// field is exactly 0 (the first observation of every episode). Everything is checked
+    /// first: an error changes no state.
+    ///
+    /// Raises:
+    ///     ShapeError, DTypeError, NonFiniteError (a NaN or infinite rate error).
+    #[pyo3(signature = (obs, reset_mask = None, detect_episode_starts = true))]
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        reset_mask: Option<&Bound<'py, PyAny>>,
+        detect_episode_starts: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (n, d) = (self.policy.num_envs(), self.policy.obs_dim());
+        let obs = observations(obs, n, d)?;
+        let mask = convert::mask(reset_mask, n)?;
+        let Self { policy, dt, starts } = self;
+        let dt = *dt;
+        let out = detached(py, || {
+            if detect_episode_starts {
+                observation::episode_starts(&obs, d, starts);
+            } else {
+                starts.fill(false);
+            }
+            if let Some(m) = &mask {
+                starts.iter_mut().zip(m).for_each(|(s, &m)| *s |= m);
+            }
+            // Act on a copy so that a bad observation leaves the state untouched.
+            let mut next = policy.clone();
+            next.reset(Some(starts))?;
+            let mut out = vec![0.0f64; n * AXES];
+            next.act(&obs, dt, &mut out)?;
+            *policy = next;
+            Ok(out)
+        })?;
+        actions(py, out, n)
+    }
+}
+
+/// A Python scenario override value as TOML: bool, int, float, str, or a dict of them
+/// (`{"min": a, "max": b}` ranges, `pitch`/`yaw` tables).
+fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
+    if let Ok(b) = obj.cast::<PyBool>() {
+        return Ok(toml::Value::Boolean(b.is_true()));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return obj.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
+            OUT_OF_RANGE_ERROR.err(format!("{key}: integer {obj} does not fit in 64 bits"))
+        });
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut table = toml::Table::new();
+        for (k, v) in d.iter() {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "{key}: table keys must be str, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let value = toml_value(&v, &format!("{key}.{k}"))?;
+            table.insert(k, value);
+        }
+        return Ok(toml::Value::Table(table));
+    }
+    if obj.is_instance_of::<PyFloat>() || obj.hasattr("__float__")? {
+        if let Ok(f) = obj.extract::<f64>() {
+            return Ok(toml::Value::Float(f));
+        }
+    }
+    Err(DTYPE_ERROR.err(format!(
+        "{key}: expected a bool, int, float, str or dict, got {}",
+        describe(obj)
+    )))
+}
+
+fn override_pairs(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, toml::Value)>> {
+    let Some(overrides) = overrides else {
+        return Ok(Vec::new());
+    };
+    overrides
+        .iter()
+        .map(|(k, v)| {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "overrides: keys must be str scenario keys, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let v = toml_value(&v, &k)?;
+            Ok((k, v))
+        })
+        .collect()
+}
+
+/// Per-instance parameter sets: `base` with `params[name][i]` for instance i.
+fn per_instance<T: Copy>(
+    base: T,
+    params: Option<&Bound<'_, PyDict>>,
+    n: usize,
+    names: &[&str],
+    set: impl Fn(&mut T, &str, f64) -> gimbal_core::Result<()>,
+) -> PyResult<Vec<T>> {
+    let Some(params) = params.filter(|p| !p.is_empty()) else {
+        return Ok(vec![base]);
+    };
+    let mut sets = vec![base; n];
+    let expected = format!("array of shape ({n},), one value per instance");
+    for (k, v) in params.iter() {
+        let name: String = k.extract().map_err(|_| {
+            DTYPE_ERROR.err(format!(
+                "params: keys must be str parameter names ({}), got {}",
+                names.join(", "),
+                describe(&k)
+            ))
+        })?;
+        let values = convert::real_array(&v, &name, &expected)?;
+        if values.shape != [n] {
+            return Err(shape_error(&name, &expected, &values.description));
+        }
+        for (p, &x) in sets.iter_mut().zip(&values.values) {
+            set(p, &name, x).map_err(to_py)?;
+        }
+    }
+    Ok(sets)
+}
+
+/// The Python view of the policy argument of `rollout`.
+fn controller(
+    policy: &Bound<'_, PyAny>,
+    params: Option<&Bound<'_, PyDict>>,
+    n: usize,
+) -> PyResult<Controller> {
+    if let Ok(ppc) = policy.cast::<PpcPolicy>() {
+        let base = *ppc.try_borrow()?.policy.law().params();
+        let sets = per_instance(base, params, n, &PPC_PARAM_NAMES, PpcParams::set)?;
+        return Ok(Controller::Ppc(sets));
+    }
+    if let Ok(pid) = policy.cast::<PidPolicy>() {
+        let base = *pid.try_borrow()?.policy.params();
+        let sets = per_instance(base, params, n, &PID_PARAM_NAMES, PidParams::set)?;
+        return Ok(Controller::Pid(sets));
+    }
+    Err(DTYPE_ERROR.err(format!(
+        "policy: expected a PpcPolicy or PidPolicy (gimbal_gym.policies.PPC / PID), got {}",
+        describe(policy)
+    )))
+}
+
+fn fields(names: Option<Vec<String>>) -> PyResult<Fields> {
+    let Some(names) = names else {
+        return Ok(Fields::ALL);
+    };
+    let mut f = Fields::NONE;
+    for name in &names {
+        f.enable(name).map_err(to_py)?;
+    }
+    Ok(f)
+}
+
+fn drawn_value(d: Drawn) -> Option<f64> {
+    match d {
+        Drawn::Fixed(v) => Some(v),
+        Drawn::Range { min, max } if min == max => Some(min),
+        Drawn::Range { .. } => None,
+    }
+}
+
+/// Per-instance seeds `(n,)`, integers >= 0.
+fn instance_seeds(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u64>>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    let expected = format!("integers >= 0 of shape ({n},)");
+    let a = convert::real_array(obj, "seeds", &expected)?;
+    if a.shape != [n] {
+        return Err(shape_error("seeds", &expected, &a.description));
+    }
+    a.values
+        .iter()
+        .map(|&v| {
+            if v >= 0.0 && v.fract() == 0.0 && v < 2f64.powi(53) {
+                Ok(v as u64)
+            } else {
+                Err(OUT_OF_RANGE_ERROR.err(format!("seeds: {v} is not an integer in [0, 2**53)")))
+            }
+        })
+        .collect::<PyResult<Vec<u64>>>()
+        .map(Some)
+}
+
+/// The dict `rollout` returns.
+fn trace_dict<'py>(py: Python<'py>, trace: Trace, s: &Scenario) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    let (t, n) = (trace.steps, trace.num_envs);
+    let axis = [t, n, AXES];
+    let env = [t, n];
+    let per_axis: [(&str, Vec<f64>); 8] = [
+        ("rate_error", trace.rate_error),
+        ("reference", trace.reference),
+        ("rate", trace.rate),
+        ("torque", trace.torque),
+        ("voltage", trace.voltage),
+        ("action", trace.action),
+        ("carrier_rate", trace.carrier_rate),
+        ("normalized_error", trace.normalized_error),
+    ];
+    for (name, values) in per_axis {
+        if !values.is_empty() {
+            dict.set_item(name, PyArray1::from_vec(py, values).reshape(axis)?)?;
+        }
+    }
+    if !trace.breach.is_empty() {
+        dict.set_item(
+            "breach",
+            PyArray1::from_vec(py, trace.breach).reshape(axis)?,
+        )?;
+    }
+    dict.set_item("time", PyArray1::from_vec(py, trace.time).reshape(env)?)?;
+    dict.set_item("ended", PyArray1::from_vec(py, trace.ended).reshape(env)?)?;
+    dict.set_item("dt", trace.dt)?;
+    dict.set_item("steps", t)?;
+    dict.set_item("num_envs", n)?;
+    let e = s.envelope();
+    let envelope = PyDict::new(py);
+    envelope.set_item("kappa1", e.kappa)?;
+    envelope.set_item("theta1", e.theta)?;
+    envelope.set_item("h_inf1", e.h_inf)?;
+    envelope.set_item("delta1", e.delta)?;
+    dict.set_item("envelope", envelope)?;
+    let kind = match s.reference {
+        ReferenceKind::Step => "step",
+        ReferenceKind::Sine => "sine",
+    };
+    dict.set_item("reference_kind", kind)?;
+    dict.set_item("reference_amplitude", s.reference_amplitude)?;
+    dict.set_item("disturbance_omega", drawn_value(s.disturbance_omega))?;
+    dict.set_item("u_max", s.u_max)?;
+    Ok(dict)
+}
+
+/// Runs a reference policy in closed loop on `num_envs` instances of a scenario for one
+/// episode, entirely in Rust, and returns every signal as numpy arrays.
+///
+/// Args:
+///     scenario_text: the scenario as TOML text (an `envs/*.toml` file's contents).
+///     overrides: None or a dict of scenario keys to values, applied before validation.
+///     policy: a PpcPolicy or PidPolicy; its parameters are used (its num_envs is not).
+///         PPC adopts the scenario's rate envelope (kappa1, theta1, h_inf1, delta1) and
+///         both adopt its u_max.
+///     num_envs: instances, >= 1; instance i is seeded `seed + i`.
+///     seed: integer in [0, 2**64).
+///     num_threads: physics worker threads, >= 1, or None for all cores. Results are
+///         bitwise identical for every value.
+///     params: None or a dict from parameter name to an array of shape (num_envs,): per
+///         instance values replacing the policy's (one gain candidate per instance).
+///     stop_at_first_end: stop after the step in which any episode ends early, instead of
+///         restarting that instance (same-step autoreset) and going on.
+///     fields: None (all) or the per-axis signals to record, from "rate_error",
+///         "reference", "rate", "torque", "voltage", "action", "carrier_rate",
+///         "normalized_error", "breach" (each (T, N, 2) float64, 16 T N bytes).
+///     seeds: None, or integers (num_envs,) >= 0: instance i's seed, replacing seed + i.
+///
+/// Returns:
+///     A dict: the recorded signals, each (T, num_envs, 2) (time-major; sample k is the
+///     state at t_k before action k, and the voltage applied over [t_k, t_k + dt));
+///     "time" and "ended" (T, num_envs); "dt", "steps", "num_envs"; and the scenario's
+///     "envelope" (dict of kappa1, theta1, h_inf1, delta1), "reference_kind" ("step" or
+///     "sine"), "reference_amplitude", "disturbance_omega" (None when drawn from a
+///     range) and "u_max".
+///
+/// Raises:
+///     ScenarioError, UnknownNameError, OutOfRangeError, ShapeError, DTypeError.
+#[pyfunction]
+#[pyo3(signature = (scenario_text, overrides, policy, num_envs, seed = 0, num_threads = None,
+                    params = None, stop_at_first_end = false, fields = None, seeds = None))]
+#[allow(clippy::too_many_arguments)]
+pub fn rollout<'py>(
+    py: Python<'py>,
+    scenario_text: &str,
+    overrides: Option<&Bound<'py, PyDict>>,
+    policy: &Bound<'py, PyAny>,
+    num_envs: i64,
+    seed: u64,
+    num_threads: Option<i64>,
+    params: Option<&Bound<'py, PyDict>>,
+    stop_at_first_end: bool,
+    fields: Option<Vec<String>>,
+    seeds: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = count(num_envs, "num_envs")?;
+    let threads = num_threads.map(|t| count(t, "num_threads")).transpose()?;
+    let pairs = override_pairs(overrides)?;
+    let controller = controller(policy, params, n)?;
+    let options = RolloutOptions {
+        end: if stop_at_first_end {
+            EpisodeEnd::StopAtFirstEnd
+        } else {
+            EpisodeEnd::Autoreset
+        },
+        fields: self::fields(fields)?,
+        seeds: instance_seeds(seeds, n)?,
+    };
+    let (trace, scenario) = detached(py, || {
+        let scenario = Scenario::parse(scenario_text, &pairs)?;
+        let parallelism = Parallelism::new(threads)?;
+        let trace = core_rollout::rollout(
+            scenario.clone(),
+            n,
+            parallelism,
+            seed,
+            &controller,
+            &options,
+        )?;
+        Ok((trace, scenario))
+    })?;
+    trace_dict(py, trace, &scenario)
+}
