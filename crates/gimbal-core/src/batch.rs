@@ -191,7 +191,7 @@ impl Batch {
     /// each finite and > 0.
     pub fn set_param_scale(&mut self, which: ParamScale, values: &[f64]) -> Result<()> {
         let name = which.name();
-        ensure_len(name, values, self.rate.len(), &self.axis_shape())?;
+        ensure_len(name, values, &[self.num_envs, AXES])?;
         ensure_finite(name, values)?;
         if let Some(i) = values.iter().position(|&v| v <= 0.0) {
             return Err(GimbalError::OutOfRange {
@@ -250,10 +250,8 @@ impl Batch {
         phase: &[f64],
         components: usize,
     ) -> Result<()> {
-        let n = self.rate.len() * components;
-        let shape = format!("({}, {AXES}, {components})", self.num_envs);
         for (name, v) in [("amplitude", amplitude), ("omega", omega), ("phase", phase)] {
-            ensure_len(name, v, n, &shape)?;
+            ensure_len(name, v, &[self.num_envs, AXES, components])?;
             ensure_finite(name, v)?;
         }
         self.components = components;
@@ -372,7 +370,7 @@ impl Batch {
     /// [`Batch::step`] for the instances where `active` is true (all if `None`); the others
     /// keep their state and clock, and their voltages are ignored (not even checked).
     pub fn step_active(&mut self, voltage: &[f64], active: Option<&[bool]>) -> Result<()> {
-        ensure_len("voltage", voltage, self.rate.len(), &self.axis_shape())?;
+        ensure_len("voltage", voltage, &[self.num_envs, AXES])?;
         self.check_mask(active)?;
         match active {
             None => ensure_finite("voltage", voltage)?,
@@ -485,10 +483,6 @@ impl Batch {
     fn update_coefficients(&mut self, i: usize) {
         let [sj, se, sr] = [0, 1, 2].map(|w| self.scales[w][i]);
         self.coefficients[i] = AxisCoefficients::new(&self.params[i % AXES], sj, se, sr);
-    }
-
-    fn axis_shape(&self) -> String {
-        format!("({}, {AXES})", self.num_envs)
     }
 
     fn env_shape_error(&self, name: &str, got: usize) -> GimbalError {

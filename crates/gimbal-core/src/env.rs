@@ -156,7 +156,7 @@ impl EnvBatch {
     /// and no instance advances.
     pub fn step(&mut self, actions: &[f64]) -> Result<()> {
         let n = self.num_envs();
-        ensure_len("action", actions, AXES * n, &format!("({n}, {AXES})"))?;
+        ensure_len("action", actions, &[n, AXES])?;
         ensure_finite("action", actions)?;
         let u_max = self.scenario.u_max;
         for (i, &a) in actions.iter().enumerate() {

@@ -75,14 +75,22 @@ pub fn ensure_finite(name: &str, values: &[f64]) -> Result<()> {
     }
 }
 
-/// Returns an error unless `values` has exactly `expected` elements.
-pub fn ensure_len(name: &str, values: &[f64], expected: usize, shape: &str) -> Result<()> {
+/// Returns an error unless `values` has as many elements as an array of `shape` (builds
+/// the message only on failure, so the hot path allocates nothing).
+pub fn ensure_len(name: &str, values: &[f64], shape: &[usize]) -> Result<()> {
+    let expected: usize = shape.iter().product();
     if values.len() == expected {
         Ok(())
     } else {
+        let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+        let dims = if dims.len() == 1 {
+            format!("({},)", dims[0])
+        } else {
+            format!("({})", dims.join(", "))
+        };
         Err(GimbalError::Shape {
             name: name.to_string(),
-            expected: format!("{shape} = {expected} values"),
+            expected: format!("{dims} = {expected} values"),
             got: format!("{} values", values.len()),
         })
     }
@@ -104,9 +112,9 @@ mod tests {
 
     #[test]
     fn length_check_reports_both_sizes() {
-        let msg = ensure_len("voltage", &[0.0; 3], 4, "(2, 2)")
+        let msg = ensure_len("voltage", &[0.0; 3], &[2, 2])
             .unwrap_err()
             .to_string();
-        assert!(msg.contains('4') && msg.contains('3'), "{msg}");
+        assert!(msg.contains("(2, 2) = 4") && msg.contains("got 3"), "{msg}");
     }
 }
