@@ -637,3 +637,17 @@ def test_float32_and_float64_actions_agree():
             obs = venv.step(random_actions(rng, 4).astype(dtype))[0]
         outs.append(bits(obs))
     assert outs[0] == outs[1]
+
+
+@settings(max_examples=25, deadline=None)
+@given(shape=st.lists(st.integers(0, 4), max_size=3), dtype=st.sampled_from(["f4", "f8", "i8"]))
+def test_any_wrong_action_shape_is_refused_and_changes_nothing(shape, dtype):
+    venv = GimbalVectorEnv(3, "paper-step-dr", num_threads=1, **FAST)
+    venv.reset(seed=0)
+    before = bits(venv.batch.obs)
+    if tuple(shape) == (3, 2):
+        venv.step(np.zeros(shape, dtype))
+        return
+    with pytest.raises(ShapeError, match=r"\(3, 2\)"):
+        venv.step(np.zeros(shape, dtype))
+    assert bits(venv.batch.obs) == before and (venv.sim.time == 0).all()

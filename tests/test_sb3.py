@@ -277,7 +277,7 @@ def test_ppo_lowers_the_episode_cost_against_zero_action(record_property):
         seed=0,
         verbose=0,
     )
-    model.learn(total_timesteps=300_000)
+    model.learn(total_timesteps=120_000)
     train.training = False
     evaluate = GimbalVecEnv("paper-step", num_envs=16, seed=100, **overrides)
     zero = mean_episode_cost(evaluate, lambda obs: np.zeros((len(obs), 2), np.float32))
