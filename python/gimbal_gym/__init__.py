@@ -43,6 +43,9 @@ from gimbal_gym._core import (
 )
 from gimbal_gym.envs import ENV_ID, GimbalEnv, GimbalVectorEnv, register_envs
 
+# Reference policies (PPC, PID) and Rust rollouts: `from gimbal_gym.policies import PPC, PID`.
+from gimbal_gym.policies import PID, PPC, rollout
+
 register_envs()
 __all__ += [
     "ENV_ID",
@@ -53,3 +56,4 @@ __all__ += [
     "ResetNeededError",
     "SimulatorView",
 ]
+__all__ += ["PID", "PPC", "rollout"]

@@ -13,6 +13,8 @@ __all__ = [
     "NonFiniteError",
     "OutOfRangeError",
     "PanicError",
+    "PidPolicy",
+    "PpcPolicy",
     "ResetNeededError",
     "ScenarioError",
     "ShapeError",
@@ -22,6 +24,14 @@ __all__ = [
     "UnknownNameError",
     "__version__",
     "_panic_for_tests",
+    "control_effort",
+    "disturbance_isolation",
+    "envelope_breaches",
+    "rollout",
+    "run_metrics",
+    "steady_state_error",
+    "step_info",
+    "tracking_errors",
 ]
 
 __version__: str
@@ -310,3 +320,141 @@ class SimulatorView:
 
     def plant_params(self, axis: int) -> dict[str, float]:
         """The Table 1 parameters of ``axis`` by symbol."""
+
+# Reference policies, rollouts and metrics (crates/gimbal-py/src/policies.rs, metrics.rs).
+
+@final
+class PpcPolicy:
+    """The paper's PPC on (num_envs, obs_dim) observations; use gimbal_gym.policies.PPC."""
+
+    def __new__(
+        cls, num_envs: int, obs_dim: int = 15, params: dict[str, float] | None = None
+    ) -> PpcPolicy:
+        """Core hand-designed defaults replaced by ``params`` (section 2 names)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Environments per call."""
+
+    @property
+    def obs_dim(self) -> int:
+        """Entries per observation."""
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The parameters by section 2 name."""
+
+    def set_params(self, params: dict[str, float]) -> None:
+        """Replace the named parameters (checked first)."""
+
+    def act(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Normalized actions (num_envs, 2) for observations (num_envs, obs_dim)."""
+
+@final
+class PidPolicy:
+    """The rate-error PID on (num_envs, obs_dim) observations; use gimbal_gym.policies.PID."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        obs_dim: int = 15,
+        dt: float = 1e-3,
+        params: dict[str, float] | None = None,
+    ) -> PidPolicy:
+        """Core defaults replaced by ``params`` (kp, ki, kd, derivative_filter, u_max)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Environments per call."""
+
+    @property
+    def obs_dim(self) -> int:
+        """Entries per observation."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The parameters by name."""
+
+    @property
+    def integral(self) -> NDArray[np.float64]:
+        """Integral term per (env, axis), V, (num_envs, 2)."""
+
+    def set_params(self, params: dict[str, float]) -> None:
+        """Replace the named parameters (checked first); clears the state."""
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Clear the state of all environments or where ``mask`` is True."""
+
+    def act(
+        self,
+        obs: ArrayLike,
+        reset_mask: ArrayLike | None = None,
+        detect_episode_starts: bool = True,
+    ) -> NDArray[np.float64]:
+        """One period: normalized actions (num_envs, 2); resets where masked or t == 0."""
+
+def rollout(
+    scenario_text: str,
+    overrides: dict[str, Any] | None,
+    policy: PpcPolicy | PidPolicy,
+    num_envs: int,
+    seed: int = 0,
+    num_threads: int | None = None,
+    params: dict[str, ArrayLike] | None = None,
+    stop_at_first_end: bool = False,
+    fields: list[str] | None = None,
+    seeds: ArrayLike | None = None,
+) -> dict[str, Any]:
+    """One closed-loop episode in Rust; (T, num_envs, 2) signals and scenario facts."""
+
+def run_metrics(
+    dt: float,
+    reference: ArrayLike,
+    rate: ArrayLike,
+    voltage: ArrayLike,
+    carrier_rate: ArrayLike | None = None,
+    *,
+    kappa1: float,
+    theta1: float,
+    h_inf1: float,
+    delta1: float,
+    amplitude: float,
+    step: bool = True,
+    final_window: float = 1.0,
+    settling_threshold: float = 0.02,
+    disturbance_omega: float | None = None,
+    isolation_periods: int = 1,
+    isolation_signal: str = "rate",
+) -> dict[str, Any]:
+    """Section 5 metrics of (T,) or (T, *batch) time-major series."""
+
+def step_info(
+    response: ArrayLike,
+    dt: float,
+    final_value: float | None = None,
+    settling_threshold: float = 0.02,
+) -> dict[str, float]:
+    """python-control's step_info on a (T,) response."""
+
+def tracking_errors(error: ArrayLike, dt: float) -> dict[str, float]:
+    """IAE, ISE, ITAE, RMSE and max |e| of a (T,) rate error."""
+
+def disturbance_isolation(
+    response: ArrayLike, disturbance: ArrayLike, dt: float, omega: float, periods: int = 1
+) -> dict[str, float]:
+    """Isolation and DIR at ``omega`` over the last ``periods`` whole periods."""
+
+def envelope_breaches(
+    error: ArrayLike, dt: float, *, kappa1: float, theta1: float, h_inf1: float, delta1: float
+) -> dict[str, float]:
+    """Breach count, rate, first time and max normalized error of a (T,) rate error."""
+
+def control_effort(voltage: ArrayLike) -> dict[str, float]:
+    """RMS and peak voltage of a (T,) series."""
+
+def steady_state_error(error: ArrayLike, dt: float, window: float, amplitude: float) -> float:
+    """Max |error| over the last ``window`` s, % of |amplitude|."""

@@ -191,7 +191,7 @@ fn periods(value: i64) -> PyResult<usize> {
 #[pyfunction]
 #[pyo3(signature = (dt, reference, rate, voltage, carrier_rate = None, *, kappa1, theta1,
                     h_inf1, delta1, amplitude, step = true, final_window = 1.0,
-                    settling_threshold = SETTLING_THRESHOLD, disturbance_omega = None,
+                    settling_threshold = 0.02, disturbance_omega = None,
                     isolation_periods = 1, isolation_signal = "rate"))]
 #[allow(clippy::too_many_arguments)]
 pub fn run_metrics<'py>(
@@ -275,7 +275,7 @@ pub fn run_metrics<'py>(
 /// Raises:
 ///     ShapeError, NonFiniteError, OutOfRangeError (dt <= 0, zero final value).
 #[pyfunction]
-#[pyo3(signature = (response, dt, final_value = None, settling_threshold = SETTLING_THRESHOLD))]
+#[pyo3(signature = (response, dt, final_value = None, settling_threshold = 0.02))]
 pub fn step_info<'py>(
     py: Python<'py>,
     response: &Bound<'py, PyAny>,

@@ -122,7 +122,7 @@ pub struct PpcPolicy {
 #[pymethods]
 impl PpcPolicy {
     #[new]
-    #[pyo3(signature = (num_envs, obs_dim = BASE_DIM as i64, params = None))]
+    #[pyo3(signature = (num_envs, obs_dim = 15, params = None))]
     fn new(num_envs: i64, obs_dim: i64, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
         let p = ppc_with(PpcParams::default(), &param_pairs(params)?)?;
@@ -211,7 +211,7 @@ pub struct PidPolicy {
 #[pymethods]
 impl PidPolicy {
     #[new]
-    #[pyo3(signature = (num_envs, obs_dim = BASE_DIM as i64, dt = 1e-3, params = None))]
+    #[pyo3(signature = (num_envs, obs_dim = 15, dt = 1e-3, params = None))]
     fn new(
         num_envs: i64,
         obs_dim: i64,

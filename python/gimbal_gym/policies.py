@@ -1,0 +1,432 @@
+"""The reference policies of DESIGN.md section 2, PPC and PID, and closed-loop rollouts.
+
+    from gimbal_gym.policies import PPC, PID, rollout
+
+    ppc = PPC()                       # tuned default gains (default_gains.toml)
+    ppc.params                        # {"k1": ..., "k2": ..., "kappa1": ..., ...}
+    action = ppc(obs)                 # obs (obs_dim,) -> (2,), or (N, obs_dim) -> (N, 2)
+
+    pid = PID(kp=2.0)                 # tuned defaults with kp replaced
+    action = pid(obs, reset_mask=dones)
+
+    run = rollout(PPC(), "paper-step-dr", num_envs=1000, seed=0)
+    run.rate_error.shape              # (5000, 1000, 2): (time, instance, axis), rad/s
+
+Both policies are implemented in Rust (``gimbal_gym._core.PpcPolicy`` / ``PidPolicy``) and
+see only what an agent sees: the observation of ``gimbal_gym`` environments (layout in
+``gimbal-core``'s ``observation.rs``: per axis a, rate error ``7a``, reference ``7a+1``, rate
+``7a+2``, torque ``7a+3``, envelope bound ``7a+4``, normalized error ``7a+5``, previous action
+``7a+6``; time since reset at index 14). They return normalized actions u / u_max in
+[-1, 1] as float64 arrays, exactly what the Rust rollout applies, so feeding a policy the
+observations of an environment reproduces :func:`rollout` bit for bit.
+
+Default gains come from ``default_gains.toml`` beside this file, written by
+``benchmarks/tune.py`` (a seeded search with the same budget for both policies; see the
+README). Keyword arguments replace single parameters. PPC's rate envelope (kappa1,
+theta1, h_inf1, delta1) defaults to the paper scenarios' (10 /s, 0.1, 0.03 rad/s, 1);
+:func:`rollout` makes PPC adopt the scenario's envelope and both policies its u_max.
+
+Errors: a parameter out of range (k <= 0, delta <= 0, kappa <= 0, h_inf <= 0, u_max <= 0,
+a negative PID gain, NaN) raises :class:`gimbal_gym.OutOfRangeError` (a ValueError) when
+the policy is built or the parameter set, before any step; an unknown name raises
+:class:`gimbal_gym.UnknownNameError`; observations of the wrong shape (a policy built for
+N environments given M != N) raise :class:`gimbal_gym.ShapeError` (a ValueError).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gimbal_gym import _core
+from gimbal_gym._core import ShapeError
+from gimbal_gym.envs import load_scenario
+
+__all__ = [
+    "DEFAULT_GAINS_PATH",
+    "PID",
+    "PID_PARAM_NAMES",
+    "PPC",
+    "PPC_PARAM_NAMES",
+    "Rollout",
+    "default_gains",
+    "rollout",
+]
+
+#: The section 2 parameter names of PPC, in order.
+PPC_PARAM_NAMES = (
+    "k1",
+    "k2",
+    "kappa1",
+    "theta1",
+    "h_inf1",
+    "delta1",
+    "kappa2",
+    "theta2",
+    "h_inf2",
+    "delta2",
+    "u_max",
+)
+#: The parameter names of PID, in order.
+PID_PARAM_NAMES = ("kp", "ki", "kd", "derivative_filter", "u_max")
+
+#: The tuned default gains, written by ``benchmarks/tune.py``.
+DEFAULT_GAINS_PATH = Path(__file__).with_name("default_gains.toml")
+
+_OBS_DIM = 15
+
+
+def default_gains(path: str | os.PathLike[str] = DEFAULT_GAINS_PATH) -> dict[str, dict[str, float]]:
+    """The ``[ppc]`` and ``[pid]`` tables of a gains file (by default the shipped one).
+
+    Only parameters the file names are returned; the others keep the core's defaults.
+    Without the file (a source tree before ``benchmarks/tune.py`` first ran) both tables
+    are empty: the core's hand-designed defaults apply.
+    """
+    try:
+        with open(path, "rb") as f:
+            table = tomllib.load(f)
+    except FileNotFoundError:
+        return {"ppc": {}, "pid": {}}
+    gains: dict[str, dict[str, float]] = {}
+    for policy, names in (("ppc", PPC_PARAM_NAMES), ("pid", PID_PARAM_NAMES)):
+        section = table.get(policy, {})
+        unknown = sorted(set(section) - set(names))
+        if unknown:
+            raise _core.UnknownNameError(
+                f"{path}: [{policy}] has unknown parameters {unknown}; valid: {list(names)}"
+            )
+        gains[policy] = {k: float(v) for k, v in section.items()}
+    return gains
+
+
+def _as_batch(obs: ArrayLike) -> tuple[NDArray[Any], bool]:
+    """``obs`` as a 2-D array and whether it was a single observation."""
+    array = np.asarray(obs)
+    if array.ndim == 1:
+        return array[np.newaxis, :], True
+    if array.ndim == 2:
+        return array, False
+    raise ShapeError(
+        f"obs: expected one observation (obs_dim,) or a batch (num_envs, obs_dim), "
+        f"got an array of shape {array.shape}"
+    )
+
+
+class _Policy:
+    """What PPC and PID share: defaults, params, and the batch size fixed once."""
+
+    _names: tuple[str, ...]
+    _section: str
+
+    def __init__(self, num_envs: int | None, obs_dim: int | None, params: Mapping[str, float]):
+        defaults = default_gains().get(self._section, {})
+        self._params = {**defaults, **{k: float(v) for k, v in params.items()}}
+        # Build a one-environment policy now, so bad parameters fail here.
+        probe = self._make(1, _OBS_DIM if obs_dim is None else obs_dim, self._params)
+        self._params = dict(probe.params)
+        self._num_envs = num_envs
+        self._obs_dim = obs_dim
+        self._inner: Any = None
+        if num_envs is not None and obs_dim is not None:
+            self._inner = self._make(num_envs, obs_dim, self._params)
+
+    def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
+        raise NotImplementedError
+
+    @property
+    def params(self) -> dict[str, float]:
+        """A copy of every parameter, by name (SI units)."""
+        return dict(self._params)
+
+    def set_params(self, **params: float) -> None:
+        """Replaces the named parameters; all are checked first, so an error changes
+        nothing (raises OutOfRangeError, UnknownNameError)."""
+        merged = {**self._params, **{k: float(v) for k, v in params.items()}}
+        probe = self._make(1, _OBS_DIM if self._obs_dim is None else self._obs_dim, merged)
+        self._params = dict(probe.params)
+        if self._inner is not None:
+            self._inner = self._make(self._num_envs or 1, self._obs_dim or _OBS_DIM, self._params)
+
+    @property
+    def num_envs(self) -> int | None:
+        """Environments per call; None until the first call fixes it."""
+        return self._num_envs
+
+    @property
+    def obs_dim(self) -> int | None:
+        """Entries per observation; None until the first call fixes it."""
+        return self._obs_dim
+
+    def _batch_for(self, obs: ArrayLike) -> tuple[NDArray[Any], bool]:
+        batch, single = _as_batch(obs)
+        n, dim = batch.shape
+        if dim < _OBS_DIM:
+            raise ShapeError(
+                f"obs: expected observations of at least {_OBS_DIM} entries (the layout of "
+                f"gimbal_gym environments), got shape {np.shape(obs)}"
+            )
+        if self._num_envs is None:
+            self._num_envs = n
+        if self._obs_dim is None:
+            self._obs_dim = dim
+        if n != self._num_envs:
+            what = "a single observation" if single else f"{n} observations"
+            raise ShapeError(
+                f"obs: this {type(self).__name__} was built for {self._num_envs} "
+                f"environment(s) but got {what} (shape {np.shape(obs)}); make one policy "
+                f"per batch size"
+            )
+        if self._inner is None:
+            self._inner = self._make(self._num_envs, self._obs_dim, self._params)
+        return batch, single
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v:.6g}" for k, v in self._params.items())
+        return f"{type(self).__name__}(num_envs={self._num_envs}, {params})"
+
+
+class PPC(_Policy):
+    """The paper's Prescribed Performance Controller (DESIGN.md section 2), stateless.
+
+    Per axis, with t the observation's time since reset::
+
+        h1 = csch(kappa1 t + theta1) + h_inf1 ;  mu1 = e1 / h1
+        a2 = -k1 ln((mu1 + delta1) / (delta1 - mu1))        virtual torque, N·m
+        h2 = csch(kappa2 t + theta2) + h_inf2 ;  mu2 = (x2 - a2) / h2
+        u  = -k2 ln((mu2 + delta2) / (delta2 - mu2)), limited to +-u_max   V
+
+    Where |mu| >= delta (a breach) the logarithm is taken as +-inf, its limit: the
+    voltage is +-u_max against the error, never NaN.
+
+    Args:
+        num_envs: environments per call; None (default) fixes it at the first call, a
+            single observation (obs_dim,) counting as one.
+        obs_dim: entries per observation (>= 15); None takes it from the first call.
+        **params: section 2 names (k1, k2 in N·m and V; kappa in 1/s; theta, delta
+            dimensionless; h_inf1 in rad/s, h_inf2 in N·m; u_max in V) replacing the
+            tuned defaults.
+    """
+
+    _names = PPC_PARAM_NAMES
+    _section = "ppc"
+
+    def __init__(self, num_envs: int | None = None, *, obs_dim: int | None = None, **params: float):
+        super().__init__(num_envs, obs_dim, params)
+
+    def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
+        return _core.PpcPolicy(num_envs, obs_dim, dict(params))
+
+    def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Normalized actions for ``obs``: (obs_dim,) -> (2,), (N, obs_dim) -> (N, 2)."""
+        batch, single = self._batch_for(obs)
+        action = self._inner.act(batch)
+        return action[0] if single else action
+
+    @property
+    def core(self) -> _core.PpcPolicy:
+        """The Rust policy (what :func:`rollout` runs); built at the first call."""
+        return self._inner or self._make(1, self._obs_dim or _OBS_DIM, self._params)
+
+
+class PID(_Policy):
+    """A discrete PID on the rate error x_d - x1 (DESIGN.md section 2), per axis.
+
+    ``P = kp r``, filtered derivative ``kd s / (1 + tau s)`` (backward Euler, no kick after
+    reset), integral by backward Euler with conditional-integration anti-windup (|I| <=
+    u_max), output limited to +-u_max, normalized by u_max.
+
+    Episode ends: the state of an environment is cleared before acting
+
+    * where ``reset_mask`` is True (e.g. the ``dones`` of the previous vector-env step:
+      the observation passed is then the first of a new episode), and
+    * if ``detect_episode_starts`` (default True), where the observation's time field is
+      exactly 0, which every environment writes at the first observation of an episode
+      (so the state resets on its own with Gymnasium's next-step and same-step autoreset
+      alike).
+
+    Args:
+        num_envs: environments per call; None (default) fixes it at the first call.
+        dt: control period, s (the environment's, default 1e-3).
+        obs_dim: entries per observation; None takes it from the first call.
+        detect_episode_starts: reset on observations whose time is 0 (see above).
+        **params: kp (V per rad/s), ki (V per rad), kd (V·s per rad/s),
+            derivative_filter (tau, s), u_max (V), replacing the tuned defaults.
+    """
+
+    _names = PID_PARAM_NAMES
+    _section = "pid"
+
+    def __init__(
+        self,
+        num_envs: int | None = None,
+        *,
+        dt: float = 1e-3,
+        obs_dim: int | None = None,
+        detect_episode_starts: bool = True,
+        **params: float,
+    ):
+        self._dt = float(dt)
+        self.detect_episode_starts = detect_episode_starts
+        super().__init__(num_envs, obs_dim, params)
+
+    def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
+        return _core.PidPolicy(num_envs, obs_dim, self._dt, dict(params))
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return self._dt
+
+    def __call__(self, obs: ArrayLike, reset_mask: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Advance one period and return normalized actions: (obs_dim,) -> (2,),
+        (N, obs_dim) -> (N, 2). ``reset_mask``: None, or bool (N,) (a bool for a single
+        observation): clear those environments' state first."""
+        batch, single = self._batch_for(obs)
+        if reset_mask is not None:
+            reset_mask = np.atleast_1d(np.asarray(reset_mask))
+        action = self._inner.act(batch, reset_mask, self.detect_episode_starts)
+        return action[0] if single else action
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Clear the state of every environment, or where the bool ``mask`` is True."""
+        if self._inner is not None:
+            self._inner.reset(None if mask is None else np.atleast_1d(np.asarray(mask)))
+
+    @property
+    def integral(self) -> NDArray[np.float64] | None:
+        """The integral term of every (env, axis), V, (num_envs, 2); None before the
+        first call."""
+        return None if self._inner is None else self._inner.integral
+
+    @property
+    def core(self) -> _core.PidPolicy:
+        """The Rust policy (what :func:`rollout` runs); built at the first call."""
+        return self._inner or self._make(1, self._obs_dim or _OBS_DIM, self._params)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """The recorded signals of one :func:`rollout` (units: rad/s, N·m, V, s).
+
+    Per-axis signals are (T, num_envs, 2) float64 (``breach`` bool), time-major: sample k
+    is the state at t_k before action k, and the voltage applied over [t_k, t_k + dt).
+    ``time`` and ``ended`` are (T, num_envs). Attribute access reaches the signals:
+    ``run.rate_error`` is ``run.signals["rate_error"]``.
+    """
+
+    scenario: str
+    overrides: dict[str, Any]
+    policy: str
+    params: dict[str, float]
+    dt: float
+    steps: int
+    num_envs: int
+    seed: int
+    signals: dict[str, NDArray[Any]]
+    time: NDArray[np.float64]
+    ended: NDArray[np.bool_]
+    envelope: dict[str, float]
+    reference_kind: str
+    reference_amplitude: float
+    disturbance_omega: float | None
+    u_max: float
+
+    def __getattr__(self, name: str) -> NDArray[Any]:
+        signals = self.__dict__.get("signals", {})
+        if name in signals:
+            return signals[name]
+        raise AttributeError(
+            f"{name!r}: not a field of Rollout nor a recorded signal ({sorted(signals)})"
+        )
+
+    def bound(self) -> NDArray[np.float64]:
+        """The envelope half-width delta1 h1(t) at every sample, rad/s, (T, num_envs)."""
+        e = self.envelope
+        x = e["kappa1"] * self.time + e["theta1"]
+        return e["delta1"] * (1.0 / np.sinh(x) + e["h_inf1"])
+
+
+def rollout(
+    policy: PPC | PID,
+    scenario: str | os.PathLike[str] = "paper-step",
+    *,
+    num_envs: int = 1,
+    seed: int = 0,
+    num_threads: int | None = None,
+    params: Mapping[str, ArrayLike] | None = None,
+    stop_at_first_end: bool = False,
+    fields: Sequence[str] | None = None,
+    seeds: ArrayLike | None = None,
+    **overrides: Any,
+) -> Rollout:
+    """Run ``policy`` in closed loop on ``num_envs`` instances of ``scenario`` for one
+    episode, entirely in Rust (no Python per step), and return every signal.
+
+    Args:
+        policy: a PPC or PID; its parameters are used. PPC adopts the scenario's rate
+            envelope and both adopt its u_max.
+        scenario: a name in ``envs/`` or a path to a TOML file (as the environments
+            take it: :func:`gimbal_gym.envs.load_scenario`).
+        num_envs: instances; instance i is seeded ``seed + i``.
+        seed: the base seed (>= 0).
+        num_threads: physics threads (None: all cores); results do not depend on it.
+        params: per-instance parameters, name -> array (num_envs,), replacing the
+            policy's (one gain candidate per instance, as ``benchmarks/tune.py`` uses).
+        stop_at_first_end: stop when any episode ends early instead of restarting it.
+        fields: signals to record (default all): rate_error, reference, rate, torque,
+            voltage, action, carrier_rate, normalized_error, breach.
+        seeds: None, or one integer seed per instance (num_envs,), replacing seed + i.
+        **overrides: scenario keys, e.g. ``perturbation=0.5``, ``dt=1e-4``,
+            ``disturbance_phase={"min": -3.14, "max": 3.14}``.
+    """
+    text = load_scenario(scenario)
+    out = _core.rollout(
+        text,
+        dict(overrides),
+        policy.core,
+        num_envs,
+        seed,
+        num_threads,
+        None if params is None else {k: np.asarray(v, dtype=np.float64) for k, v in params.items()},
+        stop_at_first_end,
+        None if fields is None else list(fields),
+        None if seeds is None else np.asarray(seeds),
+    )
+    meta = {
+        "dt",
+        "steps",
+        "num_envs",
+        "time",
+        "ended",
+        "envelope",
+        "reference_kind",
+        "reference_amplitude",
+        "disturbance_omega",
+        "u_max",
+    }
+    return Rollout(
+        scenario=os.fspath(scenario),
+        overrides=dict(overrides),
+        policy=type(policy).__name__,
+        params=policy.params,
+        dt=out["dt"],
+        steps=out["steps"],
+        num_envs=out["num_envs"],
+        seed=seed,
+        signals={k: v for k, v in out.items() if k not in meta},
+        time=out["time"],
+        ended=out["ended"],
+        envelope=out["envelope"],
+        reference_kind=out["reference_kind"],
+        reference_amplitude=out["reference_amplitude"],
+        disturbance_omega=out["disturbance_omega"],
+        u_max=out["u_max"],
+    )
