@@ -1,6 +1,7 @@
 # gimbal-gym developer entry points. Needs Rust (cargo) and Python 3.11 (python3 -m venv).
 #
 #   make demo   set up .venv, build the release extension, run python -m gimbal_gym.demo
+#               (throughput) and gimbal-gym reproduce (the paper's experiments, out/reproduce)
 #   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check and pytest
 #   make dev    set up and (re)build the extension only
 #   make clean  remove .venv and the built extension (cargo clean removes target/)
@@ -45,6 +46,8 @@ dev: $(EXTENSION)
 
 demo: $(EXTENSION)
 	"$(PYTHON)" -m gimbal_gym.demo
+	"$(VENV)/bin/gimbal-gym" reproduce --out out/reproduce
+	@echo "The paper reproduced: $(abspath out/reproduce)/report.md (committed copy: docs/reproduce/report.md)"
 
 test: $(EXTENSION)
 	cargo fmt --all --check

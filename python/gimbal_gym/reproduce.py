@@ -94,6 +94,7 @@ class Result:
     band: NDArray[np.float64]  # (3, T): 5 %, 50 %, 95 % of e1 over instances and axes
     seconds: float
     identical_instances: bool
+    detail: dict[str, float]  # instance 0, pitch: see first_instance_detail
 
 
 def experiments(num_envs: int, fine_envs: int, seconds: float | None) -> list[Experiment]:
@@ -168,6 +169,29 @@ def late_max_normalized_error(run: Rollout) -> NDArray[np.float64]:
     return np.where(late[:, :, None], ratio, 0.0).max(axis=0)
 
 
+def first_instance_detail(run: Rollout) -> dict[str, float]:
+    """Of instance 0, pitch axis: the largest |e1|/bound over [0.5, 1.5) s and from 1.5 s
+    on, the first breach at t >= 0.5 s, and the first sign change at t >= 0.5 s of the
+    relative rate v = x1 + w (where the bearing sticks or reverses: Stribeck friction)."""
+    t = run.time[:, 0]
+    nu = np.abs(run.signals["rate_error"][:, 0, 0]) / run.bound()[:, 0]
+    early = (t >= TRANSIENT) & (t < 1.5)
+    after = t >= 1.5
+
+    def first(mask: NDArray[np.bool_]) -> float:
+        idx = np.flatnonzero(mask)
+        return float(t[idx[0]]) if idx.size else math.nan
+
+    v = run.signals["rate"][:, 0, 0] + run.signals["carrier_rate"][:, 0, 0]
+    crossing = np.r_[False, np.sign(v[1:]) != np.sign(v[:-1])]
+    return {
+        "max_nu_0.5_1.5": float(nu[early].max()) if early.any() else math.nan,
+        "max_nu_after_1.5": float(nu[after].max()) if after.any() else math.nan,
+        "first_late_breach": first((nu >= 1.0) & (t >= TRANSIENT)),
+        "first_late_v_crossing": first(crossing & (t >= TRANSIENT)),
+    }
+
+
 def late_breach_rate(run: Rollout) -> NDArray[np.float64]:
     """Fraction of samples with t >= TRANSIENT outside the envelope, per (instance, axis)."""
     late = run.time >= TRANSIENT
@@ -211,6 +235,7 @@ def evaluate(exp: Experiment, policy_name: str, seed: int, num_threads: int | No
         band=band,
         seconds=time.perf_counter() - started,
         identical_instances=identical,
+        detail=first_instance_detail(run),
     )
 
 
@@ -449,6 +474,7 @@ def report(
     fine_pid = by(results, "fig5-0.1ms", "PID")
     coarse = by(results, "fig5", "PPC")
     paper = by(results, "fig5-paper", "PPC")
+    hand_paper = by(results, "fig5-paper-0.1ms", "PPC hand-designed").detail
     steady = float(coarse.bound[-1])
     a = control_period_analysis(steady, 1e-3)
     a_fine = control_period_analysis(steady, 1e-4)
@@ -493,7 +519,9 @@ def report(
         "* Both sets of gains come from `benchmarks/tune.py` (recorded in "
         "`python/gimbal_gym/default_gains.toml`): the same seeded cross-entropy search with "
         f"the same number of candidate evaluations ({search.get('evaluations_per_policy')} "
-        "each) on nominal `paper-step`, minimizing ITAE plus 1 rad·s per breached sample.",
+        f"each) on `paper-step`, its nominal plant and {search.get('robust_draws')} fixed "
+        "perturbed plants (50 % perturbation), minimizing ITAE plus 1 rad·s per breached "
+        "sample; the winners were checked on 1000 held-out `paper-step-dr` instances.",
         "* Voltage limit 10 V; 1 ms control period (the paper's T) unless stated.",
         "* `fig5` draws the disturbance phase per instance and axis from U[-pi, pi]: with "
         "the paper's fixed phase all nominal instances are identical "
@@ -552,7 +580,21 @@ def report(
         "",
         "The hand-designed gains are the core's operating-point design (`PpcParams::default`:"
         " least local gain at the friction operating point, torque loop at half its 1 ms "
-        "deadbeat gain). Figure `fig5-0.1ms.png` shows the three.",
+        "deadbeat gain). Figures `fig5-0.1ms.png` and `fig5-paper-0.1ms.png` show the three.",
+        "",
+        "At 0.1 ms the relay cycle is gone, but PPC still does not hold the envelope for "
+        "the whole 5 s episode. With the exact paper set-up and the hand-designed gains, "
+        f"max |e1|/bound is {fmt(hand_paper['max_nu_0.5_1.5'], '.3g')} over 0.5-1.5 s "
+        "(inside, as `cargo run --release -p gimbal-core --example ppc_control_period` "
+        "shows on its 1.5 s run) but "
+        f"{fmt(hand_paper['max_nu_after_1.5'], '.3g')} afterwards: the first breach after "
+        f"the transient is at t = {fmt(hand_paper['first_late_breach'], '.4g')} s, just "
+        "before the relative rate v = x1 + w of the bearing first changes sign at t = "
+        f"{fmt(hand_paper['first_late_v_crossing'], '.4g')} s (w = sin(3t - 0.5) reaches "
+        "-1 rad/s there). Near v = 0 the friction torque leaves its slip value (Stribeck "
+        "rise to F_s = 0.3 N·m, then sticking and reversal), and a law without integral "
+        "action can only answer with a larger error. So the failure at 1 ms is the sampling "
+        "limit above, and at any period the stick-slip crossings of v add a second one.",
         "",
         "## Metrics",
         "",
