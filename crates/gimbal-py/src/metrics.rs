@@ -15,6 +15,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, shape_error, shape_str, RealArray};
+
+// The Python signatures spell the default settling band as the literal 0.02 (so that the
+// stub checker sees it); keep it the core's.
+const _: () = assert!(SETTLING_THRESHOLD == 0.02);
 use crate::errors::{detached, to_py, OUT_OF_RANGE_ERROR};
 
 /// A time-major real array: `(T,)` or `(T, *batch)`, with T >= 1.
