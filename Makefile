@@ -20,7 +20,7 @@ PACKAGES := $(VENV)/.installed-requirements
 EXTENSION := $(VENV)/.built-extension
 RUST_INPUTS := Cargo.toml Cargo.lock pyproject.toml \
 	$(shell find crates -name '*.rs' -o -name Cargo.toml)
-PY_DIRS := $(wildcard python tests benchmarks)
+PY_DIRS := $(wildcard python tests benchmarks examples)
 
 # cargo and maturin must see the same PyO3 configuration, or each would invalidate the
 # other's build of pyo3 (its build script reruns when these change). The venv's Python is

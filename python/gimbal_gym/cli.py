@@ -1,6 +1,9 @@
 """The ``gimbal-gym`` console script: one subcommand per task.
 
     gimbal-gym reproduce --out DIR [--num-envs 1000] [--seed 0] [--seconds S]
+    gimbal-gym train --algo ppo|sac --scenario S --timesteps N --out DIR
+    gimbal-gym evaluate --scenario S --policy ppc --policy pid --policy sb3:PATH --out DIR
+    gimbal-gym sweep --scenario S --policy ... --grid KEY=V1,V2 ... --out DIR [--backend ray]
 
 Each subcommand is registered by an ``add_<name>(subparsers)`` function listed in
 :data:`SUBCOMMANDS`, which adds its parser and sets ``handler`` to a function taking the
@@ -18,6 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from gimbal_gym import GimbalError, __version__
+from gimbal_gym.evaluate import add_evaluate
+from gimbal_gym.sweep import add_sweep
+from gimbal_gym.train import add_train
 
 
 def _positive_int(text: str) -> int:
@@ -88,7 +94,7 @@ def reproduce(args: argparse.Namespace) -> int:
 
 
 #: The subcommands, in the order ``--help`` lists them.
-SUBCOMMANDS: list[Callable[[Any], None]] = [add_reproduce]
+SUBCOMMANDS: list[Callable[[Any], None]] = [add_reproduce, add_evaluate, add_sweep, add_train]
 
 
 def build_parser() -> argparse.ArgumentParser:

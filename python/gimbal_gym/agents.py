@@ -1,0 +1,314 @@
+"""Learned agents as batched policies: stable-baselines3 models loaded from what
+``gimbal-gym train`` writes, and closed-loop rollouts of any Python policy that face
+exactly the plants and disturbances of :func:`gimbal_gym.policies.rollout`.
+
+    agent = load_agent("agents/ppo-paper-step-dr")   # the train directory, or a model .zip
+    agent.check(obs_dim=15)                          # AgentError if the spaces do not match
+    run = python_rollout(agent, "paper-step-dr", seeds=np.arange(1000))
+
+An agent is read from bytes (the model zip and, when present, the ``vecnormalize.pkl``
+beside it), so it can be shipped to Ray workers and hashed; its SHA-256 identifies it in
+evaluation and sweep results. It acts deterministically (``predict(deterministic=True)``)
+on observations normalized by the frozen VecNormalize statistics, with torch limited to
+one thread while it acts, so its actions do not depend on the machine's core count.
+
+:func:`python_rollout` steps a :class:`gimbal_gym.EnvBatch` with one policy call per
+control period for the whole batch and records the same signals, sampled the same way, as
+the Rust rollout; fed PPC it reproduces :func:`gimbal_gym.policies.rollout` bit for bit
+(tested), so a learned agent and the reference policies are compared on the same plants.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import pickle
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gimbal_gym._core import EnvBatch, GimbalError
+from gimbal_gym.envs import load_scenario
+from gimbal_gym.policies import Rollout
+
+__all__ = ["Agent", "AgentError", "load_agent", "python_rollout"]
+
+MODEL_FILE = "model.zip"
+NORMALIZATION_FILE = "vecnormalize.pkl"
+TRAIN_FILE = "train.json"
+#: Rollout signals the evaluation needs.
+SIGNALS = ("rate_error", "reference", "rate", "voltage", "carrier_rate")
+
+
+class AgentError(GimbalError, ValueError):
+    """A learned agent cannot be used: its files are missing or unreadable, or it was made
+    for other observation or action spaces than the scenario's."""
+
+
+@dataclass(frozen=True)
+class AgentFiles:
+    """The bytes of a saved agent: model zip, optional VecNormalize pickle, its train.json."""
+
+    name: str
+    model: bytes
+    normalization: bytes | None
+    train_record: dict[str, Any] | None
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 over the model and normalization bytes (what decides its actions)."""
+        digest = hashlib.sha256(self.model)
+        digest.update(b"\0" if self.normalization is None else self.normalization)
+        return digest.hexdigest()
+
+
+def read_agent_files(path: str | os.PathLike[str]) -> AgentFiles:
+    """Reads a saved agent: a directory written by ``gimbal-gym train`` (``model.zip``,
+    ``vecnormalize.pkl`` if the run normalized, ``train.json``) or a model ``.zip`` (with
+    ``vecnormalize.pkl`` and ``train.json`` taken from its directory when there).
+
+    Raises:
+        AgentError: the path or the model file does not exist or cannot be read.
+    """
+    p = Path(path)
+    if p.is_dir():
+        model_path, folder = p / MODEL_FILE, p
+    else:
+        model_path, folder = p, p.parent
+    if not model_path.is_file():
+        problem = f"the directory has no {MODEL_FILE}" if p.is_dir() else "no such file"
+        raise AgentError(
+            f"sb3 agent {os.fspath(p)!r}: {problem} (give the directory written by "
+            "`gimbal-gym train` or a model .zip)"
+        )
+    try:
+        model = model_path.read_bytes()
+        norm_path = folder / NORMALIZATION_FILE
+        normalization = norm_path.read_bytes() if norm_path.is_file() else None
+        train_path = folder / TRAIN_FILE
+        record = json.loads(train_path.read_text("utf-8")) if train_path.is_file() else None
+    except (OSError, ValueError) as e:
+        raise AgentError(f"sb3 agent {os.fspath(p)!r} cannot be read: {e}") from e
+    name = folder.name if p.is_dir() or model_path.name == MODEL_FILE else model_path.stem
+    return AgentFiles(name or model_path.stem, model, normalization, record)
+
+
+class Agent:
+    """A stable-baselines3 model as a batched policy: ``agent(obs)`` maps float32
+    observations (N, obs_dim) to normalized voltages (N, 2) in [-1, 1].
+
+    Build it with :func:`load_agent`. ``algo`` is the SB3 class name; ``obs_dim`` the
+    observation size it was trained on.
+    """
+
+    def __init__(self, files: AgentFiles):
+        self.files = files
+        self.name = files.name
+        self.sha256 = files.sha256
+        self._model, self.algo = _load_model(files)
+        self._normalization = _load_normalization(files)
+        space = self._model.observation_space
+        if len(space.shape) != 1:
+            raise AgentError(
+                f"sb3 agent {files.name!r}: expected a flat Box observation space, got {space}"
+            )
+        self.obs_dim = int(space.shape[0])
+        action = self._model.action_space
+        if getattr(action, "shape", None) != (2,) or not (
+            np.all(np.asarray(action.low) == -1.0) and np.all(np.asarray(action.high) == 1.0)
+        ):
+            raise AgentError(
+                f"sb3 agent {files.name!r}: its action space is {action}, but gimbal_gym "
+                "environments take Box(-1, 1, (2,)) (normalized pitch and yaw voltages)"
+            )
+        if self._normalization is not None:
+            mean_shape = np.shape(self._normalization.obs_rms.mean)
+            if mean_shape != (self.obs_dim,):
+                raise AgentError(
+                    f"sb3 agent {files.name!r}: its normalization statistics have shape "
+                    f"{mean_shape}, its model observations ({self.obs_dim},)"
+                )
+
+    @property
+    def label(self) -> str:
+        """A short name for tables: algorithm and agent name."""
+        return f"{self.algo} {self.name}"
+
+    def check(self, obs_dim: int, what: str = "the scenario") -> None:
+        """Raises AgentError unless the agent takes observations of ``obs_dim`` entries."""
+        if obs_dim != self.obs_dim:
+            raise AgentError(
+                f"sb3 agent {self.name!r} was trained on observations of {self.obs_dim} "
+                f"entries, but {what} gives {obs_dim} (privileged=true adds the 2 carrier "
+                "rates); evaluate it on a scenario with the observation it was trained on"
+            )
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        import torch
+
+        x = np.asarray(obs, dtype=np.float32)
+        if self._normalization is not None:
+            x = self._normalization.normalize_obs(x).astype(np.float32)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            action, _ = self._model.predict(x, deterministic=True)
+        finally:
+            torch.set_num_threads(threads)
+        return np.asarray(action, dtype=np.float32)
+
+
+def _load_model(files: AgentFiles) -> tuple[Any, str]:
+    try:
+        from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+        from stable_baselines3.common.save_util import load_from_zip_file
+    except ImportError as e:  # pragma: no cover - stable-baselines3 is a dev requirement
+        raise AgentError(
+            "sb3 agents need stable-baselines3 and torch: pip install 'gimbal-gym[sb3]'"
+        ) from e
+    classes = {"PPO": PPO, "SAC": SAC, "TD3": TD3, "A2C": A2C, "DDPG": DDPG}
+    try:
+        data, _, _ = load_from_zip_file(io.BytesIO(files.model), device="cpu")
+    except Exception as e:
+        raise AgentError(
+            f"sb3 agent {files.name!r}: not a stable-baselines3 model zip ({e})"
+        ) from e
+    if not data or "observation_space" not in data or "action_space" not in data:
+        raise AgentError(f"sb3 agent {files.name!r}: the model zip has no spaces recorded")
+    algo = str((files.train_record or {}).get("algo", "")).upper()
+    if algo not in classes:
+        module = getattr(data.get("policy_class"), "__module__", "")
+        algo = next((name for name in ("SAC", "TD3", "DDPG") if name.lower() in module), "PPO")
+    try:
+        model = classes[algo].load(io.BytesIO(files.model), device="cpu")
+    except Exception as e:
+        raise AgentError(f"sb3 agent {files.name!r}: {algo}.load failed: {e}") from e
+    return model, algo
+
+
+def _load_normalization(files: AgentFiles) -> Any:
+    if files.normalization is None:
+        return None
+    try:
+        vec_normalize = pickle.loads(files.normalization)
+    except Exception as e:
+        raise AgentError(
+            f"sb3 agent {files.name!r}: {NORMALIZATION_FILE} cannot be read ({e})"
+        ) from e
+    if not hasattr(vec_normalize, "normalize_obs") or not hasattr(vec_normalize, "obs_rms"):
+        raise AgentError(
+            f"sb3 agent {files.name!r}: {NORMALIZATION_FILE} is not a VecNormalize pickle"
+        )
+    vec_normalize.training = False
+    return vec_normalize
+
+
+def load_agent(path: str | os.PathLike[str] | AgentFiles) -> Agent:
+    """The agent saved at ``path`` (see :func:`read_agent_files`), or built from already
+    read files.
+
+    Raises:
+        AgentError: missing or unreadable files, or spaces gimbal_gym cannot drive.
+    """
+    files = path if isinstance(path, AgentFiles) else read_agent_files(path)
+    return Agent(files)
+
+
+def python_rollout(
+    policy: Callable[[NDArray[np.float32]], ArrayLike],
+    scenario: str | os.PathLike[str] = "paper-step",
+    *,
+    seeds: ArrayLike,
+    num_threads: int | None = None,
+    label: str = "policy",
+    **overrides: Any,
+) -> Rollout:
+    """One episode of ``policy`` on ``len(seeds)`` instances of ``scenario`` (instance i
+    seeded ``seeds[i]``), one batched ``policy(obs)`` call per control period, recording
+    rate error, reference, rate, voltage and carrier rate like
+    :func:`gimbal_gym.policies.rollout` (time-major (T, N, 2), rad/s and V).
+
+    ``policy`` maps float32 observations (N, obs_dim) to normalized actions (N, 2); they
+    are clipped to [-1, 1] and applied as volts times u_max, as the environments do.
+    A PID given here is reset where the observation's time is 0 (its own rule).
+
+    Raises:
+        UnknownNameError, ScenarioError: a bad scenario, key or value.
+        ShapeError, NonFiniteError: the policy returned actions of the wrong shape or NaN.
+    """
+    seed_array = np.asarray(seeds, dtype=np.uint64).reshape(-1)
+    n = int(seed_array.size)
+    batch = EnvBatch(
+        load_scenario(scenario),
+        dict(overrides),
+        num_envs=n,
+        num_threads=num_threads,
+        autoreset="same_step",
+        seed=0,
+    )
+    s = batch.scenario
+    steps, dt, u_max = batch.episode_steps, batch.dt, float(s["u_max"])
+    rate = np.empty((steps, n, 2))
+    voltage = np.empty((steps, n, 2))
+    carrier = np.empty((steps, n, 2))
+    time = np.empty((steps, n))
+    ended = np.empty((steps, n), dtype=bool)
+    sim, obs = batch.sim, batch.obs
+    batch.reset(seeds=seed_array)
+    for k in range(steps):
+        time[k] = sim.time
+        rate[k] = sim.rate
+        np.subtract(sim.relative_rate, sim.rate, out=carrier[k])
+        action = np.asarray(policy(obs), dtype=np.float64)
+        np.multiply(np.clip(action, -1.0, 1.0), u_max, out=voltage[k])
+        batch.step(action)
+        ended[k] = batch.ended
+    reference = _reference(s, time)
+    return Rollout(
+        scenario=os.fspath(scenario),
+        overrides=dict(overrides),
+        policy=label,
+        params={},
+        dt=dt,
+        steps=steps,
+        num_envs=n,
+        seed=int(seed_array[0]) if n else 0,
+        signals={
+            "rate_error": rate - reference,
+            "reference": reference,
+            "rate": rate,
+            "voltage": voltage,
+            "carrier_rate": carrier,
+        },
+        time=time,
+        ended=ended,
+        envelope={k: float(s[k]) for k in ("kappa1", "theta1", "h_inf1", "delta1")},
+        reference_kind=str(s["reference"]),
+        reference_amplitude=float(s["reference_amplitude"]),
+        disturbance_omega=_fixed(s["disturbance_omega"]),
+        u_max=u_max,
+    )
+
+
+def _reference(s: Mapping[str, Any], time: NDArray[np.float64]) -> NDArray[np.float64]:
+    """x_d at every sample, (T, N, 2), as ``reference.rs`` computes it."""
+    amplitude = float(s["reference_amplitude"])
+    if s["reference"] == "step":
+        x_d = np.full(time.shape, amplitude)
+    else:
+        x_d = amplitude * np.sin(
+            2.0 * math.pi * float(s["reference_frequency"]) * time + float(s["reference_phase"])
+        )
+    return np.repeat(x_d[:, :, np.newaxis], 2, axis=2)
+
+
+def _fixed(value: Any) -> float | None:
+    """A scenario value that is one number, or None when drawn from a range."""
+    return float(value) if isinstance(value, int | float) else None

@@ -1,0 +1,190 @@
+"""Policies named on the command line, run on exactly the same instances.
+
+A policy is named ``ppc``, ``pid`` (the tuned reference policies of
+``default_gains.toml``, run entirely in Rust by :func:`gimbal_gym.policies.rollout`) or
+``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``, run batched from
+Python by :func:`gimbal_gym.agents.python_rollout`).
+
+Instances: ``num_envs`` instances per batch, ``episodes`` batches, batch j seeding its
+instance i with ``seed + j num_envs + i``. Every draw of an episode (the plant
+multipliers s_J, s_E, s_R and any drawn disturbance) is keyed by that seed alone, so every
+policy, thread count and backend faces the same plants and disturbances; the Rust and
+Python rollouts record the same signals the same way (tested bit for bit with PPC).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
+from gimbal_gym.agents import python_rollout as _python_rollout
+from gimbal_gym.policies import PID, PPC, Rollout, rollout
+from gimbal_gym.settings import SettingsError
+from gimbal_gym.stats import METRICS, instance_metrics
+
+__all__ = [
+    "PolicySpec",
+    "instance_seeds",
+    "parse_policies",
+    "parse_policy",
+    "run_metrics_of",
+    "run_policy",
+]
+
+_CLASSICAL = {"ppc": ("PPC", PPC), "pid": ("PID", PID)}
+
+
+@dataclass
+class PolicySpec:
+    """A policy as named on the command line.
+
+    Attributes:
+        text: the name as given (``ppc``, ``pid``, ``sb3:PATH``).
+        kind: "ppc", "pid" or "sb3".
+        label: the column heading (``PPC``, ``PID``, ``PPO <agent name>``).
+        identity: what decides its actions, for result metadata: the gains of PPC and
+            PID, the SHA-256 of an agent's model and normalization files.
+        files: the agent's bytes (sb3 only), so that workers need no file access.
+    """
+
+    text: str
+    kind: str
+    label: str
+    identity: dict[str, Any]
+    files: AgentFiles | None = None
+    _agent: Agent | None = field(default=None, repr=False, compare=False)
+
+    def agent(self) -> Agent:
+        """The loaded agent (sb3 only; loaded once)."""
+        if self.files is None:
+            raise AgentError(f"{self.text!r} is not an sb3 agent")
+        if self._agent is None:
+            self._agent = load_agent(self.files)
+        return self._agent
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_agent"] = None  # rebuilt from the bytes where it is unpickled
+        return state
+
+
+def parse_policy(text: str) -> PolicySpec:
+    """The policy named ``text``: ``ppc``, ``pid`` or ``sb3:PATH``. An agent is loaded
+    here, so a missing or unreadable file fails before any work.
+
+    Raises:
+        SettingsError: an unknown name. AgentError: a bad agent path or file.
+    """
+    name = text.strip()
+    lower = name.lower()
+    if lower in _CLASSICAL:
+        label, cls = _CLASSICAL[lower]
+        return PolicySpec(name, lower, label, {"kind": lower, "params": cls().params})
+    if lower.startswith("sb3:"):
+        path = name[4:]
+        if not path:
+            raise SettingsError("--policy sb3:PATH needs the path of a trained agent")
+        spec = PolicySpec(name, "sb3", "", {})
+        from gimbal_gym.agents import read_agent_files
+
+        spec.files = read_agent_files(path)
+        agent = spec.agent()
+        spec.label = agent.label
+        spec.identity = {
+            "kind": "sb3",
+            "algo": agent.algo,
+            "name": agent.name,
+            "sha256": agent.sha256,
+        }
+        return spec
+    raise SettingsError(
+        f"--policy {text!r}: expected ppc, pid or sb3:PATH (a directory written by "
+        "`gimbal-gym train` or a model .zip)"
+    )
+
+
+def parse_policies(texts: Sequence[str], obs_dim: int, scenario: str) -> list[PolicySpec]:
+    """Every ``--policy``, checked against the scenario's observation size.
+
+    Raises:
+        SettingsError: none given, or one given twice. AgentError: a bad or incompatible
+            agent.
+    """
+    if not texts:
+        raise SettingsError("give at least one --policy (ppc, pid or sb3:PATH)")
+    specs = [parse_policy(t) for t in texts]
+    labels = [s.label for s in specs]
+    for s in specs:
+        if labels.count(s.label) > 1:
+            raise SettingsError(f"--policy {s.text!r}: {s.label} is given more than once")
+        if s.kind == "sb3":
+            s.agent().check(obs_dim, f"scenario {scenario!r}")
+    return specs
+
+
+def instance_seeds(seed: int, num_envs: int, episode: int) -> NDArray[np.uint64]:
+    """Seeds of batch ``episode``: ``seed + episode num_envs + i`` for i < num_envs."""
+    first = seed + episode * num_envs
+    return np.arange(first, first + num_envs, dtype=np.uint64)
+
+
+def run_policy(
+    spec: PolicySpec,
+    scenario: str | os.PathLike[str],
+    overrides: Mapping[str, Any],
+    seeds: NDArray[np.uint64],
+    num_threads: int | None = None,
+) -> Rollout:
+    """One episode of ``spec`` on the instances seeded ``seeds``."""
+    if spec.kind == "sb3":
+        return _python_rollout(
+            spec.agent(),
+            scenario,
+            seeds=seeds,
+            num_threads=num_threads,
+            label=spec.label,
+            **overrides,
+        )
+    dt = float(overrides.get("dt", 1e-3))
+    policy = PPC() if spec.kind == "ppc" else PID(dt=dt)
+    return rollout(
+        policy,
+        scenario,
+        num_envs=len(seeds),
+        seeds=seeds,
+        num_threads=num_threads,
+        fields=SIGNALS,
+        **overrides,
+    )
+
+
+def run_metrics_of(
+    spec: PolicySpec,
+    scenario: str | os.PathLike[str],
+    overrides: Mapping[str, Any],
+    *,
+    seed: int,
+    num_envs: int,
+    episodes: int,
+    num_threads: int | None = None,
+    keep_first: Callable[[Rollout], Any] | None = None,
+) -> tuple[dict[str, NDArray[np.float64]], Any]:
+    """Metrics of ``spec`` per (instance, axis) over ``episodes`` batches of ``num_envs``
+    instances: arrays (episodes num_envs, 2) in seed order. ``keep_first`` is applied to
+    the first batch's rollout and its result returned (e.g. error bands for plots)."""
+    chunks: dict[str, list[NDArray[np.float64]]] = {m.key: [] for m in METRICS}
+    kept = None
+    for j in range(episodes):
+        run = run_policy(spec, scenario, overrides, instance_seeds(seed, num_envs, j), num_threads)
+        if j == 0 and keep_first is not None:
+            kept = keep_first(run)
+        for key, values in instance_metrics(run).items():
+            chunks[key].append(values)
+        del run
+    return {key: np.concatenate(v, axis=0) for key, v in chunks.items()}, kept
