@@ -138,7 +138,10 @@ class Agent:
 
     @property
     def label(self) -> str:
-        """A short name for tables: algorithm and agent name."""
+        """A short name for tables: the agent's name, after its algorithm unless the name
+        already starts with it (``ppo-paper-step-dr``, ``SAC my-agent``)."""
+        if self.name.lower().startswith(self.algo.lower()):
+            return self.name
         return f"{self.algo} {self.name}"
 
     def check(self, obs_dim: int, what: str = "the scenario") -> None:

@@ -214,7 +214,7 @@ def best(results: Sequence[PolicyResult], metric: Metric) -> str:
     ratio = ""
     if a["mean"] != 0 and b["mean"] != 0 and (a["mean"] > 0) == (b["mean"] > 0):
         r = max(abs(a["mean"]), abs(b["mean"])) / min(abs(a["mean"]), abs(b["mean"]))
-        ratio = f", {r:.3g}x"
+        ratio = f", {r:.2f}x" if r < 10 else f", {r:.3g}x"
     overlap = a["ci95_low"] <= b["ci95_high"] and b["ci95_low"] <= a["ci95_high"]
     return f"{first} (by {gap:.3g}{ratio}{'; CIs overlap' if overlap else ''})"
 
