@@ -6,6 +6,7 @@ The simulator is :class:`Simulator`; every error it raises derives from
 """
 
 from gimbal_gym._core import (
+    ConcurrentUseError,
     DTypeError,
     GimbalError,
     NonFiniteError,
@@ -20,6 +21,7 @@ from gimbal_gym._core import (
 )
 
 __all__ = [
+    "ConcurrentUseError",
     "DTypeError",
     "GimbalError",
     "NonFiniteError",

@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ClosedEnvironmentError",
+    "ConcurrentUseError",
     "DTypeError",
     "EnvBatch",
     "GimbalError",
@@ -63,6 +64,9 @@ class ThreadPoolError(GimbalError, RuntimeError):
 class PanicError(GimbalError, RuntimeError):
     """An internal error (a Rust panic) inside the simulator: a bug."""
 
+class ConcurrentUseError(GimbalError, RuntimeError):
+    """A call on an object while another thread's call on it is still running."""
+
 @final
 class Simulator:
     """A batch of ``num_envs`` independent two-axis gimbals (axis 0 pitch, 1 yaw).
@@ -112,6 +116,10 @@ class Simulator:
     @property
     def time(self) -> NDArray[np.float64]:
         """Seconds since each instance's last reset, (num_envs,): live read-only view."""
+
+    @property
+    def numerical_fault(self) -> NDArray[np.bool_]:
+        """Instances that the last step took out of bounds (and reset), (num_envs,)."""
 
     def step(self, voltage: NDArray[np.float64]) -> None:
         """Advance one period with ``voltage`` (float64, (num_envs, 2), V)."""

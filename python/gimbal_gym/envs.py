@@ -39,6 +39,7 @@ from gimbal_gym._core import (
     SimulatorView,
     UnknownNameError,
 )
+from gimbal_gym._guard import exclusive
 
 __all__ = [
     "ENV_ID",
@@ -257,6 +258,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ClosedEnvironmentError("this GimbalEnv is closed")
         return self._batch
 
+    @exclusive
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -276,6 +278,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._needs_reset = False
         return self._obs[0].copy(), self._scale_info()
 
+    @exclusive
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """One control period (dt) with ``action`` (shape (2,), clipped to [-1, 1]).
 
@@ -419,6 +422,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             raise ClosedEnvironmentError("this GimbalVectorEnv is closed")
         return self._batch
 
+    @exclusive
     def reset(
         self,
         *,
@@ -488,6 +492,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             raise ValueError("options['reset_mask'] must contain at least one True value")
         return mask.copy()
 
+    @exclusive
     def step(
         self, actions: Any
     ) -> tuple[

@@ -35,6 +35,7 @@ N environments given M != N) raise :class:`gimbal_gym.ShapeError` (a ValueError)
 
 from __future__ import annotations
 
+import numbers
 import os
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -46,7 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gimbal_gym import _core
-from gimbal_gym._core import ShapeError
+from gimbal_gym._core import DTypeError, ShapeError
 from gimbal_gym.envs import load_scenario
 
 __all__ = [
@@ -120,6 +121,13 @@ def _as_batch(obs: ArrayLike) -> tuple[NDArray[Any], bool]:
     )
 
 
+def _real(name: str, value: Any) -> float:
+    """A parameter value as float; DTypeError (naming it) for a non-number."""
+    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real):
+        raise DTypeError(f"{name}: expected a real number, got {type(value).__name__}")
+    return float(value)
+
+
 class _Policy:
     """What PPC and PID share: defaults, params, and the batch size fixed once."""
 
@@ -128,7 +136,7 @@ class _Policy:
 
     def __init__(self, num_envs: int | None, obs_dim: int | None, params: Mapping[str, float]):
         defaults = default_gains().get(self._section, {})
-        self._params = {**defaults, **{k: float(v) for k, v in params.items()}}
+        self._params = {**defaults, **{k: _real(k, v) for k, v in params.items()}}
         # Build a one-environment policy now, so bad parameters fail here.
         probe = self._make(1, _OBS_DIM if obs_dim is None else obs_dim, self._params)
         self._params = dict(probe.params)
@@ -149,7 +157,7 @@ class _Policy:
     def set_params(self, **params: float) -> None:
         """Replaces the named parameters; all are checked first, so an error changes
         nothing (raises OutOfRangeError, UnknownNameError)."""
-        merged = {**self._params, **{k: float(v) for k, v in params.items()}}
+        merged = {**self._params, **{k: _real(k, v) for k, v in params.items()}}
         probe = self._make(1, _OBS_DIM if self._obs_dim is None else self._obs_dim, merged)
         self._params = dict(probe.params)
         if self._inner is not None:

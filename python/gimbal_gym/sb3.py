@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from gimbal_gym._core import ClosedEnvironmentError, EnvBatch, ResetNeededError, SimulatorView
+from gimbal_gym._guard import exclusive
 from gimbal_gym.envs import (
     SCALE_NAMES,
     _as_actions,
@@ -163,6 +164,7 @@ class GimbalVecEnv(VecEnv):
     def _scale_infos(self, indices: Sequence[int]) -> list[dict[str, Any]]:
         return [{name: self._views[name][i].copy() for name in SCALE_NAMES} for i in indices]
 
+    @exclusive
     def reset(self) -> VecEnvObs:
         """Resets every instance, with the seeds set by ``seed()`` (then forgotten)."""
         self._reset_instances(self._seeds, None)
@@ -172,9 +174,18 @@ class GimbalVecEnv(VecEnv):
         self.reset_infos = self._scale_infos(range(self.num_envs))
         return self._obs.copy()
 
+    @exclusive
+    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
+        """``step_async`` then ``step_wait`` as one call, refused with ConcurrentUseError
+        while another thread is stepping or resetting this VecEnv."""
+        self.step_async(actions)
+        return self.step_wait()
+
+    @exclusive
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
+    @exclusive
     def step_wait(self) -> VecEnvStepReturn:
         batch = self._live()
         if not self._started:

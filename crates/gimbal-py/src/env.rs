@@ -19,8 +19,10 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
+use crate::args;
 use crate::errors::{
-    detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, RESET_NEEDED_ERROR,
+    borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
+    RESET_NEEDED_ERROR,
 };
 
 /// Upper bound on the bytes one instance needs (simulator, observation and output
@@ -173,6 +175,13 @@ fn py_value<'py>(py: Python<'py>, value: &toml::Value) -> PyResult<Bound<'py, Py
     })
 }
 
+fn mode_name(mode: AutoresetMode) -> &'static str {
+    match mode {
+        AutoresetMode::NextStep => "next_step",
+        AutoresetMode::SameStep => "same_step",
+    }
+}
+
 fn autoreset_mode(name: &str) -> PyResult<AutoresetMode> {
     match name {
         "next_step" => Ok(AutoresetMode::NextStep),
@@ -189,7 +198,7 @@ fn view<'py, T: Element, D: numpy::ndarray::Dimension>(
     shape: impl FnOnce(usize, usize) -> D,
     data: impl FnOnce(&CoreEnvBatch) -> &[T],
 ) -> PyResult<Bound<'py, PyArray<T, D>>> {
-    let batch = slf.try_borrow()?;
+    let batch = borrow(slf, "EnvBatch")?;
     let shape = shape(batch.env.num_envs(), batch.env.obs_dim());
     // SAFETY: the core batch allocates every buffer at construction and never reallocates
     // it; the view holds a reference to `slf`, which owns the batch.
@@ -261,12 +270,12 @@ impl EnvBatch {
                         autoreset = "next_step", seed = 0))]
     fn new(
         py: Python<'_>,
-        scenario: &str,
-        overrides: Option<&Bound<'_, PyDict>>,
-        num_envs: i64,
-        num_threads: Option<i64>,
+        #[pyo3(from_py_with = args::string::scenario)] scenario: String,
+        overrides: Option<&Bound<'_, PyAny>>,
+        #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+        #[pyo3(from_py_with = args::optional_int::num_threads)] num_threads: Option<i64>,
         autoreset: &str,
-        seed: u64,
+        #[pyo3(from_py_with = args::seed::seed)] seed: u64,
     ) -> PyResult<Self> {
         let n = count(num_envs, "num_envs", "")?;
         ensure_allocatable(n)?;
@@ -274,6 +283,10 @@ impl EnvBatch {
             .map(|t| count(t, "num_threads", " (or None for all cores)"))
             .transpose()?;
         let mode = autoreset_mode(autoreset)?;
+        let overrides = overrides
+            .map(|o| args::optional_dict(o, "overrides"))
+            .transpose()?
+            .flatten();
         let mut pairs = Vec::new();
         if let Some(overrides) = overrides {
             for (key, value) in overrides.iter() {
@@ -288,7 +301,7 @@ impl EnvBatch {
             }
         }
         let env = detached(py, || {
-            let scenario = Scenario::parse(scenario, &pairs)?;
+            let scenario = Scenario::parse(&scenario, &pairs)?;
             CoreEnvBatch::new(scenario, n, Parallelism::new(threads)?, mode, seed)
         })?;
         Ok(Self {
@@ -298,15 +311,16 @@ impl EnvBatch {
         })
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let this = borrow(slf, "EnvBatch.__repr__")?;
+        Ok(format!(
             "EnvBatch(num_envs={}, obs_dim={}, episode_steps={}, autoreset={:?}, num_threads={})",
-            self.env.num_envs(),
-            self.env.obs_dim(),
-            self.env.episode_steps(),
-            self.autoreset(),
-            self.env.sim().num_threads()
-        )
+            this.env.num_envs(),
+            this.env.obs_dim(),
+            this.env.episode_steps(),
+            mode_name(this.env.autoreset_mode()),
+            this.env.sim().num_threads()
+        ))
     }
 
     /// Starts new episodes of every instance, or only where `mask` is True.
@@ -321,16 +335,16 @@ impl EnvBatch {
     ///     DTypeError, ShapeError, OutOfRangeError (a negative seed).
     #[pyo3(signature = (seeds = None, mask = None))]
     fn reset(
-        &mut self,
-        py: Python<'_>,
+        slf: &Bound<'_, Self>,
         seeds: Option<&Bound<'_, PyAny>>,
         mask: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let n = self.env.num_envs();
+        let mut this = borrow_mut(slf, "EnvBatch.reset")?;
+        let n = this.env.num_envs();
         let seeds = convert::seeds(seeds, n)?;
         let mask = convert::mask(mask, n)?;
-        let Self { env, unstarted, .. } = self;
-        detached(py, || env.reset(seeds.as_deref(), mask.as_deref()))?;
+        let Self { env, unstarted, .. } = &mut *this;
+        detached(slf.py(), || env.reset(seeds.as_deref(), mask.as_deref()))?;
         match &mask {
             None => unstarted.fill(false),
             Some(m) => unstarted
@@ -352,72 +366,80 @@ impl EnvBatch {
     ///     ResetNeededError: an instance has never been reset.
     ///     DTypeError, ShapeError. NonFiniteError: a NaN or infinite action (nothing
     ///     advances).
-    fn step(&mut self, py: Python<'_>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
-        if let Some(i) = self.unstarted.iter().position(|&u| u) {
+    fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "EnvBatch.step")?;
+        if let Some(i) = this.unstarted.iter().position(|&u| u) {
             return Err(RESET_NEEDED_ERROR.err(format!(
                 "step: instance {i} has never been reset; call reset() first"
             )));
         }
-        self.load_actions(actions)?;
-        let Self { env, actions, .. } = self;
-        detached(py, || env.step(actions))
+        this.load_actions(actions)?;
+        let Self { env, actions, .. } = &mut *this;
+        detached(slf.py(), || env.step(actions))
     }
 
     /// Number of instances.
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.num_envs()
+    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        let this = borrow(slf, "EnvBatch.num_envs")?;
+        Ok(this.env.num_envs())
     }
 
     /// Length of one observation (15, or 17 with `privileged`).
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
+    fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        let this = borrow(slf, "EnvBatch.obs_dim")?;
+        Ok(this.env.obs_dim())
     }
 
     /// Control periods per episode (episode_seconds / dt, rounded).
     #[getter]
-    fn episode_steps(&self) -> u64 {
-        self.env.episode_steps()
+    fn episode_steps(slf: &Bound<'_, Self>) -> PyResult<u64> {
+        let this = borrow(slf, "EnvBatch.episode_steps")?;
+        Ok(this.env.episode_steps())
     }
 
     /// Control period, s.
     #[getter]
-    fn dt(&self) -> f64 {
-        self.env.sim().dt()
+    fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
+        let this = borrow(slf, "EnvBatch.dt")?;
+        Ok(this.env.sim().dt())
     }
 
     /// Worker threads used by step.
     #[getter]
-    fn num_threads(&self) -> usize {
-        self.env.sim().num_threads()
+    fn num_threads(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        let this = borrow(slf, "EnvBatch.num_threads")?;
+        Ok(this.env.sim().num_threads())
     }
 
     /// "next_step" or "same_step".
     #[getter]
-    fn autoreset(&self) -> &'static str {
-        match self.env.autoreset_mode() {
-            AutoresetMode::NextStep => "next_step",
-            AutoresetMode::SameStep => "same_step",
-        }
+    fn autoreset(slf: &Bound<'_, Self>) -> PyResult<&'static str> {
+        Ok(mode_name(
+            borrow(slf, "EnvBatch.autoreset")?.env.autoreset_mode(),
+        ))
     }
 
     /// Names of the observation fields in index order ("pitch.rate_error", ..., "time").
     #[getter]
-    fn field_names(&self) -> Vec<String> {
-        observation::field_names(self.env.scenario().privileged)
+    fn field_names(slf: &Bound<'_, Self>) -> PyResult<Vec<String>> {
+        let this = borrow(slf, "EnvBatch.field_names")?;
+        Ok(observation::field_names(this.env.scenario().privileged))
     }
 
     /// The scenario in effect, as a dict of every key (TOML types: str, float, bool,
     /// {"min", "max"} tables for ranges, tables for `pitch`/`yaw`), with `h_inf1`
     /// resolved to the value in use.
     #[getter]
-    fn scenario<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let scenario = self.env.scenario();
+    fn scenario<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
+        let py = slf.py();
+        let this = borrow(slf, "EnvBatch.scenario")?;
+        let scenario = this.env.scenario();
         let value = toml::Value::try_from(scenario)
             .map_err(|e| PANIC_ERROR.err(format!("scenario cannot be serialized: {e}")))?;
         let dict = py_value(py, &value)?.cast_into::<PyDict>()?;
-        dict.set_item("h_inf1", scenario.envelope().h_inf)?;
+        dict.set_item("h_inf1", guarded(|| Ok(scenario.envelope().h_inf))?)?;
         Ok(dict)
     }
 
@@ -542,7 +564,7 @@ impl SimulatorView {
     }
 
     fn with<R>(&self, py: Python<'_>, f: impl FnOnce(&gimbal_core::Batch) -> R) -> PyResult<R> {
-        Ok(f(self.env.bind(py).try_borrow()?.env.sim()))
+        Ok(f(borrow(self.env.bind(py), "SimulatorView")?.env.sim()))
     }
 }
 
@@ -615,16 +637,25 @@ impl SimulatorView {
 
     /// A (num_envs, 2) float64 copy of the multipliers named `name` ("inv_inertia",
     /// "back_emf" or "resistance").
-    fn param_scale<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let which = ParamScale::from_name(name).map_err(to_py)?;
+    fn param_scale<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = args::string::name)] name: String,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let which = ParamScale::from_name(&name).map_err(to_py)?;
         let (values, n) = self.with(py, |b| (b.param_scale(which).to_vec(), b.num_envs()))?;
         PyArray1::from_vec(py, values).reshape([n, AXES])
     }
 
     /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) by Table 1 symbol.
-    fn plant_params<'py>(&self, py: Python<'py>, axis: i64) -> PyResult<Bound<'py, PyDict>> {
+    fn plant_params<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = args::int::axis)] axis: i64,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let axis = usize::try_from(axis).unwrap_or(usize::MAX);
-        let params: PlantParams = self.with(py, |b| b.plant_params(axis))?.map_err(to_py)?;
+        let params: PlantParams =
+            guarded(|| self.with(py, |b| b.plant_params(axis))?.map_err(to_py))?;
         let dict = PyDict::new(py);
         for (name, value) in params.values() {
             dict.set_item(name, value)?;

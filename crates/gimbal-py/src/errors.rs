@@ -15,6 +15,7 @@ use pyo3::exceptions::{PyException, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
+use pyo3::{PyClass, PyRef, PyRefMut};
 
 create_exception!(
     gimbal_gym,
@@ -144,8 +145,17 @@ pub static CLOSED_ENVIRONMENT_ERROR: Subclass = Subclass::new(
     runtime_error,
 );
 
+/// An object used from a second thread while a call on it is still running.
+pub static CONCURRENT_USE_ERROR: Subclass = Subclass::new(
+    "ConcurrentUseError",
+    "An object (Simulator, EnvBatch, policy, environment) was called from one thread while \
+     another thread's call on it was still running (steps release the GIL). Nothing was \
+     changed by the refused call; use one object per thread, or guard it with a lock.",
+    runtime_error,
+);
+
 /// Every subclass, for module registration.
-pub static SUBCLASSES: [&Subclass; 10] = [
+pub static SUBCLASSES: [&Subclass; 11] = [
     &SHAPE_ERROR,
     &NON_FINITE_ERROR,
     &OUT_OF_RANGE_ERROR,
@@ -156,6 +166,7 @@ pub static SUBCLASSES: [&Subclass; 10] = [
     &PANIC_ERROR,
     &RESET_NEEDED_ERROR,
     &CLOSED_ENVIRONMENT_ERROR,
+    &CONCURRENT_USE_ERROR,
 ];
 
 /// Adds `GimbalError` and its subclasses to `module`.
@@ -200,9 +211,41 @@ where
 {
     match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
         Ok(result) => result.map_err(to_py),
-        Err(payload) => Err(PANIC_ERROR.err(format!(
-            "internal error in gimbal-core (a bug; please report it): {}",
-            panic_message(payload.as_ref())
-        ))),
+        Err(payload) => Err(panic_error(payload.as_ref())),
     }
+}
+
+fn panic_error(payload: &(dyn Any + Send)) -> PyErr {
+    PANIC_ERROR.err(format!(
+        "internal error in gimbal-core (a bug; please report it): {}",
+        panic_message(payload)
+    ))
+}
+
+/// Runs `f` with the GIL held, turning a panic into `PanicError`: the guard of the
+/// bindings' calls into core code that are too short to release the GIL for.
+pub fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|payload| Err(panic_error(payload.as_ref())))
+}
+
+fn in_use(what: &str) -> PyErr {
+    CONCURRENT_USE_ERROR.err(format!(
+        "{what}: this object is in use by a call from another thread (which runs with the \
+         GIL released); use one object per thread, or guard it with a lock"
+    ))
+}
+
+/// Shared access to `slf` for the call `what` ("Simulator.rate"), or `ConcurrentUseError`
+/// while another thread's call holds it exclusively.
+pub fn borrow<'py, T: PyClass>(slf: &Bound<'py, T>, what: &str) -> PyResult<PyRef<'py, T>> {
+    slf.try_borrow().map_err(|_| in_use(what))
+}
+
+/// Exclusive access to `slf` for the call `what` ("Simulator.step"), or
+/// `ConcurrentUseError` while another thread's call uses it.
+pub fn borrow_mut<'py, T: PyClass<Frozen = pyo3::pyclass::boolean_struct::False>>(
+    slf: &Bound<'py, T>,
+    what: &str,
+) -> PyResult<PyRefMut<'py, T>> {
+    slf.try_borrow_mut().map_err(|_| in_use(what))
 }

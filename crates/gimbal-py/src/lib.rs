@@ -2,6 +2,7 @@
 //! `gimbal_gym` package. This crate only converts types, releases the GIL around core
 //! work, catches panics and maps errors; the simulation lives in `gimbal-core`.
 
+mod args;
 mod convert;
 mod env;
 mod errors;

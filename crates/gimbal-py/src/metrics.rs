@@ -19,7 +19,8 @@ use crate::convert::{self, shape_error, shape_str, RealArray};
 // The Python signatures spell the default settling band as the literal 0.02 (so that the
 // stub checker sees it); keep it the core's.
 const _: () = assert!(SETTLING_THRESHOLD == 0.02);
-use crate::errors::{detached, to_py, OUT_OF_RANGE_ERROR};
+use crate::args;
+use crate::errors::{detached, guarded, to_py, OUT_OF_RANGE_ERROR};
 
 /// A time-major real array: `(T,)` or `(T, *batch)`, with T >= 1.
 struct Series {
@@ -200,21 +201,21 @@ fn periods(value: i64) -> PyResult<usize> {
 #[allow(clippy::too_many_arguments)]
 pub fn run_metrics<'py>(
     py: Python<'py>,
-    dt: f64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
     reference: &Bound<'py, PyAny>,
     rate: &Bound<'py, PyAny>,
     voltage: &Bound<'py, PyAny>,
     carrier_rate: Option<&Bound<'py, PyAny>>,
-    kappa1: f64,
-    theta1: f64,
-    h_inf1: f64,
-    delta1: f64,
-    amplitude: f64,
-    step: bool,
-    final_window: f64,
-    settling_threshold: f64,
-    disturbance_omega: Option<f64>,
-    isolation_periods: i64,
+    #[pyo3(from_py_with = args::real::kappa1)] kappa1: f64,
+    #[pyo3(from_py_with = args::real::theta1)] theta1: f64,
+    #[pyo3(from_py_with = args::real::h_inf1)] h_inf1: f64,
+    #[pyo3(from_py_with = args::real::delta1)] delta1: f64,
+    #[pyo3(from_py_with = args::real::amplitude)] amplitude: f64,
+    #[pyo3(from_py_with = args::flag::step)] step: bool,
+    #[pyo3(from_py_with = args::real::final_window)] final_window: f64,
+    #[pyo3(from_py_with = args::real::settling_threshold)] settling_threshold: f64,
+    #[pyo3(from_py_with = args::optional_real::disturbance_omega)] disturbance_omega: Option<f64>,
+    #[pyo3(from_py_with = args::int::isolation_periods)] isolation_periods: i64,
     isolation_signal: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let reference = Series::new(reference, "reference")?;
@@ -234,7 +235,7 @@ pub fn run_metrics<'py>(
         }
     };
     let spec = MetricsSpec {
-        envelope: envelope(kappa1, theta1, h_inf1, delta1),
+        envelope: guarded(|| Ok(envelope(kappa1, theta1, h_inf1, delta1)))?,
         amplitude,
         step,
         final_window,
@@ -283,12 +284,12 @@ pub fn run_metrics<'py>(
 pub fn step_info<'py>(
     py: Python<'py>,
     response: &Bound<'py, PyAny>,
-    dt: f64,
-    final_value: Option<f64>,
-    settling_threshold: f64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
+    #[pyo3(from_py_with = args::optional_real::final_value)] final_value: Option<f64>,
+    #[pyo3(from_py_with = args::real::settling_threshold)] settling_threshold: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let y = one_dimensional(response, "response")?;
-    let s = core::step_info(&y, dt, final_value, settling_threshold).map_err(to_py)?;
+    let s = guarded(|| core::step_info(&y, dt, final_value, settling_threshold).map_err(to_py))?;
     let dict = PyDict::new(py);
     dict.set_item("steady_state_value", s.steady_state_value)?;
     dict.set_item("rise_time", or_nan(s.rise_time))?;
@@ -305,10 +306,10 @@ pub fn step_info<'py>(
 pub fn tracking_errors<'py>(
     py: Python<'py>,
     error: &Bound<'py, PyAny>,
-    dt: f64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let e = one_dimensional(error, "error")?;
-    let m = core::tracking_errors(&e, dt).map_err(to_py)?;
+    let m = guarded(|| core::tracking_errors(&e, dt).map_err(to_py))?;
     let dict = PyDict::new(py);
     dict.set_item("iae", m.iae)?;
     dict.set_item("ise", m.ise)?;
@@ -330,14 +331,14 @@ pub fn disturbance_isolation<'py>(
     py: Python<'py>,
     response: &Bound<'py, PyAny>,
     disturbance: &Bound<'py, PyAny>,
-    dt: f64,
-    omega: f64,
-    periods: i64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
+    #[pyo3(from_py_with = args::real::omega)] omega: f64,
+    #[pyo3(from_py_with = args::int::periods)] periods: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let x = one_dimensional(response, "response")?;
     let w = one_dimensional(disturbance, "disturbance")?;
-    let iso =
-        core::disturbance_isolation(&x, &w, dt, omega, self::periods(periods)?).map_err(to_py)?;
+    let periods = self::periods(periods)?;
+    let iso = guarded(|| core::disturbance_isolation(&x, &w, dt, omega, periods).map_err(to_py))?;
     let dict = PyDict::new(py);
     dict.set_item("omega", iso.omega)?;
     dict.set_item("periods", iso.periods)?;
@@ -357,15 +358,15 @@ pub fn disturbance_isolation<'py>(
 pub fn envelope_breaches<'py>(
     py: Python<'py>,
     error: &Bound<'py, PyAny>,
-    dt: f64,
-    kappa1: f64,
-    theta1: f64,
-    h_inf1: f64,
-    delta1: f64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
+    #[pyo3(from_py_with = args::real::kappa1)] kappa1: f64,
+    #[pyo3(from_py_with = args::real::theta1)] theta1: f64,
+    #[pyo3(from_py_with = args::real::h_inf1)] h_inf1: f64,
+    #[pyo3(from_py_with = args::real::delta1)] delta1: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let e = one_dimensional(error, "error")?;
-    let env = envelope(kappa1, theta1, h_inf1, delta1);
-    let s = core::envelope_breaches(&e, dt, &env).map_err(to_py)?;
+    let env = guarded(|| Ok(envelope(kappa1, theta1, h_inf1, delta1)))?;
+    let s = guarded(|| core::envelope_breaches(&e, dt, &env).map_err(to_py))?;
     let dict = PyDict::new(py);
     dict.set_item("breaches", s.breaches)?;
     dict.set_item("breach_rate", s.breach_rate)?;
@@ -382,7 +383,7 @@ pub fn control_effort<'py>(
     voltage: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let u = one_dimensional(voltage, "voltage")?;
-    let c = core::control_effort(&u).map_err(to_py)?;
+    let c = guarded(|| core::control_effort(&u).map_err(to_py))?;
     let dict = PyDict::new(py);
     dict.set_item("rms_voltage", c.rms)?;
     dict.set_item("peak_voltage", c.peak)?;
@@ -393,12 +394,12 @@ pub fn control_effort<'py>(
 #[pyfunction]
 pub fn steady_state_error(
     error: &Bound<'_, PyAny>,
-    dt: f64,
-    window: f64,
-    amplitude: f64,
+    #[pyo3(from_py_with = args::real::dt)] dt: f64,
+    #[pyo3(from_py_with = args::real::window)] window: f64,
+    #[pyo3(from_py_with = args::real::amplitude)] amplitude: f64,
 ) -> PyResult<f64> {
     let e = one_dimensional(error, "error")?;
-    core::steady_state_error(&e, dt, window, amplitude).map_err(to_py)
+    guarded(|| core::steady_state_error(&e, dt, window, amplitude).map_err(to_py))
 }
 
 fn one_dimensional(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {

@@ -16,7 +16,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
 use crate::convert::{self, describe, shape_error, shape_str};
-use crate::errors::{detached, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR};
+use crate::args;
+use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR};
 
 fn count(value: i64, name: &str) -> PyResult<usize> {
     match usize::try_from(value) {
@@ -35,8 +36,8 @@ fn obs_dim_arg(value: i64) -> PyResult<usize> {
 }
 
 /// `(name, value)` pairs of a params dict, values as float.
-fn param_pairs(params: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, f64)>> {
-    let Some(params) = params else {
+fn param_pairs(params: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, f64)>> {
+    let Some(params) = params.map(|p| args::optional_dict(p, "params")).transpose()?.flatten() else {
         return Ok(Vec::new());
     };
     params
@@ -48,28 +49,30 @@ fn param_pairs(params: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, f64)
                     describe(&k)
                 ))
             })?;
-            let v: f64 = v.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!("{k}: expected a real number, got {}", describe(&v)))
-            })?;
+            let v = args::real(&v, &k)?;
             Ok((k, v))
         })
         .collect()
 }
 
 fn ppc_with(mut base: PpcParams, pairs: &[(String, f64)]) -> PyResult<PpcParams> {
-    for (name, value) in pairs {
-        base.set(name, *value).map_err(to_py)?;
-    }
-    base.validate().map_err(to_py)?;
-    Ok(base)
+    guarded(|| {
+        for (name, value) in pairs {
+            base.set(name, *value).map_err(to_py)?;
+        }
+        base.validate().map_err(to_py)?;
+        Ok(base)
+    })
 }
 
 fn pid_with(mut base: PidParams, pairs: &[(String, f64)]) -> PyResult<PidParams> {
-    for (name, value) in pairs {
-        base.set(name, *value).map_err(to_py)?;
-    }
-    base.validate().map_err(to_py)?;
-    Ok(base)
+    guarded(|| {
+        for (name, value) in pairs {
+            base.set(name, *value).map_err(to_py)?;
+        }
+        base.validate().map_err(to_py)?;
+        Ok(base)
+    })
 }
 
 fn params_dict<'py>(py: Python<'py>, values: &[(&str, f64)]) -> PyResult<Bound<'py, PyDict>> {
@@ -123,38 +126,44 @@ pub struct PpcPolicy {
 impl PpcPolicy {
     #[new]
     #[pyo3(signature = (num_envs, obs_dim = 15, params = None))]
-    fn new(num_envs: i64, obs_dim: i64, params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+        #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
+        params: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
         let p = ppc_with(PpcParams::default(), &param_pairs(params)?)?;
         Ok(Self {
-            policy: CorePpc::new(p, n, d).map_err(to_py)?,
+            policy: guarded(|| CorePpc::new(p, n, d).map_err(to_py))?,
         })
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let this = borrow(slf, "PpcPolicy.__repr__")?;
+        Ok(format!(
             "PpcPolicy(num_envs={}, obs_dim={})",
-            self.policy.num_envs(),
-            self.policy.obs_dim()
-        )
+            this.policy.num_envs(),
+            this.policy.obs_dim()
+        ))
     }
 
     /// Environments per call.
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.policy.num_envs()
+    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "PpcPolicy.num_envs")?.policy.num_envs())
     }
 
     /// Entries per observation.
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.policy.obs_dim()
+    fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "PpcPolicy.obs_dim")?.policy.obs_dim())
     }
 
     /// The parameters, a new dict of the section 2 names (SI units: N·m, V, rad/s, 1/s).
     #[getter]
-    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        params_dict(py, &self.policy.law().params().values())
+    fn params<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
+        let this = borrow(slf, "PpcPolicy.params")?;
+        params_dict(slf.py(), &this.policy.law().params().values())
     }
 
     /// Replaces the parameters named in `params` (a dict name -> value); all are checked
@@ -162,10 +171,12 @@ impl PpcPolicy {
     ///
     /// Raises:
     ///     OutOfRangeError, UnknownNameError, DTypeError.
-    fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
-        let p = ppc_with(*self.policy.law().params(), &param_pairs(Some(params))?)?;
-        self.policy =
-            CorePpc::new(p, self.policy.num_envs(), self.policy.obs_dim()).map_err(to_py)?;
+    fn set_params(slf: &Bound<'_, Self>, params: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "PpcPolicy.set_params")?;
+        let params = args::dict(params, "params")?;
+        let p = ppc_with(*this.policy.law().params(), &param_pairs(Some(&params))?)?;
+        let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
+        this.policy = guarded(|| CorePpc::new(p, n, d).map_err(to_py))?;
         Ok(())
     }
 
@@ -175,10 +186,12 @@ impl PpcPolicy {
     /// Raises:
     ///     ShapeError: obs has the wrong shape. NonFiniteError: a field PPC reads (rate
     ///     error, torque, time) is NaN or infinite. DTypeError: not real numbers.
-    fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-        let n = self.policy.num_envs();
-        let obs = observations(obs, n, self.policy.obs_dim())?;
-        let policy = &self.policy;
+    fn act<'py>(slf: &Bound<'py, Self>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let py = slf.py();
+        let this = borrow(slf, "PpcPolicy.act")?;
+        let n = this.policy.num_envs();
+        let obs = observations(obs, n, this.policy.obs_dim())?;
+        let policy = &this.policy;
         let out = detached(py, || {
             let mut out = vec![0.0f64; n * AXES];
             policy.act(&obs, &mut out).map(|()| out)
@@ -213,10 +226,10 @@ impl PidPolicy {
     #[new]
     #[pyo3(signature = (num_envs, obs_dim = 15, dt = 1e-3, params = None))]
     fn new(
-        num_envs: i64,
-        obs_dim: i64,
-        dt: f64,
-        params: Option<&Bound<'_, PyDict>>,
+        #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+        #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
+        #[pyo3(from_py_with = args::real::dt)] dt: f64,
+        params: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
         if !(dt.is_finite() && dt > 0.0) {
@@ -226,62 +239,67 @@ impl PidPolicy {
         }
         let p = pid_with(PidParams::default(), &param_pairs(params)?)?;
         Ok(Self {
-            policy: CorePid::new(p, n, d).map_err(to_py)?,
+            policy: guarded(|| CorePid::new(p, n, d).map_err(to_py))?,
             dt,
             starts: vec![false; n],
         })
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let this = borrow(slf, "PidPolicy.__repr__")?;
+        Ok(format!(
             "PidPolicy(num_envs={}, obs_dim={}, dt={:?})",
-            self.policy.num_envs(),
-            self.policy.obs_dim(),
-            self.dt
-        )
+            this.policy.num_envs(),
+            this.policy.obs_dim(),
+            this.dt
+        ))
     }
 
     /// Environments per call.
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.policy.num_envs()
+    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "PidPolicy.num_envs")?.policy.num_envs())
     }
 
     /// Entries per observation.
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.policy.obs_dim()
+    fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "PidPolicy.obs_dim")?.policy.obs_dim())
     }
 
     /// Control period, s.
     #[getter]
-    fn dt(&self) -> f64 {
-        self.dt
+    fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
+        Ok(borrow(slf, "PidPolicy.dt")?.dt)
     }
 
     /// The parameters, a new dict ("kp", "ki", "kd", "derivative_filter", "u_max").
     #[getter]
-    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        params_dict(py, &self.policy.params().values())
+    fn params<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
+        let this = borrow(slf, "PidPolicy.params")?;
+        params_dict(slf.py(), &this.policy.params().values())
     }
 
     /// Replaces the parameters named in `params`, checked first; the state is cleared.
     ///
     /// Raises:
     ///     OutOfRangeError, UnknownNameError, DTypeError.
-    fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
-        let p = pid_with(*self.policy.params(), &param_pairs(Some(params))?)?;
-        self.policy =
-            CorePid::new(p, self.policy.num_envs(), self.policy.obs_dim()).map_err(to_py)?;
+    fn set_params(slf: &Bound<'_, Self>, params: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "PidPolicy.set_params")?;
+        let params = args::dict(params, "params")?;
+        let p = pid_with(*this.policy.params(), &param_pairs(Some(&params))?)?;
+        let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
+        this.policy = guarded(|| CorePid::new(p, n, d).map_err(to_py))?;
         Ok(())
     }
 
     /// Integral term I of every (env, axis), V: a float64 (num_envs, 2) copy (|I| <=
     /// u_max always, by the anti-windup).
     #[getter]
-    fn integral<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let values = self.policy.state().iter().map(|s| s.integral).collect();
-        actions(py, values, self.policy.num_envs())
+    fn integral<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyAny>> {
+        let this = borrow(slf, "PidPolicy.integral")?;
+        let values = this.policy.state().iter().map(|s| s.integral).collect();
+        actions(slf.py(), values, this.policy.num_envs())
     }
 
     /// Clears the state of every environment, or where the bool `mask` (num_envs,) is True.
@@ -289,9 +307,10 @@ impl PidPolicy {
     /// Raises:
     ///     DTypeError, ShapeError.
     #[pyo3(signature = (mask = None))]
-    fn reset(&mut self, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let mask = convert::mask(mask, self.policy.num_envs())?;
-        self.policy.reset(mask.as_deref()).map_err(to_py)
+    fn reset(slf: &Bound<'_, Self>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "PidPolicy.reset")?;
+        let mask = convert::mask(mask, this.policy.num_envs())?;
+        guarded(|| this.policy.reset(mask.as_deref()).map_err(to_py))
     }
 
     /// Advances every axis by one period and returns the normalized actions u / u_max,
@@ -306,16 +325,17 @@ impl PidPolicy {
     ///     ShapeError, DTypeError, NonFiniteError (a NaN or infinite rate error).
     #[pyo3(signature = (obs, reset_mask = None, detect_episode_starts = true))]
     fn act<'py>(
-        &mut self,
-        py: Python<'py>,
+        slf: &Bound<'py, Self>,
         obs: &Bound<'py, PyAny>,
         reset_mask: Option<&Bound<'py, PyAny>>,
-        detect_episode_starts: bool,
+        #[pyo3(from_py_with = args::flag::detect_episode_starts)] detect_episode_starts: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let (n, d) = (self.policy.num_envs(), self.policy.obs_dim());
+        let py = slf.py();
+        let mut this = borrow_mut(slf, "PidPolicy.act")?;
+        let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
         let obs = observations(obs, n, d)?;
         let mask = convert::mask(reset_mask, n)?;
-        let Self { policy, dt, starts } = self;
+        let Self { policy, dt, starts } = &mut *this;
         let dt = *dt;
         let out = detached(py, || {
             if detect_episode_starts {
@@ -377,8 +397,12 @@ fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
     )))
 }
 
-fn override_pairs(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, toml::Value)>> {
-    let Some(overrides) = overrides else {
+fn override_pairs(overrides: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, toml::Value)>> {
+    let Some(overrides) = overrides
+        .map(|o| args::optional_dict(o, "overrides"))
+        .transpose()?
+        .flatten()
+    else {
         return Ok(Vec::new());
     };
     overrides
@@ -421,9 +445,12 @@ fn per_instance<T: Copy>(
         if values.shape != [n] {
             return Err(shape_error(&name, &expected, &values.description));
         }
-        for (p, &x) in sets.iter_mut().zip(&values.values) {
-            set(p, &name, x).map_err(to_py)?;
-        }
+        guarded(|| {
+            for (p, &x) in sets.iter_mut().zip(&values.values) {
+                set(p, &name, x).map_err(to_py)?;
+            }
+            Ok(())
+        })?;
     }
     Ok(sets)
 }
@@ -435,12 +462,12 @@ fn controller(
     n: usize,
 ) -> PyResult<Controller> {
     if let Ok(ppc) = policy.cast::<PpcPolicy>() {
-        let base = *ppc.try_borrow()?.policy.law().params();
+        let base = *borrow(ppc, "rollout")?.policy.law().params();
         let sets = per_instance(base, params, n, &PPC_PARAM_NAMES, PpcParams::set)?;
         return Ok(Controller::Ppc(sets));
     }
     if let Ok(pid) = policy.cast::<PidPolicy>() {
-        let base = *pid.try_borrow()?.policy.params();
+        let base = *borrow(pid, "rollout")?.policy.params();
         let sets = per_instance(base, params, n, &PID_PARAM_NAMES, PidParams::set)?;
         return Ok(Controller::Pid(sets));
     }
@@ -456,7 +483,7 @@ fn fields(names: Option<Vec<String>>) -> PyResult<Fields> {
     };
     let mut f = Fields::NONE;
     for name in &names {
-        f.enable(name).map_err(to_py)?;
+        guarded(|| f.enable(name).map_err(to_py))?;
     }
     Ok(f)
 }
@@ -580,21 +607,25 @@ fn trace_dict<'py>(py: Python<'py>, trace: Trace, s: &Scenario) -> PyResult<Boun
 #[allow(clippy::too_many_arguments)]
 pub fn rollout<'py>(
     py: Python<'py>,
-    scenario_text: &str,
-    overrides: Option<&Bound<'py, PyDict>>,
+    #[pyo3(from_py_with = args::string::scenario_text)] scenario_text: String,
+    overrides: Option<&Bound<'py, PyAny>>,
     policy: &Bound<'py, PyAny>,
-    num_envs: i64,
-    seed: u64,
-    num_threads: Option<i64>,
-    params: Option<&Bound<'py, PyDict>>,
-    stop_at_first_end: bool,
+    #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+    #[pyo3(from_py_with = args::seed::seed)] seed: u64,
+    #[pyo3(from_py_with = args::optional_int::num_threads)] num_threads: Option<i64>,
+    params: Option<&Bound<'py, PyAny>>,
+    #[pyo3(from_py_with = args::flag::stop_at_first_end)] stop_at_first_end: bool,
     fields: Option<Vec<String>>,
     seeds: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let n = count(num_envs, "num_envs")?;
     let threads = num_threads.map(|t| count(t, "num_threads")).transpose()?;
     let pairs = override_pairs(overrides)?;
-    let controller = controller(policy, params, n)?;
+    let params = params
+        .map(|p| args::optional_dict(p, "params"))
+        .transpose()?
+        .flatten();
+    let controller = controller(policy, params.as_ref(), n)?;
     let options = RolloutOptions {
         end: if stop_at_first_end {
             EpisodeEnd::StopAtFirstEnd
@@ -605,7 +636,7 @@ pub fn rollout<'py>(
         seeds: instance_seeds(seeds, n)?,
     };
     let (trace, scenario) = detached(py, || {
-        let scenario = Scenario::parse(scenario_text, &pairs)?;
+        let scenario = Scenario::parse(&scenario_text, &pairs)?;
         let parallelism = Parallelism::new(threads)?;
         let trace = core_rollout::rollout(
             scenario.clone(),

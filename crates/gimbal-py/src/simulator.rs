@@ -1,14 +1,15 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
 use gimbal_core::params::PLANT_PARAM_NAMES;
-use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
+use gimbal_core::{fault, Batch, Parallelism, ParamScale, PlantParams, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, readonly_view, shape_error};
-use crate::errors::{detached, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR};
+use crate::args;
+use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR};
 
 /// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
 /// bound used to refuse a `num_envs` that cannot be allocated instead of aborting.
@@ -36,8 +37,8 @@ const BYTES_PER_ENV: usize = 512;
 /// `rate`, `torque`, `relative_rate`, `friction_mode` and `time` are live, read-only,
 /// zero-copy numpy views of the simulator's buffers: they change in place on every
 /// `step`/`reset`; `.copy()` them to keep a snapshot. A view keeps the simulator alive.
-/// While `step` runs with the GIL released, other threads must not call the simulator
-/// (they get RuntimeError "Already mutably borrowed") nor read the views.
+/// While `step` runs with the GIL released, a call from another thread raises
+/// ConcurrentUseError and changes nothing; the views must not be read then either.
 ///
 /// Every method checks all of its input before changing anything: an exception leaves
 /// the state exactly as it was (except `PanicError`, which signals a bug).
@@ -47,6 +48,8 @@ pub struct Simulator {
     /// Row-major copy of a voltage array that is not C-contiguous or that aliases the
     /// simulator's own buffers.
     scratch: Vec<f64>,
+    /// Instances whose state left its bounds in the last step (and were reset).
+    faults: Vec<bool>,
 }
 
 /// A count argument that must be >= 1.
@@ -113,7 +116,7 @@ fn view2<'py, T: numpy::Element>(
     slf: &Bound<'py, Simulator>,
     data: impl FnOnce(&Batch) -> &[T],
 ) -> PyResult<Bound<'py, PyArray2<T>>> {
-    let sim = slf.try_borrow()?;
+    let sim = borrow(slf, "Simulator")?;
     let shape = Ix2(sim.batch.num_envs(), AXES);
     // SAFETY: the batch owns the buffer and never reallocates it after construction.
     unsafe { readonly_view(slf.as_any(), data(&sim.batch), shape) }
@@ -123,54 +126,65 @@ fn view2<'py, T: numpy::Element>(
 impl Simulator {
     #[new]
     #[pyo3(signature = (num_envs, dt = 1e-3, num_threads = None))]
-    fn new(py: Python<'_>, num_envs: i64, dt: f64, num_threads: Option<i64>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+        #[pyo3(from_py_with = args::real::dt)] dt: f64,
+        #[pyo3(from_py_with = args::optional_int::num_threads)] num_threads: Option<i64>,
+    ) -> PyResult<Self> {
         let n = count(num_envs, "num_envs", "")?;
         ensure_allocatable(n)?;
         let threads = num_threads
             .map(|t| count(t, "num_threads", " (or None for all cores)"))
             .transpose()?;
         let batch = detached(py, || Batch::new(n, dt, Parallelism::new(threads)?))?;
-        let scratch = vec![0.0; AXES * n];
-        Ok(Self { batch, scratch })
+        Ok(Self {
+            batch,
+            scratch: vec![0.0; AXES * n],
+            faults: vec![false; n],
+        })
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let b = &borrow(slf, "Simulator.__repr__")?.batch;
+        Ok(format!(
             "Simulator(num_envs={}, dt={:?}, num_threads={})",
-            self.batch.num_envs(),
-            self.batch.dt(),
-            self.batch.num_threads()
-        )
+            b.num_envs(),
+            b.dt(),
+            b.num_threads()
+        ))
     }
 
     /// Number of instances.
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.batch.num_envs()
+    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "Simulator.num_envs")?.batch.num_envs())
     }
 
     /// Control period, s.
     #[getter]
-    fn dt(&self) -> f64 {
-        self.batch.dt()
+    fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
+        Ok(borrow(slf, "Simulator.dt")?.batch.dt())
     }
 
     /// Worker threads used by step (1 = the calling thread only).
     #[getter]
-    fn num_threads(&self) -> usize {
-        self.batch.num_threads()
+    fn num_threads(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "Simulator.num_threads")?.batch.num_threads())
     }
 
     /// Voltage limit u_max in V: every step clamps |u| to it. None (the default) runs
     /// unlimited. Setting a value that is not finite and > 0 raises OutOfRangeError.
     #[getter]
-    fn get_u_max(&self) -> Option<f64> {
-        self.batch.voltage_limit()
+    fn get_u_max(slf: &Bound<'_, Self>) -> PyResult<Option<f64>> {
+        Ok(borrow(slf, "Simulator.u_max")?.batch.voltage_limit())
     }
 
     #[setter]
-    fn set_u_max(&mut self, u_max: Option<f64>) -> PyResult<()> {
-        self.batch.set_voltage_limit(u_max).map_err(to_py)
+    fn set_u_max(slf: &Bound<'_, Self>, u_max: &Bound<'_, PyAny>) -> PyResult<()> {
+        let u_max = args::optional_real::u_max(u_max)?;
+        let mut sim = borrow_mut(slf, "Simulator.u_max")?;
+        guarded(|| sim.batch.set_voltage_limit(u_max).map_err(to_py))
     }
 
     /// Inertial angular rate x1 per (env, axis), rad/s: a live read-only float64 view of
@@ -205,13 +219,29 @@ impl Simulator {
     /// float64 view of shape (num_envs,).
     #[getter]
     fn time<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let sim = slf.try_borrow()?;
+        let sim = borrow(slf, "Simulator.time")?;
         let shape = Ix1(sim.batch.num_envs());
         // SAFETY: the batch owns the buffer and never reallocates it after construction.
         unsafe { readonly_view(slf.as_any(), sim.batch.time(), shape) }
     }
 
+    /// Where the last step took an instance's state out of its physical bounds (|x1| or
+    /// |x2| >= 1e6, or NaN/inf: only extreme parameters do that): a live read-only bool
+    /// view of shape (num_envs,). Such an instance is reset by that step (zero state and
+    /// clock, as reset(mask)) so that no NaN ever reaches the views; the others are
+    /// untouched.
+    #[getter]
+    fn numerical_fault<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let sim = borrow(slf, "Simulator.numerical_fault")?;
+        let shape = Ix1(sim.batch.num_envs());
+        // SAFETY: the simulator owns `faults` and never reallocates it.
+        unsafe { readonly_view(slf.as_any(), &sim.faults, shape) }
+    }
+
     /// Advances every instance by one control period dt.
+    ///
+    /// An instance whose state leaves its physical bounds in this step (extreme
+    /// parameters) is reset and flagged in `numerical_fault`.
     ///
     /// Args:
     ///     voltage: float64 numpy array of shape (num_envs, 2), volts, held constant over
@@ -221,16 +251,22 @@ impl Simulator {
     /// Raises:
     ///     DTypeError: not a float64 ndarray. ShapeError: wrong shape.
     ///     NonFiniteError: a NaN or infinite voltage.
-    fn step(&mut self, py: Python<'_>, voltage: &Bound<'_, PyAny>) -> PyResult<()> {
-        let array = convert::f64_array(voltage, "voltage", &self.axis_shape())?;
+    fn step(slf: &Bound<'_, Self>, voltage: &Bound<'_, PyAny>) -> PyResult<()> {
+        let py = slf.py();
+        let mut this = borrow_mut(slf, "Simulator.step")?;
+        let array = convert::f64_array(voltage, "voltage", &this.axis_shape())?;
         let values = array
             .try_readonly()
             .map_err(|e| PANIC_ERROR.err(format!("voltage: cannot be read ({e})")))?;
         let in_place = values
             .as_slice()
             .ok()
-            .filter(|v| values.is_c_contiguous() && !self.aliases_state(v));
-        let Self { batch, scratch } = self;
+            .filter(|v| values.is_c_contiguous() && !this.aliases_state(v));
+        let Self {
+            batch,
+            scratch,
+            faults,
+        } = &mut *this;
         let voltage: &[f64] = match in_place {
             Some(v) => v,
             None => {
@@ -241,7 +277,11 @@ impl Simulator {
                 scratch
             }
         };
-        detached(py, || batch.step(voltage))
+        detached(py, || {
+            batch.step(voltage)?;
+            fault::contain(batch, faults)
+        })?;
+        Ok(())
     }
 
     /// Zeroes state and episode clock of every instance, or only where `mask` is True.
@@ -252,9 +292,11 @@ impl Simulator {
     /// Raises:
     ///     DTypeError: mask is not bool. ShapeError: mask has the wrong shape.
     #[pyo3(signature = (mask = None))]
-    fn reset(&mut self, py: Python<'_>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let mask = convert::mask(mask, self.batch.num_envs())?;
-        detached(py, || self.batch.reset(mask.as_deref()))
+    fn reset(slf: &Bound<'_, Self>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "Simulator.reset")?;
+        let mask = convert::mask(mask, this.batch.num_envs())?;
+        let batch = &mut this.batch;
+        detached(slf.py(), || batch.reset(mask.as_deref()))
     }
 
     /// Sets one of the three perturbed coefficients' multipliers (nominal 1).
@@ -267,21 +309,26 @@ impl Simulator {
     /// Raises:
     ///     UnknownNameError, DTypeError, ShapeError, NonFiniteError, OutOfRangeError.
     fn set_param_scale(
-        &mut self,
-        py: Python<'_>,
-        name: &str,
+        slf: &Bound<'_, Self>,
+        #[pyo3(from_py_with = args::string::name)] name: String,
         values: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let which = ParamScale::from_name(name).map_err(to_py)?;
-        let values = self.axis_values(values, name)?;
-        detached(py, || self.batch.set_param_scale(which, &values))
+        let mut this = borrow_mut(slf, "Simulator.set_param_scale")?;
+        let which = ParamScale::from_name(&name).map_err(to_py)?;
+        let values = this.axis_values(values, &name)?;
+        let batch = &mut this.batch;
+        detached(slf.py(), || batch.set_param_scale(which, &values))
     }
 
     /// A copy (num_envs, 2) float64 of the multipliers named `name` (see set_param_scale).
-    fn param_scale<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let which = ParamScale::from_name(name).map_err(to_py)?;
-        let flat = PyArray1::from_slice(py, self.batch.param_scale(which));
-        flat.reshape(self.axis_shape())
+    fn param_scale<'py>(
+        slf: &Bound<'py, Self>,
+        #[pyo3(from_py_with = args::string::name)] name: String,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let this = borrow(slf, "Simulator.param_scale")?;
+        let which = ParamScale::from_name(&name).map_err(to_py)?;
+        let flat = PyArray1::from_slice(slf.py(), this.batch.param_scale(which));
+        flat.reshape(this.axis_shape())
     }
 
     /// Draws s_J, s_E and s_R independently per coefficient, axis and instance from
@@ -300,18 +347,19 @@ impl Simulator {
     ///     OutOfRangeError, DTypeError, ShapeError.
     #[pyo3(signature = (perturbation, seed, episode = None, mask = None))]
     fn perturb(
-        &mut self,
-        py: Python<'_>,
-        perturbation: f64,
-        seed: u64,
+        slf: &Bound<'_, Self>,
+        #[pyo3(from_py_with = args::real::perturbation)] perturbation: f64,
+        #[pyo3(from_py_with = args::seed::seed)] seed: u64,
         episode: Option<&Bound<'_, PyAny>>,
         mask: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let n = self.batch.num_envs();
+        let mut this = borrow_mut(slf, "Simulator.perturb")?;
+        let n = this.batch.num_envs();
         let episodes = convert::episodes(episode, n)?;
         let mask = convert::mask(mask, n)?;
-        detached(py, || {
-            self.batch
+        let batch = &mut this.batch;
+        detached(slf.py(), || {
+            batch
                 .perturb(perturbation, seed, &episodes, mask.as_deref())
         })
     }
@@ -328,15 +376,16 @@ impl Simulator {
     /// Raises:
     ///     DTypeError, ShapeError, NonFiniteError.
     fn set_disturbance(
-        &mut self,
-        py: Python<'_>,
+        slf: &Bound<'_, Self>,
         amplitude: &Bound<'_, PyAny>,
         omega: &Bound<'_, PyAny>,
         phase: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let d = convert::disturbance(amplitude, omega, phase, self.batch.num_envs())?;
-        detached(py, || {
-            self.batch
+        let mut this = borrow_mut(slf, "Simulator.set_disturbance")?;
+        let d = convert::disturbance(amplitude, omega, phase, this.batch.num_envs())?;
+        let batch = &mut this.batch;
+        detached(slf.py(), || {
+            batch
                 .set_disturbance(&d.amplitude, &d.omega, &d.phase, d.components)
         })
     }
@@ -353,24 +402,29 @@ impl Simulator {
     /// Raises:
     ///     OutOfRangeError, UnknownNameError, DTypeError.
     fn set_plant_params(
-        &mut self,
-        py: Python<'_>,
-        axis: i64,
-        params: &Bound<'_, PyDict>,
+        slf: &Bound<'_, Self>,
+        #[pyo3(from_py_with = args::int::axis)] axis: i64,
+        params: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "Simulator.set_plant_params")?;
         let axis = Self::check_axis(axis)?;
-        let new = convert::plant_params(self.batch.plant_params(axis).map_err(to_py)?, params)?;
-        detached(py, || self.batch.set_plant_params(axis, new))
+        let params = args::dict(params, "params")?;
+        let current = guarded(|| this.batch.plant_params(axis).map_err(to_py))?;
+        let new = convert::plant_params(current, &params)?;
+        let batch = &mut this.batch;
+        detached(slf.py(), || batch.set_plant_params(axis, new))
     }
 
     /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) as a dict from Table 1
     /// symbol to value (SI units).
-    fn plant_params<'py>(&self, py: Python<'py>, axis: i64) -> PyResult<Bound<'py, PyDict>> {
-        let params: PlantParams = self
-            .batch
-            .plant_params(Self::check_axis(axis)?)
-            .map_err(to_py)?;
-        let dict = PyDict::new(py);
+    fn plant_params<'py>(
+        slf: &Bound<'py, Self>,
+        #[pyo3(from_py_with = args::int::axis)] axis: i64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let this = borrow(slf, "Simulator.plant_params")?;
+        let axis = Self::check_axis(axis)?;
+        let params: PlantParams = guarded(|| this.batch.plant_params(axis).map_err(to_py))?;
+        let dict = PyDict::new(slf.py());
         for (name, value) in params.values() {
             dict.set_item(name, value)?;
         }
