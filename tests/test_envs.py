@@ -331,7 +331,7 @@ def test_single_env_close():
             call()
         assert isinstance(e.value, RuntimeError) and isinstance(e.value, GimbalError)
     wrapped = gym.make(gimbal_gym.ENV_ID, scenario="paper-step")
-    with pytest.raises(gym.error.ResetNeeded):  # OrderEnforcing, before ours
+    with pytest.raises(ResetNeededError):  # ours: the spec has no OrderEnforcing
         wrapped.step(np.zeros(2, np.float32))
 
 

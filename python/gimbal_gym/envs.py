@@ -158,7 +158,7 @@ def _new_batch(
 
 def _check_render_mode(render_mode: str | None) -> None:
     if render_mode is not None:
-        raise ValueError(
+        raise OutOfRangeError(
             f"render_mode={render_mode!r} is not supported: gimbal_gym environments do not "
             "render (metadata['render_modes'] is empty); use render_mode=None"
         )
@@ -266,6 +266,8 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         it the next episode of the current seed is drawn (the first reset of an unseeded
         env derives its seed from ``self.np_random``). ``options`` are ignored."""
         batch = self._live()
+        if seed is not None:
+            _seed_value(seed)  # checked before gymnasium's own seeding sees it
         super().reset(seed=seed)
         if seed is not None:
             seeds: NDArray[np.uint64] | None = np.array([_seed_value(seed)], dtype=np.uint64)
@@ -363,9 +365,12 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         **overrides: Any,
     ) -> None:
         _check_render_mode(render_mode)
-        mode = AutoresetMode(autoreset_mode)
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = None
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(
+            raise OutOfRangeError(
                 f"autoreset_mode={mode} is not supported; use AutoresetMode.NEXT_STEP or "
                 "AutoresetMode.SAME_STEP"
             )
@@ -443,6 +448,11 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             super().reset(seed=base)
             batch.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(base), mask=mask)
         else:
+            if not isinstance(seed, list | tuple):
+                raise DTypeError(
+                    f"seed: expected None, an int or a list of num_envs ints or Nones, got "
+                    f"{type(seed).__name__}"
+                )
             seeds = list(seed)
             if len(seeds) != n:
                 raise ShapeError(
@@ -489,7 +499,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         if mask.dtype != np.bool_:
             raise DTypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
         if not mask.any():
-            raise ValueError("options['reset_mask'] must contain at least one True value")
+            raise OutOfRangeError("options['reset_mask'] must contain at least one True value")
         return mask.copy()
 
     @exclusive
@@ -593,4 +603,7 @@ def register_envs() -> None:
             id=ENV_ID,
             entry_point="gimbal_gym.envs:GimbalEnv",
             vector_entry_point="gimbal_gym.envs:GimbalVectorEnv",
+            # GimbalEnv enforces reset-before-step itself, with ResetNeededError (a
+            # GimbalError); gymnasium's OrderEnforcing would raise its own class first.
+            order_enforce=False,
         )

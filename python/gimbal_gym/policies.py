@@ -281,7 +281,7 @@ class PID(_Policy):
         detect_episode_starts: bool = True,
         **params: float,
     ):
-        self._dt = float(dt)
+        self._dt = _real("dt", dt)
         self.detect_episode_starts = detect_episode_starts
         super().__init__(num_envs, obs_dim, params)
 
@@ -403,7 +403,7 @@ def rollout(
         num_envs,
         seed,
         num_threads,
-        None if params is None else {k: np.asarray(v, dtype=np.float64) for k, v in params.items()},
+        None if params is None else {k: np.asarray(v) for k, v in params.items()},
         stop_at_first_end,
         None if fields is None else list(fields),
         None if seeds is None else np.asarray(seeds),

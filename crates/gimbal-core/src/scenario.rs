@@ -194,9 +194,19 @@ impl Scenario {
         for (key, value) in overrides {
             Self::apply_override(&mut table, key, value.clone())?;
         }
-        let scenario: Scenario = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| GimbalError::Scenario(e.message().to_string()))?;
+        let scenario: Scenario =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    // Display adds the key ("in `u_max`") that message() leaves out.
+                    let text = e.to_string();
+                    let lines: Vec<&str> = text
+                        .lines()
+                        .map(str::trim)
+                        .filter(|l| !l.is_empty())
+                        .collect();
+                    GimbalError::Scenario(lines.join(" "))
+                })?;
         scenario.validate()?;
         Ok(scenario)
     }

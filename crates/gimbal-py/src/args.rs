@@ -24,15 +24,10 @@ fn is_bool(obj: &Bound<'_, PyAny>) -> bool {
 /// Python int or numpy integer (not bool), as i64.
 pub fn integer(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i64> {
     if is_bool(obj) || !(obj.is_instance_of::<PyInt>() || obj.hasattr("__index__")?) {
-        return Err(DTYPE_ERROR.err(format!(
-            "{name}: expected an int, got {}",
-            describe(obj)
-        )));
+        return Err(DTYPE_ERROR.err(format!("{name}: expected an int, got {}", describe(obj))));
     }
     obj.extract::<i64>().map_err(|_| {
-        OUT_OF_RANGE_ERROR.err(format!(
-            "{name}: must be in [-2**63, 2**63), got {obj}"
-        ))
+        OUT_OF_RANGE_ERROR.err(format!("{name}: must be in [-2**63, 2**63), got {obj}"))
     })
 }
 
@@ -69,10 +64,7 @@ pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
 /// A bool (Python or numpy).
 pub fn boolean(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
     if !is_bool(obj) {
-        return Err(DTYPE_ERROR.err(format!(
-            "{name}: expected a bool, got {}",
-            describe(obj)
-        )));
+        return Err(DTYPE_ERROR.err(format!("{name}: expected a bool, got {}", describe(obj))));
     }
     obj.extract::<bool>()
 }
@@ -81,21 +73,15 @@ pub fn boolean(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
 pub fn text(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<String> {
     match obj.cast::<PyString>() {
         Ok(s) => Ok(s.to_str()?.to_owned()),
-        Err(_) => Err(DTYPE_ERROR.err(format!(
-            "{name}: expected a str, got {}",
-            describe(obj)
-        ))),
+        Err(_) => Err(DTYPE_ERROR.err(format!("{name}: expected a str, got {}", describe(obj)))),
     }
 }
 
 /// A dict.
 pub fn dict<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyDict>> {
-    obj.cast::<PyDict>().cloned().map_err(|_| {
-        DTYPE_ERROR.err(format!(
-            "{name}: expected a dict, got {}",
-            describe(obj)
-        ))
-    })
+    obj.cast::<PyDict>()
+        .cloned()
+        .map_err(|_| DTYPE_ERROR.err(format!("{name}: expected a dict, got {}", describe(obj))))
 }
 
 /// `None` or a dict.
@@ -144,7 +130,16 @@ macro_rules! named_optional {
     };
 }
 
-named!(int, integer, i64, num_envs, obs_dim, axis, isolation_periods, periods);
+named!(
+    int,
+    integer,
+    i64,
+    num_envs,
+    obs_dim,
+    axis,
+    isolation_periods,
+    periods
+);
 named_optional!(optional_int, integer, i64, num_threads);
 named!(seed, unsigned, u64, seed);
 named!(
@@ -163,6 +158,20 @@ named!(
     omega,
     window,
 );
-named_optional!(optional_real, real, f64, u_max, final_value, disturbance_omega);
-named!(flag, boolean, bool, step, stop_at_first_end, detect_episode_starts);
+named_optional!(
+    optional_real,
+    real,
+    f64,
+    u_max,
+    final_value,
+    disturbance_omega
+);
+named!(
+    flag,
+    boolean,
+    bool,
+    step,
+    stop_at_first_end,
+    detect_episode_starts
+);
 named!(string, text, String, name, scenario, scenario_text);

@@ -18,8 +18,8 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
-use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
 use crate::args;
+use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
 use crate::errors::{
     borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
     RESET_NEEDED_ERROR,

@@ -15,9 +15,11 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
-use crate::convert::{self, describe, shape_error, shape_str};
 use crate::args;
-use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR};
+use crate::convert::{self, describe, shape_error, shape_str};
+use crate::errors::{
+    borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR,
+};
 
 fn count(value: i64, name: &str) -> PyResult<usize> {
     match usize::try_from(value) {
@@ -37,7 +39,11 @@ fn obs_dim_arg(value: i64) -> PyResult<usize> {
 
 /// `(name, value)` pairs of a params dict, values as float.
 fn param_pairs(params: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, f64)>> {
-    let Some(params) = params.map(|p| args::optional_dict(p, "params")).transpose()?.flatten() else {
+    let Some(params) = params
+        .map(|p| args::optional_dict(p, "params"))
+        .transpose()?
+        .flatten()
+    else {
         return Ok(Vec::new());
     };
     params

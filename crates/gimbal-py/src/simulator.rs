@@ -7,9 +7,11 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{self, readonly_view, shape_error};
 use crate::args;
-use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR};
+use crate::convert::{self, readonly_view, shape_error};
+use crate::errors::{
+    borrow, borrow_mut, detached, guarded, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR,
+};
 
 /// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
 /// bound used to refuse a `num_envs` that cannot be allocated instead of aborting.
@@ -359,8 +361,7 @@ impl Simulator {
         let mask = convert::mask(mask, n)?;
         let batch = &mut this.batch;
         detached(slf.py(), || {
-            batch
-                .perturb(perturbation, seed, &episodes, mask.as_deref())
+            batch.perturb(perturbation, seed, &episodes, mask.as_deref())
         })
     }
 
@@ -385,8 +386,7 @@ impl Simulator {
         let d = convert::disturbance(amplitude, omega, phase, this.batch.num_envs())?;
         let batch = &mut this.batch;
         detached(slf.py(), || {
-            batch
-                .set_disturbance(&d.amplitude, &d.omega, &d.phase, d.components)
+            batch.set_disturbance(&d.amplitude, &d.omega, &d.phase, d.components)
         })
     }
 
