@@ -371,8 +371,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             mode = None
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise OutOfRangeError(
-                f"autoreset_mode={mode} is not supported; use AutoresetMode.NEXT_STEP or "
-                "AutoresetMode.SAME_STEP"
+                f"autoreset_mode={autoreset_mode!r} is not supported; use "
+                "AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP"
             )
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}

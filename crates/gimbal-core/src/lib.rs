@@ -11,7 +11,6 @@ pub mod disturbance;
 pub mod env;
 pub mod envelope;
 pub mod error;
-pub mod fault;
 pub mod friction;
 pub mod integrator;
 pub mod metrics;

@@ -1,7 +1,8 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
+use gimbal_core::env::contain_faults;
 use gimbal_core::params::PLANT_PARAM_NAMES;
-use gimbal_core::{fault, Batch, Parallelism, ParamScale, PlantParams, AXES};
+use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -281,7 +282,7 @@ impl Simulator {
         };
         detached(py, || {
             batch.step(voltage)?;
-            fault::contain(batch, faults)
+            contain_faults(batch, faults)
         })?;
         Ok(())
     }
