@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::disturbance::Disturbance;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::friction::{FrictionMode, Stribeck};
-use crate::integrator::{AxisModel, AxisState};
+use crate::integrator::{quiet_period, AxisModel, AxisState, PeriodSamples};
 use crate::parallel::Parallelism;
 use crate::params::{ParamScale, PlantParams};
 use crate::perturbation;
@@ -34,6 +34,8 @@ pub struct Batch {
     mode: Vec<i8>,
     scales: [Vec<f64>; 3],
     coefficients: Vec<AxisCoefficients>,
+    /// Stability substeps of each axis at `dt` ([`AxisModel::substeps`]).
+    substeps: Vec<u32>,
     // Per axis and component (len 2N·K).
     components: usize,
     /// Stored components per axis: `components`, or 1 (of zero amplitude) when that is 0,
@@ -72,7 +74,7 @@ impl Batch {
             .ok_or_else(|| too_many(num_envs))?;
         let params = [PlantParams::default(); AXES];
         let nominal = AxisCoefficients::new(&params[0], 1.0, 1.0, 1.0);
-        Ok(Self {
+        let mut batch = Self {
             num_envs,
             dt,
             parallelism,
@@ -84,6 +86,7 @@ impl Batch {
             mode: filled(n, FrictionMode::Stick as i8)?,
             scales: [filled(n, 1.0)?, filled(n, 1.0)?, filled(n, 1.0)?],
             coefficients: filled(n, nominal)?,
+            substeps: filled(n, 1)?,
             components: 0,
             stride: 1,
             amplitude: filled(n, 0.0)?,
@@ -93,7 +96,11 @@ impl Batch {
             half_turn: filled(n, [1.0, 0.0])?,
             steps: filled(num_envs, 0)?,
             time: filled(num_envs, 0.0)?,
-        })
+        };
+        for i in 0..n {
+            batch.update_coefficients(i);
+        }
+        Ok(batch)
     }
 
     /// Number of instances.
@@ -395,8 +402,9 @@ impl Batch {
         let kernel = StepKernel {
             dt: self.dt,
             limit: self.voltage_limit.unwrap_or(f64::INFINITY),
-            params: &self.params,
             coefficients: &self.coefficients,
+            friction: self.params.each_ref().map(Stribeck::from),
+            substeps: &self.substeps,
             stride: self.stride,
             amplitude: &self.amplitude,
             omega: &self.omega,
@@ -483,6 +491,7 @@ impl Batch {
     fn update_coefficients(&mut self, i: usize) {
         let [sj, se, sr] = [0, 1, 2].map(|w| self.scales[w][i]);
         self.coefficients[i] = AxisCoefficients::new(&self.params[i % AXES], sj, se, sr);
+        self.substeps[i] = self.model(i).substeps(self.dt) as u32;
     }
 
     fn env_shape_error(&self, name: &str, got: usize) -> GimbalError {
@@ -555,8 +564,9 @@ struct AxisSlices<'a> {
 struct StepKernel<'a> {
     dt: f64,
     limit: f64,
-    params: &'a [PlantParams; AXES],
     coefficients: &'a [AxisCoefficients],
+    friction: [Stribeck; AXES],
+    substeps: &'a [u32],
     stride: usize,
     amplitude: &'a [f64],
     omega: &'a [f64],
@@ -567,43 +577,219 @@ struct StepKernel<'a> {
     active: Option<&'a [bool]>,
 }
 
+/// Axes per block of [`StepKernel::run`]: enough for full SIMD registers, small enough that
+/// a block's scratch arrays stay in L1.
+const BLOCK: usize = 64;
+
+/// Per-axis inputs of one block as plain arrays, so that the quiet-period pass vectorizes.
+struct BlockInputs {
+    inv_inertia: [f64; BLOCK],
+    inertia: [f64; BLOCK],
+    back_emf: [f64; BLOCK],
+    resistance: [f64; BLOCK],
+    input_gain: [f64; BLOCK],
+    coulomb: [f64; BLOCK],
+    stiction: [f64; BLOCK],
+    viscous: [f64; BLOCK],
+    stribeck_velocity: [f64; BLOCK],
+    inv_stribeck_velocity: [f64; BLOCK],
+    t0: [f64; BLOCK],
+    accel: [[f64; BLOCK]; 3],
+    v: [f64; BLOCK],
+    x2: [f64; BLOCK],
+    sign: [f64; BLOCK],
+    u: [f64; BLOCK],
+}
+
+impl BlockInputs {
+    /// Lane `l` as the integrator's types.
+    #[inline(always)]
+    fn lane(&self, l: usize, h: f64) -> (AxisCoefficients, Stribeck, PeriodSamples) {
+        (
+            AxisCoefficients {
+                inv_inertia: self.inv_inertia[l],
+                inertia: self.inertia[l],
+                back_emf: self.back_emf[l],
+                resistance: self.resistance[l],
+                input_gain: self.input_gain[l],
+            },
+            Stribeck {
+                coulomb: self.coulomb[l],
+                stiction: self.stiction[l],
+                viscous: self.viscous[l],
+                stribeck_velocity: self.stribeck_velocity[l],
+                inv_stribeck_velocity: self.inv_stribeck_velocity[l],
+            },
+            PeriodSamples {
+                t0: self.t0[l],
+                h,
+                accel: [self.accel[0][l], self.accel[1][l], self.accel[2][l]],
+            },
+        )
+    }
+
+    /// Stores the inputs of lane `l`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn set(
+        &mut self,
+        l: usize,
+        c: &AxisCoefficients,
+        f: &Stribeck,
+        p: &PeriodSamples,
+        v: f64,
+        x2: f64,
+        sign: f64,
+        u: f64,
+    ) {
+        self.inv_inertia[l] = c.inv_inertia;
+        self.inertia[l] = c.inertia;
+        self.back_emf[l] = c.back_emf;
+        self.resistance[l] = c.resistance;
+        self.input_gain[l] = c.input_gain;
+        self.coulomb[l] = f.coulomb;
+        self.stiction[l] = f.stiction;
+        self.viscous[l] = f.viscous;
+        self.stribeck_velocity[l] = f.stribeck_velocity;
+        self.inv_stribeck_velocity[l] = f.inv_stribeck_velocity;
+        self.t0[l] = p.t0;
+        for (q, a) in p.accel.iter().enumerate() {
+            self.accel[q][l] = *a;
+        }
+        (self.v[l], self.x2[l], self.sign[l], self.u[l]) = (v, x2, sign, u);
+    }
+}
+
+/// The quiet-period results of a block: new `(v, x2)` and whether the lane was quiet.
+struct BlockOutputs {
+    v: [f64; BLOCK],
+    x2: [f64; BLOCK],
+    quiet: [bool; BLOCK],
+}
+
 impl StepKernel<'_> {
-    /// Advances the axes `start..start + state.rate.len()`.
-    fn run(&self, start: usize, state: AxisSlices<'_>) {
-        let friction = [0, 1].map(|a| Stribeck::from(&self.params[a]));
+    /// Advances the axes `start..start + state.rate.len()`, in blocks of [`BLOCK`].
+    fn run(&self, start: usize, mut state: AxisSlices<'_>) {
+        // Lanes past a block's end and inactive lanes compute on whatever finite inputs they
+        // last held (here first: the nominal plant at rest); their results are never read.
+        let idle = PeriodSamples {
+            t0: 0.0,
+            h: self.dt,
+            accel: [0.0; 3],
+        };
+        let mut inputs = BlockInputs {
+            inv_inertia: [0.0; BLOCK],
+            inertia: [0.0; BLOCK],
+            back_emf: [0.0; BLOCK],
+            resistance: [0.0; BLOCK],
+            input_gain: [0.0; BLOCK],
+            coulomb: [0.0; BLOCK],
+            stiction: [0.0; BLOCK],
+            viscous: [0.0; BLOCK],
+            stribeck_velocity: [0.0; BLOCK],
+            inv_stribeck_velocity: [0.0; BLOCK],
+            t0: [0.0; BLOCK],
+            accel: [[0.0; BLOCK]; 3],
+            v: [0.0; BLOCK],
+            x2: [0.0; BLOCK],
+            sign: [0.0; BLOCK],
+            u: [0.0; BLOCK],
+        };
+        for l in 0..BLOCK {
+            let (c, f) = (&self.coefficients[0], &self.friction[0]);
+            inputs.set(l, c, f, &idle, 0.0, 0.0, 0.0, 0.0);
+        }
+        let mut out = BlockOutputs {
+            v: [0.0; BLOCK],
+            x2: [0.0; BLOCK],
+            quiet: [false; BLOCK],
+        };
+        let len = state.rate.len();
+        let mut j = 0;
+        while j < len {
+            let n = BLOCK.min(len - j);
+            self.run_block(start, j, n, &mut state, &mut inputs, &mut out);
+            j += n;
+        }
+    }
+
+    /// Axes `start + j0 ..` (`n` of them): rotors turned and inputs gathered per axis, then
+    /// one branch-free pass computes every axis's quiet period, then the axes whose period
+    /// holds a friction event (or needs stability substeps) take the exact path.
+    fn run_block(
+        &self,
+        start: usize,
+        j0: usize,
+        n: usize,
+        state: &mut AxisSlices<'_>,
+        inputs: &mut BlockInputs,
+        out: &mut BlockOutputs,
+    ) {
         let k = self.stride;
-        for j in 0..state.rate.len() {
-            let i = start + j;
+        let mut carrier = [0.0; BLOCK];
+        let mut moving = [false; BLOCK];
+        for l in 0..n {
+            let (j, i) = (j0 + l, start + j0 + l);
             let env = i / AXES;
-            if self.active.is_some_and(|m| !m[env]) {
+            moving[l] = self.active.is_none_or(|m| m[env]);
+            if !moving[l] {
                 continue;
             }
-            let r = i * k..(i + 1) * k;
-            let model = AxisModel {
-                coefficients: self.coefficients[i],
-                friction: friction[i % AXES],
-                disturbance: Disturbance {
-                    amplitude: &self.amplitude[r.clone()],
-                    omega: &self.omega[r.clone()],
-                    phase: &self.phase[r.clone()],
-                },
-                period: None,
-            };
             let t0 = self.steps[env] as f64 * self.dt;
             let resync = (self.steps[env] + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
             let rotor = &mut state.rotor[j * k..(j + 1) * k];
-            let (accel, carrier_end) = self.advance_rotors(r.start, rotor, t0, resync);
-            let mut s = AxisState {
-                relative_rate: state.relative_rate[j],
-                torque: state.torque[j],
-                mode: FrictionMode::from_i8(state.mode[j]),
+            let (accel, carrier_end) = self.advance_rotors(i * k, rotor, t0, resync);
+            carrier[l] = carrier_end;
+            let samples = PeriodSamples {
+                t0,
+                h: self.dt,
+                accel,
             };
-            let u = self.voltage[i].clamp(-self.limit, self.limit);
-            model.advance_sampled(&mut s, u, t0, self.dt, Some(accel));
-            state.relative_rate[j] = s.relative_rate;
-            state.torque[j] = s.torque;
-            state.mode[j] = s.mode as i8;
-            state.rate[j] = s.relative_rate - carrier_end;
+            inputs.set(
+                l,
+                &self.coefficients[i],
+                &self.friction[i % AXES],
+                &samples,
+                state.relative_rate[j],
+                state.torque[j],
+                FrictionMode::from_i8(state.mode[j]).sign(),
+                self.voltage[i].clamp(-self.limit, self.limit),
+            );
+        }
+        quiet_block(inputs, self.dt, out);
+        for l in 0..n {
+            if !moving[l] {
+                continue;
+            }
+            let (j, i) = (j0 + l, start + j0 + l);
+            let substeps = self.substeps[i] as usize;
+            let (v, x2) = if out.quiet[l] && substeps <= 1 {
+                (out.v[l], out.x2[l])
+            } else {
+                let (coefficients, friction, p) = inputs.lane(l, self.dt);
+                let r = i * k..(i + 1) * k;
+                let model = AxisModel {
+                    coefficients,
+                    friction,
+                    disturbance: Disturbance {
+                        amplitude: &self.amplitude[r.clone()],
+                        omega: &self.omega[r.clone()],
+                        phase: &self.phase[r],
+                    },
+                    period: None,
+                };
+                let mut s = AxisState {
+                    relative_rate: inputs.v[l],
+                    torque: inputs.x2[l],
+                    mode: FrictionMode::from_i8(state.mode[j]),
+                };
+                model.advance_period(&mut s, inputs.u[l], p.t0, p.h, Some(p.accel), substeps);
+                state.mode[j] = s.mode as i8;
+                (s.relative_rate, s.torque)
+            };
+            state.relative_rate[j] = v;
+            state.torque[j] = x2;
+            state.rate[j] = v - carrier[l];
         }
     }
 
@@ -637,6 +823,44 @@ impl StepKernel<'_> {
         }
         (accel, carrier)
     }
+}
+
+/// [`quiet_period`] of every lane of a block: straight-line code over arrays, so that the
+/// compiler runs several axes per instruction (AVX-512 or AVX2 where the CPU has them).
+fn quiet_block(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
+    // The loop is written out in each feature-enabled function: LLVM vectorizes it only
+    // there, not when inlined from a shared helper.
+    macro_rules! lanes {
+        ($b:expr, $h:expr, $out:expr) => {
+            for l in 0..BLOCK {
+                let (c, f, p) = $b.lane(l, $h);
+                let r = quiet_period(&c, &f, &p, $b.v[l], $b.x2[l], $b.sign[l], $b.u[l]);
+                $out.quiet[l] = r.is_some();
+                ($out.v[l], $out.x2[l]) = r.unwrap_or((0.0, 0.0));
+            }
+        };
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512dq")]
+        unsafe fn avx512(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
+            lanes!(b, h, out);
+        }
+        #[target_feature(enable = "avx2")]
+        unsafe fn avx2(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
+            lanes!(b, h, out);
+        }
+        // SAFETY: each is called only when the CPU reports the features it was compiled
+        // for. The features change instruction selection, never results: the code uses
+        // no fused multiply-add, and IEEE arithmetic is exact to the bit at any width.
+        if std::arch::is_x86_feature_detected!("avx512dq") {
+            return unsafe { avx512(b, h, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return unsafe { avx2(b, h, out) };
+        }
+    }
+    lanes!(b, h, out);
 }
 
 #[cfg(test)]

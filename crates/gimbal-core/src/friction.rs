@@ -1,5 +1,6 @@
 //! Stribeck friction (paper eq. 2) and the stick/slip rules at zero relative rate.
 
+use crate::exp::exp;
 use crate::params::PlantParams;
 
 /// Friction law of one axis. Torques in N·m, rates in rad/s.
@@ -13,6 +14,9 @@ pub struct Stribeck {
     pub viscous: f64,
     /// Stribeck velocity v_s, rad/s.
     pub stribeck_velocity: f64,
+    /// 1 / v_s, s/rad: derived from `stribeck_velocity`, kept to spare the integrator a
+    /// division per friction evaluation.
+    pub inv_stribeck_velocity: f64,
 }
 
 impl From<&PlantParams> for Stribeck {
@@ -22,6 +26,7 @@ impl From<&PlantParams> for Stribeck {
             stiction: p.stiction,
             viscous: p.viscous,
             stribeck_velocity: p.stribeck_velocity,
+            inv_stribeck_velocity: 1.0 / p.stribeck_velocity,
         }
     }
 }
@@ -70,8 +75,8 @@ impl Stribeck {
     /// integrator never sees the discontinuity; the zero crossing of `v` ends the phase.
     #[inline(always)]
     pub fn slip_torque(&self, v: f64, sign: f64) -> f64 {
-        let r = v / self.stribeck_velocity;
-        sign * (self.coulomb + (self.stiction - self.coulomb) * (-r * r).exp()) + self.viscous * v
+        let r = v * self.inv_stribeck_velocity;
+        sign * (self.coulomb + (self.stiction - self.coulomb) * exp(-r * r)) + self.viscous * v
     }
 
     /// The mode an axis enters at relative rate `v` when the friction would need to supply

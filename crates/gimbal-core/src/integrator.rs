@@ -18,6 +18,7 @@
 use nalgebra::Vector2;
 
 use crate::disturbance::Disturbance;
+use crate::exp::exp;
 use crate::friction::{FrictionMode, Stribeck};
 use crate::plant::AxisCoefficients;
 
@@ -33,6 +34,8 @@ pub const MAX_SUBSTEPS: usize = 10_000;
 
 /// Zero-crossing tolerance on the relative rate, rad/s.
 const RATE_TOLERANCE: f64 = 1e-12;
+/// Break-away torque tolerance, N·m.
+const TORQUE_TOLERANCE: f64 = 1e-14;
 /// Event-time tolerance, s.
 const TIME_TOLERANCE: f64 = 1e-14;
 const ROOT_ITERATIONS: usize = 40;
@@ -78,6 +81,15 @@ impl PeriodSamples {
     /// within (ω h)³ / 12 of A ω elsewhere (3e-6 relative at ω = 30 rad/s, h = 1 ms).
     #[inline(always)]
     pub fn at(&self, t: f64) -> f64 {
+        // The samples themselves are returned as they are, so that a whole-period phase
+        // sees the same values as [`quiet_period`].
+        if t == self.t0 {
+            return self.accel[0];
+        } else if t == self.t0 + 0.5 * self.h {
+            return self.accel[1];
+        } else if t == self.t0 + self.h {
+            return self.accel[2];
+        }
         let x = (t - self.t0) / self.h;
         let [a0, am, a1] = self.accel;
         a0 * ((1.0 - x) * (1.0 - 2.0 * x)) + am * (4.0 * x * (1.0 - x)) + a1 * (x * (2.0 * x - 1.0))
@@ -128,17 +140,30 @@ impl AxisModel<'_> {
         h: f64,
         accel: Option<[f64; 3]>,
     ) {
-        let n = self.substeps(h);
-        if n == 1 {
+        self.advance_period(state, u, t0, h, accel, self.substeps(h));
+    }
+
+    /// [`AxisModel::advance_sampled`] with the substep count ([`AxisModel::substeps`])
+    /// already known: the batch computes it once per parameter change, not every period.
+    pub fn advance_period(
+        &self,
+        state: &mut AxisState,
+        u: f64,
+        t0: f64,
+        h: f64,
+        accel: Option<[f64; 3]>,
+        substeps: usize,
+    ) {
+        if substeps <= 1 {
             let period = accel.map(|accel| PeriodSamples { t0, h, accel });
             return AxisModel { period, ..*self }.advance_interval(state, u, t0, h);
         }
-        let hs = h / n as f64;
+        let hs = h / substeps as f64;
         let exact = AxisModel {
             period: None,
             ..*self
         };
-        for j in 0..n {
+        for j in 0..substeps {
             exact.advance_interval(state, u, t0 + j as f64 * hs, hs);
         }
     }
@@ -189,24 +214,28 @@ impl AxisModel<'_> {
         let c = &self.coefficients;
         let target = c.stuck_torque_equilibrium(u);
         let x2_0 = s.torque;
-        let torque_at = |tau: f64| target + (x2_0 - target) * (-c.resistance * tau).exp();
-        let excess = |tau: f64| {
-            let n = c.stick_torque(torque_at(tau), self.accel(t + tau));
+        let torque_at = |tau: f64| target + (x2_0 - target) * exp(-c.resistance * tau);
+        let excess = |tau: f64, x2: f64| {
+            let n = c.stick_torque(x2, self.accel(t + tau));
             (n, n.abs() - self.friction.stiction)
         };
         s.relative_rate = 0.0;
-        let (n0, e0) = excess(0.0);
+        let (n0, e0) = excess(0.0, x2_0);
         if e0 > 0.0 {
             s.mode = FrictionMode::from_i8(n0.signum() as i8);
             return Some(0.0);
         }
-        let (n1, e1) = excess(h);
+        let x2_h = torque_at(h);
+        let (n1, e1) = excess(h, x2_h);
         if e1 <= 0.0 || last {
-            s.torque = torque_at(h);
+            s.torque = x2_h;
             return None;
         }
-        let limit = n1.signum() * self.friction.stiction;
-        let tau = find_root(|tau| excess(tau).0 - limit, 0.0, n0 - limit, h, n1 - limit);
+        // The excess in the break-away direction: <= 0 at the start, > 0 at the end.
+        let direction = n1.signum();
+        let stiction = self.friction.stiction;
+        let g = |tau: f64| direction * excess(tau, torque_at(tau)).0 - stiction;
+        let tau = find_root(g, 0.0, direction * n0 - stiction, h, e1);
         s.torque = torque_at(tau);
         s.mode = FrictionMode::from_i8(n1.signum() as i8);
         Some(tau)
@@ -228,18 +257,11 @@ impl AxisModel<'_> {
         }
         let crossing_bracket = if phi(y1.x) <= 0.0 {
             Some((h, y1))
+        } else if let Some(tau) = dip_time(sign, y0.x, dv0, y1.x, h) {
+            let (y_dip, _) = self.rk4(sign, y0, u, t, tau);
+            (phi(y_dip.x) < 0.0).then_some((tau, y_dip))
         } else {
-            // A sign change can hide inside the step (v dips to zero and back): fit
-            // v ≈ v0 + v0' τ + q τ² through the step's ends and look at its extremum.
-            let q = (y1.x - y0.x - dv0 * h) / (h * h);
-            let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
-            let dip = y0.x + dv0 * tau + q * tau * tau;
-            if tau > 0.0 && tau < h && phi(dip) < 0.0 {
-                let (y_dip, _) = self.rk4(sign, y0, u, t, tau);
-                (phi(y_dip.x) < 0.0).then_some((tau, y_dip))
-            } else {
-                None
-            }
+            None
         };
         let Some((hi, y_hi)) = crossing_bracket else {
             s.relative_rate = y1.x;
@@ -323,16 +345,73 @@ impl AxisModel<'_> {
     /// the start.
     #[inline(always)]
     fn rk4(&self, sign: f64, y0: Vector2<f64>, u: f64, t: f64, h: f64) -> (Vector2<f64>, f64) {
-        let c = &self.coefficients;
-        let f = &self.friction;
-        let a0 = self.accel(t);
-        let am = self.accel(t + 0.5 * h);
-        let a1 = self.accel(t + h);
-        let k1 = c.slip_derivative(f, sign, y0, a0, u);
-        let k2 = c.slip_derivative(f, sign, y0 + k1 * (0.5 * h), am, u);
-        let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
-        let k4 = c.slip_derivative(f, sign, y0 + k3 * h, a1, u);
-        (y0 + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0), k1.x)
+        let accel = [self.accel(t), self.accel(t + 0.5 * h), self.accel(t + h)];
+        rk4_step(&self.coefficients, &self.friction, sign, y0, u, h, accel)
+    }
+}
+
+/// Classical RK4 over `h` on slip branch `sign` from `y0 = (v, x2)` under voltage `u`, with
+/// dw/dt at the step's start, middle and end; also returns dv/dt at the start.
+#[inline(always)]
+fn rk4_step(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    sign: f64,
+    y0: Vector2<f64>,
+    u: f64,
+    h: f64,
+    [a0, am, a1]: [f64; 3],
+) -> (Vector2<f64>, f64) {
+    let k1 = c.slip_derivative(f, sign, y0, a0, u);
+    let k2 = c.slip_derivative(f, sign, y0 + k1 * (0.5 * h), am, u);
+    let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
+    let k4 = c.slip_derivative(f, sign, y0 + k3 * h, a1, u);
+    (y0 + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0), k1.x)
+}
+
+/// Where a slip step from `v0` (slope `dv0`) to `v1` over `h` may hide a sign change of v
+/// (v dips to zero and back): the extremum of v ≈ v0 + v0' τ + q τ² fitted through the
+/// step's ends, if it lies inside the step on the far side of zero.
+#[inline(always)]
+fn dip_time(sign: f64, v0: f64, dv0: f64, v1: f64, h: f64) -> Option<f64> {
+    let q = (v1 - v0 - dv0 * h) / (h * h);
+    let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
+    let dip = v0 + dv0 * tau + q * tau * tau;
+    (tau > 0.0 && tau < h && sign * dip < 0.0).then_some(tau)
+}
+
+/// One whole control period of an axis in which nothing happens: it stays stuck, or it
+/// slips without v reaching zero. Returns the new `(v, x2)`, or `None` when the period
+/// holds a friction event (or the state is not finite) and needs
+/// [`AxisModel::advance_period`].
+///
+/// This is the first phase of `advance_period` with every branch turned into arithmetic,
+/// so that a loop over axes vectorizes; both compute the same operations on the same
+/// values, so an axis gets the same bits whichever path ran it.
+#[inline(always)]
+pub fn quiet_period(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    samples: &PeriodSamples,
+    v: f64,
+    x2: f64,
+    sign: f64,
+    u: f64,
+) -> Option<(f64, f64)> {
+    let h = samples.h;
+    let [a0, _, a1] = samples.accel;
+    // Stuck: the closed form, if the torque sticking needs stays within F_s at both ends.
+    let target = c.stuck_torque_equilibrium(u);
+    let x2_stuck = target + (x2 - target) * exp(-c.resistance * h);
+    let holds = |n: f64| n.abs() - f.stiction <= 0.0;
+    let stays_stuck = holds(c.stick_torque(x2, a0)) && holds(c.stick_torque(x2_stuck, a1));
+    // Slipping: one RK4 step, if v keeps its sign.
+    let (y1, dv0) = rk4_step(c, f, sign, Vector2::new(v, x2), u, h, samples.accel);
+    let keeps_sign = sign * y1.x > 0.0 && dip_time(sign, v, dv0, y1.x, h).is_none();
+    if sign == 0.0 {
+        stays_stuck.then_some((0.0, x2_stuck))
+    } else {
+        keeps_sign.then_some((y1.x, y1.y))
     }
 }
 
@@ -356,7 +435,8 @@ fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
         .reduce(f64::min)
 }
 
-/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method.
+/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method (`g` in
+/// N·m: it stops once |g| is within [`TORQUE_TOLERANCE`]).
 fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
     let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
     let mut side = 0i8;
@@ -369,6 +449,9 @@ fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> 
             x = 0.5 * (lo + hi);
         }
         let g_x = g(x);
+        if g_x.abs() <= TORQUE_TOLERANCE {
+            return x;
+        }
         if g_x > 0.0 {
             (hi, g_hi) = (x, g_x);
             if side == 1 {
@@ -377,9 +460,6 @@ fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> 
             side = 1;
         } else {
             (lo, g_lo) = (x, g_x);
-            if g_x == 0.0 {
-                return x;
-            }
             if side == -1 {
                 g_hi *= 0.5;
             }
@@ -441,6 +521,35 @@ mod tests {
     }
 
     #[test]
+    fn breaks_away_inside_a_period_at_the_analytic_time_in_both_directions() {
+        // One long period that contains the break-away: the phase boundary itself must land
+        // on x2 = ±F_s, whichever the direction (the root finder sees the excess oriented).
+        let m = model(Disturbance::NONE);
+        let c = m.coefficients;
+        for u in [1.0, -1.0] {
+            let x2_ss = c.stuck_torque_equilibrium(u);
+            let t_break = -(1.0 - 0.3 / x2_ss.abs()).ln() / c.resistance;
+            let mut s = m.state_at(0.0, 0.0, 0.0);
+            let mut stuck = s;
+            // Advance to just before and just after the break-away with one call each.
+            m.advance(&mut stuck, u, 0.0, t_break * (1.0 - 1e-9));
+            m.advance(&mut s, u, 0.0, t_break * (1.0 + 1e-6));
+            assert_eq!(stuck.mode, FrictionMode::Stick, "u = {u}");
+            assert!((stuck.torque.abs() - 0.3).abs() < 1e-9, "{stuck:?}");
+            let slip = if u > 0.0 {
+                FrictionMode::SlipPositive
+            } else {
+                FrictionMode::SlipNegative
+            };
+            assert_eq!(s.mode, slip, "u = {u}");
+            assert!(
+                s.relative_rate * u > 0.0 && s.relative_rate.abs() < 1e-9,
+                "{s:?}"
+            );
+        }
+    }
+
+    #[test]
     fn crossing_lands_on_zero_and_sticks_when_torque_is_small() {
         // Spinning at 0.5 rad/s with no drive: friction stops the axis, then it sticks.
         let m = model(Disturbance::NONE);
@@ -488,6 +597,61 @@ mod tests {
         assert!(
             (s.relative_rate - expect).abs() < 1e-6 * expect,
             "{s:?} vs {expect}"
+        );
+    }
+
+    #[test]
+    fn quiet_period_gives_the_bits_of_the_exact_path() {
+        // Random states, voltages, multipliers and carrier accelerations: wherever the
+        // branch-free quiet period accepts, the event-resolving path must agree to the bit,
+        // and both kinds of period (stuck and slipping) must occur.
+        use crate::perturbation::uniform;
+        let p = PlantParams::default();
+        let friction = Stribeck::from(&p);
+        let (mut stuck, mut slipping, mut events) = (0, 0, 0);
+        for k in 0..20_000u64 {
+            let draw = |what: u64| uniform(77, &[k, what]);
+            let c = AxisCoefficients::new(&p, 0.5 + draw(0), 0.5 + draw(1), 0.5 + draw(2));
+            let sign = [-1.0, 0.0, 1.0][(draw(3) * 3.0) as usize];
+            let v = sign * 2.0 * draw(4);
+            let x2 = 1.2 * draw(5) - 0.6;
+            let u = 20.0 * draw(6) - 10.0;
+            let a0 = 6.0 * draw(7) - 3.0;
+            let accel = [a0, a0 + 0.01 * draw(8), a0 + 0.02 * draw(9)];
+            let samples = PeriodSamples {
+                t0: 0.25,
+                h: 1e-3,
+                accel,
+            };
+            let m = AxisModel {
+                coefficients: c,
+                friction,
+                disturbance: Disturbance::NONE,
+                period: None,
+            };
+            let mut s = AxisState {
+                relative_rate: v,
+                torque: x2,
+                mode: FrictionMode::from_i8(sign as i8),
+            };
+            m.advance_period(&mut s, u, 0.25, 1e-3, Some(accel), 1);
+            match quiet_period(&c, &friction, &samples, v, x2, sign, u) {
+                Some((qv, qx2)) => {
+                    assert_eq!(qv.to_bits(), s.relative_rate.to_bits(), "case {k}");
+                    assert_eq!(qx2.to_bits(), s.torque.to_bits(), "case {k}");
+                    assert_eq!(s.mode.sign(), sign, "case {k}");
+                    if sign == 0.0 {
+                        stuck += 1;
+                    } else {
+                        slipping += 1;
+                    }
+                }
+                None => events += 1,
+            }
+        }
+        assert!(
+            stuck > 100 && slipping > 100 && events > 100,
+            "{stuck} {slipping} {events}"
         );
     }
 

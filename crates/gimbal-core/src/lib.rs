@@ -11,6 +11,7 @@ pub mod disturbance;
 pub mod env;
 pub mod envelope;
 pub mod error;
+pub mod exp;
 pub mod friction;
 pub mod integrator;
 pub mod metrics;

@@ -13,6 +13,8 @@ use crate::params::PlantParams;
 pub struct AxisCoefficients {
     /// s_J / J_L, 1/(kg·m²).
     pub inv_inertia: f64,
+    /// J_L / s_J, kg·m²: the reciprocal of `inv_inertia`, kept to spare a division.
+    pub inertia: f64,
     /// s_E C_m C_e / L_a, N·m/(rad·s⁻¹)/s: back-EMF torque rate per unit relative rate.
     pub back_emf: f64,
     /// s_R R_a / L_a, 1/s: the torque loop's decay rate.
@@ -38,6 +40,7 @@ impl AxisCoefficients {
     pub fn new(p: &PlantParams, s_j: f64, s_e: f64, s_r: f64) -> Self {
         Self {
             inv_inertia: s_j / p.inertia,
+            inertia: p.inertia / s_j,
             back_emf: s_e * p.torque_constant * p.back_emf_constant / p.inductance,
             resistance: s_r * p.resistance / p.inductance,
             input_gain: p.torque_constant * p.pwm_gain / p.inductance,
@@ -65,7 +68,7 @@ impl AxisCoefficients {
     /// The friction torque that holding v = 0 needs: x2 + (J_L/s_J) dw/dt, N·m.
     #[inline(always)]
     pub fn stick_torque(&self, x2: f64, accel: f64) -> f64 {
-        x2 + accel / self.inv_inertia
+        x2 + accel * self.inertia
     }
 
     /// The torque x2 settles to while stuck (v = 0) under constant `u`: C_m k_PWM u / R_a.
