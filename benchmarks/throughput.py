@@ -1,0 +1,388 @@
+"""``gimbal-gym bench``: environment steps per second of gimbal_gym and its peers, one run.
+
+One step = one instance, both axes, one 1 ms control period (for CartPole: one instance,
+one 20 ms step). Every configuration steps pre-generated random actions (64 batches,
+cycled) for a fixed wall time per repeat, after a warm-up; the figure is the median of the
+repeats. All rows are measured in the same run, one after another, so they share the
+machine's state; the table says which machine it was.
+
+Rows (DESIGN.md section 6 and the throughput issue):
+
+* gimbal_gym vector env, ``gym.make_vec(..., vectorization_mode="vector_entry_point")``;
+* the same with PPC computed in Rust on each step's observation;
+* the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalVecEnv``;
+* ``benchmarks/numpy_gimbal.py``: the same dynamics in numpy with plain RK4 at 1 ms;
+* Gymnasium's numpy CartPole vector env, and SyncVectorEnv over CartPole-v1;
+* EnvPool's CartPole-v1 in sync mode with the same thread count;
+* the Rust kernels alone (criterion, ``cargo bench -p gimbal-core --bench step``):
+  ``EnvBatch::step`` (the task step the Python API calls) and ``Batch::step`` (physics).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+NUM_ENVS = (1, 16, 256, 4096, 16384)
+THREADS = (1, 2)
+ACTION_BATCHES = 64
+SCENARIO = "paper-step"
+
+
+@dataclass(frozen=True)
+class Row:
+    """One implementation at one thread count (None: single-threaded by nature)."""
+
+    name: str
+    threads: int | None
+    num_envs: tuple[int, ...]
+    make: Callable[[int], Callable[[int], None]]
+    """num_envs -> a function that performs step k (k = 0, 1, ...)."""
+
+
+def _gimbal_vector(
+    threads: int, policy: str | None = None
+) -> Callable[[int], Callable[[int], None]]:
+    def make(n: int) -> Callable[[int], None]:
+        import gymnasium as gym
+
+        import gimbal_gym  # noqa: F401  (registers the environment)
+        from gimbal_gym.policies import PPC
+
+        env = gym.make_vec(
+            "gimbal_gym/Gimbal-v0",
+            num_envs=n,
+            vectorization_mode="vector_entry_point",
+            scenario=SCENARIO,
+            num_threads=threads,
+        )
+        obs, _ = env.reset(seed=0)
+        if policy == "ppc":
+            ppc = PPC(n)
+            state = {"obs": obs}
+
+            def step(k: int) -> None:
+                state["obs"] = env.step(ppc(state["obs"]))[0]
+
+            return step
+        actions = _actions(n, (2,), np.float32)
+        return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+    return make
+
+
+def _gimbal_single(n: int) -> Callable[[int], None]:
+    import gymnasium as gym
+
+    import gimbal_gym  # noqa: F401
+
+    env = gym.make("gimbal_gym/Gimbal-v0", scenario=SCENARIO)
+    env.reset(seed=0)
+    actions = _actions(1, (2,), np.float32)[:, 0]
+    return _single_env_loop(env, actions)
+
+
+def _sb3(threads: int) -> Callable[[int], Callable[[int], None]]:
+    def make(n: int) -> Callable[[int], None]:
+        from gimbal_gym.sb3 import GimbalVecEnv
+
+        env = GimbalVecEnv(SCENARIO, num_envs=n, seed=0, num_threads=threads)
+        env.reset()
+        actions = _actions(n, (2,), np.float32)
+        return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+    return make
+
+
+def _numpy_rk4(n: int) -> Callable[[int], None]:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from numpy_gimbal import NumpyGimbal
+
+    sim = NumpyGimbal(n)
+    actions = _actions(n, (2,), np.float64)
+    return lambda k: sim.step(actions[k % ACTION_BATCHES])
+
+
+def _cartpole_vector(n: int) -> Callable[[int], None]:
+    import gymnasium as gym
+
+    env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    actions = _discrete_actions(n)
+    return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+
+def _cartpole_sync(n: int) -> Callable[[int], None]:
+    import gymnasium as gym
+
+    env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="sync")
+    env.reset(seed=0)
+    actions = _discrete_actions(n)
+    return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+
+def _cartpole_single(n: int) -> Callable[[int], None]:
+    import gymnasium as gym
+
+    env = gym.make("CartPole-v1")
+    env.reset(seed=0)
+    return _single_env_loop(env, _discrete_actions(1)[:, 0])
+
+
+def _envpool(threads: int) -> Callable[[int], Callable[[int], None]]:
+    def make(n: int) -> Callable[[int], None]:
+        import warnings
+
+        import envpool
+
+        with warnings.catch_warnings():  # envpool's own float64 -> float32 Box bounds
+            warnings.simplefilter("ignore", UserWarning)
+            env = envpool.make(
+                "CartPole-v1",
+                env_type="gymnasium",
+                num_envs=n,
+                batch_size=n,
+                num_threads=threads,
+                seed=0,
+            )
+        env.reset()
+        actions = _discrete_actions(n)
+        return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+    return make
+
+
+def _single_env_loop(env: Any, actions: np.ndarray) -> Callable[[int], None]:
+    """A plain Gymnasium loop: reset when the episode ends."""
+
+    def step(k: int) -> None:
+        _, _, terminated, truncated, _ = env.step(actions[k % ACTION_BATCHES])
+        if terminated or truncated:
+            env.reset()
+
+    return step
+
+
+def _actions(n: int, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    rng = np.random.default_rng(12345)
+    return rng.uniform(-1.0, 1.0, (ACTION_BATCHES, n, *shape)).astype(dtype)
+
+
+def _discrete_actions(n: int) -> np.ndarray:
+    return np.random.default_rng(12345).integers(0, 2, (ACTION_BATCHES, n))
+
+
+def rows() -> list[Row]:
+    """Every configuration, in table order."""
+    out = []
+    for t in THREADS:
+        out.append(Row("gimbal_gym vector env (make_vec)", t, NUM_ENVS, _gimbal_vector(t)))
+    for t in THREADS:
+        out.append(
+            Row("gimbal_gym vector env + PPC in Rust", t, NUM_ENVS, _gimbal_vector(t, "ppc"))
+        )
+    out.append(Row("gimbal_gym single env (gym.make)", None, (1,), _gimbal_single))
+    for t in THREADS:
+        out.append(Row("gimbal_gym SB3 GimbalVecEnv", t, NUM_ENVS, _sb3(t)))
+    out.append(Row("numpy RK4 1 ms (benchmarks/numpy_gimbal.py)", None, NUM_ENVS, _numpy_rk4))
+    out.append(Row("Gymnasium CartPole vector env (numpy)", None, NUM_ENVS, _cartpole_vector))
+    out.append(Row("Gymnasium SyncVectorEnv CartPole", None, NUM_ENVS, _cartpole_sync))
+    out.append(Row("Gymnasium CartPole-v1 (gym.make)", None, (1,), _cartpole_single))
+    for t in THREADS:
+        out.append(Row("EnvPool CartPole-v1 (sync)", t, NUM_ENVS, _envpool(t)))
+    return out
+
+
+def measure(step: Callable[[int], None], seconds: float, repeats: int) -> list[float]:
+    """Calls per second of ``step`` in each of ``repeats`` windows of ``seconds``."""
+    k = 0
+    warm_until = time.perf_counter() + min(seconds, 0.2)
+    while time.perf_counter() < warm_until or k < 3:
+        step(k)
+        k += 1
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        calls = 0
+        while True:
+            step(k)
+            k += 1
+            calls += 1
+            elapsed = time.perf_counter() - start
+            if elapsed >= seconds and calls >= 3:
+                break
+        rates.append(calls / elapsed)
+    return rates
+
+
+def kernel_rows(quick: bool, progress: Callable[[str], None]) -> list[dict[str, Any]]:
+    """Runs the criterion groups ``env_step`` and ``batch_step``; one result per config."""
+    root = Path(__file__).resolve().parents[1]
+    cargo = shutil.which("cargo")
+    if cargo is None:
+        raise RuntimeError("the Rust kernel rows need cargo on PATH (or pass --no-kernel)")
+    timing = ["--warm-up-time", "0.2", "--measurement-time", "0.5"] if quick else []
+    timing += ["--sample-size", "10" if quick else "30"]
+    progress("criterion: cargo bench -p gimbal-core --bench step (env_step, batch_step)")
+    subprocess.run(
+        [cargo, "bench", "-p", "gimbal-core", "--bench", "step", "--", "_step/", *timing],
+        cwd=root,
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    out = []
+    names = {
+        "env_step": "Rust kernel: EnvBatch::step (criterion)",
+        "batch_step": "Rust kernel: Batch::step, physics only (criterion)",
+    }
+    for group, name in names.items():
+        for threads in THREADS:
+            for n in NUM_ENVS:
+                path = root / "target/criterion" / group / f"threads{threads}" / str(n)
+                estimates = json.loads((path / "new/estimates.json").read_text())
+                seconds = estimates["median"]["point_estimate"] * 1e-9
+                out.append(_result(name, threads, n, [n / seconds]))
+    return out
+
+
+def _result(name: str, threads: int | None, n: int, rates: list[float]) -> dict[str, Any]:
+    return {
+        "implementation": name,
+        "threads": "" if threads is None else threads,
+        "num_envs": n,
+        "steps_per_s": statistics.median(rates),
+        "min": min(rates),
+        "max": max(rates),
+        "repeats": len(rates),
+    }
+
+
+def machine() -> str:
+    """CPU model and the cores this process may use."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    system = f"{platform.system()} {platform.release()}"
+    return f"{model}, {cores} cores, {system}, Python {platform.python_version()}"
+
+
+def count(kernel: bool, only: Iterable[str] | None = None) -> int:
+    """How many times :func:`run` calls ``progress``."""
+    selected = [r for r in rows() if only is None or any(s in r.name for s in only)]
+    return sum(len(r.num_envs) for r in selected) + int(kernel)
+
+
+def run(
+    out: Path,
+    quick: bool = False,
+    kernel: bool = True,
+    only: Iterable[str] | None = None,
+    progress: Callable[[str], None] = print,
+) -> Path:
+    """Measures every row into ``out`` (results.csv, results.md, throughput.png).
+
+    ``only``: substrings of row names to keep (all rows if None); ``progress`` is called
+    with a label before each configuration.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    seconds, repeats = (0.02, 2) if quick else (0.3, 5)
+    selected = [r for r in rows() if only is None or any(s in r.name for s in only)]
+    results = []
+    for row in selected:
+        for n in row.num_envs:
+            label = f"{row.name}" + (f", {row.threads} threads" if row.threads else "")
+            progress(f"{label}, num_envs {n}")
+            step = row.make(n)
+            rates = [r * n for r in measure(step, seconds, repeats)]
+            results.append(_result(row.name, row.threads, n, rates))
+            del step
+    if kernel:
+        results += kernel_rows(quick, progress)
+    with open(out / "results.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(results[0]))
+        writer.writeheader()
+        writer.writerows(results)
+    header = machine()
+    (out / "results.md").write_text(markdown(results, header, quick))
+    plot(results, out / "throughput.png", header)
+    return out / "results.md"
+
+
+def markdown(results: list[dict[str, Any]], header: str, quick: bool) -> str:
+    """Steps/s (medians) as a table: one line per implementation and thread count."""
+    lines = [
+        f"Environment steps per second (median of repeats){' — quick run' if quick else ''}.",
+        f"Machine: {header}.",
+        "",
+        "| implementation | threads | " + " | ".join(f"N={n}" for n in NUM_ENVS) + " |",
+        "|---|---|" + "---|" * len(NUM_ENVS),
+    ]
+    keys = list(dict.fromkeys((r["implementation"], r["threads"]) for r in results))
+    for name, threads in keys:
+        cells = []
+        for n in NUM_ENVS:
+            hit = [
+                r
+                for r in results
+                if (r["implementation"], r["threads"], r["num_envs"]) == (name, threads, n)
+            ]
+            cells.append(_si(hit[0]["steps_per_s"]) if hit else "")
+        lines.append(f"| {name} | {threads or '-'} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _si(x: float) -> str:
+    for scale, suffix in ((1e9, " G"), (1e6, " M"), (1e3, " k")):
+        if x >= scale:
+            return f"{x / scale:.3g}{suffix}"
+    return f"{x:.3g}"
+
+
+def plot(results: list[dict[str, Any]], path: Path, header: str) -> None:
+    """Log-log steps/s against num_envs, one line per implementation and thread count."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 6))
+    keys = list(dict.fromkeys((r["implementation"], r["threads"]) for r in results))
+    for name, threads in keys:
+        pts = sorted(
+            (r["num_envs"], r["steps_per_s"])
+            for r in results
+            if (r["implementation"], r["threads"]) == (name, threads)
+        )
+        xs, ys = zip(*pts, strict=True)
+        label = name + (f", {threads} thr" if threads else "")
+        style = "o-" if "gimbal" in name.lower() or "Rust" in name else "s--"
+        ax.plot(xs, ys, style, label=label, markersize=4)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("num_envs")
+    ax.set_ylabel("environment steps / s")
+    ax.set_title(f"Throughput (median)\n{header}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
