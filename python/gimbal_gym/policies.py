@@ -173,7 +173,10 @@ class _Policy:
         """Entries per observation; None until the first call fixes it."""
         return self._obs_dim
 
-    def _batch_for(self, obs: ArrayLike) -> tuple[NDArray[Any], bool]:
+    def _batch_for(self, obs: ArrayLike) -> tuple[NDArray[Any], bool, Any]:
+        """The observations as a batch, whether they were a single one, and the Rust policy
+        to act with. A first call fixes the batch size only once it succeeded
+        (:meth:`_acted`), so a refused call changes nothing."""
         batch, single = _as_batch(obs)
         n, dim = batch.shape
         if dim < _OBS_DIM:
@@ -181,20 +184,23 @@ class _Policy:
                 f"obs: expected observations of at least {_OBS_DIM} entries (the layout of "
                 f"gimbal_gym environments), got shape {np.shape(obs)}"
             )
-        if self._num_envs is None:
-            self._num_envs = n
-        if self._obs_dim is None:
-            self._obs_dim = dim
-        if n != self._num_envs:
+        num_envs = n if self._num_envs is None else self._num_envs
+        obs_dim = dim if self._obs_dim is None else self._obs_dim
+        if n != num_envs:
             what = "a single observation" if single else f"{n} observations"
             raise ShapeError(
-                f"obs: this {type(self).__name__} was built for {self._num_envs} "
+                f"obs: this {type(self).__name__} was built for {num_envs} "
                 f"environment(s) but got {what} (shape {np.shape(obs)}); make one policy "
                 f"per batch size"
             )
+        inner = self._inner or self._make(num_envs, obs_dim, self._params)
+        return batch, single, inner
+
+    def _acted(self, inner: Any) -> None:
+        """Keeps ``inner`` (and the batch size it fixes) after a call that succeeded."""
         if self._inner is None:
-            self._inner = self._make(self._num_envs, self._obs_dim, self._params)
-        return batch, single
+            self._inner = inner
+            self._num_envs, self._obs_dim = inner.num_envs, inner.obs_dim
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v:.6g}" for k, v in self._params.items())
@@ -234,8 +240,9 @@ class PPC(_Policy):
 
     def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Normalized actions for ``obs``: (obs_dim,) -> (2,), (N, obs_dim) -> (N, 2)."""
-        batch, single = self._batch_for(obs)
-        action = self._inner.act(batch)
+        batch, single, inner = self._batch_for(obs)
+        action = inner.act(batch)
+        self._acted(inner)
         return action[0] if single else action
 
     @property
@@ -297,10 +304,11 @@ class PID(_Policy):
         """Advance one period and return normalized actions: (obs_dim,) -> (2,),
         (N, obs_dim) -> (N, 2). ``reset_mask``: None, or bool (N,) (a bool for a single
         observation): clear those environments' state first."""
-        batch, single = self._batch_for(obs)
+        batch, single, inner = self._batch_for(obs)
         if reset_mask is not None:
             reset_mask = np.atleast_1d(np.asarray(reset_mask))
-        action = self._inner.act(batch, reset_mask, self.detect_episode_starts)
+        action = inner.act(batch, reset_mask, self.detect_episode_starts)
+        self._acted(inner)
         return action[0] if single else action
 
     def reset(self, mask: ArrayLike | None = None) -> None:
