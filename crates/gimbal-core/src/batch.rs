@@ -377,6 +377,17 @@ impl Batch {
     /// [`Batch::step`] for the instances where `active` is true (all if `None`); the others
     /// keep their state and clock, and their voltages are ignored (not even checked).
     pub fn step_active(&mut self, voltage: &[f64], active: Option<&[bool]>) -> Result<()> {
+        self.step_then(voltage, active, |_| {})
+    }
+
+    /// [`Batch::step_active`], then `after` on each stepped chunk of instances, by the
+    /// worker that stepped it (so the task's post-step pass needs no second dispatch).
+    pub(crate) fn step_then(
+        &mut self,
+        voltage: &[f64],
+        active: Option<&[bool]>,
+        after: impl Fn(ChunkView<'_>) + Sync,
+    ) -> Result<()> {
         ensure_len("voltage", voltage, &[self.num_envs, AXES])?;
         self.check_mask(active)?;
         match active {
@@ -398,7 +409,8 @@ impl Batch {
                 }
             }
         }
-        let chunk = AXES * self.parallelism.chunk_len(self.num_envs);
+        let chunk_envs = self.parallelism.chunk_len(self.num_envs);
+        let chunk = AXES * chunk_envs;
         let kernel = StepKernel {
             dt: self.dt,
             limit: self.voltage_limit.unwrap_or(f64::INFINITY),
@@ -410,22 +422,48 @@ impl Batch {
             omega: &self.omega,
             phase: &self.phase,
             half_turn: &self.half_turn,
-            steps: &self.steps,
             voltage,
             active,
         };
-        let state = AxisSlices {
+        let finish = |env0: usize, state: AxisSlices<'_>| {
+            let AxisSlices {
+                rate,
+                torque,
+                relative_rate,
+                steps,
+                time,
+                ..
+            } = state;
+            for (e, (k, t)) in steps.iter_mut().zip(time.iter_mut()).enumerate() {
+                if active.is_none_or(|m| m[env0 + e]) {
+                    *k += 1;
+                    *t = *k as f64 * kernel.dt;
+                }
+            }
+            after(ChunkView {
+                env0,
+                rate,
+                torque,
+                relative_rate,
+                time,
+                steps,
+            });
+        };
+        let stride = self.stride;
+        let mut state = AxisSlices {
             rate: &mut self.rate,
             torque: &mut self.torque,
             relative_rate: &mut self.relative_rate,
             mode: &mut self.mode,
             rotor: &mut self.rotor,
+            steps: &mut self.steps,
+            time: &mut self.time,
         };
         // One chunk gains nothing from the pool and would pay its dispatch latency.
         if self.parallelism.threads() == 1 || chunk >= state.rate.len() {
-            kernel.run(0, state);
+            kernel.run(0, state.reborrow());
+            finish(0, state);
         } else {
-            let stride = self.stride;
             self.parallelism.install(|| {
                 state
                     .rate
@@ -434,26 +472,39 @@ impl Batch {
                     .zip(state.relative_rate.par_chunks_mut(chunk))
                     .zip(state.mode.par_chunks_mut(chunk))
                     .zip(state.rotor.par_chunks_mut(chunk * stride))
+                    .zip(state.steps.par_chunks_mut(chunk_envs))
+                    .zip(state.time.par_chunks_mut(chunk_envs))
                     .enumerate()
-                    .for_each(|(c, ((((rate, torque), relative_rate), mode), rotor))| {
-                        let chunk_state = AxisSlices {
-                            rate,
-                            torque,
-                            relative_rate,
-                            mode,
-                            rotor,
-                        };
-                        kernel.run(c * chunk, chunk_state)
-                    });
+                    .for_each(
+                        |(c, ((((((rate, torque), relative_rate), mode), rotor), steps), time))| {
+                            let mut chunk_state = AxisSlices {
+                                rate,
+                                torque,
+                                relative_rate,
+                                mode,
+                                rotor,
+                                steps,
+                                time,
+                            };
+                            kernel.run(c * chunk, chunk_state.reborrow());
+                            finish(c * chunk_envs, chunk_state);
+                        },
+                    );
             });
         }
-        for (env, (k, t)) in self.steps.iter_mut().zip(&mut self.time).enumerate() {
-            if active.is_none_or(|m| m[env]) {
-                *k += 1;
-                *t = *k as f64 * self.dt;
-            }
-        }
         Ok(())
+    }
+
+    /// The whole batch as one chunk.
+    pub(crate) fn view(&self) -> ChunkView<'_> {
+        ChunkView {
+            env0: 0,
+            rate: &self.rate,
+            torque: &self.torque,
+            relative_rate: &self.relative_rate,
+            time: &self.time,
+            steps: &self.steps,
+        }
     }
 
     /// Sets the rotors of axis `i` to the exact phase at its instance's clock.
@@ -551,13 +602,47 @@ fn too_many(n: usize) -> GimbalError {
 /// rotations never accumulates over long runs.
 const ROTOR_RESYNC_STEPS: u64 = 4096;
 
-/// The mutable per-axis state of a contiguous range of axes.
+/// The mutable state of a contiguous range of instances: per axis, and (`steps`, `time`)
+/// per instance.
 struct AxisSlices<'a> {
     rate: &'a mut [f64],
     torque: &'a mut [f64],
     relative_rate: &'a mut [f64],
     mode: &'a mut [i8],
     rotor: &'a mut [[f64; 2]],
+    steps: &'a mut [u64],
+    time: &'a mut [f64],
+}
+
+impl AxisSlices<'_> {
+    fn reborrow(&mut self) -> AxisSlices<'_> {
+        AxisSlices {
+            rate: self.rate,
+            torque: self.torque,
+            relative_rate: self.relative_rate,
+            mode: self.mode,
+            rotor: self.rotor,
+            steps: self.steps,
+            time: self.time,
+        }
+    }
+}
+
+/// The state of instances `env0..env0 + time.len()` after a step: per-axis slices
+/// (`2 * len` entries, `(env, axis)` order) and per-instance clocks.
+pub(crate) struct ChunkView<'a> {
+    /// First instance of the chunk.
+    pub env0: usize,
+    /// Inertial rate x1, rad/s.
+    pub rate: &'a [f64],
+    /// Motor torque x2, N·m.
+    pub torque: &'a [f64],
+    /// Relative rate v = x1 + w, rad/s.
+    pub relative_rate: &'a [f64],
+    /// Episode clocks, s.
+    pub time: &'a [f64],
+    /// Control periods since reset.
+    pub steps: &'a [u64],
 }
 
 /// Read-only inputs of one step, shared by all workers.
@@ -572,7 +657,6 @@ struct StepKernel<'a> {
     omega: &'a [f64],
     phase: &'a [f64],
     half_turn: &'a [[f64; 2]],
-    steps: &'a [u64],
     voltage: &'a [f64],
     active: Option<&'a [bool]>,
 }
@@ -735,8 +819,9 @@ impl StepKernel<'_> {
             if !moving[l] {
                 continue;
             }
-            let t0 = self.steps[env] as f64 * self.dt;
-            let resync = (self.steps[env] + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
+            let steps = state.steps[j / AXES];
+            let t0 = steps as f64 * self.dt;
+            let resync = (steps + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
             let rotor = &mut state.rotor[j * k..(j + 1) * k];
             let (accel, carrier_end) = self.advance_rotors(i * k, rotor, t0, resync);
             carrier[l] = carrier_end;

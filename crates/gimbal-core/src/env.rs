@@ -10,12 +10,12 @@
 //! reproduces a whole run whatever the thread count, and instance `i` of a vector env
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
-use crate::batch::{Batch, AXES};
+use crate::batch::{Batch, ChunkView, AXES};
 use crate::disturbance::Sinusoid;
 use crate::envelope::Envelope;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::observation::{self, AxisField};
-use crate::parallel::Parallelism;
+use crate::parallel::{DisjointMut, Parallelism};
 use crate::params::ParamScale;
 use crate::perturbation::{self, uniform};
 use crate::reference::Reference;
@@ -196,14 +196,63 @@ impl EnvBatch {
             self.action[i] = a;
             self.voltage[i] = a * u_max;
         }
-        self.sim.step_active(&self.voltage, Some(&self.active))?;
+        let finish = Finish {
+            scenario: &self.scenario,
+            envelope: &self.envelope,
+            reference: &self.reference,
+            episode_steps: self.episode_steps,
+            action: &self.action,
+            active: &self.active,
+            seeds: &self.seeds,
+            episode: &self.episode,
+        };
+        let d = self.obs_dim;
+        let obs = DisjointMut::new(&mut self.obs);
+        let normalized_error = DisjointMut::new(&mut self.normalized_error);
+        let breach = DisjointMut::new(&mut self.breach);
+        let reward = DisjointMut::new(&mut self.reward);
+        let cost = DisjointMut::new(&mut self.cost);
+        let terminated = DisjointMut::new(&mut self.terminated);
+        let truncated = DisjointMut::new(&mut self.truncated);
+        let numerical_fault = DisjointMut::new(&mut self.numerical_fault);
+        let ended = DisjointMut::new(&mut self.ended);
+        // Each chunk's outputs are written by the worker that stepped it, in the same
+        // dispatch.
+        self.sim
+            .step_then(&self.voltage, Some(&self.active), |view| {
+                let envs = view.env0..view.env0 + view.time.len();
+                let axes = AXES * envs.start..AXES * envs.end;
+                // SAFETY: the batch hands each chunk of instances to exactly one worker, so
+                // these ranges never overlap between concurrent calls.
+                let out = unsafe {
+                    StepOutputs {
+                        obs: obs.range(d * envs.start..d * envs.end),
+                        normalized_error: normalized_error.range(axes.clone()),
+                        breach: breach.range(axes),
+                        reward: reward.range(envs.clone()),
+                        cost: cost.range(envs.clone()),
+                        terminated: terminated.range(envs.clone()),
+                        truncated: truncated.range(envs.clone()),
+                        numerical_fault: numerical_fault.range(envs.clone()),
+                        ended: ended.range(envs),
+                    }
+                };
+                finish.run(&view, out);
+            })?;
+        // Episode starts change the simulator's per-instance parameters: one at a time.
         for env in 0..n {
-            self.ended[env] = false;
             if !self.active[env] {
                 self.restart(env)?;
-                continue;
+            } else if self.ended[env] {
+                match self.autoreset {
+                    AutoresetMode::NextStep => self.needs_reset[env] = true,
+                    AutoresetMode::SameStep => {
+                        let r = env * self.obs_dim..(env + 1) * self.obs_dim;
+                        self.final_obs[r.clone()].copy_from_slice(&self.obs[r]);
+                        self.begin_episode(env)?;
+                    }
+                }
             }
-            self.finish_step(env)?;
         }
         Ok(())
     }
@@ -217,46 +266,6 @@ impl EnvBatch {
         self.truncated[env] = false;
         self.numerical_fault[env] = false;
         self.write_errors(env);
-        Ok(())
-    }
-
-    fn finish_step(&mut self, env: usize) -> Result<()> {
-        let fault = (env * AXES..(env + 1) * AXES).any(|i| {
-            let (x1, x2) = (self.sim.rate()[i], self.sim.torque()[i]);
-            !(x1.abs() < STATE_BOUND && x2.abs() < STATE_BOUND)
-        });
-        self.numerical_fault[env] = fault;
-        let (nu, e) = self.write_errors(env);
-        let i = env * AXES;
-        let breaches = self.breach[i] as u8 + self.breach[i + 1] as u8;
-        self.cost[env] = f64::from(breaches);
-        self.reward[env] = if fault {
-            0.0
-        } else {
-            reward::reward(
-                self.scenario.reward,
-                nu,
-                e,
-                self.scenario.reference_amplitude,
-                [self.action[i], self.action[i + 1]],
-                self.scenario.effort_penalty,
-            )
-        };
-        self.terminated[env] = self.scenario.terminate_on_breach && breaches > 0 && !fault;
-        self.truncated[env] = fault || self.sim.steps()[env] >= self.episode_steps;
-        self.write_obs(env);
-        let done = self.terminated[env] || self.truncated[env];
-        self.ended[env] = done;
-        if done {
-            match self.autoreset {
-                AutoresetMode::NextStep => self.needs_reset[env] = true,
-                AutoresetMode::SameStep => {
-                    let r = env * self.obs_dim..(env + 1) * self.obs_dim;
-                    self.final_obs[r.clone()].copy_from_slice(&self.obs[r]);
-                    self.begin_episode(env)?;
-                }
-            }
-        }
         Ok(())
     }
 
@@ -286,53 +295,35 @@ impl EnvBatch {
         Ok(())
     }
 
-    /// True normalized errors and breach flags of `env` at its current time; returns
-    /// `(ν, e1)` per axis.
-    fn write_errors(&mut self, env: usize) -> ([f64; 2], [f64; 2]) {
+    /// True normalized errors and breach flags of `env` at its current time.
+    fn write_errors(&mut self, env: usize) {
         let t = self.sim.time()[env];
-        let (x_d, bound) = (self.reference.rate(t), self.envelope.bound(t));
-        let mut nu = [0.0; 2];
-        let mut e = [0.0; 2];
-        for axis in 0..AXES {
-            let i = env * AXES + axis;
-            e[axis] = self.sim.rate()[i] - x_d;
-            nu[axis] = e[axis] / bound;
-            self.normalized_error[i] = nu[axis];
-            self.breach[i] = reward::breached(nu[axis]);
-        }
-        (nu, e)
+        let point = TaskPoint::at(&self.reference, &self.envelope, t);
+        let r = env * AXES..(env + 1) * AXES;
+        point.errors(
+            &self.sim.rate()[r.clone()],
+            &mut self.normalized_error[r.clone()],
+            &mut self.breach[r],
+        );
     }
 
-    /// What a real controller measures, per the layout of [`crate::observation`].
+    /// The observation of `env` (see [`Finish::observe`]).
     fn write_obs(&mut self, env: usize) {
+        let finish = Finish {
+            scenario: &self.scenario,
+            envelope: &self.envelope,
+            reference: &self.reference,
+            episode_steps: self.episode_steps,
+            action: &self.action,
+            active: &self.active,
+            seeds: &self.seeds,
+            episode: &self.episode,
+        };
         let t = self.sim.time()[env];
-        let (x_d, bound) = (self.reference.rate(t), self.envelope.bound(t));
-        let base = env * self.obs_dim;
-        let sigma = self.scenario.gyro_noise;
-        let step = self.sim.steps()[env];
-        for axis in 0..AXES {
-            let i = env * AXES + axis;
-            let noise = if sigma > 0.0 {
-                let key = [STREAM_NOISE, self.episode[env], step, axis as u64];
-                sigma * standard_normal(self.seeds[env], key)
-            } else {
-                0.0
-            };
-            let rate = self.sim.rate()[i] + noise;
-            let e = rate - x_d;
-            let o = &mut self.obs[base..base + self.obs_dim];
-            o[observation::index(axis, AxisField::RateError)] = e as f32;
-            o[observation::index(axis, AxisField::Reference)] = x_d as f32;
-            o[observation::index(axis, AxisField::Rate)] = rate as f32;
-            o[observation::index(axis, AxisField::Torque)] = self.sim.torque()[i] as f32;
-            o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
-            o[observation::index(axis, AxisField::NormalizedError)] = (e / bound) as f32;
-            o[observation::index(axis, AxisField::PreviousAction)] = self.action[i] as f32;
-            if self.scenario.privileged {
-                o[observation::carrier_rate(axis)] = self.sim.carrier_rate(i) as f32;
-            }
-        }
-        self.obs[base + observation::TIME] = t as f32;
+        let point = TaskPoint::at(&self.reference, &self.envelope, t);
+        let d = self.obs_dim;
+        let view = self.sim.view();
+        finish.observe(&view, env, &point, &mut self.obs[env * d..(env + 1) * d]);
     }
 
     /// Number of instances.
@@ -419,6 +410,149 @@ impl EnvBatch {
     /// Multipliers of the current episode, per `(env, axis)`.
     pub fn param_scale(&self, which: ParamScale) -> &[f64] {
         self.sim.param_scale(which)
+    }
+}
+
+/// Reference and envelope at one episode time.
+struct TaskPoint {
+    t: f64,
+    x_d: f64,
+    bound: f64,
+}
+
+impl TaskPoint {
+    fn at(reference: &Reference, envelope: &Envelope, t: f64) -> Self {
+        Self {
+            t,
+            x_d: reference.rate(t),
+            bound: envelope.bound(t),
+        }
+    }
+
+    /// Normalized errors and breach flags from the two axes' true rates; returns
+    /// `(ν, e1)` per axis.
+    fn errors(
+        &self,
+        rate: &[f64],
+        normalized_error: &mut [f64],
+        breach: &mut [bool],
+    ) -> ([f64; 2], [f64; 2]) {
+        let e = [rate[0] - self.x_d, rate[1] - self.x_d];
+        let nu = e.map(|e| e / self.bound);
+        normalized_error.copy_from_slice(&nu);
+        for axis in 0..AXES {
+            breach[axis] = reward::breached(nu[axis]);
+        }
+        (nu, e)
+    }
+}
+
+/// What the post-step pass reads: the task and the simulator after the physics step.
+struct Finish<'a> {
+    scenario: &'a Scenario,
+    envelope: &'a Envelope,
+    reference: &'a Reference,
+    episode_steps: u64,
+    action: &'a [f64],
+    active: &'a [bool],
+    seeds: &'a [u64],
+    episode: &'a [u64],
+}
+
+/// The per-instance outputs of one chunk of instances.
+struct StepOutputs<'a> {
+    obs: &'a mut [f32],
+    normalized_error: &'a mut [f64],
+    breach: &'a mut [bool],
+    reward: &'a mut [f64],
+    cost: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    numerical_fault: &'a mut [bool],
+    ended: &'a mut [bool],
+}
+
+impl Finish<'_> {
+    /// Fault check, errors, cost, reward, end flags and observation of every instance of
+    /// `out` that stepped (the others are restarted afterwards, one by one).
+    fn run(&self, view: &ChunkView<'_>, out: StepOutputs<'_>) {
+        let d = out.obs.len() / out.reward.len().max(1);
+        // Instances stepped in lock-step share their clock: evaluate the reference and the
+        // envelope once per distinct time, not once per instance.
+        let mut point = TaskPoint::at(self.reference, self.envelope, view.time[0]);
+        for e in 0..out.reward.len() {
+            let env = view.env0 + e;
+            out.ended[e] = false;
+            if !self.active[env] {
+                continue;
+            }
+            let t = view.time[e];
+            if t != point.t {
+                point = TaskPoint::at(self.reference, self.envelope, t);
+            }
+            let local = e * AXES..(e + 1) * AXES;
+            let rate = &view.rate[local.clone()];
+            let torque = &view.torque[local.clone()];
+            let fault =
+                (0..AXES).any(|a| !(rate[a].abs() < STATE_BOUND && torque[a].abs() < STATE_BOUND));
+            out.numerical_fault[e] = fault;
+            let (nu, err) = point.errors(
+                rate,
+                &mut out.normalized_error[local.clone()],
+                &mut out.breach[local.clone()],
+            );
+            let breaches = out.breach[local].iter().filter(|&&b| b).count() as u8;
+            out.cost[e] = f64::from(breaches);
+            let s = self.scenario;
+            out.reward[e] = if fault {
+                0.0
+            } else {
+                let a = &self.action[env * AXES..(env + 1) * AXES];
+                reward::reward(
+                    s.reward,
+                    nu,
+                    err,
+                    s.reference_amplitude,
+                    [a[0], a[1]],
+                    s.effort_penalty,
+                )
+            };
+            out.terminated[e] = s.terminate_on_breach && breaches > 0 && !fault;
+            out.truncated[e] = fault || view.steps[e] >= self.episode_steps;
+            out.ended[e] = out.terminated[e] || out.truncated[e];
+            self.observe(view, env, &point, &mut out.obs[e * d..(e + 1) * d]);
+        }
+    }
+
+    /// What a real controller measures, per the layout of [`crate::observation`].
+    fn observe(&self, view: &ChunkView<'_>, env: usize, point: &TaskPoint, o: &mut [f32]) {
+        let sigma = self.scenario.gyro_noise;
+        let e = env - view.env0;
+        let step = view.steps[e];
+        let (x_d, bound) = (point.x_d, point.bound);
+        for axis in 0..AXES {
+            let (i, local) = (env * AXES + axis, e * AXES + axis);
+            let noise = if sigma > 0.0 {
+                let key = [STREAM_NOISE, self.episode[env], step, axis as u64];
+                sigma * standard_normal(self.seeds[env], key)
+            } else {
+                0.0
+            };
+            let rate = view.rate[local] + noise;
+            let err = rate - x_d;
+            o[observation::index(axis, AxisField::RateError)] = err as f32;
+            o[observation::index(axis, AxisField::Reference)] = x_d as f32;
+            o[observation::index(axis, AxisField::Rate)] = rate as f32;
+            o[observation::index(axis, AxisField::Torque)] = view.torque[local] as f32;
+            o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
+            o[observation::index(axis, AxisField::NormalizedError)] = (err / bound) as f32;
+            o[observation::index(axis, AxisField::PreviousAction)] = self.action[i] as f32;
+            if self.scenario.privileged {
+                let carrier = view.relative_rate[local] - view.rate[local];
+                o[observation::carrier_rate(axis)] = carrier as f32;
+            }
+        }
+        o[observation::TIME] = point.t as f32;
     }
 }
 

@@ -1,5 +1,8 @@
 //! Explicit parallelism: an owned rayon pool of a chosen size, or the sequential path.
 
+use std::marker::PhantomData;
+use std::ops::Range;
+
 use rayon::{ThreadPool, ThreadPoolBuilder};
 
 use crate::error::{GimbalError, Result};
@@ -70,6 +73,43 @@ impl Parallelism {
     pub fn chunk_len(&self, n: usize) -> usize {
         const MIN_CHUNK: usize = 256;
         n.div_ceil(4 * self.threads).max(MIN_CHUNK).min(n.max(1))
+    }
+}
+
+/// A mutable slice that parallel workers write in disjoint ranges: the task's per-instance
+/// outputs, written by whichever worker stepped those instances.
+pub(crate) struct DisjointMut<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _slice: PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: a DisjointMut only hands out ranges of its slice, and `range`'s contract makes
+// concurrent ranges disjoint, so sharing it across threads is sharing `&mut [T]` pieces.
+unsafe impl<T: Send> Send for DisjointMut<'_, T> {}
+unsafe impl<T: Send> Sync for DisjointMut<'_, T> {}
+
+impl<'a, T> DisjointMut<'a, T> {
+    pub(crate) fn new(slice: &'a mut [T]) -> Self {
+        Self {
+            ptr: slice.as_mut_ptr(),
+            len: slice.len(),
+            _slice: PhantomData,
+        }
+    }
+
+    /// The elements in `range`.
+    ///
+    /// # Safety
+    /// Ranges obtained while another is still in use must not overlap.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn range(&self, range: Range<usize>) -> &'a mut [T] {
+        assert!(
+            range.start <= range.end && range.end <= self.len,
+            "range out of bounds"
+        );
+        // SAFETY: in bounds (checked above) and, by the caller's contract, not aliased.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.len()) }
     }
 }
 
