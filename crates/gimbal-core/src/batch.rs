@@ -744,11 +744,13 @@ impl BlockInputs {
     }
 }
 
-/// The quiet-period results of a block: new `(v, x2)` and whether the lane was quiet.
+/// The quiet-period results of a block: new `(v, x2)`, whether the lane was quiet, and
+/// the lane's whole-period RK4 step ([`quiet_period`]).
 struct BlockOutputs {
     v: [f64; BLOCK],
     x2: [f64; BLOCK],
     quiet: [bool; BLOCK],
+    step: [[f64; BLOCK]; 3],
 }
 
 impl StepKernel<'_> {
@@ -787,6 +789,7 @@ impl StepKernel<'_> {
             v: [0.0; BLOCK],
             x2: [0.0; BLOCK],
             quiet: [false; BLOCK],
+            step: [[0.0; BLOCK]; 3],
         };
         let len = state.rate.len();
         let mut j = 0;
@@ -868,7 +871,9 @@ impl StepKernel<'_> {
                     torque: inputs.x2[l],
                     mode: FrictionMode::from_i8(state.mode[j]),
                 };
-                model.advance_period(&mut s, inputs.u[l], p.t0, p.h, Some(p.accel), substeps);
+                let step = out.step.map(|q| q[l]);
+                let (u, accel) = (inputs.u[l], Some(p.accel));
+                model.advance_period(&mut s, u, p.t0, p.h, accel, substeps, Some(step));
                 state.mode[j] = s.mode as i8;
                 (s.relative_rate, s.torque)
             };
@@ -919,9 +924,12 @@ fn quiet_block(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
         ($b:expr, $h:expr, $out:expr) => {
             for l in 0..BLOCK {
                 let (c, f, p) = $b.lane(l, $h);
-                let r = quiet_period(&c, &f, &p, $b.v[l], $b.x2[l], $b.sign[l], $b.u[l]);
+                let (r, step) = quiet_period(&c, &f, &p, $b.v[l], $b.x2[l], $b.sign[l], $b.u[l]);
                 $out.quiet[l] = r.is_some();
                 ($out.v[l], $out.x2[l]) = r.unwrap_or((0.0, 0.0));
+                for q in 0..3 {
+                    $out.step[q][l] = step[q];
+                }
             }
         };
     }

@@ -32,8 +32,9 @@ pub const STABLE_STEP: f64 = 2.0;
 /// Cap on the substeps of one control period.
 pub const MAX_SUBSTEPS: usize = 10_000;
 
-/// Zero-crossing tolerance on the relative rate, rad/s.
-const RATE_TOLERANCE: f64 = 1e-12;
+/// Zero-crossing tolerance on the relative rate, rad/s: at the crossing |dv/dt| is tens
+/// of rad/s² or more, so this places it within ~1e-12 s.
+const RATE_TOLERANCE: f64 = 1e-10;
 /// Break-away torque tolerance, N·m.
 const TORQUE_TOLERANCE: f64 = 1e-14;
 /// Event-time tolerance, s.
@@ -140,11 +141,14 @@ impl AxisModel<'_> {
         h: f64,
         accel: Option<[f64; 3]>,
     ) {
-        self.advance_period(state, u, t0, h, accel, self.substeps(h));
+        self.advance_period(state, u, t0, h, accel, self.substeps(h), None);
     }
 
     /// [`AxisModel::advance_sampled`] with the substep count ([`AxisModel::substeps`])
-    /// already known: the batch computes it once per parameter change, not every period.
+    /// already known (the batch computes it once per parameter change, not every period),
+    /// and, if the batch already took it ([`quiet_period`]), the whole-period RK4 step on
+    /// the current slip branch: `[v, x2]` at `t0 + h` and dv/dt at `t0`.
+    #[allow(clippy::too_many_arguments)]
     pub fn advance_period(
         &self,
         state: &mut AxisState,
@@ -153,10 +157,12 @@ impl AxisModel<'_> {
         h: f64,
         accel: Option<[f64; 3]>,
         substeps: usize,
+        slip_step: Option<[f64; 3]>,
     ) {
         if substeps <= 1 {
             let period = accel.map(|accel| PeriodSamples { t0, h, accel });
-            return AxisModel { period, ..*self }.advance_interval(state, u, t0, h);
+            let model = AxisModel { period, ..*self };
+            return model.advance_interval(state, u, t0, h, slip_step.filter(|_| accel.is_some()));
         }
         let hs = h / substeps as f64;
         let exact = AxisModel {
@@ -164,7 +170,7 @@ impl AxisModel<'_> {
             ..*self
         };
         for j in 0..substeps {
-            exact.advance_interval(state, u, t0 + j as f64 * hs, hs);
+            exact.advance_interval(state, u, t0 + j as f64 * hs, hs, None);
         }
     }
 
@@ -188,7 +194,14 @@ impl AxisModel<'_> {
         }
     }
 
-    fn advance_interval(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
+    fn advance_interval(
+        &self,
+        state: &mut AxisState,
+        u: f64,
+        t0: f64,
+        h: f64,
+        slip_step: Option<[f64; 3]>,
+    ) {
         let mut elapsed = 0.0;
         for event in 0..MAX_EVENTS_PER_STEP {
             let remaining = h - elapsed;
@@ -199,7 +212,15 @@ impl AxisModel<'_> {
             let t = t0 + elapsed;
             let phase = match state.mode {
                 FrictionMode::Stick => self.stick(state, u, t, remaining, last),
-                _ => self.slip(state, u, t, remaining, last),
+                // The given step starts at t0: it serves only a slip phase there.
+                _ => self.slip(
+                    state,
+                    u,
+                    t,
+                    remaining,
+                    last,
+                    slip_step.filter(|_| event == 0),
+                ),
             };
             match phase {
                 Some(duration) => elapsed += duration,
@@ -243,10 +264,23 @@ impl AxisModel<'_> {
 
     /// One RK4 step of length `h` on the frozen friction branch; if v crosses zero, cuts
     /// the step at the crossing and returns its time.
-    fn slip(&self, s: &mut AxisState, u: f64, t: f64, h: f64, last: bool) -> Option<f64> {
+    /// `step`: this phase's RK4 step (`[v, x2]` at `t + h`, dv/dt at `t`), if known.
+    #[allow(clippy::too_many_arguments)]
+    fn slip(
+        &self,
+        s: &mut AxisState,
+        u: f64,
+        t: f64,
+        h: f64,
+        last: bool,
+        step: Option<[f64; 3]>,
+    ) -> Option<f64> {
         let sign = s.mode.sign();
         let y0 = Vector2::new(s.relative_rate, s.torque);
-        let (y1, dv0) = self.rk4(sign, y0, u, t, h);
+        let (y1, dv0) = match step {
+            Some([v1, x2_1, dv0]) => (Vector2::new(v1, x2_1), dv0),
+            None => self.rk4(sign, y0, u, t, h),
+        };
         let phi = |v: f64| sign * v;
         if last {
             s.relative_rate = y1.x;
@@ -302,10 +336,16 @@ impl AxisModel<'_> {
         hi: f64,
         y_hi: Vector2<f64>,
     ) -> (f64, Vector2<f64>) {
-        // Seed with the root of the quadratic through v0, v0' and v(hi); it is exact to
-        // O(h³) and usually leaves one or two refinements.
+        // Seed with the root of the cubic Hermite interpolant of v through both ends (the
+        // slope at `hi` costs one friction evaluation, a re-integration four): it is
+        // exact to O(h⁴) and usually leaves no refinement at all.
         let q = (y_hi.x - y0.x - dv0 * hi) / (hi * hi);
-        let seed = quadratic_root(y0.x, dv0, q, hi).unwrap_or(hi * y0.x / (y0.x - y_hi.x));
+        let start = quadratic_root(y0.x, dv0, q, hi).unwrap_or(hi * y0.x / (y0.x - y_hi.x));
+        let dv_hi = self
+            .coefficients
+            .slip_derivative(&self.friction, sign, y_hi, self.accel(t + hi), u)
+            .x;
+        let seed = hermite_root(y0.x, dv0, y_hi.x, dv_hi, hi, start);
         let (mut lo, mut f_lo) = (0.0, sign * y0.x);
         let (mut hi, mut f_hi, mut best) = (hi, sign * y_hi.x, (hi, y_hi));
         let mut tau = seed.clamp(0.0, hi);
@@ -383,7 +423,8 @@ fn dip_time(sign: f64, v0: f64, dv0: f64, v1: f64, h: f64) -> Option<f64> {
 /// One whole control period of an axis in which nothing happens: it stays stuck, or it
 /// slips without v reaching zero. Returns the new `(v, x2)`, or `None` when the period
 /// holds a friction event (or the state is not finite) and needs
-/// [`AxisModel::advance_period`].
+/// [`AxisModel::advance_period`]; and, for a slipping axis, the period's RK4 step that
+/// `advance_period` can start from (`[v, x2]` at the end, dv/dt at the start).
 ///
 /// This is the first phase of `advance_period` with every branch turned into arithmetic,
 /// so that a loop over axes vectorizes; both compute the same operations on the same
@@ -397,7 +438,7 @@ pub fn quiet_period(
     x2: f64,
     sign: f64,
     u: f64,
-) -> Option<(f64, f64)> {
+) -> (Option<(f64, f64)>, [f64; 3]) {
     let h = samples.h;
     let [a0, _, a1] = samples.accel;
     // Stuck: the closed form, if the torque sticking needs stays within F_s at both ends.
@@ -408,11 +449,54 @@ pub fn quiet_period(
     // Slipping: one RK4 step, if v keeps its sign.
     let (y1, dv0) = rk4_step(c, f, sign, Vector2::new(v, x2), u, h, samples.accel);
     let keeps_sign = sign * y1.x > 0.0 && dip_time(sign, v, dv0, y1.x, h).is_none();
-    if sign == 0.0 {
+    let quiet = if sign == 0.0 {
         stays_stuck.then_some((0.0, x2_stuck))
     } else {
         keeps_sign.then_some((y1.x, y1.y))
+    };
+    (quiet, [y1.x, y1.y, dv0])
+}
+
+/// A root in `[0, h]` of the cubic Hermite interpolant with values `v0`, `v1` and slopes
+/// `d0`, `d1` at 0 and `h` (which have opposite signs), by Newton's method from `start`,
+/// kept inside the sign-change bracket.
+fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
+    let cubic = |tau: f64| {
+        let s = tau / h;
+        let (s2, s3) = (s * s, s * s * s);
+        let value = (2.0 * s3 - 3.0 * s2 + 1.0) * v0
+            + (s3 - 2.0 * s2 + s) * h * d0
+            + (3.0 * s2 - 2.0 * s3) * v1
+            + (s3 - s2) * h * d1;
+        let slope = (6.0 * s2 - 6.0 * s) * v0 / h
+            + (3.0 * s2 - 4.0 * s + 1.0) * d0
+            + (6.0 * s - 6.0 * s2) * v1 / h
+            + (3.0 * s2 - 2.0 * s) * d1;
+        (value, slope)
+    };
+    let (mut lo, mut hi) = (0.0, h);
+    let mut tau = start.clamp(0.0, h);
+    for _ in 0..8 {
+        let (value, slope) = cubic(tau);
+        if value == 0.0 {
+            return tau;
+        }
+        if (value > 0.0) == (v0 > 0.0) {
+            lo = tau;
+        } else {
+            hi = tau;
+        }
+        let next = tau - value / slope;
+        tau = if next > lo && next < hi {
+            next
+        } else {
+            0.5 * (lo + hi)
+        };
+        if hi - lo <= TIME_TOLERANCE {
+            break;
+        }
     }
+    tau
 }
 
 /// Smallest root in `(0, hi]` of v0 + d τ + q τ².
@@ -634,8 +718,13 @@ mod tests {
                 torque: x2,
                 mode: FrictionMode::from_i8(sign as i8),
             };
-            m.advance_period(&mut s, u, 0.25, 1e-3, Some(accel), 1);
-            match quiet_period(&c, &friction, &samples, v, x2, sign, u) {
+            let (quiet, step) = quiet_period(&c, &friction, &samples, v, x2, sign, u);
+            let mut reused = s;
+            m.advance_period(&mut s, u, 0.25, 1e-3, Some(accel), 1, None);
+            // Starting from the quiet pass's RK4 step changes nothing but the work.
+            m.advance_period(&mut reused, u, 0.25, 1e-3, Some(accel), 1, Some(step));
+            assert_eq!(format!("{s:?}"), format!("{reused:?}"), "case {k}");
+            match quiet {
                 Some((qv, qx2)) => {
                     assert_eq!(qv.to_bits(), s.relative_rate.to_bits(), "case {k}");
                     assert_eq!(qx2.to_bits(), s.torque.to_bits(), "case {k}");
