@@ -757,12 +757,7 @@ impl StepKernel<'_> {
     /// Advances the axes `start..start + state.rate.len()`, in blocks of [`BLOCK`].
     fn run(&self, start: usize, mut state: AxisSlices<'_>) {
         // Lanes past a block's end and inactive lanes compute on whatever finite inputs they
-        // last held (here first: the nominal plant at rest); their results are never read.
-        let idle = PeriodSamples {
-            t0: 0.0,
-            h: self.dt,
-            accel: [0.0; 3],
-        };
+        // last held (zeros at first); their results are never read.
         let mut inputs = BlockInputs {
             inv_inertia: [0.0; BLOCK],
             inertia: [0.0; BLOCK],
@@ -781,10 +776,6 @@ impl StepKernel<'_> {
             sign: [0.0; BLOCK],
             u: [0.0; BLOCK],
         };
-        for l in 0..BLOCK {
-            let (c, f) = (&self.coefficients[0], &self.friction[0]);
-            inputs.set(l, c, f, &idle, 0.0, 0.0, 0.0, 0.0);
-        }
         let mut out = BlockOutputs {
             v: [0.0; BLOCK],
             x2: [0.0; BLOCK],
@@ -844,7 +835,7 @@ impl StepKernel<'_> {
                 self.voltage[i].clamp(-self.limit, self.limit),
             );
         }
-        quiet_block(inputs, self.dt, out);
+        quiet_block(inputs, self.dt, n, out);
         for l in 0..n {
             if !moving[l] {
                 continue;
@@ -917,12 +908,12 @@ impl StepKernel<'_> {
 
 /// [`quiet_period`] of every lane of a block: straight-line code over arrays, so that the
 /// compiler runs several axes per instruction (AVX-512 or AVX2 where the CPU has them).
-fn quiet_block(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
+fn quiet_block(b: &BlockInputs, h: f64, n: usize, out: &mut BlockOutputs) {
     // The loop is written out in each feature-enabled function: LLVM vectorizes it only
     // there, not when inlined from a shared helper.
     macro_rules! lanes {
-        ($b:expr, $h:expr, $out:expr) => {
-            for l in 0..BLOCK {
+        ($b:expr, $h:expr, $out:expr, $n:expr) => {
+            for l in 0..$n {
                 let (c, f, p) = $b.lane(l, $h);
                 let (r, step) = quiet_period(&c, &f, &p, $b.v[l], $b.x2[l], $b.sign[l], $b.u[l]);
                 $out.quiet[l] = r.is_some();
@@ -937,24 +928,28 @@ fn quiet_block(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
     {
         #[target_feature(enable = "avx512f,avx512dq")]
         unsafe fn avx512(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
-            lanes!(b, h, out);
+            lanes!(b, h, out, BLOCK);
         }
         #[target_feature(enable = "avx2")]
         unsafe fn avx2(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
-            lanes!(b, h, out);
+            lanes!(b, h, out, BLOCK);
         }
         // SAFETY: each is called only when the CPU reports the features it was compiled
         // for. The features change instruction selection, never results: the code uses
         // no fused multiply-add, and IEEE arithmetic is exact to the bit at any width.
-        if std::arch::is_x86_feature_detected!("avx512dq") {
+        // A nearly empty block (small batches) is cheaper lane by lane.
+        if n >= SIMD_MIN_LANES && std::arch::is_x86_feature_detected!("avx512dq") {
             return unsafe { avx512(b, h, out) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if n >= SIMD_MIN_LANES && std::arch::is_x86_feature_detected!("avx2") {
             return unsafe { avx2(b, h, out) };
         }
     }
-    lanes!(b, h, out);
+    lanes!(b, h, out, n);
 }
+
+/// Below this many lanes a block is computed lane by lane.
+const SIMD_MIN_LANES: usize = 16;
 
 #[cfg(test)]
 mod tests {
