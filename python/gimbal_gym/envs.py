@@ -172,12 +172,6 @@ def _seed_value(seed: Any) -> int:
     return int(seed)
 
 
-def _frozen(a: NDArray[Any]) -> NDArray[Any]:
-    """``a``, made read-only (an info array shared between steps)."""
-    a.flags.writeable = False
-    return a
-
-
 def _as_actions(actions: Any) -> NDArray[np.floating[Any]]:
     """float32/float64 arrays as they are; other real arrays and array-likes as float64."""
     a = np.asarray(actions)
@@ -414,10 +408,6 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         # SAME_STEP: the multipliers of each instance's running episode (the batch already
         # holds the next episode's when an episode ends).
         self._episode_scales = [s.copy() for s in self._scales]
-        # Per-step info that only changes when an episode starts: read-only snapshots shared
-        # by consecutive steps (copying them every step cost a fifth of a step at N=4096).
-        self._scale_infos: dict[str, Any] | None = None
-        self._all_true = _frozen(np.ones(self.num_envs, dtype=bool))
         self._started = False
 
     @property
@@ -476,7 +466,6 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             if np.any(~given & everywhere):
                 batch.reset(seeds=None, mask=~given & everywhere)
         self._started = True
-        self._scale_infos = None
         if mask is None:
             self._autoreset[:] = False
             for cached, s in zip(self._episode_scales, self._scales, strict=True):
@@ -557,12 +546,9 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 infos["_final_info"] = ended.copy()
         if not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
             infos.update(self._step_info(~without_step_info))
-        if self._scale_infos is None or without_step_info.any():
-            self._scale_infos = {}
-            for name, s in zip(SCALE_NAMES, self._scales, strict=True):
-                self._scale_infos[name] = _frozen(s.copy())
-                self._scale_infos[f"_{name}"] = self._all_true
-        infos.update(self._scale_infos)
+        for name, s in zip(SCALE_NAMES, self._scales, strict=True):
+            infos[name] = s.copy()
+            infos[f"_{name}"] = np.ones(n, dtype=bool)
         if self.copy:
             return (
                 self._obs.copy(),
@@ -578,13 +564,13 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         if where.all():
             return {
                 "cost": self._cost.copy(),
-                "_cost": self._all_true,
+                "_cost": where.copy(),
                 "normalized_error": self._normalized_error.copy(),
-                "_normalized_error": self._all_true,
+                "_normalized_error": where.copy(),
                 "breach": self._breach.copy(),
-                "_breach": self._all_true,
+                "_breach": where.copy(),
                 "numerical_fault": self._fault.copy(),
-                "_numerical_fault": self._all_true,
+                "_numerical_fault": where.copy(),
             }
         column = where[:, None]
         return {
