@@ -1,0 +1,70 @@
+"""``gimbal-gym bench`` and its numpy baseline at tiny sizes (a smoke run, not a benchmark)."""
+
+import csv
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gimbal_gym.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _numpy_gimbal():
+    spec = importlib.util.spec_from_file_location(
+        "numpy_gimbal", ROOT / "benchmarks/numpy_gimbal.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["numpy_gimbal"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_quick_writes_every_selected_row(tmp_path):
+    out = tmp_path / "bench"
+    only = ["make_vec", "single env", "numpy RK4", "CartPole vector", "CartPole-v1 (gym.make)"]
+    args = ["bench", "--quick", "--no-kernel", "--no-progress", "--out", str(out)]
+    for name in only:
+        args += ["--only", name]
+    assert main(args) == 0
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    names = {r["implementation"] for r in rows}
+    assert names == {
+        "gimbal_gym vector env (make_vec)",
+        "gimbal_gym single env (gym.make)",
+        "numpy RK4 1 ms (benchmarks/numpy_gimbal.py)",
+        "Gymnasium CartPole vector env (numpy)",
+        "Gymnasium CartPole-v1 (gym.make)",
+    }
+    vector = [r for r in rows if r["implementation"].startswith("gimbal_gym vector")]
+    # Every size at 1 and 2 threads, each a positive finite median within its repeats.
+    assert sorted((int(r["threads"]), int(r["num_envs"])) for r in vector) == sorted(
+        (t, n) for t in (1, 2) for n in (1, 16, 256, 4096, 16384)
+    )
+    for r in rows:
+        rate, low, high = float(r["steps_per_s"]), float(r["min"]), float(r["max"])
+        assert 0 < low <= rate <= high < float("inf")
+    table = (out / "results.md").read_text()
+    assert "Machine:" in table and "| gimbal_gym vector env (make_vec) | 2 |" in table
+    assert (out / "throughput.png").stat().st_size > 10_000
+
+
+def test_numpy_baseline_is_the_same_plant():
+    # From rest with full drive the torque rises at C_m k_PWM u_max / L_a (Table 1), less
+    # the R_a / L_a decay over the first millisecond (~4 %).
+    numpy_gimbal = _numpy_gimbal()
+    sim = numpy_gimbal.NumpyGimbal(3, perturbation=0.0)
+    sim.amplitude[:] = 0.0
+    obs, reward = sim.step(np.ones((3, 2)))
+    g = numpy_gimbal.C_M * numpy_gimbal.K_PWM / numpy_gimbal.L_A
+    assert np.allclose(sim.x2, g * numpy_gimbal.U_MAX * 1e-3, rtol=0.05)
+    assert obs.shape == (3, 5) and obs.dtype == np.float32
+    assert reward.shape == (3,) and np.all((reward >= 0) & (reward <= 1))
+    # 50% perturbation: the three multipliers differ per instance and axis.
+    sim = numpy_gimbal.NumpyGimbal(100, seed=1)
+    inertia = numpy_gimbal.J_L
+    assert 0.5 / inertia <= sim.a.min() and sim.a.max() <= 1.5 / inertia
+    assert sim.a.max() / sim.a.min() > 2.5
