@@ -350,8 +350,12 @@ impl AxisModel<'_> {
         let (mut hi, mut f_hi, mut best) = (hi, sign * y_hi.x, (hi, y_hi));
         let mut tau = seed.clamp(0.0, hi);
         let mut side = 0i8;
+        // Every trial step starts at y0: its first RK4 stage is computed once.
+        let (c, f) = (&self.coefficients, &self.friction);
+        let k1 = c.slip_derivative(f, sign, y0, self.accel(t), u);
         for _ in 0..ROOT_ITERATIONS {
-            let (y, _) = self.rk4(sign, y0, u, t, tau);
+            let accel = [self.accel(t + 0.5 * tau), self.accel(t + tau)];
+            let (y, _) = rk4_after_first_stage(c, f, sign, y0, k1, u, tau, accel);
             let f = sign * y.x;
             if f.abs() <= RATE_TOLERANCE {
                 return (tau, y);
@@ -403,6 +407,23 @@ fn rk4_step(
     [a0, am, a1]: [f64; 3],
 ) -> (Vector2<f64>, f64) {
     let k1 = c.slip_derivative(f, sign, y0, a0, u);
+    rk4_after_first_stage(c, f, sign, y0, k1, u, h, [am, a1])
+}
+
+/// [`rk4_step`] with its first stage `k1` = f(y0) already known: steps of several lengths
+/// from one start share it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rk4_after_first_stage(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    sign: f64,
+    y0: Vector2<f64>,
+    k1: Vector2<f64>,
+    u: f64,
+    h: f64,
+    [am, a1]: [f64; 2],
+) -> (Vector2<f64>, f64) {
     let k2 = c.slip_derivative(f, sign, y0 + k1 * (0.5 * h), am, u);
     let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
     let k4 = c.slip_derivative(f, sign, y0 + k3 * h, a1, u);
