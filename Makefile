@@ -4,6 +4,7 @@
 #               (throughput) and gimbal-gym reproduce (the paper's experiments, out/reproduce)
 #   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check and pytest
 #   make dev    set up and (re)build the extension only
+#   make bench  set up, then gimbal-gym bench --out out/bench (throughput vs the peers, ~6 min)
 #   make clean  remove .venv and the built extension (cargo clean removes target/)
 #
 # Set-up is incremental: .venv is created once and reused, packages are reinstalled only
@@ -30,7 +31,7 @@ export PYO3_BUILD_EXTENSION_MODULE := 1
 export PYO3_ENVIRONMENT_SIGNATURE := $(shell python3 -c 'import struct, sys; \
 	print("cpython-%d.%d-%dbit" % (*sys.version_info[:2], 8 * struct.calcsize("P")))')
 
-.PHONY: test demo dev clean
+.PHONY: test demo dev bench clean
 
 $(PACKAGES): requirements-dev.txt
 	@test -x "$(PYTHON)" || python3 -m venv "$(VENV)"
@@ -48,6 +49,9 @@ demo: $(EXTENSION)
 	"$(PYTHON)" -m gimbal_gym.demo
 	"$(VENV)/bin/gimbal-gym" reproduce --out out/reproduce
 	@echo "The paper reproduced: $(abspath out/reproduce)/report.md (committed copy: docs/reproduce/report.md)"
+
+bench: $(EXTENSION)
+	"$(VENV)/bin/gimbal-gym" bench --out out/bench
 
 test: $(EXTENSION)
 	cargo fmt --all --check
