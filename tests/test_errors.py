@@ -1095,6 +1095,31 @@ def test_cli_rejects_bad_arguments_with_usage_and_status_2(argv, fragment, capsy
     assert fragment in err and "Traceback" not in err
 
 
+def _typed_options():
+    """(subcommand, option, bad value) for every typed option of every subcommand."""
+    import argparse
+
+    from gimbal_gym.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for command, parser in sub.choices.items():
+        for action in parser._actions:
+            name = getattr(action.type, "__name__", "")
+            if action.option_strings and name in {"_positive_int", "_positive_float"}:
+                yield command, action.option_strings[0], "0"
+            if action.option_strings and name in {"int", "float", "_positive_int"}:
+                yield command, action.option_strings[0], "x1"
+
+
+@pytest.mark.parametrize(("command", "option", "value"), list(_typed_options()))
+def test_every_typed_cli_option_rejects_bad_values(command, option, value, capsys):
+    with pytest.raises(SystemExit) as info:
+        cli_main([command, option, value])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err and "Traceback" not in err
+
+
 def test_cli_turns_a_gimbal_error_into_status_2(tmp_path, capsys):
     code = cli_main(
         [
