@@ -228,8 +228,9 @@ def measure(step: Callable[[int], None], seconds: float, repeats: int) -> list[f
     return rates
 
 
-def kernel_rows(quick: bool, progress: Callable[[str], None]) -> list[dict[str, Any]]:
-    """Runs the criterion groups ``env_step`` and ``batch_step``; one result per config."""
+def kernel_rows(quick: bool, progress: Callable[[str], None], log: Path) -> list[dict[str, Any]]:
+    """Runs the criterion groups ``env_step`` and ``batch_step`` (their output goes to
+    ``log``); one result per configuration."""
     root = Path(__file__).resolve().parents[1]
     cargo = shutil.which("cargo")
     if cargo is None:
@@ -237,12 +238,15 @@ def kernel_rows(quick: bool, progress: Callable[[str], None]) -> list[dict[str, 
     timing = ["--warm-up-time", "0.2", "--measurement-time", "0.5"] if quick else []
     timing += ["--sample-size", "10" if quick else "30"]
     progress("criterion: cargo bench -p gimbal-core --bench step (env_step, batch_step)")
-    subprocess.run(
-        [cargo, "bench", "-p", "gimbal-core", "--bench", "step", "--", "_step/", *timing],
-        cwd=root,
-        check=True,
-        stdout=subprocess.DEVNULL,
-    )
+    with open(log, "w") as output:
+        done = subprocess.run(
+            [cargo, "bench", "-p", "gimbal-core", "--bench", "step", "--", "_step/", *timing],
+            cwd=root,
+            stdout=output,
+            stderr=subprocess.STDOUT,
+        )
+    if done.returncode != 0:
+        raise RuntimeError(f"cargo bench failed (exit {done.returncode}); its output: {log}")
     out = []
     names = {
         "env_step": "Rust kernel: EnvBatch::step (criterion)",
@@ -316,7 +320,7 @@ def run(
             results.append(_result(row.name, row.threads, n, rates))
             del step
     if kernel:
-        results += kernel_rows(quick, progress)
+        results += kernel_rows(quick, progress, out / "criterion.log")
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(results[0]))
         writer.writeheader()
