@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from gimbal_gym import GimbalError
+
 NUM_ENVS = (1, 16, 256, 4096, 16384)
 THREADS = (1, 2)
 ACTION_BATCHES = 64
@@ -234,7 +236,7 @@ def kernel_rows(quick: bool, progress: Callable[[str], None], log: Path) -> list
     root = Path(__file__).resolve().parents[1]
     cargo = shutil.which("cargo")
     if cargo is None:
-        raise RuntimeError("the Rust kernel rows need cargo on PATH (or pass --no-kernel)")
+        raise GimbalError("the Rust kernel rows need cargo on PATH (or pass --no-kernel)")
     timing = ["--warm-up-time", "0.2", "--measurement-time", "0.5"] if quick else []
     timing += ["--sample-size", "10" if quick else "30"]
     progress("criterion: cargo bench -p gimbal-core --bench step (env_step, batch_step)")
@@ -246,7 +248,7 @@ def kernel_rows(quick: bool, progress: Callable[[str], None], log: Path) -> list
             stderr=subprocess.STDOUT,
         )
     if done.returncode != 0:
-        raise RuntimeError(f"cargo bench failed (exit {done.returncode}); its output: {log}")
+        raise GimbalError(f"cargo bench failed (exit {done.returncode}); its output: {log}")
     out = []
     names = {
         "env_step": "Rust kernel: EnvBatch::step (criterion)",
