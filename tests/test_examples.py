@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -19,6 +21,7 @@ def example(name, *args):
     return done.stdout
 
 
+@pytest.mark.slow
 def test_train_then_compare_then_sweep(tmp_path):
     agent = tmp_path / "agent"
     printed = example(

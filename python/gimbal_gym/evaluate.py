@@ -127,7 +127,7 @@ def run(
         summary = {m.key: describe(values[m.key], m.worst) for m in METRICS}
         results.append(PolicyResult(spec, values, summary, band))
     write_csv(results, config, out / "metrics.csv")
-    text = markdown_table(results, config)
+    text = markdown_table(results, config, str(scenario["reference"]))
     (out / "metrics.md").write_text(text + "\n", encoding="utf-8")
     record = {
         "command": config.command,
@@ -219,9 +219,11 @@ def best(results: Sequence[PolicyResult], metric: Metric) -> str:
     return f"{first} (by {gap:.3g}{ratio}{'; CIs overlap' if overlap else ''})"
 
 
-def markdown_table(results: Sequence[PolicyResult], config: EvaluateConfig) -> str:
+def markdown_table(
+    results: Sequence[PolicyResult], config: EvaluateConfig, reference: str = "step"
+) -> str:
     """The metrics table as markdown (rows metrics, columns policies), omitting metrics
-    that exist for no policy (e.g. step metrics on a sine reference)."""
+    that exist for no policy and the step metrics of a sine ``reference``."""
     n_instances = config.num_envs * config.episodes
     lines = [
         f"Scenario `{config.scenario}`"
@@ -235,6 +237,8 @@ def markdown_table(results: Sequence[PolicyResult], config: EvaluateConfig) -> s
         "|---|---|" + "---|" * len(results) + "---|",
     ]
     for m in METRICS:
+        if m.step_only and reference != "step":
+            continue
         if all(r.summary[m.key]["n"] == 0 for r in results) and not m.nan_means:
             continue
         cells = " | ".join(cell(r.summary[m.key], m) for r in results)

@@ -33,7 +33,8 @@ Z95 = 1.959963984540054
 class Metric:
     """One row of the tables: key, heading, unit, number format, which way is worse
     ("max": larger is worse, "min": smaller is worse), what a NaN means where it means
-    something, and whether that is good (never breached) or bad (never settled)."""
+    something, whether that is good (never breached) or bad (never settled), and whether
+    it exists only for a step reference."""
 
     key: str
     heading: str
@@ -42,6 +43,7 @@ class Metric:
     worst: str
     nan_means: str = ""
     nan_is_good: bool = False
+    step_only: bool = False
 
 
 #: The metrics of the tables, in order (DESIGN.md section 5).
@@ -51,8 +53,10 @@ METRICS: tuple[Metric, ...] = (
     Metric("itae", "ITAE", "rad·s", ".4g", "max"),
     Metric("rmse", "RMSE", "rad/s", ".4g", "max"),
     Metric("max_abs_error", "max abs(e)", "rad/s", ".4g", "max"),
-    Metric("overshoot", "overshoot", "%", ".4g", "max"),
-    Metric("settling_time", "settling time (2 %)", "s", ".4g", "max", "never settle"),
+    Metric("overshoot", "overshoot", "%", ".4g", "max", step_only=True),
+    Metric(
+        "settling_time", "settling time (2 %)", "s", ".4g", "max", "never settle", step_only=True
+    ),
     Metric("steady_state_error", "steady-state error", "% of amplitude", ".4g", "max"),
     Metric("isolation_pct", "isolation", "%", ".4g", "min"),
     Metric("dir_db", "DIR", "dB", ".4g", "max"),
