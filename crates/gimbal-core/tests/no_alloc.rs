@@ -1,7 +1,8 @@
 //! A running step allocates nothing on the sequential path. On the pooled path the only
 //! allocations are rayon's: each `install` pushes one job onto the pool's crossbeam
 //! injector queue, which allocates a new block every 63 pushes, i.e. one small allocation
-//! per ~63 steps, none of it ours.
+//! per ~63 steps (measured: 3-4 in 200 steps on an idle machine, up to 6 under load),
+//! none of it ours.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -37,13 +38,12 @@ fn allocations_during(f: impl FnOnce()) -> usize {
     ALLOCATIONS.load(Ordering::SeqCst) - before
 }
 
-/// 200 steps: none sequentially; with a pool at most rayon's injector blocks (200 / 63).
+/// 200 steps: none sequentially. With a pool, only rayon's own: its injector allocates one
+/// block per 63 jobs, and under load its worker deques and epoch-based reclamation add a
+/// few more; the allowance (one per 16 steps) is still far below the one-per-step that an
+/// allocation of ours would make.
 fn check(count: usize, threads: usize, what: &str) {
-    let allowed = if threads == 1 {
-        0
-    } else {
-        200usize.div_ceil(63)
-    };
+    let allowed = if threads == 1 { 0 } else { 200 / 16 };
     assert!(
         count <= allowed,
         "{what} made {count} allocations in 200 steps with {threads} threads"
