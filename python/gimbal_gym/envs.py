@@ -312,7 +312,13 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._obs[0].copy(), float(self._reward[0]), terminated, truncated, info
 
     def _scale_info(self) -> dict[str, Any]:
-        return {name: s[0].copy() for name, s in zip(SCALE_NAMES, self._scales, strict=True)}
+        # Written out (not a comprehension over SCALE_NAMES): this runs on every step.
+        s_j, s_e, s_r = self._scales
+        return {
+            "inv_inertia": s_j[0].copy(),
+            "back_emf": s_e[0].copy(),
+            "resistance": s_r[0].copy(),
+        }
 
     def render(self) -> None:
         """No rendering (render_mode is always None)."""
