@@ -370,25 +370,27 @@ def plot(results: list[dict[str, Any]], path: Path, header: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 6))
+    fig, ax = plt.subplots(figsize=(12, 6.5))
     keys = list(dict.fromkeys((r["implementation"], r["threads"]) for r in results))
-    for name, threads in keys:
+    colors = plt.get_cmap("tab20").colors
+    for index, (name, threads) in enumerate(keys):
         pts = sorted(
-            (r["num_envs"], r["steps_per_s"])
+            (int(r["num_envs"]), float(r["steps_per_s"]))
             for r in results
             if (r["implementation"], r["threads"]) == (name, threads)
         )
         xs, ys = zip(*pts, strict=True)
         label = name + (f", {threads} thr" if threads else "")
-        style = "o-" if "gimbal" in name.lower() or "Rust" in name else "s--"
-        ax.plot(xs, ys, style, label=label, markersize=4)
+        ours = "gimbal" in name.lower() or "Rust" in name
+        style = ("-" if ours else "--") + ("o" if ours else "s")
+        ax.plot(xs, ys, style, label=label, markersize=4, color=colors[index % len(colors)])
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("num_envs")
     ax.set_ylabel("environment steps / s")
     ax.set_title(f"Throughput (median)\n{header}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
