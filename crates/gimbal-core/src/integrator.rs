@@ -117,7 +117,7 @@ impl AxisModel<'_> {
     /// a tiny inductance or inertia) are split into equal substeps so that they stay
     /// stable instead of diverging.
     pub fn advance(&self, state: &mut AxisState, u: f64, t0: f64, h: f64) {
-        self.advance_sampled(state, u, t0, h, None);
+        self.advance_period(state, u, t0, h, None, self.substeps(h), None);
     }
 
     /// dw/dt at `t`: interpolated within a sampled period, else evaluated.
@@ -129,25 +129,13 @@ impl AxisModel<'_> {
         }
     }
 
-    /// [`AxisModel::advance`] with the carrier acceleration dw/dt at t0, t0 + h/2 and
-    /// t0 + h already known (the batch advances the disturbance by rotations instead of
-    /// calling cos). They serve the period's first phase; event sub-intervals and stiff
-    /// substeps evaluate the disturbance directly.
-    pub fn advance_sampled(
-        &self,
-        state: &mut AxisState,
-        u: f64,
-        t0: f64,
-        h: f64,
-        accel: Option<[f64; 3]>,
-    ) {
-        self.advance_period(state, u, t0, h, accel, self.substeps(h), None);
-    }
-
-    /// [`AxisModel::advance_sampled`] with the substep count ([`AxisModel::substeps`])
-    /// already known (the batch computes it once per parameter change, not every period),
-    /// and, if the batch already took it ([`quiet_period`]), the whole-period RK4 step on
-    /// the current slip branch: `[v, x2]` at `t0 + h` and dv/dt at `t0`.
+    /// [`AxisModel::advance`] with what the batch already knows: the carrier acceleration
+    /// dw/dt at t0, t0 + h/2 and t0 + h (it advances the disturbance by rotations instead of
+    /// calling cos; the samples serve the period's first phase, while event sub-intervals
+    /// and stiff substeps evaluate the disturbance directly), the substep count
+    /// ([`AxisModel::substeps`], computed once per parameter change, not every period), and,
+    /// if it took it ([`quiet_period`]), the whole-period RK4 step on the current slip
+    /// branch: `[v, x2]` at `t0 + h` and dv/dt at `t0`.
     #[allow(clippy::too_many_arguments)]
     pub fn advance_period(
         &self,
