@@ -175,7 +175,7 @@ def test_unknown_scenario_and_key_list_the_valid_names():
     with pytest.raises(ValueError, match="render"):
         GimbalEnv("paper-step", render_mode="human")
     with pytest.raises(ValueError, match="autoreset"):
-        GimbalVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED)
+        GimbalVectorEnv(2, autoreset_mode="Sometimes")
 
 
 def test_spaces():
@@ -384,11 +384,18 @@ def run_both(num_envs, scenario, overrides, mode, steps, seed, extra_resets=()):
         ):
             assert_identical(a, b, f"step {k} {name}")
         assert_identical(out_n[4], out_r[4], f"step {k} infos")
-        ended += int(np.sum(out_n[2] | out_n[3]))
+        done = out_n[2] | out_n[3]
+        ended += int(np.sum(done))
+        if mode == AutoresetMode.DISABLED and done.any():
+            # The user restarts what ended, every other time with fresh seeds.
+            kwargs = {"options": {"reset_mask": done}}
+            if k % 2:
+                kwargs["seed"] = 1000 + k
+            assert_identical(native.reset(**kwargs), reference.reset(**kwargs), f"reset {k}")
     return ended
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("mode", list(AutoresetMode))
 @pytest.mark.parametrize(("scenario", "overrides"), CASES)
 def test_vector_env_equals_single_envs_bitwise(scenario, overrides, mode):
     masks = np.array([True, False, True, False, False])
@@ -405,7 +412,7 @@ def test_vector_env_equals_single_envs_bitwise(scenario, overrides, mode):
 @given(
     num_envs=st.integers(1, 6),
     seed=st.integers(0, 2**40),
-    mode=st.sampled_from([AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP]),
+    mode=st.sampled_from(list(AutoresetMode)),
 )
 def test_vector_env_equals_single_envs_for_any_seed(num_envs, seed, mode):
     run_both(num_envs, "paper-sine-dr", STAGGERED, mode, 70, seed=seed)
@@ -481,6 +488,32 @@ def test_next_step_autoreset():
     assert bits(info["back_emf"]) == bits(twin.unwrapped.sim.param_scale("back_emf"))
     assert (twin.unwrapped.batch.episode == 1).all()
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+
+
+def test_disabled_autoreset_keeps_ended_instances_until_a_masked_reset():
+    venv = make_vec(3, "paper-step-dr", autoreset_mode=AutoresetMode.DISABLED, **FAST)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.DISABLED
+    t = venv.unwrapped.field_names.index("time")
+    venv.reset(seed=0)
+    actions = np.zeros((3, 2), np.float32)
+    _, (obs, _, _, trunc, info) = step_until_first_end(venv, actions)
+    assert trunc.all() and info["_cost"].all() and (obs[:, t] == np.float32(0.05)).all()
+    state = bits(venv.unwrapped.sim.rate), bits(venv.unwrapped.sim.time)
+    # Stepping while an instance is ended is refused, and nothing advances.
+    with pytest.raises(ResetNeededError, match=r"instances \[0, 1, 2\] ended"):
+        venv.step(actions)
+    assert (bits(venv.unwrapped.sim.rate), bits(venv.unwrapped.sim.time)) == state
+    # A reset of some of them still leaves the others ended.
+    obs, info = venv.reset(options={"reset_mask": np.array([True, False, True])})
+    assert obs[0, t] == 0 and obs[2, t] == 0 and obs[1, t] == np.float32(0.05)
+    assert info["_back_emf"].tolist() == [True, False, True]
+    with pytest.raises(ResetNeededError, match=r"instances \[1\] ended"):
+        venv.step(actions)
+    venv.reset(options={"reset_mask": np.array([False, True, False])})
+    obs, reward, term, trunc, info = venv.step(np.ones((3, 2), np.float32))
+    # Every instance stepped with its action: no ignored step as in NEXT_STEP.
+    assert (obs[:, t] == np.float32(0.001)).all() and info["_cost"].all()
+    assert not (term | trunc).any() and (reward != 0).all()
 
 
 def test_same_step_autoreset_final_obs_and_final_info():

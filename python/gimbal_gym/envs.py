@@ -9,7 +9,7 @@
 :class:`GimbalEnv` is a ``gymnasium.Env`` over a one-instance batch; :class:`GimbalVectorEnv`
 is a native ``gymnasium.vector.VectorEnv`` whose step is one call into Rust. Instance ``i``
 of a vector env seeded ``s`` (or ``[s_0, s_1, ...]``) equals a single env seeded ``s + i``
-(or ``s_i``), step for step, bit for bit, in both autoreset modes.
+(or ``s_i``), step for step, bit for bit, in all three autoreset modes.
 
 The README section "Environments" documents the observation, reward, cost, info keys,
 autoreset and copy semantics.
@@ -340,7 +340,11 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             end resets that instance, ignores its action and returns reward 0) or
             ``AutoresetMode.SAME_STEP`` (the ending step resets it and returns the new
             episode's first observation; the last one is in ``infos["final_obs"]``, its
-            info in ``infos["final_info"]``). Strings "NextStep"/"SameStep" work too.
+            info in ``infos["final_info"]``) or ``AutoresetMode.DISABLED`` (an ended
+            instance stays ended until ``reset(options={"reset_mask": mask})`` restarts it;
+            a ``step`` while any instance is ended raises ``ResetNeededError`` and advances
+            nothing, where ``SyncVectorEnv`` fails its assertion). Strings
+            "NextStep"/"SameStep"/"Disabled" work too.
         copy: True (default): ``reset``/``step`` return fresh arrays. False: they return
             the batch's live read-only views (obs, rewards, terminations, truncations),
             which the next ``step``/``reset`` overwrites in place.
@@ -374,17 +378,17 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
-            mode = None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise OutOfRangeError(
                 f"autoreset_mode={autoreset_mode!r} is not supported; use "
-                "AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP"
-            )
+                "AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or AutoresetMode.DISABLED"
+            ) from None
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
         self.copy = copy
-        autoreset = "next_step" if mode == AutoresetMode.NEXT_STEP else "same_step"
+        # DISABLED runs the batch in next-step mode and never steps it while an instance
+        # is ended, so the batch's own autoreset never fires.
+        autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
         self._batch: EnvBatch | None = _new_batch(
             scenario, overrides, num_envs, num_threads, autoreset
         )
@@ -409,7 +413,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._normalized_error = batch.normalized_error
         self._breach = batch.breach
         self._scales = [getattr(batch, name) for name in SCALE_NAMES]
-        # NEXT_STEP: instances whose next step is an autoreset (the last step ended them).
+        # Instances that the last step ended and no reset restarted since: NEXT_STEP
+        # resets them on the next step, DISABLED refuses to step until they are reset.
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         # SAME_STEP: the multipliers of each instance's running episode (the batch already
         # holds the next episode's when an episode ends).
@@ -519,20 +524,23 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         without conversion), clipped to [-1, 1].
 
         Raises:
-            ShapeError, DTypeError, NonFiniteError (nothing advances), ResetNeededError,
-            ClosedEnvironmentError.
+            ShapeError, DTypeError, NonFiniteError (nothing advances), ResetNeededError
+            (before the first reset; in DISABLED mode also while an instance is ended:
+            nothing advances), ClosedEnvironmentError.
         """
         batch = self._live()
         if not self._started:
             raise ResetNeededError("step() needs reset() first")
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise ResetNeededError(
+                "autoreset_mode=DISABLED: instances "
+                f"{np.flatnonzero(self._autoreset).tolist()} ended; restart them with "
+                'reset(options={"reset_mask": terminations | truncations}) before step()'
+            )
         batch.step(_as_actions(actions))
         n = self.num_envs
         infos: dict[str, Any] = {}
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            # Instances restarted by this step report their reset info only.
-            without_step_info = self._autoreset.copy()
-            np.copyto(self._autoreset, self._ended)
-        else:
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
             ended = self._ended.copy()
             without_step_info = ended
             if ended.any():
@@ -550,6 +558,11 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 infos["_final_obs"] = ended.copy()
                 infos["final_info"] = final_info
                 infos["_final_info"] = ended.copy()
+        else:
+            # NEXT_STEP: instances restarted by this step report their reset info only.
+            # DISABLED: every instance stepped (none was ended).
+            without_step_info = self._autoreset.copy()
+            np.copyto(self._autoreset, self._ended)
         if not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
             infos.update(self._step_info(~without_step_info))
         for name, s in zip(SCALE_NAMES, self._scales, strict=True):
