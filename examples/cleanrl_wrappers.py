@@ -53,13 +53,13 @@ def run(venv: gym.vector.VectorEnv, steps: int, seed: int) -> list[tuple[int, fl
     return episodes
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-step-dr")
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--episode-seconds", type=float, default=0.5)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     venv = make_env(args.num_envs, scenario=args.scenario, episode_seconds=args.episode_seconds)
     episodes = run(venv, args.steps, seed=0)
     returns = [r for _, r, _ in episodes]

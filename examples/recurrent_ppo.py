@@ -43,14 +43,14 @@ def evaluate(model: RecurrentPPO, steps: int) -> float:
     return total / steps
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-step-dr")
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--timesteps", type=int, default=20_000)
     parser.add_argument("--n-steps", type=int, default=128)
     parser.add_argument("--episode-seconds", type=float, default=0.2)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     model = train(
         args.num_envs,
         args.timesteps,

@@ -91,14 +91,14 @@ def train(num_envs: int, timesteps: int, rollouts: int, logdir: str, **overrides
     return agent
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-step-dr")
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--timesteps", type=int, default=500, help="vector steps")
     parser.add_argument("--rollouts", type=int, default=500 // 4)
     parser.add_argument("--episode-seconds", type=float, default=0.2)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.manual_seed(0)
     with tempfile.TemporaryDirectory() as logdir:
         agent = train(

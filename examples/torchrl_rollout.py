@@ -1,6 +1,6 @@
 """TorchRL: the native vector env under `GymWrapper`, its specs checked, one rollout.
 
-    python examples/torchrl_rollout.py                      # DISABLED, 64 instances, 2 s
+    python examples/torchrl_rollout.py                      # DISABLED, 64 instances, 2000 steps
     python examples/torchrl_rollout.py --autoreset-mode SameStep --steps 500
 
 TorchRL accepts AutoresetMode.SAME_STEP and AutoresetMode.DISABLED (which it prefers: it
@@ -47,14 +47,14 @@ def rollout(env: GymWrapper, steps: int) -> TensorDict:
     return env.rollout(steps, policy, break_when_any_done=False)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-step-dr")
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--episode-seconds", type=float, default=0.5)
     parser.add_argument("--autoreset-mode", default="Disabled", choices=["Disabled", "SameStep"])
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     env = make_env(
         args.num_envs,
         AutoresetMode(args.autoreset_mode),

@@ -11,12 +11,13 @@ from gymnasium.vector import AutoresetMode
 
 from gimbal_gym import GimbalVectorEnv
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+sys.path.insert(0, str(EXAMPLES))
 
-import cleanrl_wrappers
-import recurrent_ppo
-import skrl_ppo
-import torchrl_rollout
+import cleanrl_wrappers  # noqa: E402
+import recurrent_ppo  # noqa: E402
+import skrl_ppo  # noqa: E402
+import torchrl_rollout  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -129,3 +130,17 @@ def test_sb3_contrib_recurrent_ppo(tmp_path):
     # The LSTM state matters: the same observation with another state acts otherwise.
     c, _ = model.predict(obs, state=state, episode_start=~starts, deterministic=True)
     assert not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize(
+    ("example", "argv"),
+    [
+        (torchrl_rollout, ["--num-envs", "4", "--steps", "60", "--episode-seconds", "0.02"]),
+        (skrl_ppo, ["--num-envs", "4", "--timesteps", "40", "--rollouts", "20"]),
+        (cleanrl_wrappers, ["--num-envs", "4", "--steps", "60", "--episode-seconds", "0.02"]),
+        (recurrent_ppo, ["--num-envs", "2", "--timesteps", "64", "--n-steps", "16"]),
+    ],
+)
+def test_example_commands(example, argv, capsys):
+    example.main(argv)
+    assert capsys.readouterr().out.strip()
