@@ -1,6 +1,6 @@
 # gimbal-gym developer entry points. Needs Rust (cargo) and Python 3.11 (python3 -m venv).
 #
-#   make demo   set up .venv, build the release extension, run python -m gimbal_gym.demo
+#   make demo   set up .venv, build the release extension, run python -m gimbal_gym.tools.demo
 #               (throughput) and gimbal-gym reproduce (the paper's experiments, out/reproduce)
 #   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check and pytest
 #   make dev    set up and (re)build the extension only
@@ -46,7 +46,7 @@ $(EXTENSION): $(PACKAGES) $(RUST_INPUTS)
 dev: $(EXTENSION)
 
 demo: $(EXTENSION)
-	"$(PYTHON)" -m gimbal_gym.demo
+	"$(PYTHON)" -m gimbal_gym.tools.demo
 	"$(VENV)/bin/gimbal-gym" reproduce --out out/reproduce
 	@echo "The paper reproduced: $(abspath out/reproduce)/report.md (committed copy: docs/reproduce/report.md)"
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_gym.cli import main
+from gimbal_gym.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

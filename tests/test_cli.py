@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from gimbal_gym.cli import build_parser, main
+from gimbal_gym.cli.main import build_parser, main
 from gimbal_gym.policies import PID, PPC, default_gains
 
 ROOT = Path(__file__).resolve().parents[1]

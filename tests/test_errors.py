@@ -37,7 +37,7 @@ from gimbal_gym import (
     UnknownNameError,
 )
 from gimbal_gym import metrics as gm
-from gimbal_gym.cli import main as cli_main
+from gimbal_gym.cli.main import main as cli_main
 from gimbal_gym.policies import PID, PPC, rollout
 from gimbal_gym.sb3 import GimbalVecEnv
 
@@ -1099,7 +1099,7 @@ def _typed_options():
     """(subcommand, option, bad value) for every typed option of every subcommand."""
     import argparse
 
-    from gimbal_gym.cli import build_parser
+    from gimbal_gym.cli.main import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     for command, parser in sub.choices.items():

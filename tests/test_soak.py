@@ -1,11 +1,11 @@
-"""The soak command (python -m gimbal_gym.soak) at a tiny size: it runs, churns, reports
+"""The soak command (python -m gimbal_gym.tools.soak) at a tiny size: it runs, churns, reports
 its resident memory and fails on growth beyond the limit."""
 
 import re
 
 import pytest
 
-from gimbal_gym import soak
+from gimbal_gym.tools import soak
 
 
 def test_tiny_soak_reports_memory_and_churn(capsys):

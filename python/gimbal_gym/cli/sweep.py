@@ -9,9 +9,9 @@ per cell, resumable, locally or as Ray tasks.
 A *cell* is one point of the grid (the Cartesian product of the ``--grid`` values, applied
 as scenario overrides on top of ``--set``) and one policy. Each cell runs
 ``num_envs x episodes`` instances in the Rust batch, seeded as in
-:mod:`gimbal_gym.comparison` (the same seeds in every cell: every policy and every grid
+:mod:`gimbal_gym.cli.comparison` (the same seeds in every cell: every policy and every grid
 point faces the same underlying draws, common random numbers), and reduces every metric of
-:data:`gimbal_gym.stats.METRICS` to n, mean, std, worst, 95 % CI and NaN share.
+:data:`gimbal_gym.cli.stats.METRICS` to n, mean, std, worst, 95 % CI and NaN share.
 
 Into ``DIR``:
 
@@ -56,9 +56,9 @@ import numpy as np
 
 from gimbal_gym import __version__
 from gimbal_gym._core import GimbalError
-from gimbal_gym.comparison import PolicySpec, parse_policies, run_metrics_of
+from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.envs import load_scenario
-from gimbal_gym.settings import (
+from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
     check_scenario,
@@ -67,7 +67,7 @@ from gimbal_gym.settings import (
     parse_value,
     write_atomic,
 )
-from gimbal_gym.stats import METRICS, describe
+from gimbal_gym.cli.stats import METRICS, describe
 
 __all__ = [
     "BACKENDS",

@@ -1,8 +1,8 @@
 """Soak test: step a vector env for a very long time with reset churn and check that the
 resident memory does not grow (issue #7 item 6).
 
-    python -m gimbal_gym.soak                    # 10**9 environment steps (minutes)
-    python -m gimbal_gym.soak --steps 1e7 --num-envs 1024 --threads 2
+    python -m gimbal_gym.tools.soak                    # 10**9 environment steps (minutes)
+    python -m gimbal_gym.tools.soak --steps 1e7 --num-envs 1024 --threads 2
 
 It runs :class:`gimbal_gym.GimbalVectorEnv` (the public Gymnasium vector env) on a
 domain-randomized scenario with short episodes, so instances end and autoreset all the
@@ -46,7 +46,7 @@ def _count(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m gimbal_gym.soak",
+        prog="python -m gimbal_gym.tools.soak",
         description="Step a vector env with reset churn for --steps environment steps and "
         "report the resident memory at start and end.",
     )

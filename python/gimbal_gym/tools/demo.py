@@ -1,6 +1,6 @@
 """Run a batch of perturbed, disturbed gimbals open loop and report throughput.
 
-    python -m gimbal_gym.demo [--num-envs 4096] [--seconds 2] [--repeats 5] [--num-threads N]
+    python -m gimbal_gym.tools.demo [--num-envs 4096] [--seconds 2] [--repeats 5] [--num-threads N]
 
 Builds a Simulator with the paper's 50% parameter perturbation and carrier disturbance
 sin(3t - 0.5) rad/s on both axes, then steps it through 1 ms control periods with

@@ -4,12 +4,12 @@
         --policy sb3:agents/ppo-paper-step-dr [--num-envs 1000] [--episodes 1] \\
         [--seed 0] [--set KEY=VALUE ...] --out DIR
 
-Every policy runs on the same instances (:mod:`gimbal_gym.comparison`: instance i of batch
+Every policy runs on the same instances (:mod:`gimbal_gym.cli.comparison`: instance i of batch
 j seeded ``seed + j num_envs + i``, so the same plant multipliers and disturbances), PPC
 and PID inside Rust, agents batched from Python. Into ``DIR``:
 
 * ``metrics.csv``: tidy, one row per (policy, metric): n, mean, std, worst, 95 % CI of the
-  mean, NaN share (:mod:`gimbal_gym.stats`);
+  mean, NaN share (:mod:`gimbal_gym.cli.stats`);
 * ``metrics.md``: the same as a table, metric by policy, with the best mean of each row;
 * ``rate_error.png``: the rate error of every policy overlaid, median and 5-95 % band over
   the first batch's instances and axes, with the envelope; ``metrics.png``: the
@@ -34,15 +34,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
-from gimbal_gym.comparison import PolicySpec, parse_policies, run_metrics_of
+from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.policies import Rollout
-from gimbal_gym.settings import (
+from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
     check_scenario,
     parse_overrides,
 )
-from gimbal_gym.stats import METRICS, TRANSIENT_SECONDS, Metric, describe
+from gimbal_gym.cli.stats import METRICS, TRANSIENT_SECONDS, Metric, describe
 
 __all__ = ["EvaluateConfig", "PolicyResult", "add_evaluate", "markdown_table", "run"]
 

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import __version__
-from gimbal_gym.settings import SettingsError, check_output_dir, check_scenario
+from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
 
 __all__ = [
     "ALGOS",
@@ -407,7 +407,7 @@ def add_train(subparsers: Any) -> None:
     def handler(args: argparse.Namespace) -> int:
         import shlex
 
-        from gimbal_gym.settings import parse_overrides
+        from gimbal_gym.cli.settings import parse_overrides
 
         try:
             net_arch = tuple(int(x) for x in args.net_arch.split(","))

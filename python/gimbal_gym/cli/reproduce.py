@@ -29,11 +29,13 @@ Experiments (the paper's Fig. 5-7, plus the control-period evidence):
 
 from __future__ import annotations
 
+import argparse
 import csv
 import datetime
 import math
 import os
 import platform
+import shlex
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -45,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import Simulator, __version__, _core
+from gimbal_gym.cli._common import positive_float, positive_int
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, PID, PPC, Rollout, rollout
 
@@ -641,3 +644,54 @@ def run(
     figures = plot(results, out) if plots else []
     report(results, tables, figures, out, command, time.perf_counter() - started)
     return out / "report.md"
+
+
+def add_reproduce(subparsers: Any) -> None:
+    """``gimbal-gym reproduce``: rerun the seed paper's Fig. 5-7 and write a report."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="rerun the paper's experiments over many instances and write a report",
+        description="Rerun the seed paper's Fig. 5, 6 and 7 with PPC and PID over "
+        "--num-envs instances each (batched Rust rollouts), plus PPC at a 0.1 ms control "
+        "period, and write report.md, metrics.csv, metrics.md and PNG plots into --out.",
+    )
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--num-envs", type=positive_int, default=1000, help="instances per experiment")
+    p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
+    p.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=None,
+        help="episode length, s (default: the scenarios' 5 s; shorter for quick runs)",
+    )
+    p.add_argument(
+        "--fine-envs",
+        type=positive_int,
+        default=64,
+        help="instances of the 0.1 ms control-period run (10x the steps)",
+    )
+    p.add_argument("--num-threads", type=positive_int, default=None, help="default: all")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=reproduce)
+
+
+def reproduce(args: argparse.Namespace) -> int:
+    progress: Callable[..., Any] | None = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        progress = tqdm
+    report = run(
+        args.out,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        seconds=args.seconds,
+        fine_envs=args.fine_envs,
+        num_threads=args.num_threads,
+        plots=not args.no_plots,
+        command="gimbal-gym " + shlex.join(args.argv),
+        progress=progress,
+    )
+    print(f"report: {report}")
+    return 0
