@@ -11,13 +11,13 @@ import pytest
 
 from gimbal_gym import ScenarioError, UnknownNameError
 from gimbal_gym.agents import AgentError, load_agent, python_rollout
-from gimbal_gym.cli.main import main
 from gimbal_gym.cli.comparison import instance_seeds, parse_policy
 from gimbal_gym.cli.evaluate import EvaluateConfig
 from gimbal_gym.cli.evaluate import run as evaluate
-from gimbal_gym.policies import PID, PPC, rollout
+from gimbal_gym.cli.main import main
 from gimbal_gym.cli.settings import SettingsError, parse_overrides
 from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
+from gimbal_gym.policies import PID, PPC, rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"

@@ -9,13 +9,13 @@ import pytest
 
 import gimbal_gym.cli.sweep as sweep_module
 from gimbal_gym import ScenarioError, UnknownNameError
-from gimbal_gym.cli.main import main
 from gimbal_gym.cli.comparison import instance_seeds
-from gimbal_gym.policies import PID, rollout
+from gimbal_gym.cli.main import main
 from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
 from gimbal_gym.cli.sweep import SweepConfig, parse_grid
 from gimbal_gym.cli.sweep import run as sweep
+from gimbal_gym.policies import PID, rollout
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"

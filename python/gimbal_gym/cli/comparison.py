@@ -24,9 +24,9 @@ from numpy.typing import NDArray
 
 from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
 from gimbal_gym.agents import python_rollout as _python_rollout
-from gimbal_gym.policies import PID, PPC, Rollout, rollout
 from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.cli.stats import METRICS, instance_metrics
+from gimbal_gym.policies import PID, PPC, Rollout, rollout
 
 __all__ = [
     "PolicySpec",

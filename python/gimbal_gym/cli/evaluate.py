@@ -35,7 +35,6 @@ from numpy.typing import NDArray
 
 from gimbal_gym import __version__
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
-from gimbal_gym.policies import Rollout
 from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
@@ -43,6 +42,7 @@ from gimbal_gym.cli.settings import (
     parse_overrides,
 )
 from gimbal_gym.cli.stats import METRICS, TRANSIENT_SECONDS, Metric, describe
+from gimbal_gym.policies import Rollout
 
 __all__ = ["EvaluateConfig", "PolicyResult", "add_evaluate", "markdown_table", "run"]
 

@@ -26,7 +26,6 @@ from gimbal_gym.cli.reproduce import add_reproduce
 from gimbal_gym.cli.sweep import add_sweep
 from gimbal_gym.cli.train import add_train
 
-
 #: The subcommands, in the order ``--help`` lists them.
 SUBCOMMANDS: list[Callable[[Any], None]] = [
     add_reproduce,
@@ -60,4 +59,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GimbalError as e:
         print(f"gimbal-gym {args.command}: error: {e}", file=sys.stderr)
         return 2
-

@@ -57,7 +57,6 @@ import numpy as np
 from gimbal_gym import __version__
 from gimbal_gym._core import GimbalError
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
-from gimbal_gym.envs import load_scenario
 from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
@@ -68,6 +67,7 @@ from gimbal_gym.cli.settings import (
     write_atomic,
 )
 from gimbal_gym.cli.stats import METRICS, describe
+from gimbal_gym.envs import load_scenario
 
 __all__ = [
     "BACKENDS",
