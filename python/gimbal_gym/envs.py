@@ -11,8 +11,8 @@ is a native ``gymnasium.vector.VectorEnv`` whose step is one call into Rust. Ins
 of a vector env seeded ``s`` (or ``[s_0, s_1, ...]``) equals a single env seeded ``s + i``
 (or ``s_i``), step for step, bit for bit, in all three autoreset modes.
 
-The README section "Environments" documents the observation, reward, cost, info keys,
-autoreset and copy semantics.
+docs/environment.md documents the observation, reward, cost, info keys, autoreset and copy
+semantics.
 """
 
 from __future__ import annotations
@@ -185,28 +185,99 @@ def _as_actions(actions: Any) -> NDArray[np.floating[Any]]:
 class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """One two-axis gimbal tracking a rate reference inside its PPC envelope.
 
+    ## Description
+
+    The two-axis optronic stabilized platform of Wang et al., "Prescribed Performance
+    Control for Two-axis Optronic Stabilized Platform": per axis (pitch 0, yaw 1) a
+    DC-motor-driven gimbal with Stribeck friction and stick-slip, shaken by the angular
+    rate of its carrier. Each axis must track the rate reference x_d(t) of the scenario
+    (a step or a sine) while its rate error e1 = x1 - x_d stays inside the prescribed
+    performance envelope |e1| < delta1 h1(t), h1(t) = csch(kappa1 t + theta1) + h_inf1.
+    One step is one control period ``dt`` (1 ms). The physics resolves stick-slip exactly
+    (docs/physics.md); the full spec is docs/environment.md.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: the normalized voltages of pitch and yaw. Each is
+    clipped to [-1, 1], multiplied by ``u_max`` (10 V) and held for one period. NaN or
+    infinite actions are refused (``NonFiniteError``) and nothing advances.
+
+    ## Observation Space
+
+    ``Box`` of float32, 15 values (17 with ``privileged=True``), names in ``field_names``.
+    For axis a (0 pitch, 1 yaw), index 7a + k holds:
+
+    | k | field | unit | bounds |
+    |---|-------|------|--------|
+    | 0 | ``rate_error``: e1 = measured x1 - x_d | rad/s | float32 range |
+    | 1 | ``reference``: x_d | rad/s | +-reference_amplitude |
+    | 2 | ``rate``: measured x1 (with ``gyro_noise``) | rad/s | float32 range |
+    | 3 | ``torque``: motor torque x2 | N·m | float32 range |
+    | 4 | ``envelope_bound``: delta1 h1(t) | rad/s | [0, delta1 h1(0)] |
+    | 5 | ``normalized_error``: e1 / (delta1 h1(t)) | - | float32 range |
+    | 6 | ``previous_action`` (clipped) | - | [-1, 1] |
+
+    then index 14 ``time`` (s since the episode started, in [0, episode_seconds + dt])
+    and, with ``privileged=True``, indices 15 + a ``carrier_rate`` (the true w, rad/s).
+
+    ## Rewards
+
+    With nu_a = e1_a / (delta1 h1(t)) the true normalized error (no gyro noise), a_a the
+    clipped action and lambda = ``effort_penalty`` (0.01):
+
+    - ``reward="envelope"`` (default): mean_a (1 - min(nu_a^2, 1)) - lambda mean_a a_a^2,
+      in [-lambda, 1]: 1 at zero error, 0 on or outside the envelope.
+    - ``reward="tracking"``: -mean_a min((e1_a / A)^2, 100) - lambda mean_a a_a^2, A the
+      reference amplitude, in [-100 - lambda, 0].
+
+    A step with a numerical fault pays 0. The constraint cost ``info["cost"]``
+    (Safety-Gymnasium convention) is the number of axes outside the envelope: 0, 1 or 2.
+
+    ## Starting State
+
+    At rest: x1 = x2 = 0, t = 0, previous action 0. Every reset draws the episode's plant
+    multipliers s_J, s_E, s_R from U[1 - p, 1 + p] (p = ``perturbation``) and any ranged
+    disturbance amplitude, frequency and phase, keyed by (seed, episode index).
+    ``reset(seed=s)`` reseeds; ``reset()`` draws the next episode of the current seed
+    (the first reset of an unseeded env derives its seed from ``self.np_random``).
+
+    ## Episode End
+
+    - Termination: only with ``terminate_on_breach=True``, when an axis leaves the
+      envelope.
+    - Truncation: after ``episode_seconds / dt`` steps (5000 by default: the time limit
+      is the environment's own, no ``TimeLimit`` wrapper), or on a numerical fault (the
+      state turned non-finite or reached 1e6; ``info["numerical_fault"]`` is True).
+
+    After the end, ``step`` raises ``ResetNeededError`` until ``reset``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    env = gym.make("gimbal_gym/Gimbal-v0", scenario="paper-step-dr", perturbation=0.3)
+    ```
+
     Args:
         scenario: a name in ``envs/`` (``"paper-step"``, ``"paper-step-dr"``,
             ``"paper-sine"``, ``"paper-sine-dr"``) or a path to a ``.toml`` file.
         num_threads: worker threads of the underlying batch (default 1: one instance).
         render_mode: only None (no rendering).
-        **overrides: scenario keys replacing the file's values, e.g. ``perturbation=0.5``,
-            ``reward="tracking"``, ``terminate_on_breach=True``, ``privileged=True``,
-            ``gyro_noise=0.01``, ``episode_seconds=1.0``, ``**{"pitch.J_L": 0.002}``.
+        **overrides: scenario keys replacing the file's values (docs/environment.md lists
+            them), e.g. ``perturbation=0.5``, ``reward="tracking"``,
+            ``terminate_on_breach=True``, ``privileged=True``, ``gyro_noise=0.01``,
+            ``episode_seconds=1.0``, ``**{"pitch.J_L": 0.002}``.
 
-    Observations are float32 (see ``field_names``), actions two normalized voltages in
-    [-1, 1] (values outside are clipped, then scaled by ``u_max``). ``reset`` and ``step``
-    return fresh copies. ``step`` after the episode ended, before the first ``reset`` or
-    after ``close`` raises ``ResetNeededError`` / ``ClosedEnvironmentError``.
-
-    Info of ``reset``: the episode's multipliers ``inv_inertia``, ``back_emf``,
-    ``resistance`` (each (2,) float64, pitch and yaw). Info of ``step``: those plus ``cost``
-    (float, axes outside the envelope: 0, 1 or 2), ``normalized_error`` ((2,) float64,
-    e1 / (delta1 h1(t))), ``breach`` ((2,) bool) and ``numerical_fault`` (bool).
+    ``reset`` and ``step`` return fresh copies. Info of ``reset``: the episode's
+    multipliers ``inv_inertia``, ``back_emf``, ``resistance`` (each (2,) float64, pitch
+    and yaw). Info of ``step``: those plus ``cost`` (float), ``normalized_error`` ((2,)
+    float64, nu), ``breach`` ((2,) bool) and ``numerical_fault`` (bool).
 
     Raises:
         UnknownNameError: unknown scenario name or key (the message lists the valid ones).
         ScenarioError: a value out of range; DTypeError: an override of the wrong type.
+        ResetNeededError / ClosedEnvironmentError: ``step`` before the first ``reset`` or
+            after the episode ended / any use after ``close``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
