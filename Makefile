@@ -38,7 +38,10 @@ $(PACKAGES): requirements-dev.txt
 	"$(PYTHON)" -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	@touch "$@"
 
+# The extension is an abi3 module (_core.abi3.so); Python would import a version-tagged
+# _core.cpython-*.so left by an older build in its place, so that goes first.
 $(EXTENSION): $(PACKAGES) $(RUST_INPUTS)
+	rm -f python/gimbal_gym/_core.cpython-*.so
 	VIRTUAL_ENV="$(abspath $(VENV))" PATH="$(abspath $(VENV))/bin:$$PATH" \
 		maturin develop --release --quiet
 	@touch "$@"
