@@ -82,3 +82,13 @@ def test_wheel_installs_and_runs_without_extras(wheel, minor, tmp_path):
     run(*pip, "download", "--dest", wheelhouse, wheel)
     run(*pip, "install", "--no-index", "--find-links", wheelhouse, wheel)
     assert run(python, "-c", SMOKE, cwd=tmp_path).stdout.strip() == f"(3, {minor})"
+    # Without the reproduce extra, the command says which one, with no traceback.
+    done = subprocess.run(
+        [env / "bin" / "gimbal-gym", "reproduce", "--out", tmp_path / "out"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-3000:]
+    assert "pip install 'gimbal-gym[reproduce]'" in done.stderr

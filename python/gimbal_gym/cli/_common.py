@@ -1,8 +1,23 @@
-"""What the subcommands share: argument types."""
+"""What the subcommands share: argument types and the check for optional packages."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+
+from gimbal_gym.cli.settings import SettingsError
+
+
+def require(what: str, extra: str, *modules: str, instead: str = "") -> None:
+    """Raises SettingsError, before any work, when a module ``what`` needs is missing,
+    naming the modules and the pyproject extra that installs them (e.g. "gimbal-gym
+    reproduce needs matplotlib: pip install 'gimbal-gym[reproduce]' (or --no-plots)")."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        alternative = f" (or {instead})" if instead else ""
+        raise SettingsError(
+            f"{what} needs {' and '.join(missing)}: pip install 'gimbal-gym[{extra}]'{alternative}"
+        )
 
 
 def positive_int(text: str) -> int:

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
+from gimbal_gym.cli._common import require
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -369,6 +370,8 @@ def add_evaluate(subparsers: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     def handler(args: argparse.Namespace) -> int:
+        if not args.no_plots:
+            require("gimbal-gym evaluate", "sweep", "matplotlib", instead="--no-plots")
         config = EvaluateConfig(
             scenario=args.scenario,
             policies=list(args.policies),

@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import Simulator, __version__, _core
-from gimbal_gym.cli._common import positive_float, positive_int
+from gimbal_gym.cli._common import positive_float, positive_int, require
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, PID, PPC, Rollout, rollout
 
@@ -677,6 +677,8 @@ def add_reproduce(subparsers: Any) -> None:
 
 
 def reproduce(args: argparse.Namespace) -> int:
+    if not args.no_plots:
+        require("gimbal-gym reproduce", "reproduce", "matplotlib", instead="--no-plots")
     progress: Callable[..., Any] | None = None
     if not args.no_progress:
         from tqdm import tqdm

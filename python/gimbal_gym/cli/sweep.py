@@ -56,6 +56,7 @@ import numpy as np
 
 from gimbal_gym import __version__
 from gimbal_gym._core import GimbalError
+from gimbal_gym.cli._common import require
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -202,19 +203,11 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         if spec.kind == "sb3":
             for point, obs_dim in zip(points, obs_dims, strict=True):
                 spec.agent().check(obs_dim, f"grid point {point}")
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        raise SettingsError(
-            "sweep writes Parquet and needs pyarrow: pip install 'gimbal-gym[sweep]'"
-        ) from None
+    require("gimbal-gym sweep (Parquet results)", "sweep", "pyarrow")
+    if config.plots:
+        require("gimbal-gym sweep", "sweep", "matplotlib", instead="--no-plots")
     if config.backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise SettingsError(
-                "--backend ray needs Ray: pip install 'gimbal-gym[ray]' (or use --backend local)"
-            ) from None
+        require("--backend ray", "ray", "ray", instead="--backend local")
     check_output_dir(config.out)
     base = {
         "scenario": config.scenario,

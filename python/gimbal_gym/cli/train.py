@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import __version__
+from gimbal_gym.cli._common import require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
 
 __all__ = [
@@ -406,6 +407,8 @@ def add_train(subparsers: Any) -> None:
 
     def handler(args: argparse.Namespace) -> int:
         import shlex
+
+        require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
 
         from gimbal_gym.cli.settings import parse_overrides
 
