@@ -7,10 +7,10 @@
 //!
 //!     cargo bench -p gimbal-core --bench step
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::perturbation::uniform;
-use gimbal_core::scenario::Scenario;
-use gimbal_core::validation::{fixed_step_rk4, OpenLoopRun, RUN_DT};
+use gimbal_core::eval::validation::{fixed_step_rk4, OpenLoopRun, RUN_DT};
+use gimbal_core::physics::perturbation::uniform;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism};
 
 /// The sizes `gimbal-gym bench` reports.

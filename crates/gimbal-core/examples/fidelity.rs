@@ -1,7 +1,7 @@
 //! Prints the fidelity of the default integrator on the open-loop validation runs.
 //!
 //!     cargo run --release -p gimbal-core --example fidelity
-use gimbal_core::validation::OpenLoopRun;
+use gimbal_core::eval::validation::OpenLoopRun;
 
 fn main() {
     println!("| run | stuck % | events | default x1 | default x2 | RK4 1 ms x1 | RK4 1 ms x2 | RK4x30 x1 | RK4x30 x2 | reference 0.1 µs vs 0.05 µs |");

@@ -3,9 +3,9 @@
 //! periods and prints the worst normalized error and breach fraction after 0.5 s.
 //!
 //!     cargo run --release -p gimbal-core --example ppc_control_period
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::ppc::{PpcParams, PpcPolicy};
-use gimbal_core::scenario::Scenario;
+use gimbal_core::control::ppc::{PpcParams, PpcPolicy};
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::Parallelism;
 
 fn main() {

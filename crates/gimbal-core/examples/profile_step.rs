@@ -3,7 +3,7 @@
 //!
 //!     cargo build --release -p gimbal-core --example profile_step
 //!     perf record -g target/release/examples/profile_step
-use gimbal_core::perturbation::uniform;
+use gimbal_core::physics::perturbation::uniform;
 use gimbal_core::{Batch, Parallelism};
 
 fn main() {

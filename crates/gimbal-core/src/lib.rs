@@ -3,33 +3,25 @@
 //! Platform": DC-motor-driven gimbal axes with Stribeck friction, shaken by the angular
 //! rate of their carrier.
 //!
-//! The crate has no Python dependency; `gimbal-py` wraps it.
+//! The modules are layered; each layer uses only the ones above it in this list:
+//! - [`physics`]: the plant, its parameters and disturbance, the integrator and the batch;
+//! - [`task`]: what the gimbals must do (scenarios, references, envelope, reward,
+//!   observation) and the batched environment built on the physics;
+//! - [`control`]: the reference policies that act on the task's observations;
+//! - [`eval`]: closed-loop rollouts, their metrics and the integrator's validation.
+//!
+//! [`error`] and [`parallel`] serve every layer. The crate has no Python dependency;
+//! `gimbal-py` wraps it.
 #![warn(missing_docs)]
 
-pub mod batch;
-pub mod disturbance;
-pub mod env;
-pub mod envelope;
+pub mod control;
 pub mod error;
-pub mod exp;
-pub mod friction;
-pub mod integrator;
-pub mod metrics;
-pub mod observation;
+pub mod eval;
 pub mod parallel;
-pub mod params;
-pub mod perturbation;
-pub mod pid;
-pub mod plant;
-pub mod policy;
-pub mod ppc;
-pub mod reference;
-pub mod reward;
-pub mod rollout;
-pub mod scenario;
-pub mod validation;
+pub mod physics;
+pub mod task;
 
-pub use batch::{Batch, AXES};
 pub use error::{GimbalError, Result};
 pub use parallel::Parallelism;
-pub use params::{ParamScale, PlantParams};
+pub use physics::batch::{Batch, AXES};
+pub use physics::params::{ParamScale, PlantParams};

@@ -3,11 +3,11 @@
 //! 5 s at 1 ms. Metrics are printed (`cargo test --release --test controllers --
 //! --nocapture`).
 
-use gimbal_core::envelope::Envelope;
-use gimbal_core::metrics::{MetricsSpec, Run, RunMetrics};
-use gimbal_core::observation::{index, AxisField, BASE_DIM, TIME};
-use gimbal_core::pid::{PidParams, PidPolicy};
-use gimbal_core::ppc::{PpcParams, PpcPolicy};
+use gimbal_core::control::pid::{PidParams, PidPolicy};
+use gimbal_core::control::ppc::{PpcParams, PpcPolicy};
+use gimbal_core::eval::metrics::{MetricsSpec, Run, RunMetrics};
+use gimbal_core::task::envelope::Envelope;
+use gimbal_core::task::observation::{index, AxisField, BASE_DIM, TIME};
 use gimbal_core::{Batch, Parallelism, AXES};
 
 const DT: f64 = 1e-3;
@@ -47,7 +47,7 @@ impl Policy {
     }
 }
 
-/// Writes the observation of every instance per `gimbal_core::observation`.
+/// Writes the observation of every instance per `gimbal_core::task::observation`.
 fn write_obs(batch: &Batch, previous_action: &[f64], obs: &mut [f32]) {
     for (env, o) in obs.chunks_exact_mut(BASE_DIM).enumerate() {
         let t = batch.time()[env];

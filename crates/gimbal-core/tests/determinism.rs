@@ -6,12 +6,12 @@
 //! different chunk, at a different offset, for every (size, threads) pair here, and must
 //! still give the same bits. Different seeds must give different runs.
 
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::perturbation::uniform;
-use gimbal_core::pid::PidParams;
-use gimbal_core::ppc::PpcParams;
-use gimbal_core::rollout::{rollout, Controller, RolloutOptions, Trace};
-use gimbal_core::scenario::Scenario;
+use gimbal_core::control::pid::PidParams;
+use gimbal_core::control::ppc::PpcParams;
+use gimbal_core::eval::rollout::{rollout, Controller, RolloutOptions, Trace};
+use gimbal_core::physics::perturbation::uniform;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism, AXES};
 
 const SIZES: [usize; 3] = [300, 1000, 2100];

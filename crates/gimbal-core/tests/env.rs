@@ -1,9 +1,9 @@
 //! The batched task environment: seeding, autoreset, signals and bad input.
 
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::observation::{self, AxisField};
-use gimbal_core::perturbation::uniform;
-use gimbal_core::scenario::Scenario;
+use gimbal_core::physics::perturbation::uniform;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::observation::{self, AxisField};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Parallelism, ParamScale};
 
 const PAPER_STEP: &str = r#"

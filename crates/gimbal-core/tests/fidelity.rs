@@ -1,6 +1,6 @@
 //! The default integrator against a converged fine-step solution of eq. 1-2.
 
-use gimbal_core::validation::OpenLoopRun;
+use gimbal_core::eval::validation::OpenLoopRun;
 
 #[test]
 fn default_integrator_within_0_1_percent_of_converged_reference() {

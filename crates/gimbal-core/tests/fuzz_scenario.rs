@@ -5,8 +5,8 @@
 //! Bounded for `make test` (a few seconds); for a long run set PROPTEST_CASES, e.g.
 //! `PROPTEST_CASES=100000 cargo test --release -p gimbal-core --test fuzz_scenario`.
 
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::scenario::{Scenario, SCENARIO_KEYS};
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::{Scenario, SCENARIO_KEYS};
 use gimbal_core::{GimbalError, Parallelism, AXES};
 use proptest::prelude::*;
 

@@ -7,8 +7,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use gimbal_core::env::{AutoresetMode, EnvBatch};
-use gimbal_core::scenario::Scenario;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism};
 
 struct Counting;

@@ -1,4 +1,4 @@
-//! `gimbal_gym._core.EnvBatch`: the core task batch (`gimbal_core::env::EnvBatch`) behind a
+//! `gimbal_gym._core.EnvBatch`: the core task batch (`gimbal_core::task::env::EnvBatch`) behind a
 //! Python class, and `SimulatorView`, a read-only `Simulator`-like view of its plant.
 //!
 //! The Gymnasium environments and the SB3 VecEnv (`python/gimbal_gym/envs.py`, `sb3.py`)
@@ -6,10 +6,10 @@
 //! which copies the actions into a preallocated buffer, releases the GIL and writes every
 //! output into buffers that numpy sees through the live read-only views below.
 
-use gimbal_core::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
-use gimbal_core::observation;
-use gimbal_core::params::ParamScale;
-use gimbal_core::scenario::Scenario;
+use gimbal_core::physics::params::ParamScale;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
+use gimbal_core::task::observation;
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Parallelism, PlantParams, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{

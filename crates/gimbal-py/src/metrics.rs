@@ -1,4 +1,4 @@
-//! Run metrics (`gimbal_core::metrics`, DESIGN.md section 5) over numpy arrays. The
+//! Run metrics (`gimbal_core::eval::metrics`, DESIGN.md section 5) over numpy arrays. The
 //! public Python API is `gimbal_gym.metrics`.
 //!
 //! Series are time-major: shape `(T,)` for one run or `(T, *batch)` for many (e.g. the
@@ -6,10 +6,10 @@
 //! arrays of shape `batch` (NaN where a value does not exist, e.g. an unsettled response's
 //! settling time).
 
-use gimbal_core::envelope::Envelope;
-use gimbal_core::metrics::{
+use gimbal_core::eval::metrics::{
     self as core, IsolationSignal, MetricsSpec, Run, RunMetrics, SETTLING_THRESHOLD,
 };
+use gimbal_core::task::envelope::Envelope;
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

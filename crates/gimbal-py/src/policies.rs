@@ -1,15 +1,15 @@
 //! `gimbal_gym._core.PpcPolicy`, `PidPolicy` and `rollout`: the core's reference policies
 //! acting on observation arrays, and closed-loop rollouts with no Python per step
-//! (`gimbal_core::rollout`). The public Python API is `gimbal_gym.policies`, which loads
+//! (`gimbal_core::eval::rollout`). The public Python API is `gimbal_gym.policies`, which loads
 //! the tuned default gains and handles single observations.
 
-use gimbal_core::observation::{self, BASE_DIM};
-use gimbal_core::pid::{PidParams, PidPolicy as CorePid, PID_PARAM_NAMES};
-use gimbal_core::ppc::{PpcParams, PpcPolicy as CorePpc, PPC_PARAM_NAMES};
-use gimbal_core::rollout::{
+use gimbal_core::control::pid::{PidParams, PidPolicy as CorePid, PID_PARAM_NAMES};
+use gimbal_core::control::ppc::{PpcParams, PpcPolicy as CorePpc, PPC_PARAM_NAMES};
+use gimbal_core::eval::rollout::{
     self as core_rollout, Controller, EpisodeEnd, Fields, RolloutOptions, Trace,
 };
-use gimbal_core::scenario::{Drawn, ReferenceKind, Scenario};
+use gimbal_core::task::observation::{self, BASE_DIM};
+use gimbal_core::task::scenario::{Drawn, ReferenceKind, Scenario};
 use gimbal_core::{Parallelism, AXES};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;

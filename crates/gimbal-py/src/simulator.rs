@@ -1,7 +1,7 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
-use gimbal_core::env::contain_faults;
-use gimbal_core::params::PLANT_PARAM_NAMES;
+use gimbal_core::physics::params::PLANT_PARAM_NAMES;
+use gimbal_core::task::env::contain_faults;
 use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};

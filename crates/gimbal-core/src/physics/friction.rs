@@ -1,7 +1,7 @@
 //! Stribeck friction (paper eq. 2) and the stick/slip rules at zero relative rate.
 
-use crate::exp::exp;
-use crate::params::PlantParams;
+use crate::physics::exp::exp;
+use crate::physics::params::PlantParams;
 
 /// Friction law of one axis. Torques in N·m, rates in rad/s.
 #[derive(Debug, Clone, Copy, PartialEq)]

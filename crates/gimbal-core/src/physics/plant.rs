@@ -5,8 +5,8 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use crate::friction::Stribeck;
-use crate::params::PlantParams;
+use crate::physics::friction::Stribeck;
+use crate::physics::params::PlantParams;
 
 /// The coefficients of eq. 1 for one axis with the multipliers s_J, s_E, s_R applied.
 #[derive(Debug, Clone, Copy, PartialEq)]

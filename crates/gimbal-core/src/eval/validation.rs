@@ -6,14 +6,14 @@
 //! enough step it converges to the Filippov solution, which is what the event integrator
 //! computes directly.
 
-use crate::batch::Batch;
-use crate::disturbance::{Disturbance, Sinusoid};
-use crate::friction::{FrictionMode, Stribeck};
-use crate::integrator::AxisModel;
 use crate::parallel::Parallelism;
-use crate::params::ParamScale;
-use crate::params::PlantParams;
-use crate::plant::AxisCoefficients;
+use crate::physics::batch::Batch;
+use crate::physics::disturbance::{Disturbance, Sinusoid};
+use crate::physics::friction::{FrictionMode, Stribeck};
+use crate::physics::integrator::AxisModel;
+use crate::physics::params::ParamScale;
+use crate::physics::params::PlantParams;
+use crate::physics::plant::AxisCoefficients;
 
 /// An open-loop trajectory sampled at the end of each control period: `(x1, x2)`.
 pub type Trajectory = Vec<[f64; 2]>;

@@ -6,7 +6,7 @@
 //!
 //! Sample `k` (k = 0 … T-1) of instance `env`, axis `a` is the state at that instance's
 //! episode time t_k **before** action k, and the action and voltage applied over
-//! [t_k, t_k + dt): the sample convention of [`crate::metrics`], so a recorded series is
+//! [t_k, t_k + dt): the sample convention of [`crate::eval::metrics`], so a recorded series is
 //! exactly a metrics [`Run`]. Per-axis signals are stored as one `Vec<f64>` of
 //! `T * num_envs * 2` values in `(k, env, axis)` order (a C-contiguous `(T, N, 2)` array);
 //! per-instance ones (time, ended) as `(T, N)`.
@@ -34,16 +34,16 @@
 //! ([`EpisodeEnd::StopAtFirstEnd`]: the trace has fewer than T samples).
 //!
 //! Results are bitwise identical for any thread count: the physics is (see
-//! [`crate::batch`]), and the policies and recording run on the calling thread.
+//! [`crate::physics::batch`]), and the policies and recording run on the calling thread.
 
-use crate::env::{AutoresetMode, EnvBatch};
+use crate::control::pid::{PidParams, PidPolicy};
+use crate::control::ppc::{PpcParams, PpcPolicy};
 use crate::error::{GimbalError, Result};
-use crate::metrics::{MetricsSpec, Run, RunMetrics};
+use crate::eval::metrics::{MetricsSpec, Run, RunMetrics};
 use crate::parallel::Parallelism;
-use crate::pid::{PidParams, PidPolicy};
-use crate::ppc::{PpcParams, PpcPolicy};
-use crate::reward;
-use crate::scenario::Scenario;
+use crate::task::env::{AutoresetMode, EnvBatch};
+use crate::task::reward;
+use crate::task::scenario::Scenario;
 use crate::AXES;
 
 /// The policy of a rollout and its parameters: one set for every instance, or one per
@@ -530,7 +530,7 @@ impl Trace {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observation::{index, AxisField, TIME};
+    use crate::task::observation::{index, AxisField, TIME};
 
     const STEP: &str = r#"
         disturbance_amplitude = 1.0
@@ -763,7 +763,7 @@ mod tests {
         assert_eq!(stop.rate[..], go_on.rate[..(k + 1) * 6]);
     }
 
-    fn envelope_of(text: &str) -> crate::envelope::Envelope {
+    fn envelope_of(text: &str) -> crate::task::envelope::Envelope {
         scenario(text).envelope()
     }
 
@@ -818,9 +818,12 @@ mod tests {
         t.series_into(&t.rate, 1, 1, &mut x1);
         t.series_into(&t.voltage, 1, 1, &mut u);
         let e: Vec<f64> = x1.iter().map(|x| x - 1.0).collect();
-        let tracking = crate::metrics::tracking_errors(&e, 1e-3).unwrap();
+        let tracking = crate::eval::metrics::tracking_errors(&e, 1e-3).unwrap();
         assert_eq!(m[3].tracking, tracking);
-        assert_eq!(m[3].effort, crate::metrics::control_effort(&u).unwrap());
+        assert_eq!(
+            m[3].effort,
+            crate::eval::metrics::control_effort(&u).unwrap()
+        );
         // PID settles inside the 3 % envelope on the nominal plant.
         assert!(m[3].steady_state_error < 3.0, "{:?}", m[3]);
         // Missing signals are errors, not panics.

@@ -7,14 +7,14 @@
 
 use rayon::prelude::*;
 
-use crate::disturbance::Disturbance;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
-use crate::friction::{FrictionMode, Stribeck};
-use crate::integrator::{quiet_period, AxisModel, AxisState, PeriodSamples};
 use crate::parallel::Parallelism;
-use crate::params::{ParamScale, PlantParams};
-use crate::perturbation;
-use crate::plant::AxisCoefficients;
+use crate::physics::disturbance::Disturbance;
+use crate::physics::friction::{FrictionMode, Stribeck};
+use crate::physics::integrator::{quiet_period, AxisModel, AxisState, PeriodSamples};
+use crate::physics::params::{ParamScale, PlantParams};
+use crate::physics::perturbation;
+use crate::physics::plant::AxisCoefficients;
 
 /// Number of axes per instance: pitch (0) and yaw (1).
 pub const AXES: usize = 2;
@@ -334,7 +334,7 @@ impl Batch {
         &mut self,
         env: usize,
         axis: usize,
-        components: &[crate::disturbance::Sinusoid],
+        components: &[crate::physics::disturbance::Sinusoid],
     ) -> Result<()> {
         self.check_env(env)?;
         let k = self.components;

@@ -24,10 +24,10 @@
 //! The integral uses the current error (backward Euler), so a constant error r from reset
 //! gives u_k = kp r + (k + 1) ki T r while unsaturated.
 
+use crate::control::policy::{check_batch_shape, check_io, ActionValue};
 use crate::error::{GimbalError, Result};
-use crate::observation::{index, AxisField};
-use crate::params::PlantParams;
-use crate::policy::{check_batch_shape, check_io, ActionValue};
+use crate::physics::params::PlantParams;
+use crate::task::observation::{index, AxisField};
 use crate::AXES;
 
 /// PID gains and limits. Plain data: check with [`PidParams::validate`] (building a
@@ -209,7 +209,7 @@ const PID_READS: [usize; 2] = [
 /// preallocated [`PidState`].
 ///
 /// It reads only the [`AxisField::RateError`] field of each axis (layout of
-/// [`crate::observation`]; the tracking error is its negation) and writes the normalized
+/// [`crate::task::observation`]; the tracking error is its negation) and writes the normalized
 /// action u/u_max ∈ [-1, 1], row-major `(env, axis)`, as `f32` or `f64`
 /// ([`ActionValue`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -305,7 +305,7 @@ impl PidPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observation::BASE_DIM;
+    use crate::task::observation::BASE_DIM;
 
     const T: f64 = 1e-3;
 

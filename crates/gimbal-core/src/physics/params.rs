@@ -125,7 +125,7 @@ pub enum ParamScale {
 }
 
 impl ParamScale {
-    /// All three, in the order used by [`crate::perturbation`].
+    /// All three, in the order used by [`crate::physics::perturbation`].
     pub const ALL: [ParamScale; 3] = [Self::InvInertia, Self::BackEmf, Self::Resistance];
 
     /// The public name: `"inv_inertia"`, `"back_emf"` or `"resistance"`.

@@ -10,11 +10,11 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::envelope::Envelope;
 use crate::error::{GimbalError, Result};
-use crate::params::PlantParams;
-use crate::perturbation;
-use crate::reference::Reference;
+use crate::physics::params::PlantParams;
+use crate::physics::perturbation;
+use crate::task::envelope::Envelope;
+use crate::task::reference::Reference;
 
 /// A value fixed by the scenario, or drawn uniformly per episode, axis and instance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -16,8 +16,8 @@
 //! rate over the same final window of a whole number of disturbance periods; see
 //! [`disturbance_isolation`].
 
-use crate::envelope::Envelope;
 use crate::error::{ensure_finite, GimbalError, Result};
+use crate::task::envelope::Envelope;
 
 /// Threshold of the settling band of [`step_info`]: python-control's default
 /// `SettlingTimeThreshold`, ±2 % of the final value.

@@ -17,10 +17,10 @@
 
 use nalgebra::Vector2;
 
-use crate::disturbance::Disturbance;
-use crate::exp::exp;
-use crate::friction::{FrictionMode, Stribeck};
-use crate::plant::AxisCoefficients;
+use crate::physics::disturbance::Disturbance;
+use crate::physics::exp::exp;
+use crate::physics::friction::{FrictionMode, Stribeck};
+use crate::physics::plant::AxisCoefficients;
 
 /// At most this many phase changes are resolved per control period; a period that would
 /// need more (pathological parameters) finishes in its last phase without further events.
@@ -565,7 +565,7 @@ fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::PlantParams;
+    use crate::physics::params::PlantParams;
 
     fn model(d: Disturbance<'_>) -> AxisModel<'_> {
         let p = PlantParams::default();
@@ -698,7 +698,7 @@ mod tests {
         // Random states, voltages, multipliers and carrier accelerations: wherever the
         // branch-free quiet period accepts, the event-resolving path must agree to the bit,
         // and both kinds of period (stuck and slipping) must occur.
-        use crate::perturbation::uniform;
+        use crate::physics::perturbation::uniform;
         let p = PlantParams::default();
         let friction = Stribeck::from(&p);
         let (mut stuck, mut slipping, mut events) = (0, 0, 0);

@@ -13,7 +13,7 @@
 //! The cost (Safety-Gymnasium convention) is the number of axes breaching the envelope,
 //! |ν_a| >= 1, this step: 0, 1 or 2.
 
-use crate::scenario::RewardKind;
+use crate::task::scenario::RewardKind;
 
 /// Largest squared relative error the tracking reward counts, so it stays bounded.
 pub const TRACKING_CLIP: f64 = 100.0;

@@ -37,10 +37,10 @@
 //! let this law hold the paper-step 3 % envelope at a 1 ms control period; the tuning
 //! procedure that replaces them comes later.
 
-use crate::envelope::Envelope;
+use crate::control::policy::{check_batch_shape, check_io, ActionValue};
 use crate::error::{GimbalError, Result};
-use crate::observation::{index, AxisField, TIME};
-use crate::policy::{check_batch_shape, check_io, ActionValue};
+use crate::task::envelope::Envelope;
+use crate::task::observation::{index, AxisField, TIME};
 use crate::AXES;
 
 /// Parameters of the PPC law, with the DESIGN.md section 2 names. Plain data: check with
@@ -303,9 +303,9 @@ const PPC_READS: [usize; 5] = [
 /// PPC on a batch of observations: `num_envs` environments × 2 axes, no internal state.
 ///
 /// It reads, per environment, only the [`AxisField::RateError`] and [`AxisField::Torque`]
-/// fields of each axis and [`TIME`] (observation layout of [`crate::observation`]), and
+/// fields of each axis and [`TIME`] (observation layout of [`crate::task::observation`]), and
 /// writes the normalized action u/u_max ∈ [-1, 1], row-major `(env, axis)`, as `f32`
-/// (the agents' action type) or `f64` (what [`crate::env::EnvBatch::step`] takes).
+/// (the agents' action type) or `f64` (what [`crate::task::env::EnvBatch::step`] takes).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PpcPolicy {
     law: Ppc,
@@ -315,7 +315,7 @@ pub struct PpcPolicy {
 
 impl PpcPolicy {
     /// A policy for `num_envs` environments whose observations have `obs_dim` entries each
-    /// (at least [`crate::observation::BASE_DIM`]; privileged fields beyond it are
+    /// (at least [`crate::task::observation::BASE_DIM`]; privileged fields beyond it are
     /// ignored).
     pub fn new(params: PpcParams, num_envs: usize, obs_dim: usize) -> Result<Self> {
         check_batch_shape(num_envs, obs_dim)?;
@@ -365,7 +365,7 @@ impl PpcPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observation::BASE_DIM;
+    use crate::task::observation::BASE_DIM;
 
     fn law() -> Ppc {
         Ppc::new(PpcParams::default()).unwrap()
@@ -394,7 +394,7 @@ mod tests {
     fn defaults_follow_the_operating_point_design() {
         let x = LEAST_GAIN_OPERATING_POINT;
         assert!((2.0 * x * x.tanh() - 1.0).abs() < 1e-5);
-        let pp = crate::params::PlantParams::default();
+        let pp = crate::physics::params::PlantParams::default();
         let v = 1.0;
         let f = pp.coulomb
             + (pp.stiction - pp.coulomb) * (-(v / pp.stribeck_velocity).powi(2)).exp()

@@ -6,21 +6,21 @@
 //! preallocated buffers.
 //!
 //! Randomness is counter-based: everything an episode draws is keyed by the instance's
-//! seed and its episode index (see [`crate::perturbation::uniform`]), so one seed
+//! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
 //! reproduces a whole run whatever the thread count, and instance `i` of a vector env
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
-use crate::batch::{Batch, ChunkView, AXES};
-use crate::disturbance::Sinusoid;
-use crate::envelope::Envelope;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
-use crate::observation::{self, AxisField};
 use crate::parallel::{DisjointMut, Parallelism};
-use crate::params::ParamScale;
-use crate::perturbation::{self, uniform};
-use crate::reference::Reference;
-use crate::reward;
-use crate::scenario::Scenario;
+use crate::physics::batch::{Batch, ChunkView, AXES};
+use crate::physics::disturbance::Sinusoid;
+use crate::physics::params::ParamScale;
+use crate::physics::perturbation::{self, uniform};
+use crate::task::envelope::Envelope;
+use crate::task::observation::{self, AxisField};
+use crate::task::reference::Reference;
+use crate::task::reward;
+use crate::task::scenario::Scenario;
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -524,7 +524,7 @@ impl Finish<'_> {
         }
     }
 
-    /// What a real controller measures, per the layout of [`crate::observation`].
+    /// What a real controller measures, per the layout of [`crate::task::observation`].
     fn observe(&self, view: &ChunkView<'_>, env: usize, point: &TaskPoint, o: &mut [f32]) {
         let sigma = self.scenario.gyro_noise;
         let e = env - view.env0;

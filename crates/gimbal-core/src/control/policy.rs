@@ -1,13 +1,13 @@
-//! What the batched reference policies ([`crate::ppc::PpcPolicy`],
-//! [`crate::pid::PidPolicy`]) share: the action element type and the checks of their
+//! What the batched reference policies ([`crate::control::ppc::PpcPolicy`],
+//! [`crate::control::pid::PidPolicy`]) share: the action element type and the checks of their
 //! observation and action buffers.
 
 use crate::error::{GimbalError, Result};
-use crate::observation::BASE_DIM;
+use crate::task::observation::BASE_DIM;
 use crate::AXES;
 
 /// An element of a normalized action buffer: `f32` (the agents' action type, what the
-/// Python side passes) or `f64` (what [`crate::env::EnvBatch::step`] takes).
+/// Python side passes) or `f64` (what [`crate::task::env::EnvBatch::step`] takes).
 pub trait ActionValue: Copy {
     /// Converts a normalized action in [-1, 1].
     fn from_f64(value: f64) -> Self;

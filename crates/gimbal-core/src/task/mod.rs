@@ -1,0 +1,10 @@
+//! The tracking task on top of the physics: scenarios, rate references, the prescribed
+//! performance envelope, rewards and cost, the observation layout and the batched
+//! environment. Nothing here knows about controllers.
+
+pub mod env;
+pub mod envelope;
+pub mod observation;
+pub mod reference;
+pub mod reward;
+pub mod scenario;
