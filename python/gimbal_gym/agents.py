@@ -8,9 +8,12 @@ exactly the plants and disturbances of :func:`gimbal_gym.policies.rollout`.
 
 An agent is read from bytes (the model zip and, when present, the ``vecnormalize.pkl``
 beside it), so it can be shipped to Ray workers and hashed; its SHA-256 identifies it in
-evaluation and sweep results. It acts deterministically (``predict(deterministic=True)``)
-on observations normalized by the frozen VecNormalize statistics, with torch limited to
-one thread while it acts, so its actions do not depend on the machine's core count.
+evaluation and sweep results. Both files are pickles: loading one runs whatever code it
+holds, so load only agents you trust. ``read_agent_files(path, verify=True)`` first
+checks the bytes against the SHA-256 that ``train.json`` recorded when the agent was
+trained. It acts deterministically (``predict(deterministic=True)``) on observations
+normalized by the frozen VecNormalize statistics, with torch limited to one thread while
+it acts, so its actions do not depend on the machine's core count.
 
 :func:`python_rollout` steps a :class:`gimbal_gym.EnvBatch` with one policy call per
 control period for the whole batch and records the same signals, sampled the same way, as
@@ -68,14 +71,39 @@ class AgentFiles:
         digest.update(b"\0" if self.normalization is None else self.normalization)
         return digest.hexdigest()
 
+    def verify(self) -> None:
+        """Raises AgentError unless each file's bytes have the SHA-256 that ``train.json``
+        recorded for it (``sha256.model``, ``sha256.normalization``), so that files swapped
+        or altered since training are refused before anything is unpickled."""
+        recorded = (self.train_record or {}).get("sha256")
+        if not isinstance(recorded, dict) or "model" not in recorded:
+            raise AgentError(
+                f"sb3 agent {self.name!r}: nothing to verify against: no {TRAIN_FILE} with "
+                "the SHA-256 of its files beside the model (`gimbal-gym train` writes one)"
+            )
+        for key, file, data in (
+            ("model", MODEL_FILE, self.model),
+            ("normalization", NORMALIZATION_FILE, self.normalization),
+        ):
+            actual = None if data is None else hashlib.sha256(data).hexdigest()
+            if actual != recorded.get(key):
+                raise AgentError(
+                    f"sb3 agent {self.name!r}: {file} has SHA-256 {actual}, but {TRAIN_FILE} "
+                    f"records {recorded.get(key)}; not loading files that differ from the "
+                    "trained ones"
+                )
 
-def read_agent_files(path: str | os.PathLike[str]) -> AgentFiles:
+
+def read_agent_files(path: str | os.PathLike[str], verify: bool = False) -> AgentFiles:
     """Reads a saved agent: a directory written by ``gimbal-gym train`` (``model.zip``,
     ``vecnormalize.pkl`` if the run normalized, ``train.json``) or a model ``.zip`` (with
-    ``vecnormalize.pkl`` and ``train.json`` taken from its directory when there).
+    ``vecnormalize.pkl`` and ``train.json`` taken from its directory when there). Nothing
+    is unpickled here; ``verify=True`` checks the bytes read against ``train.json``'s
+    SHA-256 of each file (:meth:`AgentFiles.verify`).
 
     Raises:
-        AgentError: the path or the model file does not exist or cannot be read.
+        AgentError: the path or the model file does not exist or cannot be read; with
+            ``verify``, no recorded SHA-256 or a file that does not match it.
     """
     p = Path(path)
     if p.is_dir():
@@ -97,7 +125,10 @@ def read_agent_files(path: str | os.PathLike[str]) -> AgentFiles:
     except (OSError, ValueError) as e:
         raise AgentError(f"sb3 agent {os.fspath(p)!r} cannot be read: {e}") from e
     name = folder.name if p.is_dir() or model_path.name == MODEL_FILE else model_path.stem
-    return AgentFiles(name or model_path.stem, model, normalization, record)
+    files = AgentFiles(name or model_path.stem, model, normalization, record)
+    if verify:
+        files.verify()
+    return files
 
 
 class Agent:
@@ -215,7 +246,7 @@ def _load_normalization(files: AgentFiles) -> Any:
 
 def load_agent(path: str | os.PathLike[str] | AgentFiles) -> Agent:
     """The agent saved at ``path`` (see :func:`read_agent_files`), or built from already
-    read files.
+    read files. This unpickles them, which runs their code: load only agents you trust.
 
     Raises:
         AgentError: missing or unreadable files, or spaces gimbal_gym cannot drive.

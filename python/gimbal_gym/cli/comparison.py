@@ -74,9 +74,10 @@ class PolicySpec:
         return state
 
 
-def parse_policy(text: str) -> PolicySpec:
+def parse_policy(text: str, verify: bool = False) -> PolicySpec:
     """The policy named ``text``: ``ppc``, ``pid`` or ``sb3:PATH``. An agent is loaded
-    here, so a missing or unreadable file fails before any work.
+    here, so a missing or unreadable file fails before any work; ``verify`` first checks
+    its files against the SHA-256 in its ``train.json`` (agent files are pickles).
 
     Raises:
         SettingsError: an unknown name. AgentError: a bad agent path or file.
@@ -93,7 +94,7 @@ def parse_policy(text: str) -> PolicySpec:
         spec = PolicySpec(name, "sb3", "", {})
         from gimbal_gym.agents import read_agent_files
 
-        spec.files = read_agent_files(path)
+        spec.files = read_agent_files(path, verify=verify)
         agent = spec.agent()
         spec.label = agent.label
         spec.identity = {
@@ -109,8 +110,11 @@ def parse_policy(text: str) -> PolicySpec:
     )
 
 
-def parse_policies(texts: Sequence[str], obs_dim: int, scenario: str) -> list[PolicySpec]:
-    """Every ``--policy``, checked against the scenario's observation size.
+def parse_policies(
+    texts: Sequence[str], obs_dim: int, scenario: str, verify: bool = False
+) -> list[PolicySpec]:
+    """Every ``--policy``, checked against the scenario's observation size (agents
+    verified first with ``verify``, see :func:`parse_policy`).
 
     Raises:
         SettingsError: none given, or one given twice. AgentError: a bad or incompatible
@@ -118,7 +122,7 @@ def parse_policies(texts: Sequence[str], obs_dim: int, scenario: str) -> list[Po
     """
     if not texts:
         raise SettingsError("give at least one --policy (ppc, pid or sb3:PATH)")
-    specs = [parse_policy(t) for t in texts]
+    specs = [parse_policy(t, verify) for t in texts]
     labels = [s.label for s in specs]
     for s in specs:
         if labels.count(s.label) > 1:

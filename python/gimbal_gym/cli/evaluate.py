@@ -61,6 +61,8 @@ class EvaluateConfig:
     seed: int = 0
     num_threads: int | None = None
     plots: bool = True
+    #: Check each sb3 agent's files against the SHA-256 in its train.json before loading.
+    verify: bool = False
     command: str = "gimbal-gym evaluate"
 
 
@@ -96,7 +98,7 @@ def validate(config: EvaluateConfig) -> tuple[list[PolicySpec], dict[str, Any]]:
     if config.seed < 0:
         raise SettingsError(f"--seed must be >= 0, got {config.seed}")
     scenario, obs_dim = check_scenario(config.scenario, config.overrides)
-    specs = parse_policies(config.policies, obs_dim, config.scenario)
+    specs = parse_policies(config.policies, obs_dim, config.scenario, config.verify)
     check_output_dir(config.out)
     return specs, scenario
 
@@ -196,7 +198,7 @@ def best(results: Sequence[PolicyResult], metric: Metric) -> str:
     """The policy with the best mean, by how much it beats the runner-up, and whether
     their 95 % intervals overlap. Where a NaN means something (never settled, never
     breached), the share of NaN decides first."""
-    if metric.nan_means:
+    if metric.nan_means and len(results) > 1:
         share = {r.spec.label: r.summary[metric.key]["nan_fraction"] for r in results}
         order = sorted(share, key=lambda k: -share[k] if metric.nan_is_good else share[k])
         if share[order[0]] != share[order[1]]:
@@ -351,7 +353,9 @@ def add_evaluate(subparsers: Any) -> None:
         default=[],
         required=True,
         metavar="POLICY",
-        help="ppc, pid or sb3:PATH (a `gimbal-gym train` directory or model .zip); repeat",
+        help="ppc, pid or sb3:PATH (a `gimbal-gym train` directory or model .zip); repeat. "
+        "Agent files (model.zip, vecnormalize.pkl) are pickles: loading one runs its code, "
+        "so load only agents you trust",
     )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
@@ -366,6 +370,12 @@ def add_evaluate(subparsers: Any) -> None:
     p.add_argument("--episodes", type=_positive_int, default=1, help="batches (episodes each)")
     p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
     p.add_argument("--num-threads", type=_positive_int, default=None, help="physics threads")
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="before loading an sb3 agent, check its files against the SHA-256 that its "
+        "train.json recorded (refuse files that differ from the trained ones)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -382,6 +392,7 @@ def add_evaluate(subparsers: Any) -> None:
             seed=args.seed,
             num_threads=args.num_threads,
             plots=not args.no_plots,
+            verify=args.verify,
             command="gimbal-gym " + shlex.join(args.argv),
         )
         progress = None
