@@ -215,7 +215,7 @@ impl OpenLoopRun {
 }
 
 /// Normalized RMS error of each state: RMS(a - b) / RMS(b), `b` the reference.
-pub fn normalized_rms(a: &[[f64; 2]], reference: &[[f64; 2]]) -> [f64; 2] {
+pub fn normalized_rms<const N: usize>(a: &[[f64; N]], reference: &[[f64; N]]) -> [f64; N] {
     std::array::from_fn(|j| {
         let (num, den) = a.iter().zip(reference).fold((0.0, 0.0), |(n, d), (x, r)| {
             (n + (x[j] - r[j]).powi(2), d + r[j] * r[j])

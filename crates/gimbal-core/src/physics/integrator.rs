@@ -34,12 +34,12 @@ pub const MAX_SUBSTEPS: usize = 10_000;
 
 /// Zero-crossing tolerance on the relative rate, rad/s: at the crossing |dv/dt| is tens
 /// of rad/s² or more, so this places it within ~1e-12 s.
-const RATE_TOLERANCE: f64 = 1e-10;
+pub(crate) const RATE_TOLERANCE: f64 = 1e-10;
 /// Break-away torque tolerance, N·m.
-const TORQUE_TOLERANCE: f64 = 1e-14;
+pub(crate) const TORQUE_TOLERANCE: f64 = 1e-14;
 /// Event-time tolerance, s.
-const TIME_TOLERANCE: f64 = 1e-14;
-const ROOT_ITERATIONS: usize = 40;
+pub(crate) const TIME_TOLERANCE: f64 = 1e-14;
+pub(crate) const ROOT_ITERATIONS: usize = 40;
 
 /// Integration state of one axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -422,7 +422,7 @@ fn rk4_after_first_stage(
 /// (v dips to zero and back): the extremum of v ≈ v0 + v0' τ + q τ² fitted through the
 /// step's ends, if it lies inside the step on the far side of zero.
 #[inline(always)]
-fn dip_time(sign: f64, v0: f64, dv0: f64, v1: f64, h: f64) -> Option<f64> {
+pub(crate) fn dip_time(sign: f64, v0: f64, dv0: f64, v1: f64, h: f64) -> Option<f64> {
     let q = (v1 - v0 - dv0 * h) / (h * h);
     let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
     let dip = v0 + dv0 * tau + q * tau * tau;
@@ -469,7 +469,7 @@ pub fn quiet_period(
 /// A root in `[0, h]` of the cubic Hermite interpolant with values `v0`, `v1` and slopes
 /// `d0`, `d1` at 0 and `h` (which have opposite signs), by Newton's method from `start`,
 /// kept inside the sign-change bracket.
-fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
+pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
     let cubic = |tau: f64| {
         let s = tau / h;
         let (s2, s3) = (s * s, s * s * s);
@@ -509,7 +509,7 @@ fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
 }
 
 /// Smallest root in `(0, hi]` of v0 + d τ + q τ².
-fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
+pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
     let roots = if q.abs() < 1e-300 {
         [-v0 / d, f64::NAN]
     } else {
@@ -530,7 +530,7 @@ fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
 
 /// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method (`g` in
 /// N·m: it stops once |g| is within [`TORQUE_TOLERANCE`]).
-fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
+pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
     let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
     let mut side = 0i8;
     for _ in 0..ROOT_ITERATIONS {

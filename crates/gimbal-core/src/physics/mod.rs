@@ -3,6 +3,7 @@
 //! Nothing here knows about tasks or controllers.
 
 pub mod batch;
+pub mod coupled;
 pub mod disturbance;
 pub mod exp;
 pub mod friction;

@@ -1,0 +1,303 @@
+//! One control period of the coupled gimbal, with both bearings' friction resolved.
+//!
+//! The scheme is the decoupled integrator's ([`crate::physics::integrator`]) on the joint state:
+//! a period is split into phases in which each bearing's friction branch is fixed. In a
+//! phase the slipping axes take one RK4 step on the frozen branch (a stuck axis keeps its
+//! angle and rate and its torque follows the closed form of x2' = -c x2 + g u). The
+//! phase ends at the first event of either axis: a slipping axis's relative rate reaching
+//! zero (located by the same Hermite-seeded regula falsi on re-integrated RK4 steps), or
+//! the torque that a stuck axis needs leaving [-F_s, F_s] (located by the Illinois method
+//! on the same re-integration). The gimbal coupling needs no extra event: the stuck
+//! axis's needed torque simply includes the coupling torques of the other axis's motion.
+//!
+//! A period without events costs one RK4 step of the joint state.
+
+use crate::physics::disturbance::Disturbance;
+use crate::physics::exp::exp;
+use crate::physics::friction::FrictionMode;
+use crate::physics::integrator::{
+    dip_time, find_root, hermite_root, quadratic_root, AxisModel, MAX_EVENTS_PER_STEP,
+    MAX_SUBSTEPS, RATE_TOLERANCE, ROOT_ITERATIONS, TIME_TOLERANCE,
+};
+use crate::physics::plant::AxisCoefficients;
+
+use super::{CarrierMotion, CoupledModel, StateVector, AZIMUTH, ELEVATION};
+
+/// Integration state of one coupled gimbal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoupledState {
+    /// `[θ, ψ, θ̇, ψ̇, T_el, T_az]`; see [`StateVector`].
+    pub y: StateVector,
+    /// Friction branch of each bearing.
+    pub mode: [FrictionMode; 2],
+}
+
+/// What ends a phase.
+#[derive(Debug, Clone, Copy)]
+enum Event {
+    /// Axis `i`'s relative rate reached zero.
+    Crossing(usize),
+    /// Stuck axis `i` breaks away in direction `sign`.
+    BreakAway(usize, f64),
+}
+
+impl CoupledModel<'_> {
+    /// The state at episode time `t` with angles `[θ, ψ]`, relative rates `[θ̇, ψ̇]` and
+    /// torques `[T_el, T_az]`; each bearing's friction mode follows from them.
+    pub fn state_at(
+        &self,
+        angle: [f64; 2],
+        rate: [f64; 2],
+        torque: [f64; 2],
+        t: f64,
+    ) -> CoupledState {
+        let y = StateVector::new(angle[0], angle[1], rate[0], rate[1], torque[0], torque[1]);
+        let n = self.stick_torques(&y, &self.carrier.motion(t));
+        CoupledState {
+            y,
+            mode: std::array::from_fn(|i| self.friction[i].mode_at(rate[i], n[i])),
+        }
+    }
+
+    /// Substeps that keep each axis's RK4 step stable ([`AxisModel::substeps`] with the
+    /// axis's largest inverse inertia); 1 for the default plant at 1 ms.
+    pub fn substeps(&self, h: f64) -> usize {
+        let inertia = [
+            self.inertia.elevation[1],
+            self.inertia.min_azimuth_inertia(),
+        ];
+        (0..2)
+            .map(|i| {
+                let coefficients = AxisCoefficients {
+                    inv_inertia: self.inertia_scale[i] / inertia[i],
+                    ..self.coefficients[i]
+                };
+                AxisModel {
+                    coefficients,
+                    friction: self.friction[i],
+                    disturbance: Disturbance::NONE,
+                    period: None,
+                }
+                .substeps(h)
+            })
+            .max()
+            .unwrap_or(1)
+            .min(MAX_SUBSTEPS)
+    }
+
+    /// Advances `state` from episode time `t0` by `h` seconds under constant voltages `u`
+    /// (V), in `substeps` equal substeps ([`CoupledModel::substeps`]).
+    pub fn advance(&self, state: &mut CoupledState, u: [f64; 2], t0: f64, h: f64, substeps: usize) {
+        let hs = h / substeps as f64;
+        for j in 0..substeps {
+            self.advance_interval(state, u, t0 + j as f64 * hs, hs);
+        }
+    }
+
+    fn advance_interval(&self, state: &mut CoupledState, u: [f64; 2], t0: f64, h: f64) {
+        // Two bearings: twice the decoupled axis's event budget.
+        let max_events = 2 * MAX_EVENTS_PER_STEP;
+        let mut elapsed = 0.0;
+        for event in 0..max_events {
+            let remaining = h - elapsed;
+            if remaining <= 0.0 {
+                return;
+            }
+            match self.phase(state, u, t0 + elapsed, remaining, event + 1 == max_events) {
+                Some(duration) => elapsed += duration,
+                None => return,
+            }
+        }
+    }
+
+    /// The state `tau` after `y0` (time `t`) with the modes of `signs`: one RK4 step of the
+    /// slipping axes (`k1` is the derivative at `y0`), the closed form for stuck torques.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn phase_state(
+        &self,
+        y0: &StateVector,
+        k1: &StateVector,
+        signs: [f64; 2],
+        u: [f64; 2],
+        t: f64,
+        tau: f64,
+    ) -> StateVector {
+        let mut y = if signs == [0.0; 2] {
+            *y0
+        } else {
+            let mid = self.carrier.motion(t + 0.5 * tau);
+            let end = self.carrier.motion(t + tau);
+            let k2 = self.derivative(&(y0 + k1 * (0.5 * tau)), signs, u, &mid);
+            let k3 = self.derivative(&(y0 + k2 * (0.5 * tau)), signs, u, &mid);
+            let k4 = self.derivative(&(y0 + k3 * tau), signs, u, &end);
+            y0 + (k1 + (k2 + k3) * 2.0 + k4) * (tau / 6.0)
+        };
+        for i in 0..2 {
+            if signs[i] == 0.0 {
+                let c = &self.coefficients[i];
+                let target = c.stuck_torque_equilibrium(u[i]);
+                y[4 + i] = target + (y0[4 + i] - target) * exp(-c.resistance * tau);
+            }
+        }
+        y
+    }
+
+    /// Integrates one phase of at most `h` from `t`. Returns its duration if an event
+    /// ended it before `h`, `None` if it ran to the end.
+    fn phase(&self, s: &mut CoupledState, u: [f64; 2], t: f64, h: f64, last: bool) -> Option<f64> {
+        let signs = s.mode.map(FrictionMode::sign);
+        let y0 = s.y;
+        let start = self.carrier.motion(t);
+        let n0 = self.stick_torques(&y0, &start);
+        let stuck = |i: usize| signs[i] == 0.0;
+        // A stuck axis whose needed torque already exceeds F_s breaks away at once.
+        if !last {
+            for i in (0..2).filter(|&i| stuck(i)) {
+                if n0[i].abs() > self.friction[i].stiction {
+                    s.mode[i] = FrictionMode::from_i8(n0[i].signum() as i8);
+                    return Some(0.0);
+                }
+            }
+        }
+        let k1 = self.derivative(&y0, signs, u, &start);
+        let y1 = self.phase_state(&y0, &k1, signs, u, t, h);
+        let end = self.carrier.motion(t + h);
+        let n1 = self.stick_torques(&y1, &end);
+        if last {
+            s.y = y1;
+            for i in (0..2).filter(|&i| !stuck(i)) {
+                s.mode[i] = self.friction[i].mode_at(y1[2 + i], n1[i]);
+            }
+            return None;
+        }
+        let mut first: Option<(f64, Event, StateVector)> = None;
+        let mut consider = |tau: f64, event: Event, y: StateVector| {
+            if first.is_none_or(|(best, _, _)| tau < best) {
+                first = Some((tau, event, y));
+            }
+        };
+        for i in 0..2 {
+            let sign = signs[i];
+            if sign == 0.0 {
+                let n = n1[i];
+                if n.abs() <= self.friction[i].stiction {
+                    continue;
+                }
+                let direction = n.signum();
+                let stiction = self.friction[i].stiction;
+                let g = |tau: f64| {
+                    let y = self.phase_state(&y0, &k1, signs, u, t, tau);
+                    direction * self.stick_torques(&y, &self.carrier.motion(t + tau))[i] - stiction
+                };
+                let tau = find_root(g, 0.0, direction * n0[i] - stiction, h, n.abs() - stiction);
+                consider(
+                    tau,
+                    Event::BreakAway(i, direction),
+                    self.phase_state(&y0, &k1, signs, u, t, tau),
+                );
+                continue;
+            }
+            let (v0, v1) = (y0[2 + i], y1[2 + i]);
+            let bracket = if sign * v1 <= 0.0 {
+                Some((h, y1))
+            } else if let Some(tau) = dip_time(sign, v0, k1[2 + i], v1, h) {
+                let y_dip = self.phase_state(&y0, &k1, signs, u, t, tau);
+                (sign * y_dip[2 + i] < 0.0).then_some((tau, y_dip))
+            } else {
+                None
+            };
+            if let Some((hi, y_hi)) = bracket {
+                let (tau, y) = if y_hi[2 + i] == 0.0 {
+                    (hi, y_hi)
+                } else {
+                    self.locate_crossing(i, signs, &y0, &k1, u, t, hi, y_hi)
+                };
+                consider(tau, Event::Crossing(i), y);
+            }
+        }
+        let Some((tau, event, y)) = first else {
+            s.y = y1;
+            return None;
+        };
+        s.y = y;
+        match event {
+            Event::BreakAway(i, direction) => s.mode[i] = FrictionMode::from_i8(direction as i8),
+            Event::Crossing(i) => {
+                s.y[2 + i] = 0.0;
+                let n = self.stick_torques(&s.y, &self.carrier.motion(t + tau))[i];
+                let next = self.friction[i].mode_at(0.0, n);
+                // Arriving at zero from the `sign` side means the net torque points back,
+                // so a break-away in the same direction is only round-off: stick instead.
+                s.mode[i] = if next.sign() == signs[i] {
+                    FrictionMode::Stick
+                } else {
+                    next
+                };
+            }
+        }
+        Some(tau)
+    }
+
+    /// Time and state at which axis `i`'s relative rate reaches zero inside `(0, hi]`,
+    /// where `sign * rate` is >= 0 at the start and < 0 at `hi`.
+    #[allow(clippy::too_many_arguments)]
+    fn locate_crossing(
+        &self,
+        i: usize,
+        signs: [f64; 2],
+        y0: &StateVector,
+        k1: &StateVector,
+        u: [f64; 2],
+        t: f64,
+        hi: f64,
+        y_hi: StateVector,
+    ) -> (f64, StateVector) {
+        let sign = signs[i];
+        let (v0, dv0, v_hi) = (y0[2 + i], k1[2 + i], y_hi[2 + i]);
+        let q = (v_hi - v0 - dv0 * hi) / (hi * hi);
+        let start = quadratic_root(v0, dv0, q, hi).unwrap_or(hi * v0 / (v0 - v_hi));
+        let dv_hi = self.derivative(&y_hi, signs, u, &self.carrier.motion(t + hi))[2 + i];
+        let seed = hermite_root(v0, dv0, v_hi, dv_hi, hi, start);
+        let (mut lo, mut f_lo) = (0.0, sign * v0);
+        let (mut hi, mut f_hi, mut best) = (hi, sign * v_hi, (hi, y_hi));
+        let mut tau = seed.clamp(0.0, hi);
+        let mut side = 0i8;
+        for _ in 0..ROOT_ITERATIONS {
+            let y = self.phase_state(y0, k1, signs, u, t, tau);
+            let f = sign * y[2 + i];
+            if f.abs() <= RATE_TOLERANCE {
+                return (tau, y);
+            }
+            if f < 0.0 {
+                (hi, f_hi, best) = (tau, f, (tau, y));
+                if side == -1 {
+                    f_lo *= 0.5;
+                }
+                side = -1;
+            } else {
+                (lo, f_lo) = (tau, f);
+                if side == 1 {
+                    f_hi *= 0.5;
+                }
+                side = 1;
+            }
+            if hi - lo <= TIME_TOLERANCE {
+                break;
+            }
+            tau = if f_lo > 0.0 {
+                lo + f_lo * (hi - lo) / (f_lo - f_hi)
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        best
+    }
+
+    /// The gyro outputs `[ω_Ey, ω_Ez]` of `state` at time `t`, rad/s.
+    pub fn gyro_rates(&self, state: &CoupledState, t: f64) -> [f64; 2] {
+        let CarrierMotion { rate, .. } = self.carrier.motion(t);
+        let y = &state.y;
+        super::line_of_sight_rates([y[ELEVATION], y[AZIMUTH]], [y[2], y[3]], rate)
+    }
+}
