@@ -173,7 +173,7 @@ def test_unknown_scenario_and_key_list_the_valid_names():
     with pytest.raises(ScenarioError):
         GimbalEnv("paper-step", reward="speed")
     with pytest.raises(ValueError, match="render"):
-        GimbalEnv("paper-step", render_mode="human")
+        GimbalEnv("paper-step", render_mode="ansi")
     with pytest.raises(ValueError, match="autoreset"):
         GimbalVectorEnv(2, autoreset_mode="Sometimes")
 

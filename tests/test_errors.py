@@ -544,7 +544,7 @@ CASES: list[tuple[str, str, Any, type, list[str]]] = [
     (
         "env make render",
         "none",
-        lambda _: mk_env(render_mode="human"),
+        lambda _: mk_env(render_mode="ansi"),
         OutOfRangeError,
         ["render_mode"],
     ),

@@ -40,6 +40,7 @@ from gimbal_gym._core import (
     UnknownNameError,
 )
 from gimbal_gym._guard import exclusive
+from gimbal_gym.scope import Scope, Window
 
 __all__ = [
     "ENV_ID",
@@ -156,12 +157,50 @@ def _new_batch(
     )
 
 
-def _check_render_mode(render_mode: str | None) -> None:
-    if render_mode is not None:
+RENDER_MODES = ["rgb_array", "human"]
+"""``metadata["render_modes"]``: the scope picture of :mod:`gimbal_gym.scope`, as an array
+or in a window."""
+
+
+def _scope(render_mode: str | None, batch: EnvBatch, instances: int) -> Scope | None:
+    """The scope recording the first ``instances`` instances, or None without rendering.
+
+    Raises:
+        OutOfRangeError: an unknown render mode, or "human" without a display or
+            matplotlib.
+    """
+    if render_mode is None:
+        return None
+    if render_mode not in RENDER_MODES:
         raise OutOfRangeError(
-            f"render_mode={render_mode!r} is not supported: gimbal_gym environments do not "
-            "render (metadata['render_modes'] is empty); use render_mode=None"
+            f"render_mode={render_mode!r} is not supported; use None, "
+            + " or ".join(repr(m) for m in RENDER_MODES)
         )
+    if render_mode == "human":
+        Window.check_available()
+    return Scope(instances, batch.dt, batch.scenario.get("u_max"))
+
+
+def _scope_fields(field_names: list[str]) -> list[int]:
+    """Observation indices the scope reads: the envelope half-width, then the applied
+    (clipped) actions of pitch and yaw."""
+    names = ["pitch.envelope_bound", "pitch.previous_action", "yaw.previous_action"]
+    return [field_names.index(name) for name in names]
+
+
+def _record(scope: Scope, batch: EnvBatch, fields: list[int]) -> None:
+    """One sample of the first instances of ``batch``, after a step."""
+    k = len(scope.count)
+    sim = batch.sim
+    obs = batch.obs[:k].astype(np.float64)
+    half_width = obs[:, fields[0]]
+    scope.record(
+        sim.time[:k],
+        batch.normalized_error[:k] * half_width[:, None],
+        half_width,
+        obs[:, fields[1:]] * (scope.u_max or 1.0),
+        sim.relative_rate[:k] - sim.rate[:k],
+    )
 
 
 def _seed_value(seed: Any) -> int:
@@ -262,7 +301,13 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         scenario: a name in ``envs/`` (``"paper-step"``, ``"paper-step-dr"``,
             ``"paper-sine"``, ``"paper-sine-dr"``) or a path to a ``.toml`` file.
         num_threads: worker threads of the underlying batch (default 1: one instance).
-        render_mode: only None (no rendering).
+        render_mode: None (default), ``"rgb_array"`` (``render()`` returns the scope
+            picture of :mod:`gimbal_gym.scope`, (360, 480, 3) uint8: rate error against
+            the envelope, voltage and carrier rate over the last 0.5 s) or ``"human"``
+            (that picture in a matplotlib window, in real time; needs a display).
+            ``metadata["render_fps"]`` is 1 / dt (one frame per step, 1000 by default);
+            the picture is redrawn 50 times per episode second and returned unchanged in
+            between, so recording 5 s takes seconds.
         **overrides: scenario keys replacing the file's values (docs/environment.md lists
             them), e.g. ``perturbation=0.5``, ``reward="tracking"``,
             ``terminate_on_breach=True``, ``privileged=True``, ``gyro_noise=0.01``,
@@ -280,7 +325,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             after the episode ended / any use after ``close``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": RENDER_MODES, "render_fps": 1000}
 
     def __init__(
         self,
@@ -290,10 +335,13 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        _check_render_mode(render_mode)
-        self.render_mode = render_mode
         self._batch: EnvBatch | None = _new_batch(scenario, overrides, 1, num_threads, "next_step")
         batch = self._batch
+        self.render_mode = render_mode
+        self._scope = _scope(render_mode, batch, 1)
+        self._window: Window | None = None
+        self._scope_fields = _scope_fields(batch.field_names)
+        self.metadata = {**type(self).metadata, "render_fps": round(1.0 / batch.dt)}
         self.observation_space = observation_space(batch)
         self.action_space = action_space()
         self.field_names: list[str] = batch.field_names
@@ -347,6 +395,8 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         else:
             seeds = None
         batch.reset(seeds=seeds)
+        if self._scope is not None:
+            self._scope.clear()
         self._seeded = True
         self._needs_reset = False
         return self._obs[0].copy(), self._scale_info()
@@ -370,6 +420,10 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise DTypeError(f"action: expected real numbers, got dtype {a.dtype}")
         self._action[0] = a
         batch.step(self._action)
+        if self._scope is not None:
+            _record(self._scope, batch, self._scope_fields)
+            if self.render_mode == "human":
+                self.render()
         terminated = bool(self._terminated[0])
         truncated = bool(self._truncated[0])
         self._needs_reset = terminated or truncated
@@ -391,13 +445,26 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "resistance": s_r[0].copy(),
         }
 
-    def render(self) -> None:
-        """No rendering (render_mode is always None)."""
-        return None
+    def render(self) -> NDArray[np.uint8] | None:
+        """``"rgb_array"``: the scope picture of the episode so far ((360, 480, 3) uint8,
+        read-only). ``"human"``: shows it (``step`` does so too) and returns None. None
+        without a render mode."""
+        if self._scope is None:
+            return None
+        frame = self._scope.frame(0)
+        if self.render_mode == "human":
+            self._window = self._window or Window()
+            self._window.show(frame, self._scope.frame_steps * self._scope.dt)
+            return None
+        return frame
 
     def close(self) -> None:
-        """Releases the batch; later calls raise ClosedEnvironmentError. Idempotent."""
+        """Releases the batch (and closes a human-mode window); later calls raise
+        ClosedEnvironmentError. Idempotent."""
         self._batch = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -419,7 +486,12 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         copy: True (default): ``reset``/``step`` return fresh arrays. False: they return
             the batch's live read-only views (obs, rewards, terminations, truncations),
             which the next ``step``/``reset`` overwrites in place.
-        render_mode: only None.
+        render_mode: None, ``"rgb_array"`` or ``"human"`` as for :class:`GimbalEnv`, for
+            the first ``render_instances`` instances: ``render()`` returns a tuple of their
+            pictures (``"human"`` shows them side by side). Gymnasium's vector
+            ``RecordVideo`` wants one picture per instance: render_instances = num_envs.
+        render_instances: how many instances (the first ones) are recorded and drawn
+            (default 1).
         **overrides: scenario keys, as for :class:`GimbalEnv`.
 
     ``reset(seed=s)`` seeds instance i with s + i (a list gives one seed per instance, None
@@ -430,7 +502,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": [],
+        "render_modes": RENDER_MODES,
+        "render_fps": 1000,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
@@ -443,9 +516,9 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         copy: bool = True,
         render_mode: str | None = None,
+        render_instances: int = 1,
         **overrides: Any,
     ) -> None:
-        _check_render_mode(render_mode)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -454,7 +527,6 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 "AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or AutoresetMode.DISABLED"
             ) from None
         self.autoreset_mode = mode
-        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.render_mode = render_mode
         self.copy = copy
         # DISABLED runs the batch in next-step mode and never steps it while an instance
@@ -464,6 +536,21 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             scenario, overrides, num_envs, num_threads, autoreset
         )
         batch = self._batch
+        if isinstance(render_instances, bool) or not isinstance(render_instances, int):
+            raise DTypeError(f"render_instances: expected an int, got {render_instances!r}")
+        if not 1 <= render_instances <= batch.num_envs:
+            raise OutOfRangeError(
+                f"render_instances must be in [1, num_envs = {batch.num_envs}], "
+                f"got {render_instances}"
+            )
+        self._scope = _scope(render_mode, batch, render_instances)
+        self._window: Window | None = None
+        self._scope_fields = _scope_fields(batch.field_names)
+        self.metadata = {
+            **type(self).metadata,
+            "autoreset_mode": mode,
+            "render_fps": round(1.0 / batch.dt),
+        }
         self.num_envs = batch.num_envs
         self.single_observation_space = observation_space(batch)
         self.single_action_space = action_space()
@@ -548,6 +635,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             if np.any(~given & everywhere):
                 batch.reset(seeds=None, mask=~given & everywhere)
         self._started = True
+        if self._scope is not None:
+            self._scope.clear(None if mask is None else mask[: len(self._scope.count)])
         if mask is None:
             self._autoreset[:] = False
             for cached, s in zip(self._episode_scales, self._scales, strict=True):
@@ -609,6 +698,10 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 'reset(options={"reset_mask": terminations | truncations}) before step()'
             )
         batch.step(_as_actions(actions))
+        if self._scope is not None:
+            _record(self._scope, batch, self._scope_fields)
+            if self.render_mode == "human":
+                self.render()
         n = self.num_envs
         infos: dict[str, Any] = {}
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
@@ -674,13 +767,26 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             "_numerical_fault": where.copy(),
         }
 
-    def render(self) -> None:
-        """No rendering (render_mode is always None)."""
-        return None
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """``"rgb_array"``: the scope pictures of the first ``render_instances`` instances
+        (see :meth:`GimbalEnv.render`). ``"human"``: shows them and returns None. None
+        without a render mode."""
+        if self._scope is None:
+            return None
+        frames = tuple(self._scope.frame(i) for i in range(len(self._scope.count)))
+        if self.render_mode == "human":
+            self._window = self._window or Window()
+            self._window.show(frames, self._scope.frame_steps * self._scope.dt)
+            return None
+        return frames
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Releases the batch; later calls raise ClosedEnvironmentError."""
+        """Releases the batch (and closes a human-mode window); later calls raise
+        ClosedEnvironmentError."""
         self._batch = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
     def __repr__(self) -> str:
         return f"GimbalVectorEnv(num_envs={self.num_envs}, autoreset_mode={self.autoreset_mode})"
