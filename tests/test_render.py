@@ -23,7 +23,7 @@ def colour_mask(frame, colour):
 
 def test_metadata_and_modes():
     env = GimbalEnv("paper-step", render_mode="rgb_array")
-    assert env.metadata["render_modes"] == ["rgb_array", "human"]
+    assert env.metadata["render_modes"][0] == "rgb_array"
     assert env.metadata["render_fps"] == 1000  # one frame per 1 ms step: real time
     assert GimbalEnv("paper-step", dt=5e-4).metadata["render_fps"] == 2000
     assert GimbalEnv("paper-step").render() is None
@@ -42,6 +42,9 @@ def test_human_mode_without_a_display_says_so(monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(OutOfRangeError, match="needs a display"):
         GimbalEnv("paper-step", render_mode="human")
+    # What this machine cannot do is not offered (gymnasium's check_env tries each mode).
+    assert GimbalEnv("paper-step").metadata["render_modes"] == ["rgb_array"]
+    assert GimbalEnv.metadata["render_modes"] == ["rgb_array", "human"]
 
 
 def test_frames_are_redrawn_at_fifty_per_episode_second():

@@ -158,8 +158,14 @@ def _new_batch(
 
 
 RENDER_MODES = ["rgb_array", "human"]
-"""``metadata["render_modes"]``: the scope picture of :mod:`gimbal_gym.scope`, as an array
-or in a window."""
+"""The class's ``metadata["render_modes"]``: the scope picture of :mod:`gimbal_gym.scope`,
+as an array or in a window. An instance's metadata lists "human" only where a window can
+open (a display and matplotlib)."""
+
+
+def _metadata(cls_metadata: dict[str, Any], batch: EnvBatch, **extra: Any) -> dict[str, Any]:
+    modes = [m for m in RENDER_MODES if m != "human" or Window.unavailable() is None]
+    return {**cls_metadata, "render_modes": modes, "render_fps": round(1.0 / batch.dt), **extra}
 
 
 def _scope(render_mode: str | None, batch: EnvBatch, instances: int) -> Scope | None:
@@ -176,8 +182,8 @@ def _scope(render_mode: str | None, batch: EnvBatch, instances: int) -> Scope | 
             f"render_mode={render_mode!r} is not supported; use None, "
             + " or ".join(repr(m) for m in RENDER_MODES)
         )
-    if render_mode == "human":
-        Window.check_available()
+    if render_mode == "human" and (reason := Window.unavailable()):
+        raise OutOfRangeError(reason)
     return Scope(instances, batch.dt, batch.scenario.get("u_max"))
 
 
@@ -341,7 +347,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._scope = _scope(render_mode, batch, 1)
         self._window: Window | None = None
         self._scope_fields = _scope_fields(batch.field_names)
-        self.metadata = {**type(self).metadata, "render_fps": round(1.0 / batch.dt)}
+        self.metadata = _metadata(type(self).metadata, batch)
         self.observation_space = observation_space(batch)
         self.action_space = action_space()
         self.field_names: list[str] = batch.field_names
@@ -546,11 +552,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._scope = _scope(render_mode, batch, render_instances)
         self._window: Window | None = None
         self._scope_fields = _scope_fields(batch.field_names)
-        self.metadata = {
-            **type(self).metadata,
-            "autoreset_mode": mode,
-            "render_fps": round(1.0 / batch.dt),
-        }
+        self.metadata = _metadata(type(self).metadata, batch, autoreset_mode=mode)
         self.num_envs = batch.num_envs
         self.single_observation_space = observation_space(batch)
         self.single_action_space = action_space()

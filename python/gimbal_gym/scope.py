@@ -221,21 +221,18 @@ class Window:
     """``render_mode="human"``: the pictures in a matplotlib window, in real time."""
 
     @staticmethod
-    def check_available() -> None:
-        """Raises OutOfRangeError unless a window can open here (a display, matplotlib)."""
-        from gimbal_gym._core import OutOfRangeError
-
+    def unavailable() -> str | None:
+        """Why no window can open here (no display, no matplotlib), or None."""
         if sys.platform.startswith("linux") and not (
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
         ):
-            raise OutOfRangeError(
+            return (
                 "render_mode='human' needs a display (neither DISPLAY nor WAYLAND_DISPLAY "
                 "is set); use render_mode='rgb_array' (e.g. with gymnasium's RecordVideo)"
             )
         if importlib.util.find_spec("matplotlib") is None:
-            raise OutOfRangeError(
-                "render_mode='human' needs matplotlib: pip install 'gimbal-gym[reproduce]'"
-            )
+            return "render_mode='human' needs matplotlib: pip install 'gimbal-gym[reproduce]'"
+        return None
 
     def __init__(self) -> None:
         import matplotlib.pyplot as plt
