@@ -47,6 +47,26 @@ def test_human_mode_without_a_display_says_so(monkeypatch):
     assert GimbalEnv.metadata["render_modes"] == ["rgb_array", "human"]
 
 
+@pytest.mark.filterwarnings("ignore:.*non-interactive:UserWarning")
+def test_human_mode_shows_each_new_picture(monkeypatch):
+    import matplotlib
+
+    monkeypatch.setenv("DISPLAY", ":0")  # Window sees a display; Agg draws off-screen
+    matplotlib.use("agg")
+    env = GimbalEnv("paper-step", render_mode="human", **FAST)
+    assert "human" in env.metadata["render_modes"]
+    env.reset(seed=0)
+    for _ in range(45):
+        env.step(np.zeros(2, np.float32))
+    assert env.render() is None
+    window = env._window
+    shown = window._image.get_array()
+    assert shown.shape == (HEIGHT, WIDTH, 3)
+    assert np.array_equal(shown, env._scope.frame(0))  # the latest picture, t = 40 ms
+    env.close()
+    assert env._window is None
+
+
 def test_frames_are_redrawn_at_fifty_per_episode_second():
     env = GimbalEnv("paper-step", render_mode="rgb_array", **FAST)
     obs, _ = env.reset(seed=0)

@@ -313,7 +313,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             (that picture in a matplotlib window, in real time; needs a display).
             ``metadata["render_fps"]`` is 1 / dt (one frame per step, 1000 by default);
             the picture is redrawn 50 times per episode second and returned unchanged in
-            between, so recording 5 s takes seconds.
+            between (a 5 s episode draws 251 pictures).
         **overrides: scenario keys replacing the file's values (docs/environment.md lists
             them), e.g. ``perturbation=0.5``, ``reward="tracking"``,
             ``terminate_on_breach=True``, ``privileged=True``, ``gyro_noise=0.01``,
