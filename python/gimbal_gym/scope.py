@@ -147,6 +147,8 @@ class Scope:
         return image
 
 
+_Image = NDArray[np.uint8]
+_Ints = NDArray[np.int64]
 _HEIGHT_PANEL = (HEIGHT - 4 * _MARGIN) // 3
 _PANELS = [(_MARGIN + k * (_HEIGHT_PANEL + _MARGIN), _HEIGHT_PANEL) for k in range(3)]
 _TEMPLATE: list[NDArray[np.uint8]] = []
@@ -176,7 +178,9 @@ def _rows(top: int, h: int, scaled: NDArray[np.float64]) -> NDArray[np.int64]:
     return np.round(y).astype(np.int64)
 
 
-def _runs(image, columns, lo, hi, colour) -> None:
+def _runs(
+    image: _Image, columns: _Ints, lo: _Ints, hi: _Ints, colour: tuple[int, int, int]
+) -> None:
     """Paints rows lo..hi (inclusive) of each of ``columns``, touching only those pixels."""
     length = hi - lo + 1
     keep = length > 0
@@ -185,7 +189,14 @@ def _runs(image, columns, lo, hi, colour) -> None:
     image[np.repeat(lo, length) + offsets, np.repeat(columns, length)] = colour
 
 
-def _trace(image, top, h, columns, scaled, colour) -> None:
+def _trace(
+    image: _Image,
+    top: int,
+    h: int,
+    columns: _Ints,
+    scaled: NDArray[np.float64],
+    colour: tuple[int, int, int],
+) -> None:
     """A polyline through the samples: in each column, the rows between consecutive
     samples (so steep edges stay connected)."""
     y = _rows(top, h, scaled)
@@ -198,7 +209,9 @@ def _trace(image, top, h, columns, scaled, colour) -> None:
     _runs(image, drawn, col_lo[drawn], col_hi[drawn], colour)
 
 
-def _band(image, top, h, columns, scaled_bound) -> None:
+def _band(
+    image: _Image, top: int, h: int, columns: _Ints, scaled_bound: NDArray[np.float64]
+) -> None:
     """The envelope +-bound: a filled band with its edges."""
     widest = np.zeros(WIDTH)
     np.maximum.at(widest, columns, np.nan_to_num(scaled_bound))
@@ -209,7 +222,7 @@ def _band(image, top, h, columns, scaled_bound) -> None:
     image[lower, drawn] = _ENVELOPE_EDGE
 
 
-def _text(image, text: str, left: int, top: int, scale: int = 2) -> None:
+def _text(image: _Image, text: str, left: int, top: int, scale: int = 2) -> None:
     for k, char in enumerate(text):
         glyph = np.array([int(b) for b in _GLYPHS[char]], dtype=bool).reshape(5, 3)
         glyph = glyph.repeat(scale, axis=0).repeat(scale, axis=1)
