@@ -10,7 +10,7 @@ Rows (DESIGN.md section 6 and the throughput issue):
 
 * gimbal_gym vector env, ``gym.make_vec(..., vectorization_mode="vector_entry_point")``;
 * the same with PPC computed in Rust on each step's observation;
-* the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalVecEnv``;
+* the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalSB3VecEnv``;
 * ``benchmarks/numpy_gimbal.py``: the same dynamics in numpy with plain RK4 at 1 ms;
 * Gymnasium's numpy CartPole vector env, and SyncVectorEnv over CartPole-v1;
 * EnvPool's CartPole-v1 in sync mode with the same thread count;
@@ -99,9 +99,9 @@ def _gimbal_single(n: int) -> Callable[[int], None]:
 
 def _sb3(threads: int) -> Callable[[int], Callable[[int], None]]:
     def make(n: int) -> Callable[[int], None]:
-        from gimbal_gym.sb3 import GimbalVecEnv
+        from gimbal_gym.sb3 import GimbalSB3VecEnv
 
-        env = GimbalVecEnv(SCENARIO, num_envs=n, seed=0, num_threads=threads)
+        env = GimbalSB3VecEnv(SCENARIO, num_envs=n, seed=0, num_threads=threads)
         env.reset()
         actions = _actions(n, (2,), np.float32)
         return lambda k: env.step(actions[k % ACTION_BATCHES])
@@ -198,7 +198,7 @@ def rows() -> list[Row]:
         )
     out.append(Row("gimbal_gym single env (gym.make)", None, (1,), _gimbal_single))
     for t in THREADS:
-        out.append(Row("gimbal_gym SB3 GimbalVecEnv", t, NUM_ENVS, _sb3(t)))
+        out.append(Row("gimbal_gym SB3 GimbalSB3VecEnv", t, NUM_ENVS, _sb3(t)))
     out.append(Row("numpy RK4 1 ms (benchmarks/numpy_gimbal.py)", None, NUM_ENVS, _numpy_rk4))
     out.append(Row("Gymnasium CartPole vector env (numpy)", None, NUM_ENVS, _cartpole_vector))
     out.append(Row("Gymnasium SyncVectorEnv CartPole", None, NUM_ENVS, _cartpole_sync))

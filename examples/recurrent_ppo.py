@@ -12,11 +12,11 @@ import argparse
 import numpy as np
 from sb3_contrib import RecurrentPPO
 
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 
 def train(num_envs: int, timesteps: int, n_steps: int, seed: int, **overrides) -> RecurrentPPO:
-    venv = GimbalVecEnv(num_envs=num_envs, seed=seed, num_threads=1, **overrides)
+    venv = GimbalSB3VecEnv(num_envs=num_envs, seed=seed, num_threads=1, **overrides)
     model = RecurrentPPO(
         "MlpLstmPolicy",
         venv,

@@ -32,7 +32,7 @@ def main() -> None:
         batch_size=1024,
         command="python examples/train_agent.py",
     )
-    run(config)  # VecMonitor + VecNormalize(GimbalVecEnv), a tqdm bar, then the files
+    run(config)  # VecMonitor + VecNormalize(GimbalSB3VecEnv), a tqdm bar, then the files
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode
 
 from gimbal_gym import ENV_ID
 from gimbal_gym.policies import PID, PPC, rollout
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 THREADS = [1, 2, 7]
 SIZES = [300, 700]
@@ -52,7 +52,7 @@ def test_vector_env_with_python_policies_is_bitwise_identical(make_policy, mode)
 
 def test_sb3_vec_env_is_bitwise_identical_for_any_threads():
     def run(threads, seed):
-        venv = GimbalVecEnv(num_envs=SIZES[1], num_threads=threads, seed=seed, **SCENARIO)
+        venv = GimbalSB3VecEnv(num_envs=SIZES[1], num_threads=threads, seed=seed, **SCENARIO)
         obs = venv.reset()
         pid = PID()
         out = []

@@ -39,7 +39,7 @@ from gimbal_gym import (
 from gimbal_gym import metrics as gm
 from gimbal_gym.cli.main import main as cli_main
 from gimbal_gym.policies import PID, PPC, rollout
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*render_mode:UserWarning")
 
@@ -117,15 +117,15 @@ def advance_venv(venv: Any) -> Any:
     return _bits(obs), _bits(reward)
 
 
-def make_sb3() -> GimbalVecEnv:
-    venv = GimbalVecEnv("paper-step-dr", num_envs=N, seed=3, num_threads=1)
+def make_sb3() -> GimbalSB3VecEnv:
+    venv = GimbalSB3VecEnv("paper-step-dr", num_envs=N, seed=3, num_threads=1)
     venv.reset()
     for _ in range(5):
         venv.step(np.full((N, 2), 0.25, np.float32))
     return venv
 
 
-def advance_sb3(venv: GimbalVecEnv) -> Any:
+def advance_sb3(venv: GimbalSB3VecEnv) -> Any:
     obs, reward, *_ = venv.step(np.tile([0.1, -0.4], (N, 1)))
     return _bits(obs), _bits(reward)
 
@@ -668,21 +668,21 @@ CASES: list[tuple[str, str, Any, type, list[str]]] = [
     (
         "sb3 make num_envs 0",
         "none",
-        lambda _: GimbalVecEnv(num_envs=0),
+        lambda _: GimbalSB3VecEnv(num_envs=0),
         OutOfRangeError,
         ["num_envs"],
     ),
     (
         "sb3 make unknown key",
         "none",
-        lambda _: GimbalVecEnv(num_envs=2, perturbashun=0.1),
+        lambda _: GimbalSB3VecEnv(num_envs=2, perturbashun=0.1),
         UnknownNameError,
         ["perturbashun"],
     ),
     (
         "sb3 make u_max 0",
         "none",
-        lambda _: GimbalVecEnv(num_envs=2, u_max=0.0),
+        lambda _: GimbalSB3VecEnv(num_envs=2, u_max=0.0),
         ScenarioError,
         ["u_max"],
     ),
@@ -989,7 +989,7 @@ def test_lifecycle_errors():
     venv = mk_venv()
     with pytest.raises(ResetNeededError):
         venv.step(np.zeros((N, 2)))
-    sb3 = GimbalVecEnv(num_envs=N)
+    sb3 = GimbalSB3VecEnv(num_envs=N)
     with pytest.raises(ResetNeededError):
         sb3.step(np.zeros((N, 2)))
 
@@ -1044,7 +1044,7 @@ SCENARIO_FILES = [
 ENTRY_POINTS = {
     "GimbalEnv": lambda path: gym.make(ENV_ID, scenario=path),
     "GimbalVectorEnv": lambda path: mk_venv(scenario=path),
-    "GimbalVecEnv": lambda path: GimbalVecEnv(path, num_envs=2),
+    "GimbalSB3VecEnv": lambda path: GimbalSB3VecEnv(path, num_envs=2),
     "rollout": lambda path: rollout(PID(), path, num_envs=2),
 }
 
@@ -1201,7 +1201,7 @@ def test_two_threads_on_the_vector_envs_and_the_policies():
     ok = check_refusals(hammer(lambda: venv.step(a), attempts=40))
     assert np.allclose(venv.unwrapped.sim.time, ok * 1e-3)
 
-    sb3 = GimbalVecEnv(num_envs=BIG, num_threads=1, episode_seconds=60.0)
+    sb3 = GimbalSB3VecEnv(num_envs=BIG, num_threads=1, episode_seconds=60.0)
     sb3.reset()
     ok = check_refusals(hammer(lambda: sb3.step(a), attempts=40))
     assert np.allclose(sb3.sim.time, ok * 1e-3)
@@ -1221,7 +1221,7 @@ def test_two_threads_on_the_vector_envs_and_the_policies():
 
 
 def test_the_same_thread_may_nest_guarded_calls():
-    sb3 = GimbalVecEnv(num_envs=2)
+    sb3 = GimbalSB3VecEnv(num_envs=2)
     sb3.reset()
     sb3.step(np.zeros((2, 2)))  # step -> step_async + step_wait, all guarded
 

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from gimbal_gym import ENV_ID, Simulator
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 N, K = 6, 2
 
@@ -118,7 +118,7 @@ def test_vector_env_fault_of_one_instance_leaves_the_others_bitwise_identical(mo
 
 
 def test_sb3_vec_env_reports_faults_in_its_infos():
-    venv = GimbalVecEnv("paper-step", num_envs=2, seed=0, **{"yaw.L_a": 1e-300})
+    venv = GimbalSB3VecEnv("paper-step", num_envs=2, seed=0, **{"yaw.L_a": 1e-300})
     venv.reset()
     _, rewards, dones, infos = venv.step(np.ones((2, 2)))
     assert dones.all() and np.isfinite(rewards).all()

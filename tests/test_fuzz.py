@@ -23,7 +23,7 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, 
 
 from gimbal_gym import ENV_ID, GimbalError, PanicError
 from gimbal_gym.policies import PID
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 settings.register_profile(
     "gimbal-fuzz-long",
@@ -150,8 +150,8 @@ class SameStepVectorEnvMachine(VectorEnvMachine):
 class SB3Machine(RuleBasedStateMachine):
     def __init__(self):
         super().__init__()
-        self.env = GimbalVecEnv(num_envs=N, seed=1, **SCENARIO)
-        self.shadow = GimbalVecEnv(num_envs=N, seed=1, **SCENARIO)
+        self.env = GimbalSB3VecEnv(num_envs=N, seed=1, **SCENARIO)
+        self.shadow = GimbalSB3VecEnv(num_envs=N, seed=1, **SCENARIO)
         self.started = False
 
     @rule()

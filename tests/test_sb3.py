@@ -1,4 +1,4 @@
-"""Tests of gimbal_gym.sb3.GimbalVecEnv with stable-baselines3."""
+"""Tests of gimbal_gym.sb3.GimbalSB3VecEnv with stable-baselines3."""
 
 import subprocess
 import sys
@@ -15,7 +15,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
 from gimbal_gym import ClosedEnvironmentError, GimbalEnv, NonFiniteError, ResetNeededError
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 FAST = {"episode_seconds": 0.05}
 STAGGERED = {**FAST, "terminate_on_breach": True, "kappa1": 150.0, "gyro_noise": 0.01}
@@ -47,7 +47,7 @@ def test_sb3_check_env_passes_without_warnings(overrides, strict_warnings):
 
 
 def test_is_a_vec_env_with_sb3_spaces():
-    venv = GimbalVecEnv("paper-step-dr", num_envs=6, seed=0, **FAST)
+    venv = GimbalSB3VecEnv("paper-step-dr", num_envs=6, seed=0, **FAST)
     assert isinstance(venv, VecEnv)
     assert venv.num_envs == 6
     assert venv.observation_space.shape == (15,) and venv.observation_space.dtype == np.float32
@@ -82,7 +82,9 @@ def dummy_of_singles(num_envs, scenario, overrides):
 def test_equals_dummy_vec_env_of_single_envs(num_envs, seed):
     """Same observations, rewards, dones, terminal observations and TimeLimit flags as SB3's
     DummyVecEnv over single envs, bit for bit, across episode ends."""
-    ours = GimbalVecEnv("paper-sine-dr", num_envs=num_envs, seed=seed, num_threads=1, **STAGGERED)
+    ours = GimbalSB3VecEnv(
+        "paper-sine-dr", num_envs=num_envs, seed=seed, num_threads=1, **STAGGERED
+    )
     theirs = dummy_of_singles(num_envs, "paper-sine-dr", STAGGERED)
     theirs.seed(seed)
     assert bits(ours.reset()) == bits(theirs.reset())
@@ -108,8 +110,23 @@ def test_equals_dummy_vec_env_of_single_envs(num_envs, seed):
     assert done_count >= num_envs
 
 
+def test_old_name_warns_and_is_the_same_class():
+    import gimbal_gym.sb3
+
+    with pytest.warns(DeprecationWarning, match="GimbalSB3VecEnv"):
+        from gimbal_gym.sb3 import GimbalVecEnv
+    assert GimbalVecEnv is GimbalSB3VecEnv
+    old = GimbalVecEnv("paper-step-dr", num_envs=2, seed=5, **FAST)
+    new = GimbalSB3VecEnv("paper-step-dr", num_envs=2, seed=5, **FAST)
+    actions = np.full((2, 2), 0.3, np.float32)
+    assert bits(old.reset()) == bits(new.reset())
+    assert bits(old.step(actions)[0]) == bits(new.step(actions)[0])
+    with pytest.raises(AttributeError, match="GimbalVecEnvv"):
+        gimbal_gym.sb3.GimbalVecEnvv  # noqa: B018  (a typo still fails)
+
+
 def test_terminal_observation_and_time_limit_flag():
-    venv = GimbalVecEnv("paper-step", num_envs=3, seed=0, **FAST)
+    venv = GimbalSB3VecEnv("paper-step", num_envs=3, seed=0, **FAST)
     t = venv.field_names.index("time")
     venv.reset()
     for _ in range(venv.episode_steps):
@@ -119,7 +136,7 @@ def test_terminal_observation_and_time_limit_flag():
         assert info["TimeLimit.truncated"] is True
         assert info["terminal_observation"][t] == np.float32(0.05)
         assert obs[i, t] == 0.0  # already the next episode's first observation
-    breach = GimbalVecEnv("paper-step", num_envs=2, seed=0, **FAST, terminate_on_breach=True)
+    breach = GimbalSB3VecEnv("paper-step", num_envs=2, seed=0, **FAST, terminate_on_breach=True)
     breach.reset()
     for _ in range(breach.episode_steps):
         _, _, dones, infos = breach.step(np.full((2, 2), -1.0))
@@ -134,8 +151,8 @@ def test_seed_applies_at_the_next_reset_as_in_sb3():
         venv.reset()
         return bits(venv.get_attr("back_emf")[0]), bits(venv.step_info["back_emf"])
 
-    a = GimbalVecEnv("paper-step-dr", num_envs=4, seed=3)
-    b = GimbalVecEnv("paper-step-dr", num_envs=4)
+    a = GimbalSB3VecEnv("paper-step-dr", num_envs=4, seed=3)
+    b = GimbalSB3VecEnv("paper-step-dr", num_envs=4)
     assert b.seed(3) == [3, 4, 5, 6]
     first = episode_scales(a)
     assert episode_scales(b) == first
@@ -148,7 +165,7 @@ def test_seed_applies_at_the_next_reset_as_in_sb3():
 
 
 def test_get_attr_set_attr_env_method_env_is_wrapped():
-    venv = GimbalVecEnv("paper-step-dr", num_envs=4, seed=0, **FAST)
+    venv = GimbalSB3VecEnv("paper-step-dr", num_envs=4, seed=0, **FAST)
     venv.reset()
     venv.step(np.full((4, 2), 0.2))
     assert venv.get_attr("render_mode") == [None] * 4
@@ -189,7 +206,7 @@ def test_get_attr_set_attr_env_method_env_is_wrapped():
 
 
 def test_bad_actions_and_lifecycle():
-    venv = GimbalVecEnv("paper-step", num_envs=2, **FAST)
+    venv = GimbalSB3VecEnv("paper-step", num_envs=2, **FAST)
     with pytest.raises(ResetNeededError):
         venv.step(np.zeros((2, 2)))
     venv.reset()
@@ -206,7 +223,7 @@ def test_bad_actions_and_lifecycle():
 
 def test_vec_monitor_and_vec_normalize():
     venv = VecNormalize(
-        VecMonitor(GimbalVecEnv("paper-step-dr", num_envs=4, seed=0, **FAST)), gamma=0.99
+        VecMonitor(GimbalSB3VecEnv("paper-step-dr", num_envs=4, seed=0, **FAST)), gamma=0.99
     )
     obs = venv.reset()
     assert obs.shape == (4, 15) and np.isfinite(obs).all()
@@ -226,7 +243,7 @@ def test_vec_monitor_and_vec_normalize():
 
 
 def test_ppo_learns_briefly_on_the_batch():
-    venv = VecMonitor(GimbalVecEnv("paper-step-dr", num_envs=8, seed=0, num_threads=1, **FAST))
+    venv = VecMonitor(GimbalSB3VecEnv("paper-step-dr", num_envs=8, seed=0, num_threads=1, **FAST))
     model = PPO(
         "MlpPolicy",
         venv,
@@ -263,7 +280,7 @@ def mean_episode_cost(venv, policy, episodes_per_env=1):
 def test_ppo_lowers_the_episode_cost_against_zero_action(record_property):
     overrides = {"episode_seconds": 0.5}
     train = VecNormalize(
-        GimbalVecEnv("paper-step", num_envs=16, seed=0, **overrides), norm_reward=False
+        GimbalSB3VecEnv("paper-step", num_envs=16, seed=0, **overrides), norm_reward=False
     )
     model = PPO(
         "MlpPolicy",
@@ -279,7 +296,7 @@ def test_ppo_lowers_the_episode_cost_against_zero_action(record_property):
     )
     model.learn(total_timesteps=120_000)
     train.training = False
-    evaluate = GimbalVecEnv("paper-step", num_envs=16, seed=100, **overrides)
+    evaluate = GimbalSB3VecEnv("paper-step", num_envs=16, seed=100, **overrides)
     zero = mean_episode_cost(evaluate, lambda obs: np.zeros((len(obs), 2), np.float32))
     evaluate.seed(100)
     learned = mean_episode_cost(

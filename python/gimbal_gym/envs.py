@@ -28,6 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from gimbal_gym._common import SEED_END, as_actions, exclusive, new_batch, seed_value
 from gimbal_gym._core import (
     ClosedEnvironmentError,
     DTypeError,
@@ -39,7 +40,6 @@ from gimbal_gym._core import (
     SimulatorView,
     UnknownNameError,
 )
-from gimbal_gym._guard import exclusive
 from gimbal_gym.scope import Scope, Window
 
 __all__ = [
@@ -70,7 +70,6 @@ SCENARIO_DIRS = tuple(d for d in (_PACKAGE_SCENARIOS, _REPO_SCENARIOS) if d.is_d
 source checkout."""
 
 _F32_MAX = float(np.finfo(np.float32).max)
-_U64 = 2**64
 
 
 def scenario_names() -> list[str]:
@@ -138,25 +137,6 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
-def _new_batch(
-    scenario: str | os.PathLike[str],
-    overrides: dict[str, Any],
-    num_envs: int,
-    num_threads: int | None,
-    autoreset: str,
-) -> EnvBatch:
-    # Unseeded environments are random, as in Gymnasium; reset(seed=...) reseeds.
-    seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
-    return EnvBatch(
-        load_scenario(scenario),
-        overrides,
-        num_envs=num_envs,
-        num_threads=num_threads,
-        autoreset=autoreset,
-        seed=seed,
-    )
-
-
 RENDER_MODES = ["rgb_array", "human"]
 """The class's ``metadata["render_modes"]``: the scope picture of :mod:`gimbal_gym.scope`,
 as an array or in a window. An instance's metadata lists "human" only where a window can
@@ -207,24 +187,6 @@ def _record(scope: Scope, batch: EnvBatch, fields: list[int]) -> None:
         obs[:, fields[1:]] * (scope.u_max or 1.0),
         sim.relative_rate[:k] - sim.rate[:k],
     )
-
-
-def _seed_value(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise DTypeError(f"seed: expected an int in [0, 2**64) or None, got {seed!r}")
-    if not 0 <= int(seed) < _U64:
-        raise OutOfRangeError(f"seed: must be in [0, 2**64), got {seed}")
-    return int(seed)
-
-
-def _as_actions(actions: Any) -> NDArray[np.floating[Any]]:
-    """float32/float64 arrays as they are; other real arrays and array-likes as float64."""
-    a = np.asarray(actions)
-    if a.dtype == np.float64 or a.dtype == np.float32:
-        return a
-    if a.dtype.kind in "biu":
-        return a.astype(np.float64)
-    raise DTypeError(f"actions: expected real numbers, got a {a.dtype} array of shape {a.shape}")
 
 
 class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -341,7 +303,9 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
-        self._batch: EnvBatch | None = _new_batch(scenario, overrides, 1, num_threads, "next_step")
+        self._batch: EnvBatch | None = new_batch(
+            load_scenario(scenario), overrides, 1, num_threads, "next_step"
+        )
         batch = self._batch
         self.render_mode = render_mode
         self._scope = _scope(render_mode, batch, 1)
@@ -392,12 +356,12 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         env derives its seed from ``self.np_random``). ``options`` are ignored."""
         batch = self._live()
         if seed is not None:
-            _seed_value(seed)  # checked before gymnasium's own seeding sees it
+            seed_value(seed)  # checked before gymnasium's own seeding sees it
         super().reset(seed=seed)
         if seed is not None:
-            seeds: NDArray[np.uint64] | None = np.array([_seed_value(seed)], dtype=np.uint64)
+            seeds: NDArray[np.uint64] | None = np.array([seed_value(seed)], dtype=np.uint64)
         elif not self._seeded:
-            seeds = self.np_random.integers(0, _U64, size=1, dtype=np.uint64)
+            seeds = self.np_random.integers(0, SEED_END, size=1, dtype=np.uint64)
         else:
             seeds = None
         batch.reset(seeds=seeds)
@@ -538,8 +502,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         # DISABLED runs the batch in next-step mode and never steps it while an instance
         # is ended, so the batch's own autoreset never fires.
         autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
-        self._batch: EnvBatch | None = _new_batch(
-            scenario, overrides, num_envs, num_threads, autoreset
+        self._batch: EnvBatch | None = new_batch(
+            load_scenario(scenario), overrides, num_envs, num_threads, autoreset
         )
         batch = self._batch
         if isinstance(render_instances, bool) or not isinstance(render_instances, int):
@@ -614,8 +578,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         if seed is None:
             batch.reset(seeds=None, mask=mask)
         elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            base = _seed_value(seed)
-            _seed_value(base + n - 1)
+            base = seed_value(seed)
+            seed_value(base + n - 1)
             super().reset(seed=base)
             batch.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(base), mask=mask)
         else:
@@ -630,7 +594,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                     f"seed: a list of seeds must have num_envs = {n} entries, got {len(seeds)}"
                 )
             given = np.array([s is not None for s in seeds])
-            values = np.array([0 if s is None else _seed_value(s) for s in seeds], dtype=np.uint64)
+            values = np.array([0 if s is None else seed_value(s) for s in seeds], dtype=np.uint64)
             everywhere = np.ones(n, dtype=bool) if mask is None else mask
             if np.any(given & everywhere):
                 batch.reset(seeds=values, mask=given & everywhere)
@@ -699,7 +663,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 f"{np.flatnonzero(self._autoreset).tolist()} ended; restart them with "
                 'reset(options={"reset_mask": terminations | truncations}) before step()'
             )
-        batch.step(_as_actions(actions))
+        batch.step(as_actions(actions))
         if self._scope is not None:
             _record(self._scope, batch, self._scope_fields)
             if self.render_mode == "human":

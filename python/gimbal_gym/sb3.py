@@ -3,9 +3,9 @@
 ::
 
     from stable_baselines3 import PPO
-    from gimbal_gym.sb3 import GimbalVecEnv
+    from gimbal_gym.sb3 import GimbalSB3VecEnv
 
-    venv = GimbalVecEnv(scenario="paper-step", num_envs=64, seed=0, perturbation=0.5)
+    venv = GimbalSB3VecEnv(scenario="paper-step", num_envs=64, seed=0, perturbation=0.5)
     PPO("MlpPolicy", venv).learn(100_000)
 
 Importing this module imports stable_baselines3 (and so torch); ``import gimbal_gym`` does
@@ -15,6 +15,7 @@ not import it.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -28,34 +29,25 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from gimbal_gym._common import as_actions, exclusive, new_batch, seed_value
 from gimbal_gym._core import ClosedEnvironmentError, EnvBatch, ResetNeededError, SimulatorView
-from gimbal_gym._guard import exclusive
 from gimbal_gym.envs import (
     SCALE_NAMES,
-    _as_actions,
-    _new_batch,
-    _seed_value,
+    STEP_INFO_KEYS,
     action_space,
+    load_scenario,
     observation_space,
 )
 
-__all__ = ["GimbalVecEnv"]
+__all__ = ["GimbalSB3VecEnv"]
 
 # Per-instance values that get_attr reads from the batch.
-_PER_ENV = (
-    "seed",
-    "episode",
-    "cost",
-    "normalized_error",
-    "breach",
-    "numerical_fault",
-    *SCALE_NAMES,
-)
-_STEP_SIGNALS = ("cost", "normalized_error", "breach", "numerical_fault", *SCALE_NAMES)
+_STEP_SIGNALS = (*STEP_INFO_KEYS, *SCALE_NAMES)
+_PER_ENV = ("seed", "episode", *_STEP_SIGNALS)
 _METHODS = ("reset", "get_wrapper_attr", "has_wrapper_attr")
 
 
-class GimbalVecEnv(VecEnv):
+class GimbalSB3VecEnv(VecEnv):
     """``num_envs`` gimbals as one SB3 ``VecEnv``; each step is one call into Rust.
 
     Args:
@@ -91,8 +83,8 @@ class GimbalVecEnv(VecEnv):
         num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
-        self._batch: EnvBatch | None = _new_batch(
-            scenario, overrides, num_envs, num_threads, "same_step"
+        self._batch: EnvBatch | None = new_batch(
+            load_scenario(scenario), overrides, num_envs, num_threads, "same_step"
         )
         batch = self._batch
         self.field_names: list[str] = batch.field_names
@@ -143,13 +135,13 @@ class GimbalVecEnv(VecEnv):
 
     def _live(self) -> EnvBatch:
         if self._batch is None:
-            raise ClosedEnvironmentError("this GimbalVecEnv is closed")
+            raise ClosedEnvironmentError("this GimbalSB3VecEnv is closed")
         return self._batch
 
     def _reset_instances(self, seeds: Sequence[int | None], mask: NDArray[np.bool_] | None) -> None:
         batch = self._live()
         given = np.array([s is not None for s in seeds], dtype=bool)
-        values = np.array([0 if s is None else _seed_value(s) for s in seeds], dtype=np.uint64)
+        values = np.array([0 if s is None else seed_value(s) for s in seeds], dtype=np.uint64)
         where = np.ones(self.num_envs, dtype=bool) if mask is None else mask
         if given.all() and mask is None:
             batch.reset(seeds=values)
@@ -193,7 +185,7 @@ class GimbalVecEnv(VecEnv):
         actions, self._actions = self._actions, None
         if actions is None:
             raise ResetNeededError("step_wait() needs step_async(actions) first")
-        batch.step(_as_actions(actions))
+        batch.step(as_actions(actions))
         time_limit = self._truncated & ~self._terminated
         infos: list[dict[str, Any]] = [
             {"cost": c, "TimeLimit.truncated": t}
@@ -249,7 +241,7 @@ class GimbalVecEnv(VecEnv):
         """
         if attr_name in _PER_ENV or isinstance(getattr(type(self), attr_name, None), property):
             raise AttributeError(
-                f"{attr_name!r} is read-only on GimbalVecEnv (the scenario is fixed at "
+                f"{attr_name!r} is read-only on GimbalSB3VecEnv (the scenario is fixed at "
                 "construction; create a new env to change it)"
             )
         for i in self._get_indices(indices):
@@ -276,7 +268,7 @@ class GimbalVecEnv(VecEnv):
         if method_name == "reset":
             seed = method_kwargs.get("seed", method_args[0] if method_args else None)
             # Like calling reset(seed=seed) on each selected instance.
-            seeds: list[int | None] = [None if seed is None else _seed_value(seed)] * self.num_envs
+            seeds: list[int | None] = [None if seed is None else seed_value(seed)] * self.num_envs
             mask = np.zeros(self.num_envs, dtype=bool)
             mask[idx] = True
             self._reset_instances(seeds, mask)
@@ -295,7 +287,7 @@ class GimbalVecEnv(VecEnv):
                 return [False] * len(idx)
             return [True] * len(idx)
         raise AttributeError(
-            f"GimbalVecEnv.env_method supports {', '.join(map(repr, _METHODS))}, "
+            f"GimbalSB3VecEnv.env_method supports {', '.join(map(repr, _METHODS))}, "
             f"not {method_name!r}: its instances live in one Rust batch"
         )
 
@@ -307,9 +299,21 @@ class GimbalVecEnv(VecEnv):
         return [False] * len(list(self._get_indices(indices)))
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        raise NotImplementedError("GimbalVecEnv does not render (there is no image to get)")
+        raise NotImplementedError("GimbalSB3VecEnv does not render (there is no image to get)")
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
         raise NotImplementedError(
-            "GimbalVecEnv does not render; plot venv.sim.rate or the observations instead"
+            "GimbalSB3VecEnv does not render; plot venv.sim.rate or the observations instead"
         )
+
+
+def __getattr__(name: str) -> Any:
+    # The old name of GimbalSB3VecEnv: too close to Gymnasium's GimbalVectorEnv.
+    if name == "GimbalVecEnv":
+        warnings.warn(
+            "gimbal_gym.sb3.GimbalVecEnv is deprecated; use gimbal_gym.sb3.GimbalSB3VecEnv",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return GimbalSB3VecEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,8 +1,8 @@
-"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalVecEnv`.
+"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`.
 
     gimbal-gym train --algo ppo --scenario paper-step-dr --timesteps 1000000 --out DIR
 
-The batch is ``VecNormalize(VecMonitor(GimbalVecEnv(...)))``: observations are normalized
+The batch is ``VecNormalize(VecMonitor(GimbalSB3VecEnv(...)))``: observations are normalized
 with running statistics (rates, torques and the envelope bound span orders of magnitude;
 time runs to 5 s), rewards are left as they are by default (the envelope reward is already
 in [-effort_penalty, 1]). ``DIR`` receives:
@@ -262,14 +262,14 @@ def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = 
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from gimbal_gym.sb3 import GimbalVecEnv
+    from gimbal_gym.sb3 import GimbalSB3VecEnv
 
     out = Path(config.out)
     torch_threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     try:
         env: Any = VecMonitor(
-            GimbalVecEnv(
+            GimbalSB3VecEnv(
                 config.scenario,
                 num_envs=config.num_envs,
                 seed=config.seed,
@@ -368,7 +368,7 @@ def add_train(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "train",
         help="train a stable-baselines3 agent (PPO or SAC) on the batched environment",
-        description="Train PPO or SAC on GimbalVecEnv (VecMonitor, VecNormalize of the "
+        description="Train PPO or SAC on GimbalSB3VecEnv (VecMonitor, VecNormalize of the "
         "observations) and write model.zip, vecnormalize.pkl, train.json (the exact command "
         "and settings) and learning_curve.png/.csv into --out.",
     )
