@@ -1,9 +1,12 @@
-"""What the subcommands share: argument types and the check for optional packages."""
+"""What the subcommands share: argument types, the check for optional packages, the
+progress bar and the matplotlib set-up."""
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+from collections.abc import Callable
+from typing import Any
 
 from gimbal_gym.cli.settings import SettingsError
 
@@ -32,3 +35,24 @@ def positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
     return value
+
+
+def progress_bar(show: bool) -> Callable[..., Any] | None:
+    """``tqdm.tqdm`` (the ``progress`` argument of the commands' ``run``), or None when
+    ``show`` is false (``--no-progress``)."""
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend: the commands write PNG files and never open
+    a window (they run on headless machines and Ray workers)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import require
+from gimbal_gym.cli._common import positive_int, progress_bar, pyplot, require
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -250,18 +250,9 @@ def markdown_table(
     return "\n".join(lines)
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_rate_error(results: Sequence[PolicyResult], config: EvaluateConfig, path: Path) -> None:
     """Median and 5-95 % band of e1 of every policy, transient and the rest."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8))
     first = results[0].band
     t, bound = first["time"], first["bound"]
@@ -301,7 +292,7 @@ def plot_rate_error(results: Sequence[PolicyResult], config: EvaluateConfig, pat
 
 def plot_distributions(results: Sequence[PolicyResult], config: EvaluateConfig, path: Path) -> None:
     """Box plots over instances and axes of six metrics, one panel each."""
-    plt = _pyplot()
+    plt = pyplot()
     keys = (
         "rmse",
         "itae",
@@ -366,10 +357,10 @@ def add_evaluate(subparsers: Any) -> None:
         metavar="KEY=VALUE",
         help="scenario override (repeatable), e.g. --set perturbation=0.3",
     )
-    p.add_argument("--num-envs", type=_positive_int, default=1000, help="instances per batch")
-    p.add_argument("--episodes", type=_positive_int, default=1, help="batches (episodes each)")
+    p.add_argument("--num-envs", type=positive_int, default=1000, help="instances per batch")
+    p.add_argument("--episodes", type=positive_int, default=1, help="batches (episodes each)")
     p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
-    p.add_argument("--num-threads", type=_positive_int, default=None, help="physics threads")
+    p.add_argument("--num-threads", type=positive_int, default=None, help="physics threads")
     p.add_argument(
         "--verify",
         action="store_true",
@@ -395,19 +386,7 @@ def add_evaluate(subparsers: Any) -> None:
             verify=args.verify,
             command="gimbal-gym " + shlex.join(args.argv),
         )
-        progress = None
-        if not args.no_progress:
-            from tqdm import tqdm
-
-            progress = tqdm
-        run(config, progress=progress)
+        run(config, progress=progress_bar(not args.no_progress))
         return 0
 
     p.set_defaults(handler=handler)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value

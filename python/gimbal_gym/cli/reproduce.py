@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import Simulator, __version__, _core
-from gimbal_gym.cli._common import positive_float, positive_int, require
+from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, pyplot, require
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, PID, PPC, Rollout, rollout
 
@@ -308,10 +308,7 @@ def write_tables(results: Sequence[Result], out: Path) -> str:
 
 def plot(results: Sequence[Result], out: Path) -> list[str]:
     """One PNG per experiment; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     names = []
     for exp_name in dict.fromkeys(r.experiment.name for r in results):
@@ -679,11 +676,6 @@ def add_reproduce(subparsers: Any) -> None:
 def reproduce(args: argparse.Namespace) -> int:
     if not args.no_plots:
         require("gimbal-gym reproduce", "reproduce", "matplotlib", instead="--no-plots")
-    progress: Callable[..., Any] | None = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        progress = tqdm
     report = run(
         args.out,
         num_envs=args.num_envs,
@@ -693,7 +685,7 @@ def reproduce(args: argparse.Namespace) -> int:
         num_threads=args.num_threads,
         plots=not args.no_plots,
         command="gimbal-gym " + shlex.join(args.argv),
-        progress=progress,
+        progress=progress_bar(not args.no_progress),
     )
     print(f"report: {report}")
     return 0

@@ -56,7 +56,7 @@ import numpy as np
 
 from gimbal_gym import __version__
 from gimbal_gym._core import GimbalError
-from gimbal_gym.cli._common import require
+from gimbal_gym.cli._common import positive_int, progress_bar, pyplot, require
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -474,10 +474,7 @@ def plot_sweep(
 ) -> None:
     """Heatmaps (two or more grid keys; mean over keys after the second) or curves with
     95 % CIs (one key) of the plotted metrics, every policy on the same color scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     keys = list(config.grid)
     labels = [s.label for s in specs]
@@ -607,12 +604,12 @@ def add_sweep(subparsers: Any) -> None:
         metavar="KEY=VALUE",
         help="scenario override applied to every cell (repeatable)",
     )
-    p.add_argument("--num-envs", type=_positive_int, default=1000, help="instances per batch")
-    p.add_argument("--episodes", type=_positive_int, default=1, help="batches per cell")
+    p.add_argument("--num-envs", type=positive_int, default=1000, help="instances per batch")
+    p.add_argument("--episodes", type=positive_int, default=1, help="batches per cell")
     p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
     p.add_argument(
         "--num-threads",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="physics threads per cell (default: all cores locally, 1 per Ray task)",
     )
@@ -646,19 +643,7 @@ def add_sweep(subparsers: Any) -> None:
             plots=not args.no_plots,
             command="gimbal-gym " + shlex.join(args.argv),
         )
-        progress = None
-        if not args.no_progress:
-            from tqdm import tqdm
-
-            progress = tqdm
-        run(config, progress=progress)
+        run(config, progress=progress_bar(not args.no_progress))
         return 0
 
     p.set_defaults(handler=handler)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value

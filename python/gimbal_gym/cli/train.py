@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import require
+from gimbal_gym.cli._common import positive_int, pyplot, require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
 
 __all__ = [
@@ -225,10 +225,7 @@ def _write_curve(episodes: list[tuple[int, float, int, float]], out: Path, title
         writer = csv.writer(f)
         writer.writerow(["timesteps", "episode_return", "episode_length", "episode_cost"])
         writer.writerows(episodes)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     if episodes:
@@ -374,7 +371,7 @@ def add_train(subparsers: Any) -> None:
     )
     p.add_argument("--algo", choices=ALGOS, required=True, help="the algorithm")
     p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
-    p.add_argument("--timesteps", type=_positive_int, required=True, help="environment steps")
+    p.add_argument("--timesteps", type=positive_int, required=True, help="environment steps")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(
         "--set",
@@ -384,17 +381,17 @@ def add_train(subparsers: Any) -> None:
         metavar="KEY=VALUE",
         help="scenario override (repeatable), e.g. --set perturbation=0.3",
     )
-    p.add_argument("--num-envs", type=_positive_int, default=16, help="instances per step")
+    p.add_argument("--num-envs", type=positive_int, default=16, help="instances per step")
     p.add_argument("--seed", type=int, default=0, help="seed (instance i: seed + i)")
-    p.add_argument("--num-threads", type=_positive_int, default=None, help="physics threads")
-    p.add_argument("--torch-threads", type=_positive_int, default=1, help="torch threads")
+    p.add_argument("--num-threads", type=positive_int, default=None, help="physics threads")
+    p.add_argument("--torch-threads", type=positive_int, default=1, help="torch threads")
     p.add_argument(
         "--net-arch", default="64,64", help="hidden layer sizes, comma-separated (default 64,64)"
     )
     p.add_argument("--learning-rate", type=float, default=1e-3)
     p.add_argument("--gamma", type=float, default=0.99, help="discount per 1 ms period")
-    p.add_argument("--n-steps", type=_positive_int, default=256, help="PPO steps per update")
-    p.add_argument("--batch-size", type=_positive_int, default=512, help="minibatch size")
+    p.add_argument("--n-steps", type=positive_int, default=256, help="PPO steps per update")
+    p.add_argument("--batch-size", type=positive_int, default=512, help="minibatch size")
     p.add_argument(
         "--log-std-init",
         type=float,
@@ -442,12 +439,3 @@ def add_train(subparsers: Any) -> None:
         return 0
 
     p.set_defaults(handler=handler)
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
