@@ -1,25 +1,16 @@
 """``gimbal-gym bench`` and its numpy baseline at tiny sizes (a smoke run, not a benchmark)."""
 
 import csv
-import importlib.util
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
+import gimbal_gym
+from gimbal_gym._bench import numpy_gimbal
 from gimbal_gym.cli.main import main
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _numpy_gimbal():
-    spec = importlib.util.spec_from_file_location(
-        "numpy_gimbal", ROOT / "benchmarks/numpy_gimbal.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["numpy_gimbal"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_bench_quick_writes_every_selected_row(tmp_path):
@@ -35,7 +26,7 @@ def test_bench_quick_writes_every_selected_row(tmp_path):
     assert names == {
         "gimbal_gym vector env (make_vec)",
         "gimbal_gym single env (gym.make)",
-        "numpy RK4 1 ms (benchmarks/numpy_gimbal.py)",
+        "numpy RK4 1 ms",
         "Gymnasium CartPole vector env (numpy)",
         "Gymnasium CartPole-v1 (gym.make)",
     }
@@ -55,7 +46,6 @@ def test_bench_quick_writes_every_selected_row(tmp_path):
 def test_numpy_baseline_is_the_same_plant():
     # From rest with full drive the torque rises at C_m k_PWM u_max / L_a (Table 1), less
     # the R_a / L_a decay over the first millisecond (~4 %).
-    numpy_gimbal = _numpy_gimbal()
     sim = numpy_gimbal.NumpyGimbal(3, perturbation=0.0)
     sim.amplitude[:] = 0.0
     obs, reward = sim.step(np.ones((3, 2)))
@@ -68,3 +58,31 @@ def test_numpy_baseline_is_the_same_plant():
     inertia = numpy_gimbal.J_L
     assert 0.5 / inertia <= sim.a.min() and sim.a.max() <= 1.5 / inertia
     assert sim.a.max() / sim.a.min() > 2.5
+
+
+def test_bench_runs_from_an_installed_package_without_the_checkout(tmp_path):
+    # The package alone, copied out of the source tree (links resolved, as in a wheel),
+    # imported first and run from elsewhere: no file of the checkout is reachable from it.
+    site = tmp_path / "site"
+    shutil.copytree(Path(gimbal_gym.__file__).parent, site / "gimbal_gym")
+    code = (
+        "import sys, gimbal_gym; from gimbal_gym.cli.main import main; "
+        "print(gimbal_gym.__file__); "
+        "sys.exit(main(['bench', '--quick', '--no-progress', '--only', 'numpy RK4', "
+        "'--out', 'out']))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(site), "PATH": ""},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.startswith(str(site / "gimbal_gym" / "__init__.py")), done.stdout
+    assert "no source checkout, so no criterion rows" in done.stderr
+    with open(tmp_path / "out" / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["implementation"] for r in rows} == {"numpy RK4 1 ms"}
+    assert len(rows) == 5

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym import GimbalError
+from gimbal_gym.cli._common import require
 
 
 def add_bench(subparsers: Any) -> None:
@@ -20,7 +20,8 @@ def add_bench(subparsers: Any) -> None:
         "env, the SB3 VecEnv, a numpy RK4 implementation of the same plant, Gymnasium's "
         "CartPole vector and sync envs, EnvPool's CartPole and the Rust kernels (criterion), "
         "at num_envs 1..16384 and 1 and 2 threads. Writes results.md, results.csv and "
-        "throughput.png into --out. Runs from a source checkout (code in benchmarks/).",
+        "throughput.png into --out. The criterion rows need a source checkout and cargo; "
+        "an installed package skips them.",
     )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--quick", action="store_true", help="tiny timing windows (a smoke run)")
@@ -38,21 +39,19 @@ def add_bench(subparsers: Any) -> None:
 
 
 def bench(args: argparse.Namespace) -> int:
-    import importlib.util
+    from gimbal_gym._bench import throughput
 
-    path = Path(__file__).resolve().parents[3] / "benchmarks" / "throughput.py"
-    if not path.is_file():
-        raise GimbalError(
-            f"gimbal-gym bench runs from a source checkout: {path} does not exist "
-            "(clone the repository and install it with `make dev`)"
-        )
-    spec = importlib.util.spec_from_file_location("gimbal_gym_throughput", path)
-    assert spec is not None and spec.loader is not None
-    throughput = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = throughput  # dataclasses look their module up there
-    spec.loader.exec_module(throughput)
-    args.out.mkdir(parents=True, exist_ok=True)
+    needs = {m for row in throughput.selected(args.only) for m in row.needs}
+    require("gimbal-gym bench", "bench", "matplotlib", *sorted(needs))
     kernel = not args.no_kernel
+    if kernel and throughput.checkout() is None:
+        print(
+            "gimbal-gym bench: no source checkout, so no criterion rows (they run "
+            "`cargo bench` in one)",
+            file=sys.stderr,
+        )
+        kernel = False
+    args.out.mkdir(parents=True, exist_ok=True)
     if args.no_progress:
         report = throughput.run(args.out, args.quick, kernel, args.only, lambda label: None)
     else:

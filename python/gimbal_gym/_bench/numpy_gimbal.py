@@ -1,11 +1,11 @@
 """The paper's two-axis gimbal written the way a user would in numpy: plain RK4 at 1 ms.
 
 This is the baseline of ``gimbal-gym bench`` (row "numpy RK4"): the same plant as
-``gimbal_gym`` (DESIGN.md section 1, Table 1, 50% perturbation of s_J, s_E, s_R per axis
+``gimbal_gym`` (docs/design.md section 1, Table 1, 50% perturbation of s_J, s_E, s_R per axis
 and instance, carrier disturbance A sin(omega t + phi)), stepped with one fixed RK4 step per
 1 ms control period and eq. 2 evaluated literally (sgn(0) = 0, no stick phase), plus the
 observation and envelope reward a task needs. It is what gimbal_gym's integrator replaces:
-the physics issue measures this scheme 0.6-30% off a converged solution, where the default
+this scheme measures 0.6-30% off a converged solution, where the default
 gimbal_gym integrator stays within 0.02%.
 """
 

@@ -6,16 +6,17 @@ cycled) for a fixed wall time per repeat, after a warm-up; the figure is the med
 repeats. All rows are measured in the same run, one after another, so they share the
 machine's state; the table says which machine it was.
 
-Rows (DESIGN.md section 6 and the throughput issue):
+Rows (the peers of docs/design.md section 6):
 
 * gimbal_gym vector env, ``gym.make_vec(..., vectorization_mode="vector_entry_point")``;
 * the same with PPC computed in Rust on each step's observation;
 * the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalSB3VecEnv``;
-* ``benchmarks/numpy_gimbal.py``: the same dynamics in numpy with plain RK4 at 1 ms;
+* :mod:`gimbal_gym._bench.numpy_gimbal`: the same dynamics in numpy with plain RK4 at 1 ms;
 * Gymnasium's numpy CartPole vector env, and SyncVectorEnv over CartPole-v1;
 * EnvPool's CartPole-v1 in sync mode with the same thread count;
 * the Rust kernels alone (criterion, ``cargo bench -p gimbal-core --bench step``):
   ``EnvBatch::step`` (the task step the Python API calls) and ``Batch::step`` (physics).
+  These need a source checkout and cargo; :func:`checkout` finds the checkout.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import platform
 import shutil
 import statistics
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import GimbalError
+from gimbal_gym.cli._common import pyplot
 
 NUM_ENVS = (1, 16, 256, 4096, 16384)
 THREADS = (1, 2)
@@ -53,6 +54,8 @@ class Row:
     num_envs: tuple[int, ...]
     make: Callable[[int], Callable[[int], None]]
     """num_envs -> a function that performs step k (k = 0, 1, ...)."""
+    needs: tuple[str, ...] = ()
+    """The optional modules the row imports."""
 
 
 def _gimbal_vector(
@@ -110,8 +113,7 @@ def _sb3(threads: int) -> Callable[[int], Callable[[int], None]]:
 
 
 def _numpy_rk4(n: int) -> Callable[[int], None]:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from numpy_gimbal import NumpyGimbal
+    from gimbal_gym._bench.numpy_gimbal import NumpyGimbal
 
     sim = NumpyGimbal(n)
     actions = _actions(n, (2,), np.float64)
@@ -198,13 +200,15 @@ def rows() -> list[Row]:
         )
     out.append(Row("gimbal_gym single env (gym.make)", None, (1,), _gimbal_single))
     for t in THREADS:
-        out.append(Row("gimbal_gym SB3 GimbalSB3VecEnv", t, NUM_ENVS, _sb3(t)))
-    out.append(Row("numpy RK4 1 ms (benchmarks/numpy_gimbal.py)", None, NUM_ENVS, _numpy_rk4))
+        out.append(
+            Row("gimbal_gym SB3 GimbalSB3VecEnv", t, NUM_ENVS, _sb3(t), ("stable_baselines3",))
+        )
+    out.append(Row("numpy RK4 1 ms", None, NUM_ENVS, _numpy_rk4))
     out.append(Row("Gymnasium CartPole vector env (numpy)", None, NUM_ENVS, _cartpole_vector))
     out.append(Row("Gymnasium SyncVectorEnv CartPole", None, NUM_ENVS, _cartpole_sync))
     out.append(Row("Gymnasium CartPole-v1 (gym.make)", None, (1,), _cartpole_single))
     for t in THREADS:
-        out.append(Row("EnvPool CartPole-v1 (sync)", t, NUM_ENVS, _envpool(t)))
+        out.append(Row("EnvPool CartPole-v1 (sync)", t, NUM_ENVS, _envpool(t), ("envpool",)))
     return out
 
 
@@ -230,10 +234,22 @@ def measure(step: Callable[[int], None], seconds: float, repeats: int) -> list[f
     return rates
 
 
+def checkout() -> Path | None:
+    """The root of the source checkout this package runs from (an editable install), or
+    None (an installed wheel): where the criterion benchmark is."""
+    root = Path(__file__).resolve().parents[3]
+    return root if (root / "crates/gimbal-core/benches/step.rs").is_file() else None
+
+
 def kernel_rows(quick: bool, progress: Callable[[str], None], log: Path) -> list[dict[str, Any]]:
-    """Runs the criterion groups ``env_step`` and ``batch_step`` (their output goes to
-    ``log``); one result per configuration."""
-    root = Path(__file__).resolve().parents[1]
+    """Runs the criterion groups ``env_step`` and ``batch_step`` of the source checkout
+    (their output goes to ``log``); one result per configuration."""
+    root = checkout()
+    if root is None:
+        raise GimbalError(
+            "the Rust kernel rows run criterion in a source checkout; this gimbal_gym is "
+            f"installed at {Path(__file__).resolve().parents[1]} (pass --no-kernel)"
+        )
     cargo = shutil.which("cargo")
     if cargo is None:
         raise GimbalError("the Rust kernel rows need cargo on PATH (or pass --no-kernel)")
@@ -291,10 +307,15 @@ def machine() -> str:
     return f"{model}, {cores} cores, {system}, Python {platform.python_version()}"
 
 
+def selected(only: Iterable[str] | None = None) -> list[Row]:
+    """The rows whose name contains one of ``only`` (all rows if None)."""
+    keep = None if only is None else list(only)
+    return [r for r in rows() if keep is None or any(s in r.name for s in keep)]
+
+
 def count(kernel: bool, only: Iterable[str] | None = None) -> int:
     """How many times :func:`run` calls ``progress``."""
-    selected = [r for r in rows() if only is None or any(s in r.name for s in only)]
-    return sum(len(r.num_envs) for r in selected) + int(kernel)
+    return sum(len(r.num_envs) for r in selected(only)) + int(kernel)
 
 
 def run(
@@ -311,9 +332,8 @@ def run(
     """
     out.mkdir(parents=True, exist_ok=True)
     seconds, repeats = (0.02, 2) if quick else (0.3, 5)
-    selected = [r for r in rows() if only is None or any(s in r.name for s in only)]
     results = []
-    for row in selected:
+    for row in selected(only):
         for n in row.num_envs:
             label = f"{row.name}" + (f", {row.threads} threads" if row.threads else "")
             progress(f"{label}, num_envs {n}")
@@ -365,11 +385,7 @@ def _si(x: float) -> str:
 
 def plot(results: list[dict[str, Any]], path: Path, header: str) -> None:
     """Log-log steps/s against num_envs, one line per implementation and thread count."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(12, 6.5))
     keys = list(dict.fromkeys((r["implementation"], r["threads"]) for r in results))
     colors = plt.get_cmap("tab20").colors
