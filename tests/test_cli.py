@@ -4,14 +4,12 @@ import csv
 import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 from gimbal_gym.cli.main import build_parser, main
 from gimbal_gym.policies import PID, PPC, default_gains
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_reproduce_writes_report_tables_and_plots(tmp_path):

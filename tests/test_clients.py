@@ -2,16 +2,16 @@
 (`examples/`): TorchRL, skrl, CleanRL's Gymnasium wrapper chain, sb3-contrib."""
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from gymnasium.vector import AutoresetMode
 
+from conftest import ROOT
 from gimbal_gym import GimbalVectorEnv
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = ROOT / "examples"
 sys.path.insert(0, str(EXAMPLES))
 
 import cleanrl_wrappers  # noqa: E402

@@ -1,7 +1,6 @@
 """Tests of the Gymnasium environments (gimbal_gym.envs) through their public API."""
 
 import math
-import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -13,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gimbal_gym
+from conftest import ROOT, bits
 from gimbal_gym import (
     ClosedEnvironmentError,
     DTypeError,
@@ -28,7 +28,7 @@ from gimbal_gym import (
 )
 from gimbal_gym.envs import SCALE_NAMES, STEP_INFO_KEYS, scenario_names
 
-REPO_ENVS = Path(__file__).resolve().parent.parent / "envs"
+REPO_ENVS = ROOT / "envs"
 FAST = {"episode_seconds": 0.05}  # 50 control periods per episode
 # Staggered episode ends: a fast-shrinking envelope that random actions breach at random
 # times, ending those episodes (terminated), plus the time limit (truncated).
@@ -64,12 +64,6 @@ def sync_of_singles(num_envs, scenario, overrides, mode):
     )
 
 
-def bits(a):
-    """The bytes of an array, so that equality is bitwise (and -0.0 != 0.0)."""
-    a = np.ascontiguousarray(a)
-    return a.dtype, a.shape, a.view(np.uint8).tobytes()
-
-
 def assert_identical(a, b, path="infos"):
     """Same structure, types, dtypes, shapes and bits (object arrays element by element)."""
     assert type(a) is type(b), path
@@ -94,13 +88,6 @@ def assert_identical(a, b, path="infos"):
 def random_actions(rng, num_envs):
     # Half of them outside [-1, 1]: clipping must agree too.
     return rng.uniform(-2.0, 2.0, (num_envs, 2)).astype(np.float32)
-
-
-@pytest.fixture
-def strict_warnings():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
 
 
 # --- registration, scenarios, spaces ---------------------------------------------------

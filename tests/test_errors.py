@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import gimbal_gym
+from conftest import bits
 from gimbal_gym import (
     ENV_ID,
     ClosedEnvironmentError,
@@ -49,11 +50,6 @@ SCALES = ("inv_inertia", "back_emf", "resistance")
 # --- the objects under test: how to make one, snapshot it and move it on ------------------
 
 
-def _bits(a: Any) -> Any:
-    a = np.asarray(a)
-    return (a.dtype.str, a.shape, a.tobytes())
-
-
 def make_sim() -> Simulator:
     sim = Simulator(N, num_threads=1)
     sim.perturb(0.5, 7)
@@ -67,9 +63,9 @@ def make_sim() -> Simulator:
 
 def snap_sim(sim: Simulator) -> Any:
     return [
-        *(_bits(getattr(sim, k)) for k in ("rate", "torque", "relative_rate", "time")),
-        _bits(sim.friction_mode),
-        *(_bits(sim.param_scale(k)) for k in SCALES),
+        *(bits(getattr(sim, k)) for k in ("rate", "torque", "relative_rate", "time")),
+        bits(sim.friction_mode),
+        *(bits(sim.param_scale(k)) for k in SCALES),
         sim.u_max,
         sim.plant_params(0),
         sim.plant_params(1),
@@ -89,8 +85,8 @@ def make_env() -> Any:
 
 
 def snap_plant(sim: Any) -> Any:
-    return [_bits(getattr(sim, k)) for k in ("rate", "torque", "relative_rate", "time")] + [
-        _bits(sim.param_scale(k)) for k in SCALES
+    return [bits(getattr(sim, k)) for k in ("rate", "torque", "relative_rate", "time")] + [
+        bits(sim.param_scale(k)) for k in SCALES
     ]
 
 
@@ -99,7 +95,7 @@ def snap_env(env: Any) -> Any:
 
 
 def advance_env(env: Any) -> Any:
-    return _bits(env.step(np.array([0.1, 0.2], np.float32))[0])
+    return bits(env.step(np.array([0.1, 0.2], np.float32))[0])
 
 
 def make_venv() -> Any:
@@ -114,7 +110,7 @@ def make_venv() -> Any:
 
 def advance_venv(venv: Any) -> Any:
     obs, reward, *_ = venv.step(np.tile([0.1, -0.4], (N, 1)))
-    return _bits(obs), _bits(reward)
+    return bits(obs), bits(reward)
 
 
 def make_sb3() -> GimbalSB3VecEnv:
@@ -127,7 +123,7 @@ def make_sb3() -> GimbalSB3VecEnv:
 
 def advance_sb3(venv: GimbalSB3VecEnv) -> Any:
     obs, reward, *_ = venv.step(np.tile([0.1, -0.4], (N, 1)))
-    return _bits(obs), _bits(reward)
+    return bits(obs), bits(reward)
 
 
 OBS = np.random.default_rng(1).uniform(-0.5, 0.5, (N, 15)).astype(np.float32)
@@ -142,11 +138,11 @@ def make_pid() -> PID:
 
 
 def snap_pid(pid: PID) -> Any:
-    return [_bits(pid.core.integral), pid.params]
+    return [bits(pid.core.integral), pid.params]
 
 
 def advance_pid(pid: PID) -> Any:
-    return _bits(pid(OBS))
+    return bits(pid(OBS))
 
 
 def make_ppc() -> PPC:
@@ -154,7 +150,7 @@ def make_ppc() -> PPC:
 
 
 def snap_ppc(ppc: PPC) -> Any:
-    return [ppc.params, _bits(ppc(OBS))]
+    return [ppc.params, bits(ppc(OBS))]
 
 
 @dataclass
@@ -170,7 +166,7 @@ KINDS = {
     "venv": Kind(make_venv, lambda v: snap_plant(v.unwrapped.sim), advance_venv),
     "sb3": Kind(make_sb3, lambda v: snap_plant(v.sim), advance_sb3),
     "pid": Kind(make_pid, snap_pid, advance_pid),
-    "ppc": Kind(make_ppc, snap_ppc, lambda p: _bits(p(OBS))),
+    "ppc": Kind(make_ppc, snap_ppc, lambda p: bits(p(OBS))),
     "none": Kind(lambda: None, lambda _: None, lambda _: None),
 }
 
@@ -915,7 +911,7 @@ def test_out_of_range_actions_are_clipped_exactly_like_the_bounds():
         out = []
         for _ in range(20):
             obs, reward, *_ = venv.step(action)
-            out.append((_bits(obs), _bits(reward)))
+            out.append((bits(obs), bits(reward)))
         return out
 
     big = np.tile([7.0, -1e30], (N, 1))
@@ -952,7 +948,7 @@ def test_any_layout_of_a_valid_array_gives_the_same_steps(layout):
         for v in volts:
             sim.step(arrange(v))
             obs, *_ = venv.step(arrange(v / 4).astype(np.float32))
-            out.append((_bits(sim.rate), _bits(sim.torque), _bits(obs)))
+            out.append((bits(sim.rate), bits(sim.torque), bits(obs)))
         return out
 
     assert run(arrange) == run(lambda v: v)
@@ -965,7 +961,7 @@ def test_reversed_and_read_only_masks_seeds_and_observations_work():
     assert (sim.time[[0, 2]] == 0).all() and (sim.time[[1, 3]] > 0).all()
     ppc = PPC()
     obs = read_only(OBS)
-    assert _bits(ppc(obs)) == _bits(ppc(np.asfortranarray(OBS)))
+    assert bits(ppc(obs)) == bits(ppc(np.asfortranarray(OBS)))
     sim.perturb(0.5, 1, episode=read_only(np.arange(N)), mask=read_only(np.ones(N, bool)))
 
 
@@ -1190,8 +1186,8 @@ def test_two_threads_stepping_one_simulator():
     twin = Simulator(BIG, num_threads=1)
     for _ in range(ok):
         twin.step(v)
-    assert _bits(sim.time) == _bits(twin.time)
-    assert _bits(sim.rate) == _bits(twin.rate) and _bits(sim.torque) == _bits(twin.torque)
+    assert bits(sim.time) == bits(twin.time)
+    assert bits(sim.rate) == bits(twin.rate) and bits(sim.torque) == bits(twin.torque)
 
 
 def test_two_threads_on_the_vector_envs_and_the_policies():

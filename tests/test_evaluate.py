@@ -4,11 +4,11 @@ import csv
 import json
 import math
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import ROOT
 from gimbal_gym import ScenarioError, UnknownNameError
 from gimbal_gym.agents import AgentError, load_agent, python_rollout
 from gimbal_gym.cli.comparison import instance_seeds, parse_policy
@@ -19,7 +19,6 @@ from gimbal_gym.cli.settings import SettingsError, parse_overrides
 from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
 from gimbal_gym.policies import PID, PPC, rollout
 
-ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"
 SIGNALS = ("rate_error", "reference", "rate", "voltage", "carrier_rate")
 

@@ -7,14 +7,11 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
+from conftest import bits
 from gimbal_gym import ENV_ID, Simulator
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 N, K = 6, 2
-
-
-def bits(a):
-    return np.ascontiguousarray(a).view(np.uint8).tobytes()
 
 
 def test_absurd_plant_params_are_reported_and_reset_never_nan():

@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
+from conftest import bits
 from gimbal_gym import ENV_ID, GimbalError, PanicError
 from gimbal_gym.policies import PID
 from gimbal_gym.sb3 import GimbalSB3VecEnv
@@ -81,10 +82,6 @@ def actions(draw, n=N):
         a = wide[:, ::2]
         a.flags.writeable = False
     return a
-
-
-def bits(*arrays):
-    return [np.ascontiguousarray(a).tobytes() for a in arrays]
 
 
 def expect_documented(error):

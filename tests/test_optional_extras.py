@@ -3,11 +3,11 @@ status 2 and no traceback (tested with the package hidden from the import system
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import ROOT
+
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"
 
 HIDE_AND_RUN = """

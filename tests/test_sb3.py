@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -14,23 +13,12 @@ from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
+from conftest import bits
 from gimbal_gym import ClosedEnvironmentError, GimbalEnv, NonFiniteError, ResetNeededError
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 FAST = {"episode_seconds": 0.05}
 STAGGERED = {**FAST, "terminate_on_breach": True, "kappa1": 150.0, "gyro_noise": 0.01}
-
-
-def bits(a):
-    a = np.ascontiguousarray(a)
-    return a.dtype, a.shape, a.view(np.uint8).tobytes()
-
-
-@pytest.fixture
-def strict_warnings():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
 
 
 def test_import_gimbal_gym_does_not_import_torch():

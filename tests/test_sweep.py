@@ -2,12 +2,12 @@
 
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import gimbal_gym.cli.sweep as sweep_module
+from conftest import ROOT
 from gimbal_gym import ScenarioError, UnknownNameError
 from gimbal_gym.cli.comparison import instance_seeds
 from gimbal_gym.cli.main import main
@@ -17,7 +17,6 @@ from gimbal_gym.cli.sweep import SweepConfig, parse_grid
 from gimbal_gym.cli.sweep import run as sweep
 from gimbal_gym.policies import PID, rollout
 
-ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"
 TINY = {"episode_seconds": 0.6}
 GRID = {"perturbation": [0.0, 0.5], "disturbance_omega": [3.0, 30.0]}
