@@ -2,7 +2,7 @@
 #
 #   make demo   set up .venv, build the release extension, run python -m gimbal_gym.tools.demo
 #               (throughput) and gimbal-gym reproduce (the paper's experiments, out/reproduce)
-#   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check and pytest
+#   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check, mypy and pytest
 #   make dev    set up and (re)build the extension only
 #   make bench  set up, then gimbal-gym bench --out out/bench (throughput vs the peers, ~6 min)
 #   make clean  remove .venv and the built extension (cargo clean removes target/)
@@ -63,6 +63,7 @@ test: $(EXTENSION)
 	"$(VENV)/bin/ruff" check $(PY_DIRS)
 	"$(VENV)/bin/ruff" format --check $(PY_DIRS)
 	"$(PYTHON)" -m mypy.stubtest gimbal_gym._core
+	"$(PYTHON)" -m mypy
 	"$(PYTHON)" -m pytest tests -q
 
 clean:

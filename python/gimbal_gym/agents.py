@@ -202,12 +202,19 @@ class Agent:
 def _load_model(files: AgentFiles) -> tuple[Any, str]:
     try:
         from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+        from stable_baselines3.common.base_class import BaseAlgorithm
         from stable_baselines3.common.save_util import load_from_zip_file
     except ImportError as e:  # pragma: no cover - stable-baselines3 is a dev requirement
         raise AgentError(
             "sb3 agents need stable-baselines3 and torch: pip install 'gimbal-gym[sb3]'"
         ) from e
-    classes = {"PPO": PPO, "SAC": SAC, "TD3": TD3, "A2C": A2C, "DDPG": DDPG}
+    classes: dict[str, type[BaseAlgorithm]] = {
+        "PPO": PPO,
+        "SAC": SAC,
+        "TD3": TD3,
+        "A2C": A2C,
+        "DDPG": DDPG,
+    }
     try:
         data, _, _ = load_from_zip_file(io.BytesIO(files.model), device="cpu")
     except Exception as e:

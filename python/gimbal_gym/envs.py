@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -105,7 +105,7 @@ def load_scenario(scenario: str | os.PathLike[str]) -> str:
     return _scenario_file(scenario).read_text(encoding="utf-8")
 
 
-def observation_space(batch: EnvBatch) -> spaces.Box:
+def observation_space(batch: EnvBatch) -> spaces.Box[np.float32]:
     """The float32 Box of one observation of ``batch``.
 
     Previous actions are in [-1, 1], time in [0, episode_seconds + dt], the envelope
@@ -132,7 +132,7 @@ def observation_space(batch: EnvBatch) -> spaces.Box:
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
 
 
-def action_space() -> spaces.Box:
+def action_space() -> spaces.Box[np.float32]:
     """Normalized voltages of pitch and yaw, [-1, 1]^2 (times u_max volts)."""
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
@@ -293,7 +293,8 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             after the episode ended / any use after ``close``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": RENDER_MODES, "render_fps": 1000}
+    # Gymnasium declares metadata an instance attribute, so it cannot be a ClassVar here.
+    metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": 1000}  # noqa: RUF012
 
     def __init__(
         self,
@@ -471,7 +472,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
     ``Simulator``-like view of the plant state.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {  # noqa: RUF012  (as in GimbalEnv)
         "render_modes": RENDER_MODES,
         "render_fps": 1000,
         "autoreset_mode": AutoresetMode.NEXT_STEP,

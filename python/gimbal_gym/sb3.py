@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -153,7 +153,7 @@ class GimbalSB3VecEnv(VecEnv):
             if (~given & where).any():
                 batch.reset(mask=~given & where)
 
-    def _scale_infos(self, indices: Sequence[int]) -> list[dict[str, Any]]:
+    def _scale_infos(self, indices: Iterable[int | np.integer[Any]]) -> list[dict[str, Any]]:
         return [{name: self._views[name][i].copy() for name in SCALE_NAMES} for i in indices]
 
     @exclusive
@@ -272,13 +272,14 @@ class GimbalSB3VecEnv(VecEnv):
             mask = np.zeros(self.num_envs, dtype=bool)
             mask[idx] = True
             self._reset_instances(seeds, mask)
-            self._started = self._started or mask.all()
+            self._started = self._started or bool(mask.all())
             infos = self._scale_infos(idx)
             for i, info in zip(idx, infos, strict=True):
                 self.reset_infos[i] = info
             return [(self._obs[i].copy(), info) for i, info in zip(idx, infos, strict=True)]
         if method_name == "get_wrapper_attr":
-            return self.get_attr(*method_args, indices=idx, **method_kwargs)
+            name = method_args[0] if method_args else method_kwargs["name"]
+            return self.get_attr(name, indices=idx)
         if method_name == "has_wrapper_attr":
             name = method_args[0] if method_args else method_kwargs["name"]
             try:

@@ -11,7 +11,10 @@ gimbal_gym integrator stays within 0.02%.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 # Table 1 (SI units).
 J_L, C_M, L_A, R_A, K_PWM, C_E = 0.0012, 0.625, 0.062, 5.1, 3.75, 0.75
@@ -27,7 +30,9 @@ class NumpyGimbal:
     reward (num_envs,) the envelope reward 1 - |e| / bound averaged over the axes.
     """
 
-    def __init__(self, num_envs: int, seed: int = 0, dt: float = 1e-3, perturbation: float = 0.5):
+    def __init__(
+        self, num_envs: int, seed: int = 0, dt: float = 1e-3, perturbation: float = 0.5
+    ) -> None:
         rng = np.random.default_rng(seed)
         shape = (num_envs, 2)
         draw = lambda: rng.uniform(1 - perturbation, 1 + perturbation, shape)  # noqa: E731
@@ -43,15 +48,19 @@ class NumpyGimbal:
         self.x2 = np.zeros(shape)
         self.t = 0.0
 
-    def _carrier(self, t: float) -> np.ndarray:
+    def _carrier(self, t: float) -> NDArray[np.float64]:
         return self.amplitude * np.sin(self.omega * t + self.phase)
 
-    def _derivative(self, x1: np.ndarray, x2: np.ndarray, t: float, u: np.ndarray):
+    def _derivative(
+        self, x1: NDArray[np.float64], x2: NDArray[np.float64], t: float, u: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         v = x1 + self._carrier(t)
         friction = (F_C + (F_S - F_C) * np.exp(-((v / V_S) ** 2))) * np.sign(v) + B_V * v
         return self.a * (x2 - friction), -self.b * v - self.c * x2 + self.g * u
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step(
+        self, actions: NDArray[np.floating[Any]]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         """One 1 ms control period with zero-order-hold voltages ``U_MAX * actions``."""
         u = U_MAX * np.clip(actions, -1.0, 1.0)
         h, t = self.dt, self.t

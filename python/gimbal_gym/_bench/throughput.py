@@ -52,7 +52,7 @@ class Row:
     name: str
     threads: int | None
     num_envs: tuple[int, ...]
-    make: Callable[[int], Callable[[int], None]]
+    make: Callable[[int], Callable[[int], object]]
     """num_envs -> a function that performs step k (k = 0, 1, ...)."""
     needs: tuple[str, ...] = ()
     """The optional modules the row imports."""
@@ -60,8 +60,8 @@ class Row:
 
 def _gimbal_vector(
     threads: int, policy: str | None = None
-) -> Callable[[int], Callable[[int], None]]:
-    def make(n: int) -> Callable[[int], None]:
+) -> Callable[[int], Callable[[int], object]]:
+    def make(n: int) -> Callable[[int], object]:
         import gymnasium as gym
 
         import gimbal_gym  # noqa: F401  (registers the environment)
@@ -89,7 +89,7 @@ def _gimbal_vector(
     return make
 
 
-def _gimbal_single(n: int) -> Callable[[int], None]:
+def _gimbal_single(n: int) -> Callable[[int], object]:
     import gymnasium as gym
 
     import gimbal_gym  # noqa: F401
@@ -100,8 +100,8 @@ def _gimbal_single(n: int) -> Callable[[int], None]:
     return _single_env_loop(env, actions)
 
 
-def _sb3(threads: int) -> Callable[[int], Callable[[int], None]]:
-    def make(n: int) -> Callable[[int], None]:
+def _sb3(threads: int) -> Callable[[int], Callable[[int], object]]:
+    def make(n: int) -> Callable[[int], object]:
         from gimbal_gym.sb3 import GimbalSB3VecEnv
 
         env = GimbalSB3VecEnv(SCENARIO, num_envs=n, seed=0, num_threads=threads)
@@ -112,7 +112,7 @@ def _sb3(threads: int) -> Callable[[int], Callable[[int], None]]:
     return make
 
 
-def _numpy_rk4(n: int) -> Callable[[int], None]:
+def _numpy_rk4(n: int) -> Callable[[int], object]:
     from gimbal_gym._bench.numpy_gimbal import NumpyGimbal
 
     sim = NumpyGimbal(n)
@@ -120,7 +120,7 @@ def _numpy_rk4(n: int) -> Callable[[int], None]:
     return lambda k: sim.step(actions[k % ACTION_BATCHES])
 
 
-def _cartpole_vector(n: int) -> Callable[[int], None]:
+def _cartpole_vector(n: int) -> Callable[[int], object]:
     import gymnasium as gym
 
     env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
@@ -129,7 +129,7 @@ def _cartpole_vector(n: int) -> Callable[[int], None]:
     return lambda k: env.step(actions[k % ACTION_BATCHES])
 
 
-def _cartpole_sync(n: int) -> Callable[[int], None]:
+def _cartpole_sync(n: int) -> Callable[[int], object]:
     import gymnasium as gym
 
     env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="sync")
@@ -138,7 +138,7 @@ def _cartpole_sync(n: int) -> Callable[[int], None]:
     return lambda k: env.step(actions[k % ACTION_BATCHES])
 
 
-def _cartpole_single(n: int) -> Callable[[int], None]:
+def _cartpole_single(n: int) -> Callable[[int], object]:
     import gymnasium as gym
 
     env = gym.make("CartPole-v1")
@@ -146,8 +146,8 @@ def _cartpole_single(n: int) -> Callable[[int], None]:
     return _single_env_loop(env, _discrete_actions(1)[:, 0])
 
 
-def _envpool(threads: int) -> Callable[[int], Callable[[int], None]]:
-    def make(n: int) -> Callable[[int], None]:
+def _envpool(threads: int) -> Callable[[int], Callable[[int], object]]:
+    def make(n: int) -> Callable[[int], object]:
         import warnings
 
         import envpool
@@ -169,7 +169,7 @@ def _envpool(threads: int) -> Callable[[int], Callable[[int], None]]:
     return make
 
 
-def _single_env_loop(env: Any, actions: np.ndarray) -> Callable[[int], None]:
+def _single_env_loop(env: Any, actions: np.ndarray) -> Callable[[int], object]:
     """A plain Gymnasium loop: reset when the episode ends."""
 
     def step(k: int) -> None:
@@ -212,7 +212,7 @@ def rows() -> list[Row]:
     return out
 
 
-def measure(step: Callable[[int], None], seconds: float, repeats: int) -> list[float]:
+def measure(step: Callable[[int], object], seconds: float, repeats: int) -> list[float]:
     """Calls per second of ``step`` in each of ``repeats`` windows of ``seconds``."""
     k = 0
     warm_until = time.perf_counter() + min(seconds, 0.2)

@@ -157,7 +157,8 @@ def make_policy(name: str, dt: float) -> PPC | PID:
     if name == "PPC":
         return PPC()
     if name == "PPC hand-designed":
-        return PPC(**_core.PpcPolicy(1).params)
+        # Gain names only: mypy cannot know that no key is num_envs or obs_dim.
+        return PPC(**_core.PpcPolicy(1).params)  # type: ignore[arg-type]
     if name == "PID":
         return PID(dt=dt)
     raise ValueError(f"unknown policy {name!r}")

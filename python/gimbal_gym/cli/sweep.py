@@ -43,6 +43,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import re
 import shlex
@@ -287,7 +288,7 @@ def _run_ray(
 
     started = False
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, logging_level="warning")
+        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
         started = True
     try:
         remote = ray.remote(num_cpus=1)(compute_cell)

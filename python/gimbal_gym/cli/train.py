@@ -140,7 +140,7 @@ def _progress_callback(total: int, show: bool) -> Any:
     return, length and cost (the sum of ``info["cost"]``) in ``.episodes``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class Progress(BaseCallback):  # type: ignore[misc]
+    class Progress(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.episodes: list[tuple[int, float, int, float]] = []
@@ -189,7 +189,7 @@ def _make_model(config: TrainConfig, env: Any) -> Any:
     policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
     if config.log_std_init is not None:
         policy_kwargs["log_std_init"] = config.log_std_init
-    common = {
+    common: dict[str, Any] = {
         "learning_rate": config.learning_rate,
         "gamma": config.gamma,
         "batch_size": config.batch_size,

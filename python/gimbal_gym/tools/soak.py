@@ -69,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     import gymnasium as gym
 
-    from gimbal_gym import ENV_ID, NonFiniteError
+    from gimbal_gym import ENV_ID, GimbalVectorEnv, NonFiniteError
 
     n = args.num_envs
     venv = gym.make_vec(
@@ -81,6 +81,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         episode_seconds=args.episode_seconds,
         gyro_noise=0.001,
     )
+    vector = venv.unwrapped
+    assert isinstance(vector, GimbalVectorEnv)
     rng = np.random.default_rng(args.seed)
     pool = [rng.uniform(-1.2, 1.2, (n, 2)).astype(np.float32) for _ in range(16)]
     bad = pool[0].copy()
@@ -128,7 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     measured = (batch_steps - warmup) * n
     growth = 100.0 * (end_rss - start_rss) / start_rss
     print(f"environment steps: {batch_steps * n} ({measured} after {warmup * n} of warm-up)")
-    print(f"num_envs: {n}, threads: {venv.unwrapped.sim.num_threads}")
+    print(f"num_envs: {n}, threads: {vector.sim.num_threads}")
     print(f"episode ends: {ended}, reset churns: {churns}, refused NaN steps: {refused}")
     print(f"rss start: {start_rss / 2**20:.2f} MiB")
     print(f"rss end: {end_rss / 2**20:.2f} MiB")
