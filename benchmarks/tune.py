@@ -13,7 +13,7 @@ of a candidate on one plant is, averaged over the two axes,
 with ITAE = sum_k t_k |e1_k| dt in rad·s (``gimbal_gym.metrics``) and BREACH_PENALTY = 1
 rad·s per breached 1 ms sample: a single breached millisecond costs more than the whole
 ITAE of a well-tuned loop (~0.02 rad·s), so the search first minimizes envelope breaches
-(the task's specification, DESIGN.md section 3) and then the tracking error. A
+(the task's specification, docs/design.md section 3) and then the tracking error. A
 candidate's objective is the mean of J over the nominal plant and ``--robust-draws``
 perturbed plants (50 % perturbation as in ``paper-step-dr``, seeds 1000001, 1000002, ...,
 the same plants for every candidate, none of them among the check's instances). With

@@ -1,4 +1,4 @@
-"""Determinism through the Python API (issue #7 item 4): the same seed gives bitwise the
+"""Determinism through the Python API: the same seed gives bitwise the
 same trajectories for 1, 2 and 7 threads and for batch sizes that chunk differently
 (chunks hold at least 256 instances, about four per thread), with the reference policies
 acting from Python on observations and inside Rust rollouts; a different seed gives a

@@ -1,4 +1,4 @@
-"""The bad-input catalog (issue #7): every public entry point, every kind of bad input.
+"""The bad-input catalog: every public entry point, every kind of bad input.
 
 Each case must raise one documented ``gimbal_gym.GimbalError`` subclass (which also
 derives from ValueError / TypeError / RuntimeError as natural) whose message names the

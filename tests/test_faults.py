@@ -1,4 +1,4 @@
-"""Numerical faults (issue #7 item 2) through the Python API: extreme parameters that
+"""Numerical faults through the Python API: extreme parameters that
 drive a state out of its physical bounds never produce a silent NaN, are reported, and
 leave every other instance bitwise identical to a run without them."""
 

@@ -1,4 +1,4 @@
-"""Hypothesis state machines over the Python API (issue #7 item 5): random sequences of
+"""Hypothesis state machines over the Python API: random sequences of
 resets (seeds of every kind, masks), steps (valid, clipped, NaN, wrong shapes and dtypes)
 and options on the vector env, the SB3 VecEnv and the PID policy.
 

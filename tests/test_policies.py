@@ -38,7 +38,7 @@ def observation(e1, x2, t):
 
 
 def ppc_by_hand(p, e1, x2, t):
-    """DESIGN.md section 2, written out in float64 from the float32 observation values."""
+    """docs/design.md section 2, written out in float64 from the float32 observation values."""
     e1, x2, t = float(np.float32(e1)), float(np.float32(x2)), float(np.float32(t))
     h1 = 1.0 / math.sinh(p["kappa1"] * t + p["theta1"]) + p["h_inf1"]
     mu1 = e1 / h1

@@ -1,4 +1,4 @@
-"""Run metrics of DESIGN.md section 5, computed in Rust (``gimbal-core``'s ``metrics.rs``).
+"""Run metrics of docs/design.md section 5, computed in Rust (``gimbal-core``'s ``metrics.rs``).
 
 Every series is sampled every ``dt`` seconds from t = 0 (sample k at k dt). Integrals are
 rectangle sums: IAE = sum |e| dt (rad), ISE = sum e^2 dt (rad^2/s), ITAE = sum t |e| dt

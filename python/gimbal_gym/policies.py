@@ -1,4 +1,4 @@
-"""The reference policies of DESIGN.md section 2, PPC and PID, and closed-loop rollouts.
+"""The reference policies of docs/design.md section 2, PPC and PID, and closed-loop rollouts.
 
     from gimbal_gym.policies import PPC, PID, rollout
 
@@ -208,7 +208,7 @@ class _Policy:
 
 
 class PPC(_Policy):
-    """The paper's Prescribed Performance Controller (DESIGN.md section 2), stateless.
+    """The paper's Prescribed Performance Controller (docs/design.md section 2), stateless.
 
     Per axis, with t the observation's time since reset::
 
@@ -252,7 +252,7 @@ class PPC(_Policy):
 
 
 class PID(_Policy):
-    """A discrete PID on the rate error x_d - x1 (DESIGN.md section 2), per axis.
+    """A discrete PID on the rate error x_d - x1 (docs/design.md section 2), per axis.
 
     ``P = kp r``, filtered derivative ``kd s / (1 + tau s)`` (backward Euler, no kick after
     reset), integral by backward Euler with conditional-integration anti-windup (|I| <=

@@ -513,7 +513,7 @@ def report(
         "",
         "## Set-up",
         "",
-        f"* **PPC** (DESIGN.md section 2, the paper's eq. 14-15): {ppc_gains}. The rate "
+        f"* **PPC** (docs/design.md section 2, the paper's eq. 14-15): {ppc_gains}. The rate "
         "envelope is each scenario's (steady half-width delta1 h_inf1 = 0.03 rad/s, 3 % of "
         "the 1 rad/s amplitude; kappa1 = 10 /s, theta1 = 0.1).",
         f"* **PID** on the rate error with filtered derivative and anti-windup: {pid_gains}.",

@@ -46,7 +46,7 @@ class Metric:
     step_only: bool = False
 
 
-#: The metrics of the tables, in order (DESIGN.md section 5).
+#: The metrics of the tables, in order (docs/design.md section 5).
 METRICS: tuple[Metric, ...] = (
     Metric("iae", "IAE", "rad", ".4g", "max"),
     Metric("ise", "ISE", "rad²/s", ".4g", "max"),

@@ -1,5 +1,5 @@
 """Soak test: step a vector env for a very long time with reset churn and check that the
-resident memory does not grow (issue #7 item 6).
+resident memory does not grow.
 
     python -m gimbal_gym.tools.soak                    # 10**9 environment steps (minutes)
     python -m gimbal_gym.tools.soak --steps 1e7 --num-envs 1024 --threads 2
