@@ -5,12 +5,17 @@
 //! split into phases:
 //!
 //! * **slip**: the friction sign is frozen, so the right-hand side is smooth and one RK4
-//!   step is accurate. If v changes sign inside the step, the crossing is located
-//!   (regula falsi on re-integrated RK4 sub-steps, seeded by a quadratic fit) and the
-//!   step is cut there;
+//!   step is accurate. If v changes sign inside the step (at its end, or in a dip between
+//!   its ends that a quadratic through them reveals), the crossing is located and the
+//!   step is cut there. The search is seeded with the root of the cubic Hermite
+//!   interpolant of v through the step's ends (values and slopes: one extra friction
+//!   evaluation), found by Newton's method from the quadratic's root. Each trial time is
+//!   checked on an RK4 step re-integrated from the step's start (the trials share their
+//!   first stage) and, where needed, refined by the Illinois variant of regula falsi; the
+//!   seed is exact to O(h⁴), so the first trial usually meets the tolerance;
 //! * **stick**: v ≡ 0 and eq. 1 reduces to x2' = -c x2 + g u, solved in closed form. The
 //!   phase lasts while the torque that sticking needs, x2 + (J_L/s_J) dw/dt, stays within
-//!   F_s; its exit time is found on the closed form.
+//!   F_s; its exit time is found on the closed form by the Illinois method.
 //!
 //! A period without events costs one RK4 step (4 friction evaluations) when slipping and
 //! one exponential when stuck.
@@ -21,6 +26,9 @@ use crate::physics::disturbance::Disturbance;
 use crate::physics::exp::exp;
 use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::plant::AxisCoefficients;
+pub(crate) use roots::{find_root, hermite_root, quadratic_root};
+
+mod roots;
 
 /// At most this many phase changes are resolved per control period; a period that would
 /// need more (pathological parameters) finishes in its last phase without further events.
@@ -35,8 +43,6 @@ pub const MAX_SUBSTEPS: usize = 10_000;
 /// Zero-crossing tolerance on the relative rate, rad/s: at the crossing |dv/dt| is tens
 /// of rad/s² or more, so this places it within ~1e-12 s.
 pub(crate) const RATE_TOLERANCE: f64 = 1e-10;
-/// Break-away torque tolerance, N·m.
-pub(crate) const TORQUE_TOLERANCE: f64 = 1e-14;
 /// Event-time tolerance, s.
 pub(crate) const TIME_TOLERANCE: f64 = 1e-14;
 pub(crate) const ROOT_ITERATIONS: usize = 40;
@@ -466,102 +472,6 @@ pub fn quiet_period(
     (quiet, [y1.x, y1.y, dv0])
 }
 
-/// A root in `[0, h]` of the cubic Hermite interpolant with values `v0`, `v1` and slopes
-/// `d0`, `d1` at 0 and `h` (which have opposite signs), by Newton's method from `start`,
-/// kept inside the sign-change bracket.
-pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
-    let cubic = |tau: f64| {
-        let s = tau / h;
-        let (s2, s3) = (s * s, s * s * s);
-        let value = (2.0 * s3 - 3.0 * s2 + 1.0) * v0
-            + (s3 - 2.0 * s2 + s) * h * d0
-            + (3.0 * s2 - 2.0 * s3) * v1
-            + (s3 - s2) * h * d1;
-        let slope = (6.0 * s2 - 6.0 * s) * v0 / h
-            + (3.0 * s2 - 4.0 * s + 1.0) * d0
-            + (6.0 * s - 6.0 * s2) * v1 / h
-            + (3.0 * s2 - 2.0 * s) * d1;
-        (value, slope)
-    };
-    let (mut lo, mut hi) = (0.0, h);
-    let mut tau = start.clamp(0.0, h);
-    for _ in 0..8 {
-        let (value, slope) = cubic(tau);
-        if value == 0.0 {
-            return tau;
-        }
-        if (value > 0.0) == (v0 > 0.0) {
-            lo = tau;
-        } else {
-            hi = tau;
-        }
-        let next = tau - value / slope;
-        tau = if next > lo && next < hi {
-            next
-        } else {
-            0.5 * (lo + hi)
-        };
-        if hi - lo <= TIME_TOLERANCE {
-            break;
-        }
-    }
-    tau
-}
-
-/// Smallest root in `(0, hi]` of v0 + d τ + q τ².
-pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
-    let roots = if q.abs() < 1e-300 {
-        [-v0 / d, f64::NAN]
-    } else {
-        let disc = d * d - 4.0 * q * v0;
-        if disc < 0.0 {
-            return None;
-        }
-        let sq = disc.sqrt();
-        // Numerically stable pair.
-        let r = -0.5 * (d + d.signum() * sq);
-        [r / q, v0 / r]
-    };
-    roots
-        .into_iter()
-        .filter(|r| r.is_finite() && *r > 0.0 && *r <= hi)
-        .reduce(f64::min)
-}
-
-/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method (`g` in
-/// N·m: it stops once |g| is within [`TORQUE_TOLERANCE`]).
-pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
-    let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
-    let mut side = 0i8;
-    for _ in 0..ROOT_ITERATIONS {
-        if hi - lo <= TIME_TOLERANCE {
-            break;
-        }
-        let mut x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
-        if !(x > lo && x < hi) {
-            x = 0.5 * (lo + hi);
-        }
-        let g_x = g(x);
-        if g_x.abs() <= TORQUE_TOLERANCE {
-            return x;
-        }
-        if g_x > 0.0 {
-            (hi, g_hi) = (x, g_x);
-            if side == 1 {
-                g_lo *= 0.5;
-            }
-            side = 1;
-        } else {
-            (lo, g_lo) = (x, g_x);
-            if side == -1 {
-                g_hi *= 0.5;
-            }
-            side = -1;
-        }
-    }
-    hi
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -751,19 +661,5 @@ mod tests {
             stuck > 100 && slipping > 100 && events > 100,
             "{stuck} {slipping} {events}"
         );
-    }
-
-    #[test]
-    fn quadratic_root_finds_smallest_positive() {
-        // (τ - 1)(τ - 2) = 2 - 3τ + τ²
-        assert!((quadratic_root(2.0, -3.0, 1.0, 5.0).unwrap() - 1.0).abs() < 1e-14);
-        assert!(quadratic_root(2.0, -3.0, 1.0, 0.5).is_none());
-        assert!((quadratic_root(1.0, -2.0, 0.0, 1.0).unwrap() - 0.5).abs() < 1e-15);
-    }
-
-    #[test]
-    fn illinois_converges() {
-        let r = find_root(|x| x * x - 2.0, 0.0, -2.0, 2.0, 2.0);
-        assert!((r - 2f64.sqrt()).abs() < 1e-12);
     }
 }
