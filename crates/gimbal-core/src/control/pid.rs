@@ -24,11 +24,10 @@
 //! The integral uses the current error (backward Euler), so a constant error r from reset
 //! gives u_k = kp r + (k + 1) ki T r while unsaturated.
 
-use crate::control::policy::{check_batch_shape, check_io, ActionValue};
+use crate::control::stateful::{AxisLaw, StatefulPolicy};
 use crate::error::{GimbalError, Result};
 use crate::physics::params::PlantParams;
 use crate::task::observation::{index, AxisField};
-use crate::AXES;
 
 /// PID gains and limits. Plain data: check with [`PidParams::validate`] (building a
 /// [`PidPolicy`] validates). The defaults are [`PidParams::pole_placement`] on the nominal
@@ -175,6 +174,19 @@ impl PidParams {
     /// must be valid and `dt` > 0.
     #[inline(always)]
     pub fn voltage(&self, state: &mut PidState, error: f64, dt: f64) -> f64 {
+        self.voltage_with_feedforward(state, error, 0.0, dt)
+    }
+
+    /// [`PidParams::voltage`] with `feedforward` (V) added to P + I + D before the limit;
+    /// the conditional integration judges saturation on the sum.
+    #[inline(always)]
+    pub fn voltage_with_feedforward(
+        &self,
+        state: &mut PidState,
+        error: f64,
+        feedforward: f64,
+        dt: f64,
+    ) -> f64 {
         let previous = if state.primed {
             state.previous_error
         } else {
@@ -186,7 +198,7 @@ impl PidParams {
         let p = self.kp * error;
         let step = self.ki * dt * error;
         let mut i = (state.integral + step).clamp(-self.u_max, self.u_max);
-        let unclamped = p + i + d;
+        let unclamped = p + i + d + feedforward;
         if unclamped.abs() > self.u_max && step * unclamped > 0.0 {
             // Conditional integration: this step would only deepen the saturation.
             i = state.integral;
@@ -195,112 +207,38 @@ impl PidParams {
         state.derivative = d;
         state.previous_error = error;
         state.primed = true;
-        (p + i + d).clamp(-self.u_max, self.u_max)
+        (p + i + d + feedforward).clamp(-self.u_max, self.u_max)
     }
 }
 
-/// The observation fields PID reads.
-const PID_READS: [usize; 2] = [
-    index(0, AxisField::RateError),
-    index(1, AxisField::RateError),
-];
+impl AxisLaw for PidParams {
+    type State = PidState;
+    const READS: &'static [usize] = &[
+        index(0, AxisField::RateError),
+        index(1, AxisField::RateError),
+    ];
 
-/// PID on a batch of observations: `num_envs` environments × 2 axes, each with its own
-/// preallocated [`PidState`].
-///
-/// It reads only the [`AxisField::RateError`] field of each axis (layout of
-/// [`crate::task::observation`]; the tracking error is its negation) and writes the normalized
-/// action u/u_max ∈ [-1, 1], row-major `(env, axis)`, as `f32` or `f64`
-/// ([`ActionValue`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct PidPolicy {
-    params: PidParams,
-    num_envs: usize,
-    obs_dim: usize,
-    state: Vec<PidState>,
-}
-
-impl PidPolicy {
-    /// A policy for `num_envs` environments whose observations have `obs_dim` entries each,
-    /// all axes freshly reset.
-    pub fn new(params: PidParams, num_envs: usize, obs_dim: usize) -> Result<Self> {
-        params.validate()?;
-        check_batch_shape(num_envs, obs_dim)?;
-        Ok(Self {
-            params,
-            num_envs,
-            obs_dim,
-            state: vec![PidState::default(); num_envs * AXES],
-        })
+    fn validate(&self) -> Result<()> {
+        PidParams::validate(self)
     }
 
-    /// The parameters.
-    pub fn params(&self) -> &PidParams {
-        &self.params
+    fn u_max(&self) -> f64 {
+        self.u_max
     }
 
-    /// Number of environments.
-    pub fn num_envs(&self) -> usize {
-        self.num_envs
-    }
-
-    /// Entries per observation.
-    pub fn obs_dim(&self) -> usize {
-        self.obs_dim
-    }
-
-    /// The state of every `(env, axis)`, row-major.
-    pub fn state(&self) -> &[PidState] {
-        &self.state
-    }
-
-    /// Clears the state of every environment, or of those where `mask` is true
-    /// (`num_envs` entries). Call it whenever the matching environments reset.
-    pub fn reset(&mut self, mask: Option<&[bool]>) -> Result<()> {
-        if let Some(m) = mask {
-            if m.len() != self.num_envs {
-                return Err(GimbalError::Shape {
-                    name: "mask".into(),
-                    expected: format!("({},) = {} values", self.num_envs, self.num_envs),
-                    got: format!("{} values", m.len()),
-                });
-            }
-        }
-        for (env, s) in self.state.chunks_exact_mut(AXES).enumerate() {
-            if mask.is_none_or(|m| m[env]) {
-                s.fill(PidState::default());
-            }
-        }
-        Ok(())
-    }
-
-    /// Advances every axis by one sample of `dt` seconds (> 0) on `obs`
-    /// (`num_envs * obs_dim` entries) and writes the normalized actions into `out`
-    /// (`num_envs * 2` entries). Everything is checked before any state changes;
-    /// allocates nothing.
-    pub fn act<A: ActionValue>(&mut self, obs: &[f32], dt: f64, out: &mut [A]) -> Result<()> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(GimbalError::OutOfRange {
-                name: "dt".into(),
-                message: format!("must be a finite number of seconds > 0, got {dt}"),
-            });
-        }
-        check_io(obs, out, self.num_envs, self.obs_dim, &PID_READS)?;
-        let inv_u_max = 1.0 / self.params.u_max;
-        let rows = obs
-            .chunks_exact(self.obs_dim)
-            .zip(out.chunks_exact_mut(AXES))
-            .zip(self.state.chunks_exact_mut(AXES));
-        for ((o, a), s) in rows {
-            for axis in 0..AXES {
-                let error = -f64::from(o[index(axis, AxisField::RateError)]);
-                let u = self.params.voltage(&mut s[axis], error, dt);
-                a[axis] = A::from_f64(u * inv_u_max);
-            }
-        }
-        Ok(())
+    #[inline(always)]
+    fn voltage_of(&self, state: &mut PidState, obs: &[f32], axis: usize, dt: f64) -> f64 {
+        self.voltage(
+            state,
+            -f64::from(obs[index(axis, AxisField::RateError)]),
+            dt,
+        )
     }
 }
+
+/// PID on a batch of observations (see [`StatefulPolicy`]). It reads only the
+/// [`AxisField::RateError`] field of each axis (the tracking error is its negation).
+pub type PidPolicy = StatefulPolicy<PidParams>;
 
 #[cfg(test)]
 mod tests {

@@ -16,14 +16,16 @@
 //!
 //! # Policies
 //!
-//! [`Controller`] holds PPC or PID parameters, either one set shared by all instances or
-//! one set per instance (what a batched gain search needs: one candidate per instance).
-//! The policies act through [`PpcPolicy::act`] / [`PidPolicy::act`] on the observation
-//! buffer, the same code that acts on observations passed from Python, so a policy fed
-//! the observations of a rollout reproduces its actions bit for bit. PPC adopts the
-//! scenario's rate envelope (κ1, θ1, h1∞, δ1), and both policies its voltage limit u_max,
-//! so that normalized actions mean the volts the law computed. PID state is cleared
-//! whenever an instance's episode ends (it restarts in the same step).
+//! [`Controller`] holds PPC, PID, ADRC or PID-FF parameters, either one set shared by all
+//! instances or one set per instance (what a batched gain search needs: one candidate per
+//! instance). The policies act through [`PpcPolicy::act`] / [`StatefulPolicy::act`] on
+//! the observation buffer, the same code that acts on observations passed from Python,
+//! so a policy fed the observations of a rollout reproduces its actions bit for bit. PPC
+//! adopts the scenario's rate envelope (κ1, θ1, h1∞, δ1), and every policy its voltage
+//! limit u_max, so that normalized actions mean the volts the law computed. The state of
+//! the stateful policies (PID, ADRC, PID-FF) is cleared whenever an instance's episode
+//! ends (it restarts in the same step). PID-FF reads the privileged carrier rate: its
+//! scenario must set `privileged = true`, or the rollout fails before it starts.
 //!
 //! # Episode ends
 //!
@@ -36,8 +38,11 @@
 //! Results are bitwise identical for any thread count: the physics is (see
 //! [`crate::physics::batch`]), and the policies and recording run on the calling thread.
 
-use crate::control::pid::{PidParams, PidPolicy};
+use crate::control::adrc::AdrcParams;
+use crate::control::pid::PidParams;
+use crate::control::pid_ff::PidFfParams;
 use crate::control::ppc::{PpcParams, PpcPolicy};
+use crate::control::stateful::{AxisLaw, StatefulPolicy};
 use crate::error::{GimbalError, Result};
 use crate::eval::metrics::{MetricsSpec, Run, RunMetrics};
 use crate::parallel::Parallelism;
@@ -54,6 +59,11 @@ pub enum Controller {
     Ppc(Vec<PpcParams>),
     /// The PID law; `len` 1 (shared) or `num_envs`.
     Pid(Vec<PidParams>),
+    /// Linear ADRC; `len` 1 (shared) or `num_envs`.
+    Adrc(Vec<AdrcParams>),
+    /// PID with friction feed-forward (needs a `privileged` scenario); `len` 1 or
+    /// `num_envs`.
+    PidFf(Vec<PidFfParams>),
 }
 
 impl Controller {
@@ -62,6 +72,8 @@ impl Controller {
         match self {
             Self::Ppc(p) => p.len(),
             Self::Pid(p) => p.len(),
+            Self::Adrc(p) => p.len(),
+            Self::PidFf(p) => p.len(),
         }
     }
 
@@ -240,7 +252,44 @@ pub struct Trace {
 /// The policies of a rollout: one batched policy for all instances, or one per instance.
 enum Policies {
     Ppc(Vec<PpcPolicy>),
-    Pid(Vec<PidPolicy>),
+    Pid(Stateful<PidParams>),
+    Adrc(Stateful<AdrcParams>),
+    PidFf(Stateful<PidFfParams>),
+}
+
+/// One batched stateful policy for all instances, or one per instance.
+struct Stateful<L: AxisLaw>(Vec<StatefulPolicy<L>>);
+
+impl<L: AxisLaw> Stateful<L> {
+    /// `sets` with the scenario's voltage limit put in by `limit`.
+    fn new(sets: &[L], batch: usize, obs_dim: usize, limit: impl Fn(L) -> L) -> Result<Self> {
+        sets.iter()
+            .map(|&p| StatefulPolicy::new(limit(p), batch, obs_dim))
+            .collect::<Result<_>>()
+            .map(Self)
+    }
+
+    fn act(&mut self, obs: &[f32], obs_dim: usize, dt: f64, out: &mut [f64]) -> Result<()> {
+        match &mut self.0[..] {
+            [shared] => shared.act(obs, dt, out),
+            many => many
+                .iter_mut()
+                .zip(obs.chunks_exact(obs_dim).zip(out.chunks_exact_mut(AXES)))
+                .try_for_each(|(p, (o, a))| p.act(o, dt, a)),
+        }
+    }
+
+    fn reset(&mut self, ended: &[bool]) -> Result<()> {
+        match &mut self.0[..] {
+            [shared] => shared.reset(Some(ended)),
+            many => {
+                for (p, _) in many.iter_mut().zip(ended).filter(|(_, &e)| e) {
+                    p.reset(None)?;
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 impl Policies {
@@ -254,44 +303,44 @@ impl Policies {
             });
         }
         let batch = if count == 1 { n } else { 1 };
+        let u_max = scenario.u_max;
         Ok(match controller {
             Controller::Ppc(sets) => Self::Ppc(
                 sets.iter()
                     .map(|p| {
                         let p = PpcParams {
-                            u_max: scenario.u_max,
+                            u_max,
                             ..p.with_rate_envelope(scenario.envelope())
                         };
                         PpcPolicy::new(p, batch, obs_dim)
                     })
                     .collect::<Result<_>>()?,
             ),
-            Controller::Pid(sets) => Self::Pid(
-                sets.iter()
-                    .map(|p| {
-                        let p = PidParams {
-                            u_max: scenario.u_max,
-                            ..*p
-                        };
-                        PidPolicy::new(p, batch, obs_dim)
-                    })
-                    .collect::<Result<_>>()?,
-            ),
+            Controller::Pid(sets) => Self::Pid(Stateful::new(sets, batch, obs_dim, |p| {
+                PidParams { u_max, ..p }
+            })?),
+            Controller::Adrc(sets) => Self::Adrc(Stateful::new(sets, batch, obs_dim, |p| {
+                AdrcParams { u_max, ..p }
+            })?),
+            Controller::PidFf(sets) => {
+                Self::PidFf(Stateful::new(sets, batch, obs_dim, |p| PidFfParams {
+                    pid: PidParams { u_max, ..p.pid },
+                    ..p
+                })?)
+            }
         })
     }
 
     fn act(&mut self, obs: &[f32], obs_dim: usize, dt: f64, out: &mut [f64]) -> Result<()> {
         match self {
             Self::Ppc(p) if p.len() == 1 => p[0].act(obs, out),
-            Self::Pid(p) if p.len() == 1 => p[0].act(obs, dt, out),
             Self::Ppc(p) => p
                 .iter()
                 .zip(obs.chunks_exact(obs_dim).zip(out.chunks_exact_mut(AXES)))
                 .try_for_each(|(p, (o, a))| p.act(o, a)),
-            Self::Pid(p) => p
-                .iter_mut()
-                .zip(obs.chunks_exact(obs_dim).zip(out.chunks_exact_mut(AXES)))
-                .try_for_each(|(p, (o, a))| p.act(o, dt, a)),
+            Self::Pid(p) => p.act(obs, obs_dim, dt, out),
+            Self::Adrc(p) => p.act(obs, obs_dim, dt, out),
+            Self::PidFf(p) => p.act(obs, obs_dim, dt, out),
         }
     }
 
@@ -299,13 +348,9 @@ impl Policies {
     fn reset(&mut self, ended: &[bool]) -> Result<()> {
         match self {
             Self::Ppc(_) => Ok(()),
-            Self::Pid(p) if p.len() == 1 => p[0].reset(Some(ended)),
-            Self::Pid(p) => {
-                for (pid, _) in p.iter_mut().zip(ended).filter(|(_, &e)| e) {
-                    pid.reset(None)?;
-                }
-                Ok(())
-            }
+            Self::Pid(p) => p.reset(ended),
+            Self::Adrc(p) => p.reset(ended),
+            Self::PidFf(p) => p.reset(ended),
         }
     }
 }

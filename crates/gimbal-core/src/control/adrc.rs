@@ -1,0 +1,322 @@
+//! Linear active disturbance rejection control (LADRC, Gao's bandwidth parametrization)
+//! on the rate loop, per axis and batched on observations.
+//!
+//! From voltage to rate each axis is exactly of second order: with y = x1,
+//!
+//! ```text
+//! y'' = b u + f,   b = C_m k_PWM / (L_a J_L)   (≈ 31 500 rad/s³ per V, Table 1)
+//! f   = -(1/J_L) [ (C_m C_e / L_a) v + (R_a / L_a) x2 + dF_f(v)/dt ]
+//! ```
+//!
+//! so everything but the input (back-EMF, armature lag, the carrier's rate, friction and
+//! its jumps at v = 0, and the error of the guess b0 of b) is one "total disturbance" f,
+//! which an extended state observer (ESO) estimates as a third state and the control
+//! cancels:
+//!
+//! ```text
+//! ESO (z1 ≈ y, z2 ≈ y', z3 ≈ f), current discrete form for the control period T, from
+//! the zero-order-hold model of the chain z1' = z2, z2' = z3 + b0 u, z3' = 0:
+//!   predict  z̄ = Φ z + Γ u_{k-1},  Φ = [[1, T, T²/2], [0, 1, T], [0, 0, 1]],
+//!                                 Γ = b0 [T²/2, T, 0]
+//!   correct  z = z̄ + L (y_k - z̄1),  L = [1 - β³, 3 (1 - β)² (1 + β) / (2T), (1 - β)³ / T²]
+//!            with β = exp(-ω_o T): the estimation error decays with a triple pole at β,
+//!            the discrete image of s = -ω_o.
+//! control  u0 = ω_c² (r - z1) + 2 ω_c (r' - z2),   u = (u0 - z3) / b0, limited to ±u_max
+//! ```
+//!
+//! With a perfect estimate the loop is e'' + 2 ω_c e' + ω_c² e = r'' for e = r - y: a
+//! double pole at -ω_c. r is the observed reference and r' its backward difference
+//! (0 at the first sample after a reset). The observer is fed the voltage actually
+//! applied (after the limit), so saturation cannot wind it up. It is initialized at the
+//! first sample after a reset with z = (y, 0, 0).
+//!
+//! The law reads only the observation: the measured rate x1 and the reference x_d of each
+//! axis ([`AxisField::Rate`], [`AxisField::Reference`]), so it sees exactly what an agent
+//! sees (with gyro noise when the scenario has any).
+
+use crate::control::stateful::{AxisLaw, StatefulPolicy};
+use crate::error::{GimbalError, Result};
+use crate::physics::params::PlantParams;
+use crate::task::observation::{index, AxisField};
+
+/// LADRC parameters. Plain data: check with [`AdrcParams::validate`] (building an
+/// [`AdrcPolicy`] validates). Defaults: ω_o = 400 rad/s, ω_c = 100 rad/s, b0 the nominal
+/// b of Table 1 ([`AdrcParams::nominal_b0`], ≈ 31 502 rad/s³ per V), u_max = 10 V.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdrcParams {
+    /// Observer bandwidth ω_o, rad/s (> 0): the ESO's error decays as exp(-ω_o t).
+    /// Default 400.
+    pub omega_o: f64,
+    /// Controller bandwidth ω_c, rad/s (> 0): the double closed-loop pole. Default 100.
+    pub omega_c: f64,
+    /// Input gain b0, rad/s³ per V (> 0): the guess of b = C_m k_PWM / (L_a J_L).
+    /// Default the nominal plant's, ≈ 31 502.
+    pub b0: f64,
+    /// Voltage limit u_max, V (> 0). Default 10.
+    pub u_max: f64,
+}
+
+impl AdrcParams {
+    /// b = C_m k_PWM / (L_a J_L) of `plant`, rad/s³ per V.
+    pub fn nominal_b0(plant: &PlantParams) -> f64 {
+        plant.torque_constant * plant.pwm_gain / (plant.inductance * plant.inertia)
+    }
+}
+
+impl Default for AdrcParams {
+    fn default() -> Self {
+        Self {
+            omega_o: 400.0,
+            omega_c: 100.0,
+            b0: Self::nominal_b0(&PlantParams::default()),
+            u_max: 10.0,
+        }
+    }
+}
+
+/// The parameter names in declaration order, as used by the bindings.
+pub const ADRC_PARAM_NAMES: [&str; 4] = ["omega_o", "omega_c", "b0", "u_max"];
+
+impl AdrcParams {
+    /// The parameters as `(name, value)` pairs, in [`ADRC_PARAM_NAMES`] order.
+    pub fn values(&self) -> [(&'static str, f64); 4] {
+        let v = [self.omega_o, self.omega_c, self.b0, self.u_max];
+        std::array::from_fn(|i| (ADRC_PARAM_NAMES[i], v[i]))
+    }
+
+    /// Sets one parameter by name (e.g. `"omega_o"`); the result is not validated.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
+        let slot = match name {
+            "omega_o" => &mut self.omega_o,
+            "omega_c" => &mut self.omega_c,
+            "b0" => &mut self.b0,
+            "u_max" => &mut self.u_max,
+            _ => {
+                return Err(GimbalError::UnknownName {
+                    kind: "ADRC parameter".into(),
+                    name: name.into(),
+                    valid: ADRC_PARAM_NAMES.join(", "),
+                })
+            }
+        };
+        *slot = value;
+        Ok(())
+    }
+
+    /// Checks that every parameter is finite and > 0.
+    pub fn validate(&self) -> Result<()> {
+        for (name, value) in self.values() {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(GimbalError::OutOfRange {
+                    name: name.into(),
+                    message: format!("ADRC parameter must be finite and > 0, got {value}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The ESO correction gains L for control period `dt` (s): see the module docs.
+    pub fn observer_gains(&self, dt: f64) -> [f64; 3] {
+        let beta = (-self.omega_o * dt).exp();
+        let m = 1.0 - beta;
+        [
+            1.0 - beta * beta * beta,
+            1.5 * m * m * (1.0 + beta) / dt,
+            m * m * m / (dt * dt),
+        ]
+    }
+
+    /// One sample of the law on the measured rate `rate` (x1, rad/s) and the reference
+    /// `reference` (x_d, rad/s) with control period `dt` (s, > 0): updates `state` and
+    /// returns the voltage (V, within ±u_max). The params must be valid.
+    #[inline(always)]
+    pub fn voltage(&self, state: &mut AdrcState, rate: f64, reference: f64, dt: f64) -> f64 {
+        if state.primed {
+            let [z1, z2, z3] = state.estimate;
+            let bu = self.b0 * state.previous_voltage;
+            let p1 = z1 + dt * z2 + 0.5 * dt * dt * (z3 + bu);
+            let p2 = z2 + dt * (z3 + bu);
+            let innovation = rate - p1;
+            let [l1, l2, l3] = self.observer_gains(dt);
+            state.estimate = [
+                p1 + l1 * innovation,
+                p2 + l2 * innovation,
+                z3 + l3 * innovation,
+            ];
+        } else {
+            state.estimate = [rate, 0.0, 0.0];
+            state.previous_reference = reference;
+        }
+        let [z1, z2, z3] = state.estimate;
+        let reference_rate = (reference - state.previous_reference) / dt;
+        let u0 = self.omega_c * self.omega_c * (reference - z1)
+            + 2.0 * self.omega_c * (reference_rate - z2);
+        let u = ((u0 - z3) / self.b0).clamp(-self.u_max, self.u_max);
+        state.previous_voltage = u;
+        state.previous_reference = reference;
+        state.primed = true;
+        u
+    }
+}
+
+/// The memory of one axis's ADRC between samples.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AdrcState {
+    /// ESO estimate (z1 rad/s, z2 rad/s², z3 rad/s³) of (y, y', f).
+    pub estimate: [f64; 3],
+    /// Voltage applied over the last period, V.
+    pub previous_voltage: f64,
+    /// Reference of the last sample, rad/s.
+    pub previous_reference: f64,
+    /// False until the first sample after a reset.
+    pub primed: bool,
+}
+
+impl AxisLaw for AdrcParams {
+    type State = AdrcState;
+    const READS: &'static [usize] = &[
+        index(0, AxisField::Rate),
+        index(0, AxisField::Reference),
+        index(1, AxisField::Rate),
+        index(1, AxisField::Reference),
+    ];
+
+    fn validate(&self) -> Result<()> {
+        AdrcParams::validate(self)
+    }
+
+    fn u_max(&self) -> f64 {
+        self.u_max
+    }
+
+    #[inline(always)]
+    fn voltage_of(&self, state: &mut AdrcState, obs: &[f32], axis: usize, dt: f64) -> f64 {
+        let rate = f64::from(obs[index(axis, AxisField::Rate)]);
+        let reference = f64::from(obs[index(axis, AxisField::Reference)]);
+        self.voltage(state, rate, reference, dt)
+    }
+}
+
+/// ADRC on a batch of observations (see [`StatefulPolicy`]).
+pub type AdrcPolicy = StatefulPolicy<AdrcParams>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::observation::BASE_DIM;
+
+    const T: f64 = 1e-3;
+
+    #[test]
+    fn observer_error_has_a_triple_pole_at_beta() {
+        let p = AdrcParams::default();
+        let [l1, l2, l3] = p.observer_gains(T);
+        // Error dynamics M = (I - L C) Φ; its characteristic polynomial must be (z - β)³.
+        let phi = [[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]];
+        let l = [l1, l2, l3];
+        let mut m = [[0.0; 3]; 3];
+        for (i, row) in m.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = phi[i][j] - l[i] * phi[0][j];
+            }
+        }
+        let trace = m[0][0] + m[1][1] + m[2][2];
+        let minors = m[0][0] * m[1][1] - m[0][1] * m[1][0] + m[0][0] * m[2][2] - m[0][2] * m[2][0]
+            + m[1][1] * m[2][2]
+            - m[1][2] * m[2][1];
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        let beta = (-p.omega_o * T).exp();
+        assert!((trace - 3.0 * beta).abs() < 1e-12, "{trace}");
+        assert!((minors - 3.0 * beta * beta).abs() < 1e-12, "{minors}");
+        assert!((det - beta * beta * beta).abs() < 1e-12, "{det}");
+    }
+
+    #[test]
+    fn observer_tracks_the_exact_chain_and_its_disturbance() {
+        // Drive the ESO's own model, y'' = b0 u + f with constant f, exactly sampled:
+        // the estimate converges to (y, y', f).
+        let p = AdrcParams::default();
+        let f = -2000.0;
+        let (mut y, mut dy) = (0.3, 0.0);
+        let mut s = AdrcState::default();
+        for _ in 0..400 {
+            let u = p.voltage(&mut s, y, 0.3, T);
+            let a = p.b0 * u + f;
+            y += dy * T + 0.5 * a * T * T;
+            dy += a * T;
+        }
+        let [z1, z2, z3] = s.estimate;
+        assert!((z3 - f).abs() < 1e-6 * f.abs(), "{z3}");
+        assert!(
+            (z1 - y).abs() < 1e-9 && (z2 - dy).abs() < 1e-6,
+            "{:?}",
+            s.estimate
+        );
+        // And the loop holds the reference against f.
+        assert!((y - 0.3).abs() < 1e-9, "{y}");
+    }
+
+    #[test]
+    fn first_sample_after_reset_and_saturation() {
+        let p = AdrcParams::default();
+        let mut s = AdrcState::default();
+        let u = p.voltage(&mut s, 0.2, 1.0, T);
+        // z = (y, 0, 0) and no reference-rate kick: u = ω_c² (r - y) / b0.
+        assert_eq!(s.estimate, [0.2, 0.0, 0.0]);
+        assert!((u - 100.0 * 100.0 * 0.8 / p.b0).abs() < 1e-15);
+        assert_eq!(s.previous_voltage, u);
+        // A huge error saturates, and the observer is fed the limited voltage.
+        let mut s = AdrcState::default();
+        assert_eq!(p.voltage(&mut s, -1e6, 1.0, T), 10.0);
+        assert_eq!(s.previous_voltage, 10.0);
+        for _ in 0..10_000 {
+            let u = p.voltage(&mut s, -1e6, 1.0, T);
+            assert!(u.abs() <= 10.0 && s.estimate.iter().all(|z| z.is_finite()));
+        }
+    }
+
+    #[test]
+    fn validation() {
+        for name in ADRC_PARAM_NAMES {
+            for bad in [f64::NAN, f64::INFINITY, 0.0, -1.0] {
+                let mut p = AdrcParams::default();
+                p.set(name, bad).unwrap();
+                let err = p.validate().unwrap_err().to_string();
+                assert!(err.starts_with(name) && err.contains("> 0"), "{err}");
+            }
+        }
+        assert!(AdrcParams::default().set("omega", 1.0).is_err());
+        AdrcParams::default().validate().unwrap();
+        assert!((AdrcParams::default().b0 - 31_502.016).abs() < 1e-2);
+    }
+
+    #[test]
+    fn policy_reads_rate_and_reference_only() {
+        let mut pol = AdrcPolicy::new(AdrcParams::default(), 2, BASE_DIM).unwrap();
+        let mut obs = vec![0.0f32; 2 * BASE_DIM];
+        obs[index(0, AxisField::Reference)] = 1.0;
+        obs[BASE_DIM + index(1, AxisField::Rate)] = 0.5;
+        obs[index(0, AxisField::Torque)] = f32::NAN; // not read
+        let mut out = [0.0f64; 4];
+        pol.act(&obs, T, &mut out).unwrap();
+        let p = AdrcParams::default();
+        assert!((out[0] - 1e4 / p.b0 / 10.0).abs() < 1e-15);
+        assert_eq!(out[1], 0.0);
+        assert!(out[3] < 0.0);
+        let before = pol.state().to_vec();
+        obs[BASE_DIM + index(1, AxisField::Reference)] = f32::INFINITY;
+        assert!(pol.act(&obs, T, &mut out).is_err());
+        assert_eq!(pol.state(), &before[..]);
+        pol.reset(Some(&[false, true])).unwrap();
+        assert_eq!(pol.state()[3], AdrcState::default());
+        assert!(pol.state()[0].primed);
+        let bad = AdrcParams {
+            b0: 0.0,
+            ..AdrcParams::default()
+        };
+        assert!(AdrcPolicy::new(bad, 1, BASE_DIM).is_err());
+    }
+}
