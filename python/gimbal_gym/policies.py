@@ -1,4 +1,5 @@
-"""The reference policies of docs/design.md section 2, PPC and PID, and closed-loop rollouts.
+"""The reference policies (docs/design.md section 2 and 8: PPC, PID, ADRC, PID-FF) and
+closed-loop rollouts.
 
     from gimbal_gym.policies import PPC, PID, rollout
 
@@ -9,25 +10,29 @@
     pid = PID(kp=2.0)                 # tuned defaults with kp replaced
     action = pid(obs, reset_mask=dones)
 
+    adrc = ADRC(omega_c=150.0)        # linear ADRC: observer and controller bandwidths
+    pidff = PIDFF()                   # PID + Stribeck feed-forward, privileged observations
+
     run = rollout(PPC(), "paper-step-dr", num_envs=1000, seed=0)
     run.rate_error.shape              # (5000, 1000, 2): (time, instance, axis), rad/s
 
-Both policies are implemented in Rust (``gimbal_gym._core.PpcPolicy`` / ``PidPolicy``) and
-see only what an agent sees: the observation of ``gimbal_gym`` environments (layout in
+The policies are implemented in Rust (``gimbal_gym._core.PpcPolicy``, ``PidPolicy``,
+``AdrcPolicy``, ``PidFfPolicy``) and see only what an agent sees: the observation of ``gimbal_gym`` environments (layout in
 ``gimbal-core``'s ``observation.rs``: per axis a, rate error ``7a``, reference ``7a+1``, rate
 ``7a+2``, torque ``7a+3``, envelope bound ``7a+4``, normalized error ``7a+5``, previous action
-``7a+6``; time since reset at index 14). They return normalized actions u / u_max in
+``7a+6``; time since reset at index 14; with ``privileged=True`` the carrier rate of each
+axis at 15 + a, which only PIDFF reads). They return normalized actions u / u_max in
 [-1, 1] as float64 arrays, exactly what the Rust rollout applies, so feeding a policy the
 observations of an environment reproduces :func:`rollout` bit for bit.
 
 Default gains come from ``default_gains.toml`` beside this file, written by
-``benchmarks/tune.py`` (a seeded search with the same budget for both policies; see the
-README). Keyword arguments replace single parameters. PPC's rate envelope (kappa1,
+``benchmarks/tune.py`` (a seeded search with the same budget and cost for every policy,
+:mod:`gimbal_gym.tuning`). Keyword arguments replace single parameters. PPC's rate envelope (kappa1,
 theta1, h_inf1, delta1) defaults to the paper scenarios' (10 /s, 0.1, 0.03 rad/s, 1);
-:func:`rollout` makes PPC adopt the scenario's envelope and both policies its u_max.
+:func:`rollout` makes PPC adopt the scenario's envelope and every policy its u_max.
 
 Errors: a parameter out of range (k <= 0, delta <= 0, kappa <= 0, h_inf <= 0, u_max <= 0,
-a negative PID gain, NaN) raises :class:`gimbal_gym.OutOfRangeError` (a ValueError) when
+a negative PID gain, an ADRC bandwidth or b0 <= 0, NaN) raises :class:`gimbal_gym.OutOfRangeError` (a ValueError) when
 the policy is built or the parameter set, before any step; an unknown name raises
 :class:`gimbal_gym.UnknownNameError`; observations of the wrong shape (a policy built for
 N environments given M != N) raise :class:`gimbal_gym.ShapeError` (a ValueError).
@@ -51,11 +56,16 @@ from gimbal_gym._core import DTypeError, ShapeError
 from gimbal_gym.envs import load_scenario
 
 __all__ = [
+    "ADRC",
+    "ADRC_PARAM_NAMES",
     "DEFAULT_GAINS_PATH",
     "PID",
+    "PIDFF",
+    "PID_FF_PARAM_NAMES",
     "PID_PARAM_NAMES",
     "PPC",
     "PPC_PARAM_NAMES",
+    "ReferencePolicy",
     "Rollout",
     "default_gains",
     "rollout",
@@ -77,6 +87,17 @@ PPC_PARAM_NAMES = (
 )
 #: The parameter names of PID, in order.
 PID_PARAM_NAMES = ("kp", "ki", "kd", "derivative_filter", "u_max")
+#: The parameter names of ADRC, in order.
+ADRC_PARAM_NAMES = ("omega_o", "omega_c", "b0", "u_max")
+#: The parameter names of PID-FF, in order.
+PID_FF_PARAM_NAMES = (*PID_PARAM_NAMES, "friction_smoothing", "friction_anticipation")
+#: The sections of the gains file and their parameter names.
+_SECTIONS = {
+    "ppc": PPC_PARAM_NAMES,
+    "pid": PID_PARAM_NAMES,
+    "adrc": ADRC_PARAM_NAMES,
+    "pid-ff": PID_FF_PARAM_NAMES,
+}
 
 #: The tuned default gains, written by ``benchmarks/tune.py``.
 DEFAULT_GAINS_PATH = Path(__file__).with_name("default_gains.toml")
@@ -85,19 +106,20 @@ _OBS_DIM = 15
 
 
 def default_gains(path: str | os.PathLike[str] = DEFAULT_GAINS_PATH) -> dict[str, dict[str, float]]:
-    """The ``[ppc]`` and ``[pid]`` tables of a gains file (by default the shipped one).
+    """The ``[ppc]``, ``[pid]``, ``[adrc]`` and ``[pid-ff]`` tables of a gains file (by
+    default the shipped one).
 
     Only parameters the file names are returned; the others keep the core's defaults.
-    Without the file (a source tree before ``benchmarks/tune.py`` first ran) both tables
-    are empty: the core's hand-designed defaults apply.
+    Without the file (a source tree before ``benchmarks/tune.py`` first ran), or without a
+    policy's table, its table is empty: the core's hand-designed defaults apply.
     """
     try:
         with open(path, "rb") as f:
             table = tomllib.load(f)
     except FileNotFoundError:
-        return {"ppc": {}, "pid": {}}
+        table = {}
     gains: dict[str, dict[str, float]] = {}
-    for policy, names in (("ppc", PPC_PARAM_NAMES), ("pid", PID_PARAM_NAMES)):
+    for policy, names in _SECTIONS.items():
         section = table.get(policy, {})
         unknown = sorted(set(section) - set(names))
         if unknown:
@@ -133,12 +155,16 @@ class _Policy:
 
     _names: tuple[str, ...]
     _section: str
+    #: The least observation length (and the default of the probe built for checks).
+    _min_obs_dim = _OBS_DIM
+    #: Scenario overrides that :func:`rollout` adds unless given (what the law reads).
+    scenario_overrides: Mapping[str, Any] = {}
 
     def __init__(self, num_envs: int | None, obs_dim: int | None, params: Mapping[str, float]):
         defaults = default_gains().get(self._section, {})
         self._params = {**defaults, **{k: _real(k, v) for k, v in params.items()}}
         # Build a one-environment policy now, so bad parameters fail here.
-        probe = self._make(1, _OBS_DIM if obs_dim is None else obs_dim, self._params)
+        probe = self._make(1, self._min_obs_dim if obs_dim is None else obs_dim, self._params)
         self._params = dict(probe.params)
         self._num_envs = num_envs
         self._obs_dim = obs_dim
@@ -158,10 +184,12 @@ class _Policy:
         """Replaces the named parameters; all are checked first, so an error changes
         nothing (raises OutOfRangeError, UnknownNameError)."""
         merged = {**self._params, **{k: _real(k, v) for k, v in params.items()}}
-        probe = self._make(1, _OBS_DIM if self._obs_dim is None else self._obs_dim, merged)
+        probe = self._make(1, self._obs_dim or self._min_obs_dim, merged)
         self._params = dict(probe.params)
         if self._inner is not None:
-            self._inner = self._make(self._num_envs or 1, self._obs_dim or _OBS_DIM, self._params)
+            self._inner = self._make(
+                self._num_envs or 1, self._obs_dim or self._min_obs_dim, self._params
+            )
 
     @property
     def num_envs(self) -> int | None:
@@ -179,10 +207,16 @@ class _Policy:
         (:meth:`_acted`), so a refused call changes nothing."""
         batch, single = _as_batch(obs)
         n, dim = batch.shape
-        if dim < _OBS_DIM:
+        if dim < self._min_obs_dim:
+            what = (
+                "the privileged observation of gimbal_gym environments (privileged=True: "
+                "the carrier rate of a base-mounted gyro)"
+                if self._min_obs_dim > _OBS_DIM
+                else "the layout of gimbal_gym environments"
+            )
             raise ShapeError(
-                f"obs: expected observations of at least {_OBS_DIM} entries (the layout of "
-                f"gimbal_gym environments), got shape {np.shape(obs)}"
+                f"obs: {type(self).__name__} needs observations of at least "
+                f"{self._min_obs_dim} entries ({what}), got shape {np.shape(obs)}"
             )
         num_envs = n if self._num_envs is None else self._num_envs
         obs_dim = dim if self._obs_dim is None else self._obs_dim
@@ -201,6 +235,11 @@ class _Policy:
         if self._inner is None:
             self._inner = inner
             self._num_envs, self._obs_dim = inner.num_envs, inner.obs_dim
+
+    @property
+    def core(self) -> Any:
+        """The Rust policy (what :func:`rollout` runs); built at the first call."""
+        return self._inner or self._make(1, self._obs_dim or self._min_obs_dim, self._params)
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v:.6g}" for k, v in self._params.items())
@@ -245,13 +284,52 @@ class PPC(_Policy):
         self._acted(inner)
         return action[0] if single else action
 
+
+class _Stateful(_Policy):
+    """What the policies with memory (PID, ADRC, PIDFF) share: the control period and
+    the state resets at episode starts (documented on :class:`PID`)."""
+
+    _core_class: Any
+
+    def __init__(
+        self,
+        num_envs: int | None = None,
+        *,
+        dt: float = 1e-3,
+        obs_dim: int | None = None,
+        detect_episode_starts: bool = True,
+        **params: float,
+    ):
+        self._dt = _real("dt", dt)
+        self.detect_episode_starts = detect_episode_starts
+        super().__init__(num_envs, obs_dim, params)
+
+    def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
+        return self._core_class(num_envs, obs_dim, self._dt, dict(params))
+
     @property
-    def core(self) -> _core.PpcPolicy:
-        """The Rust policy (what :func:`rollout` runs); built at the first call."""
-        return self._inner or self._make(1, self._obs_dim or _OBS_DIM, self._params)
+    def dt(self) -> float:
+        """Control period, s."""
+        return self._dt
+
+    def __call__(self, obs: ArrayLike, reset_mask: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Advance one period and return normalized actions: (obs_dim,) -> (2,),
+        (N, obs_dim) -> (N, 2). ``reset_mask``: None, or bool (N,) (a bool for a single
+        observation): clear those environments' state first."""
+        batch, single, inner = self._batch_for(obs)
+        if reset_mask is not None:
+            reset_mask = np.atleast_1d(np.asarray(reset_mask))
+        action = inner.act(batch, reset_mask, self.detect_episode_starts)
+        self._acted(inner)
+        return action[0] if single else action
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Clear the state of every environment, or where the bool ``mask`` is True."""
+        if self._inner is not None:
+            self._inner.reset(None if mask is None else np.atleast_1d(np.asarray(mask)))
 
 
-class PID(_Policy):
+class PID(_Stateful):
     """A discrete PID on the rate error x_d - x1 (docs/design.md section 2), per axis.
 
     ``P = kp r``, filtered derivative ``kd s / (1 + tau s)`` (backward Euler, no kick after
@@ -278,43 +356,7 @@ class PID(_Policy):
 
     _names = PID_PARAM_NAMES
     _section = "pid"
-
-    def __init__(
-        self,
-        num_envs: int | None = None,
-        *,
-        dt: float = 1e-3,
-        obs_dim: int | None = None,
-        detect_episode_starts: bool = True,
-        **params: float,
-    ):
-        self._dt = _real("dt", dt)
-        self.detect_episode_starts = detect_episode_starts
-        super().__init__(num_envs, obs_dim, params)
-
-    def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
-        return _core.PidPolicy(num_envs, obs_dim, self._dt, dict(params))
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return self._dt
-
-    def __call__(self, obs: ArrayLike, reset_mask: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Advance one period and return normalized actions: (obs_dim,) -> (2,),
-        (N, obs_dim) -> (N, 2). ``reset_mask``: None, or bool (N,) (a bool for a single
-        observation): clear those environments' state first."""
-        batch, single, inner = self._batch_for(obs)
-        if reset_mask is not None:
-            reset_mask = np.atleast_1d(np.asarray(reset_mask))
-        action = inner.act(batch, reset_mask, self.detect_episode_starts)
-        self._acted(inner)
-        return action[0] if single else action
-
-    def reset(self, mask: ArrayLike | None = None) -> None:
-        """Clear the state of every environment, or where the bool ``mask`` is True."""
-        if self._inner is not None:
-            self._inner.reset(None if mask is None else np.atleast_1d(np.asarray(mask)))
+    _core_class = _core.PidPolicy
 
     @property
     def integral(self) -> NDArray[np.float64] | None:
@@ -322,10 +364,63 @@ class PID(_Policy):
         first call."""
         return None if self._inner is None else self._inner.integral
 
-    @property
-    def core(self) -> _core.PidPolicy:
-        """The Rust policy (what :func:`rollout` runs); built at the first call."""
-        return self._inner or self._make(1, self._obs_dim or _OBS_DIM, self._params)
+
+class ADRC(_Stateful):
+    """Linear active disturbance rejection control on the rate loop, per axis.
+
+    Per axis, y = x1 obeys y'' = b u + f exactly, with b = C_m k_PWM / (L_a J_L) and f
+    everything else (back-EMF, armature lag, carrier rate, friction and its jumps). A
+    discrete extended state observer (Gao's bandwidth parametrization, discretized for the
+    control period: estimation error with a triple pole at exp(-omega_o dt)) estimates
+    (y, y', f); the law ``u = (omega_c^2 (x_d - z1) + 2 omega_c (x_d' - z2) - z3) / b0``
+    (x_d' the backward difference of the reference) cancels f and places a double pole at
+    -omega_c, limited to +-u_max. The observer is fed the applied, limited voltage. It
+    reads only the observation's measured rate and reference. State resets as for
+    :class:`PID`.
+
+    Args:
+        num_envs, dt, obs_dim, detect_episode_starts: as for :class:`PID`.
+        **params: omega_o (observer bandwidth, rad/s), omega_c (controller bandwidth,
+            rad/s), b0 (input gain, rad/s^3 per V; the nominal b is about 31 502), u_max
+            (V), each finite and > 0, replacing the tuned defaults.
+    """
+
+    _names = ADRC_PARAM_NAMES
+    _section = "adrc"
+    _core_class = _core.AdrcPolicy
+
+
+class PIDFF(_Stateful):
+    """PID with Stribeck friction feed-forward ("pid-ff"), per axis.
+
+    The PID of :class:`PID` plus the voltage that drives the motor torque to the friction
+    torque of the nominal Table 1 model at the desired relative rate v_d = x_d + w of the
+    bearing, predicted ``friction_anticipation`` seconds ahead, with the sign of eq. 2
+    replaced by a ramp of width ``friction_smoothing``; the feed-forward inverts the
+    nominal armature (R_a F + L_a dF/dt) / (C_m k_PWM) so the torque reverses in time at
+    the zero crossings of v.
+
+    Friction acts on the relative rate, so this policy needs the carrier rate w. It reads it
+    from the privileged observation (``privileged=True``, 17 entries): on a real platform a
+    second rate gyro mounted on the base (carrier), which stabilized platforms carry.
+    :func:`rollout` turns ``privileged`` on for it; fed a 15-entry observation it raises
+    :class:`gimbal_gym.ShapeError`. State resets as for :class:`PID`.
+
+    Args:
+        num_envs, dt, obs_dim, detect_episode_starts: as for :class:`PID`.
+        **params: the PID's, friction_smoothing (rad/s, > 0) and friction_anticipation
+            (s, >= 0), replacing the tuned defaults.
+    """
+
+    _names = PID_FF_PARAM_NAMES
+    _section = "pid-ff"
+    _core_class = _core.PidFfPolicy
+    _min_obs_dim = _OBS_DIM + 2
+    scenario_overrides = {"privileged": True}
+
+
+#: Any reference policy.
+ReferencePolicy = PPC | PID | ADRC | PIDFF
 
 
 @dataclass(frozen=True)
@@ -371,7 +466,7 @@ class Rollout:
 
 
 def rollout(
-    policy: PPC | PID,
+    policy: ReferencePolicy,
     scenario: str | os.PathLike[str] = "paper-step",
     *,
     num_envs: int = 1,
@@ -387,8 +482,9 @@ def rollout(
     episode, entirely in Rust (no Python per step), and return every signal.
 
     Args:
-        policy: a PPC or PID; its parameters are used. PPC adopts the scenario's rate
-            envelope and both adopt its u_max.
+        policy: a PPC, PID, ADRC or PIDFF; its parameters are used. PPC adopts the
+            scenario's rate envelope and every policy its u_max; the policy's
+            ``scenario_overrides`` (PIDFF: ``privileged=True``) apply unless given.
         scenario: a name in ``envs/`` or a path to a TOML file (as the environments
             take it: :func:`gimbal_gym.envs.load_scenario`).
         num_envs: instances; instance i is seeded ``seed + i``.
@@ -404,6 +500,7 @@ def rollout(
             ``disturbance_phase={"min": -3.14, "max": 3.14}``.
     """
     text = load_scenario(scenario)
+    overrides = {**policy.scenario_overrides, **overrides}
     out = _core.rollout(
         text,
         dict(overrides),

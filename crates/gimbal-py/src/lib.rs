@@ -22,6 +22,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::SimulatorView>()?;
     m.add_class::<policies::PpcPolicy>()?;
     m.add_class::<policies::PidPolicy>()?;
+    m.add_class::<policies::AdrcPolicy>()?;
+    m.add_class::<policies::PidFfPolicy>()?;
     m.add_function(wrap_pyfunction!(policies::rollout, m)?)?;
     for f in [
         wrap_pyfunction!(metrics::run_metrics, m)?,

@@ -1,10 +1,13 @@
-//! `gimbal_gym._core.PpcPolicy`, `PidPolicy` and `rollout`: the core's reference policies
+//! `gimbal_gym._core.PpcPolicy`, `PidPolicy`, `AdrcPolicy`, `PidFfPolicy` and `rollout`: the core's reference policies
 //! acting on observation arrays, and closed-loop rollouts with no Python per step
 //! (`gimbal_core::eval::rollout`). The public Python API is `gimbal_gym.policies`, which loads
 //! the tuned default gains and handles single observations.
 
-use gimbal_core::control::pid::{PidParams, PidPolicy as CorePid, PID_PARAM_NAMES};
+use gimbal_core::control::adrc::{AdrcParams, ADRC_PARAM_NAMES};
+use gimbal_core::control::pid::{PidParams, PID_PARAM_NAMES};
+use gimbal_core::control::pid_ff::{PidFfParams, PID_FF_PARAM_NAMES};
 use gimbal_core::control::ppc::{PpcParams, PpcPolicy as CorePpc, PPC_PARAM_NAMES};
+use gimbal_core::control::stateful::{AxisLaw, StatefulPolicy};
 use gimbal_core::eval::rollout::{
     self as core_rollout, Controller, EpisodeEnd, Fields, RolloutOptions, Trace,
 };
@@ -71,16 +74,6 @@ fn ppc_with(mut base: PpcParams, pairs: &[(String, f64)]) -> PyResult<PpcParams>
     })
 }
 
-fn pid_with(mut base: PidParams, pairs: &[(String, f64)]) -> PyResult<PidParams> {
-    guarded(|| {
-        for (name, value) in pairs {
-            base.set(name, *value).map_err(to_py)?;
-        }
-        base.validate().map_err(to_py)?;
-        Ok(base)
-    })
-}
-
 fn params_dict<'py>(py: Python<'py>, values: &[(&str, f64)]) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     for (name, value) in values {
@@ -109,7 +102,7 @@ fn actions<'py>(py: Python<'py>, values: Vec<f64>, n: usize) -> PyResult<Bound<'
         .into_any())
 }
 
-/// The paper's Prescribed Performance Controller (DESIGN.md section 2) on a batch of
+/// The paper's Prescribed Performance Controller (docs/design.md section 2) on a batch of
 /// `num_envs` observations, stateless. Use `gimbal_gym.policies.PPC`, which loads the tuned
 /// default gains.
 ///
@@ -206,35 +199,39 @@ impl PpcPolicy {
     }
 }
 
-/// The discrete PID on the rate error (DESIGN.md section 2; filtered derivative,
-/// conditional-integration anti-windup, |u| <= u_max) for `num_envs` environments, each
-/// axis with its own state. Use `gimbal_gym.policies.PID`, which loads the tuned gains.
-///
-/// Args:
-///     num_envs: environments per call, >= 1.
-///     obs_dim: entries per observation, >= 15.
-///     dt: control period, s (> 0): the environment's dt.
-///     params: None or a dict of "kp" (V/(rad/s)), "ki" (V/rad), "kd" (V·s/(rad/s)),
-///         "derivative_filter" (s), "u_max" (V) replacing the core's defaults; gains and
-///         filter finite and >= 0 (not all gains 0), u_max > 0.
-///
-/// Raises:
-///     OutOfRangeError, UnknownNameError, DTypeError.
-#[pyclass(module = "gimbal_gym._core")]
-pub struct PidPolicy {
-    policy: CorePid,
+/// The parameter tables of the stateful laws, as the bindings need them.
+trait NamedParams: AxisLaw + Default {
+    fn pairs(&self) -> Vec<(&'static str, f64)>;
+    fn set_named(&mut self, name: &str, value: f64) -> gimbal_core::Result<()>;
+}
+
+macro_rules! named_params {
+    ($($t:ty),*) => {$(
+        impl NamedParams for $t {
+            fn pairs(&self) -> Vec<(&'static str, f64)> {
+                self.values().to_vec()
+            }
+            fn set_named(&mut self, name: &str, value: f64) -> gimbal_core::Result<()> {
+                self.set(name, value)
+            }
+        }
+    )*};
+}
+named_params!(PidParams, AdrcParams, PidFfParams);
+
+/// What `PidPolicy`, `AdrcPolicy` and `PidFfPolicy` share: a core stateful policy, its
+/// control period and the episode-start buffer.
+struct Stateful<L: AxisLaw> {
+    policy: StatefulPolicy<L>,
     dt: f64,
     starts: Vec<bool>,
 }
 
-#[pymethods]
-impl PidPolicy {
-    #[new]
-    #[pyo3(signature = (num_envs, obs_dim = 15, dt = 1e-3, params = None))]
+impl<L: NamedParams> Stateful<L> {
     fn new(
-        #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
-        #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
-        #[pyo3(from_py_with = args::real::dt)] dt: f64,
+        num_envs: i64,
+        obs_dim: i64,
+        dt: f64,
         params: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
@@ -243,105 +240,51 @@ impl PidPolicy {
                 "dt: must be a finite number of seconds > 0, got {dt}"
             )));
         }
-        let p = pid_with(PidParams::default(), &param_pairs(params)?)?;
+        let p = law_with(L::default(), &param_pairs(params)?)?;
         Ok(Self {
-            policy: guarded(|| CorePid::new(p, n, d).map_err(to_py))?,
+            policy: guarded(|| StatefulPolicy::new(p, n, d).map_err(to_py))?,
             dt,
             starts: vec![false; n],
         })
     }
 
-    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
-        let this = borrow(slf, "PidPolicy.__repr__")?;
-        Ok(format!(
-            "PidPolicy(num_envs={}, obs_dim={}, dt={:?})",
-            this.policy.num_envs(),
-            this.policy.obs_dim(),
-            this.dt
-        ))
+    fn repr(&self, class: &str) -> String {
+        format!(
+            "{class}(num_envs={}, obs_dim={}, dt={:?})",
+            self.policy.num_envs(),
+            self.policy.obs_dim(),
+            self.dt
+        )
     }
 
-    /// Environments per call.
-    #[getter]
-    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
-        Ok(borrow(slf, "PidPolicy.num_envs")?.policy.num_envs())
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        params_dict(py, &self.policy.params().pairs())
     }
 
-    /// Entries per observation.
-    #[getter]
-    fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
-        Ok(borrow(slf, "PidPolicy.obs_dim")?.policy.obs_dim())
-    }
-
-    /// Control period, s.
-    #[getter]
-    fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
-        Ok(borrow(slf, "PidPolicy.dt")?.dt)
-    }
-
-    /// The parameters, a new dict ("kp", "ki", "kd", "derivative_filter", "u_max").
-    #[getter]
-    fn params<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
-        let this = borrow(slf, "PidPolicy.params")?;
-        params_dict(slf.py(), &this.policy.params().values())
-    }
-
-    /// Replaces the parameters named in `params`, checked first; the state is cleared.
-    ///
-    /// Raises:
-    ///     OutOfRangeError, UnknownNameError, DTypeError.
-    fn set_params(slf: &Bound<'_, Self>, params: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut this = borrow_mut(slf, "PidPolicy.set_params")?;
+    fn set_params(&mut self, params: &Bound<'_, PyAny>) -> PyResult<()> {
         let params = args::dict(params, "params")?;
-        let p = pid_with(*this.policy.params(), &param_pairs(Some(&params))?)?;
-        let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
-        this.policy = guarded(|| CorePid::new(p, n, d).map_err(to_py))?;
+        let p = law_with(*self.policy.params(), &param_pairs(Some(&params))?)?;
+        let (n, d) = (self.policy.num_envs(), self.policy.obs_dim());
+        self.policy = guarded(|| StatefulPolicy::new(p, n, d).map_err(to_py))?;
         Ok(())
     }
 
-    /// Integral term I of every (env, axis), V: a float64 (num_envs, 2) copy (|I| <=
-    /// u_max always, by the anti-windup).
-    #[getter]
-    fn integral<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyAny>> {
-        let this = borrow(slf, "PidPolicy.integral")?;
-        let values = this.policy.state().iter().map(|s| s.integral).collect();
-        actions(slf.py(), values, this.policy.num_envs())
+    fn reset(&mut self, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        let mask = convert::mask(mask, self.policy.num_envs())?;
+        guarded(|| self.policy.reset(mask.as_deref()).map_err(to_py))
     }
 
-    /// Clears the state of every environment, or where the bool `mask` (num_envs,) is True.
-    ///
-    /// Raises:
-    ///     DTypeError, ShapeError.
-    #[pyo3(signature = (mask = None))]
-    fn reset(slf: &Bound<'_, Self>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-        let mut this = borrow_mut(slf, "PidPolicy.reset")?;
-        let mask = convert::mask(mask, this.policy.num_envs())?;
-        guarded(|| this.policy.reset(mask.as_deref()).map_err(to_py))
-    }
-
-    /// Advances every axis by one period and returns the normalized actions u / u_max,
-    /// float64 (num_envs, 2), for `obs` (real, (num_envs, obs_dim), read as float32).
-    ///
-    /// Before acting, the state of an environment is cleared where `reset_mask` (bool,
-    /// (num_envs,)) is True, and, if `detect_episode_starts`, where the observation's time
-    /// field is exactly 0 (the first observation of every episode). Everything is checked
-    /// first: an error changes no state.
-    ///
-    /// Raises:
-    ///     ShapeError, DTypeError, NonFiniteError (a NaN or infinite rate error).
-    #[pyo3(signature = (obs, reset_mask = None, detect_episode_starts = true))]
     fn act<'py>(
-        slf: &Bound<'py, Self>,
+        &mut self,
+        py: Python<'py>,
         obs: &Bound<'py, PyAny>,
         reset_mask: Option<&Bound<'py, PyAny>>,
-        #[pyo3(from_py_with = args::flag::detect_episode_starts)] detect_episode_starts: bool,
+        detect_episode_starts: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let py = slf.py();
-        let mut this = borrow_mut(slf, "PidPolicy.act")?;
-        let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
+        let (n, d) = (self.policy.num_envs(), self.policy.obs_dim());
         let obs = observations(obs, n, d)?;
         let mask = convert::mask(reset_mask, n)?;
-        let Self { policy, dt, starts } = &mut *this;
+        let Self { policy, dt, starts } = self;
         let dt = *dt;
         let out = detached(py, || {
             if detect_episode_starts {
@@ -363,6 +306,201 @@ impl PidPolicy {
         actions(py, out, n)
     }
 }
+
+fn law_with<L: NamedParams>(mut base: L, pairs: &[(String, f64)]) -> PyResult<L> {
+    guarded(|| {
+        for (name, value) in pairs {
+            base.set_named(name, *value).map_err(to_py)?;
+        }
+        base.validate().map_err(to_py)?;
+        Ok(base)
+    })
+}
+
+/// The pyclass of a stateful law: the methods of [`Stateful`], each a line.
+macro_rules! stateful_pyclass {
+    ($class:ident, $law:ty, $obs_dim:literal, $doc:literal, { $($extra:tt)* }) => {
+        #[doc = $doc]
+        #[pyclass(module = "gimbal_gym._core")]
+        pub struct $class {
+            inner: Stateful<$law>,
+        }
+
+        #[pymethods]
+        impl $class {
+            #[new]
+            #[pyo3(signature = (num_envs, obs_dim = $obs_dim, dt = 1e-3, params = None))]
+            fn new(
+                #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
+                #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
+                #[pyo3(from_py_with = args::real::dt)] dt: f64,
+                params: Option<&Bound<'_, PyAny>>,
+            ) -> PyResult<Self> {
+                Ok(Self {
+                    inner: Stateful::new(num_envs, obs_dim, dt, params)?,
+                })
+            }
+
+            fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+                let this = borrow(slf, concat!(stringify!($class), ".__repr__"))?;
+                Ok(this.inner.repr(stringify!($class)))
+            }
+
+            /// Environments per call.
+            #[getter]
+            fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+                let this = borrow(slf, concat!(stringify!($class), ".num_envs"))?;
+                Ok(this.inner.policy.num_envs())
+            }
+
+            /// Entries per observation.
+            #[getter]
+            fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+                let this = borrow(slf, concat!(stringify!($class), ".obs_dim"))?;
+                Ok(this.inner.policy.obs_dim())
+            }
+
+            /// Control period, s.
+            #[getter]
+            fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
+                Ok(borrow(slf, concat!(stringify!($class), ".dt"))?.inner.dt)
+            }
+
+            /// The parameters, a new dict of name -> value (SI units).
+            #[getter]
+            fn params<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
+                let this = borrow(slf, concat!(stringify!($class), ".params"))?;
+                this.inner.params(slf.py())
+            }
+
+            /// Replaces the parameters named in `params` (a dict name -> value), checked
+            /// first; the state is cleared.
+            ///
+            /// Raises:
+            ///     OutOfRangeError, UnknownNameError, DTypeError.
+            fn set_params(slf: &Bound<'_, Self>, params: &Bound<'_, PyAny>) -> PyResult<()> {
+                let mut this = borrow_mut(slf, concat!(stringify!($class), ".set_params"))?;
+                this.inner.set_params(params)
+            }
+
+            /// Clears the state of every environment, or where the bool `mask` (num_envs,)
+            /// is True.
+            ///
+            /// Raises:
+            ///     DTypeError, ShapeError.
+            #[pyo3(signature = (mask = None))]
+            fn reset(slf: &Bound<'_, Self>, mask: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+                let mut this = borrow_mut(slf, concat!(stringify!($class), ".reset"))?;
+                this.inner.reset(mask)
+            }
+
+            /// Advances every axis by one period and returns the normalized actions
+            /// u / u_max, float64 (num_envs, 2), for `obs` (real, (num_envs, obs_dim), read
+            /// as float32).
+            ///
+            /// Before acting, the state of an environment is cleared where `reset_mask`
+            /// (bool, (num_envs,)) is True, and, if `detect_episode_starts`, where the
+            /// observation's time field is exactly 0 (the first observation of every
+            /// episode). Everything is checked first: an error changes no state.
+            ///
+            /// Raises:
+            ///     ShapeError, DTypeError, NonFiniteError (a NaN or infinite field that the
+            ///     law reads).
+            #[pyo3(signature = (obs, reset_mask = None, detect_episode_starts = true))]
+            fn act<'py>(
+                slf: &Bound<'py, Self>,
+                obs: &Bound<'py, PyAny>,
+                reset_mask: Option<&Bound<'py, PyAny>>,
+                #[pyo3(from_py_with = args::flag::detect_episode_starts)]
+                detect_episode_starts: bool,
+            ) -> PyResult<Bound<'py, PyAny>> {
+                let mut this = borrow_mut(slf, concat!(stringify!($class), ".act"))?;
+                this.inner
+                    .act(slf.py(), obs, reset_mask, detect_episode_starts)
+            }
+
+            $($extra)*
+        }
+    };
+}
+
+stateful_pyclass!(
+    PidPolicy,
+    PidParams,
+    15,
+    "The discrete PID on the rate error (docs/design.md section 2; filtered derivative,
+conditional-integration anti-windup, |u| <= u_max) for `num_envs` environments, each
+axis with its own state. Use `gimbal_gym.policies.PID`, which loads the tuned gains.
+
+Args:
+    num_envs: environments per call, >= 1.
+    obs_dim: entries per observation, >= 15.
+    dt: control period, s (> 0): the environment's dt.
+    params: None or a dict of \"kp\" (V/(rad/s)), \"ki\" (V/rad), \"kd\" (V·s/(rad/s)),
+        \"derivative_filter\" (s), \"u_max\" (V) replacing the core's defaults; gains and
+        filter finite and >= 0 (not all gains 0), u_max > 0.
+
+Raises:
+    OutOfRangeError, UnknownNameError, DTypeError.",
+    {
+        /// Integral term I of every (env, axis), V: a float64 (num_envs, 2) copy (|I| <=
+        /// u_max always, by the anti-windup).
+        #[getter]
+        fn integral<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyAny>> {
+            let this = borrow(slf, "PidPolicy.integral")?;
+            let values = this
+                .inner
+                .policy
+                .state()
+                .iter()
+                .map(|s| s.integral)
+                .collect();
+            actions(slf.py(), values, this.inner.policy.num_envs())
+        }
+    }
+);
+
+stateful_pyclass!(
+    AdrcPolicy,
+    AdrcParams,
+    15,
+    "Linear ADRC on the rate loop (gimbal-core `control::adrc`): a discrete extended state
+observer with bandwidth omega_o, a PD law with bandwidth omega_c, input gain b0, |u| <=
+u_max; reads the measured rate and the reference. Use `gimbal_gym.policies.ADRC`, which
+loads the tuned gains.
+
+Args:
+    num_envs: environments per call, >= 1.
+    obs_dim: entries per observation, >= 15.
+    dt: control period, s (> 0): the environment's dt.
+    params: None or a dict of \"omega_o\" (rad/s), \"omega_c\" (rad/s), \"b0\" (rad/s^3
+        per V), \"u_max\" (V) replacing the core's defaults; each finite and > 0.
+
+Raises:
+    OutOfRangeError, UnknownNameError, DTypeError.",
+    {}
+);
+
+stateful_pyclass!(
+    PidFfPolicy,
+    PidFfParams,
+    17,
+    "PID with Stribeck friction feed-forward (gimbal-core `control::pid_ff`) on privileged
+observations: the PID plus the voltage that drives the torque to the nominal friction at
+the desired relative rate x_d + w, w being the carrier rate of a base-mounted gyro (the
+privileged fields). Use `gimbal_gym.policies.PIDFF`, which loads the tuned gains.
+
+Args:
+    num_envs: environments per call, >= 1.
+    obs_dim: entries per observation, >= 17 (the privileged observation).
+    dt: control period, s (> 0): the environment's dt.
+    params: None or a dict of the PID's names and \"friction_smoothing\" (rad/s, > 0),
+        \"friction_anticipation\" (s, >= 0).
+
+Raises:
+    OutOfRangeError (also for obs_dim < 17), UnknownNameError, DTypeError.",
+    {}
+);
 
 /// A Python scenario override value as TOML: bool, int, float, str, or a dict of them
 /// (`{"min": a, "max": b}` ranges, `pitch`/`yaw` tables).
@@ -473,12 +611,23 @@ fn controller(
         return Ok(Controller::Ppc(sets));
     }
     if let Ok(pid) = policy.cast::<PidPolicy>() {
-        let base = *borrow(pid, "rollout")?.policy.params();
+        let base = *borrow(pid, "rollout")?.inner.policy.params();
         let sets = per_instance(base, params, n, &PID_PARAM_NAMES, PidParams::set)?;
         return Ok(Controller::Pid(sets));
     }
+    if let Ok(adrc) = policy.cast::<AdrcPolicy>() {
+        let base = *borrow(adrc, "rollout")?.inner.policy.params();
+        let sets = per_instance(base, params, n, &ADRC_PARAM_NAMES, AdrcParams::set)?;
+        return Ok(Controller::Adrc(sets));
+    }
+    if let Ok(ff) = policy.cast::<PidFfPolicy>() {
+        let base = *borrow(ff, "rollout")?.inner.policy.params();
+        let sets = per_instance(base, params, n, &PID_FF_PARAM_NAMES, PidFfParams::set)?;
+        return Ok(Controller::PidFf(sets));
+    }
     Err(DTYPE_ERROR.err(format!(
-        "policy: expected a PpcPolicy or PidPolicy (gimbal_gym.policies.PPC / PID), got {}",
+        "policy: expected a PpcPolicy, PidPolicy, AdrcPolicy or PidFfPolicy \
+         (gimbal_gym.policies.PPC / PID / ADRC / PIDFF), got {}",
         describe(policy)
     )))
 }

@@ -17,9 +17,9 @@ use crate::AXES;
 
 /// One axis's control law with memory: its parameters are `Self`, its memory
 /// [`AxisLaw::State`] (the default value is the state right after a reset).
-pub trait AxisLaw: Copy + PartialEq + Debug {
+pub trait AxisLaw: Copy + PartialEq + Debug + Send + Sync {
     /// The memory of one axis between samples.
-    type State: Copy + Default + PartialEq + Debug;
+    type State: Copy + Default + PartialEq + Debug + Send + Sync;
     /// The indices within one observation that the law reads, both axes: they are
     /// checked to be finite before any state changes.
     const READS: &'static [usize];
