@@ -53,7 +53,11 @@ CHECK_SCENARIO = "paper-step-dr"
 
 
 def check(
-    policy: ReferencePolicy, num_envs: int, seed: int, seconds: float | None, num_threads: int | None
+    policy: ReferencePolicy,
+    num_envs: int,
+    seed: int,
+    seconds: float | None,
+    num_threads: int | None,
 ) -> dict[str, float]:
     """Mean and worst ITAE, breach rate and steady-state error on the randomized task."""
     overrides: dict[str, Any] = {} if seconds is None else {"episode_seconds": seconds}
@@ -153,7 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
-    command = shlex.join(["python", "benchmarks/tune.py", *(sys.argv[1:] if argv is None else argv)])
+    command = shlex.join(
+        ["python", "benchmarks/tune.py", *(sys.argv[1:] if argv is None else argv)]
+    )
     gains = {k: kept[k] for k in SEARCHES if k in kept}
     results = {k: v for k, v in kept.get("results", {}).items() if k in SEARCHES}
     for name in names:
@@ -174,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
         tuned = spec.hand_designed()
         tuned.set_params(**found["params"])
         checked = check(tuned, args.check_envs, args.seed, args.seconds, args.num_threads)
-        design = check(spec.hand_designed(), args.check_envs, args.seed, args.seconds, args.num_threads)
+        design = check(
+            spec.hand_designed(), args.check_envs, args.seed, args.seconds, args.num_threads
+        )
         gains[name] = found.pop("params")
         results[name] = {
             **found,

@@ -9,7 +9,8 @@ import pytest
 
 from conftest import ROOT
 from gimbal_gym.cli.main import build_parser, main
-from gimbal_gym.policies import PID, PPC, default_gains
+from gimbal_gym.policies import POLICIES, default_gains
+from gimbal_gym.tuning import SEARCHES
 
 
 def test_reproduce_writes_report_tables_and_plots(tmp_path):
@@ -112,13 +113,20 @@ def test_tune_writes_loadable_gains(tmp_path):
     ]
     assert tune.main(argv) == 0
     gains = default_gains(out)
-    assert set(gains["ppc"]) == set(tune.PPC_BOUNDS)
-    assert set(gains["pid"]) == set(tune.PID_BOUNDS)
-    for name, (lo, hi) in {**tune.PPC_BOUNDS, **tune.PID_BOUNDS}.items():
-        value = gains["ppc"].get(name, gains["pid"].get(name))
-        assert lo * (1 - 1e-12) <= value <= hi * (1 + 1e-12), name
-    # The chosen gains are usable policies.
-    PPC(**gains["ppc"])
-    PID(**gains["pid"])
+    for name, search in SEARCHES.items():
+        assert set(gains[name]) == set(search.bounds), name
+        for param, (lo, hi) in search.bounds.items():
+            assert lo * (1 - 1e-12) <= gains[name][param] <= hi * (1 + 1e-12), (name, param)
+        # The chosen gains are usable policies.
+        POLICIES[name](**gains[name])
     text = out.read_text()
+    # Retuning one policy keeps the others' tables; other search settings are refused.
+    before = default_gains(out)
+    with pytest.raises(SystemExit):
+        tune.main([*argv, "--policy", "adrc", "--seed", "1"])
+    assert tune.main([*argv, "--policy", "adrc"]) == 0
+    after = default_gains(out)
+    assert {k: after[k] for k in ("ppc", "pid", "pid-ff")} == {
+        k: before[k] for k in ("ppc", "pid", "pid-ff")
+    }
     assert "evaluations_per_policy = 12" in text

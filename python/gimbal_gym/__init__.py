@@ -45,8 +45,8 @@ from gimbal_gym._core import (
 )
 from gimbal_gym.envs import ENV_ID, GimbalEnv, GimbalVectorEnv, register_envs
 
-# Reference policies (PPC, PID) and Rust rollouts: `from gimbal_gym.policies import PPC, PID`.
-from gimbal_gym.policies import PID, PPC, rollout
+# Reference policies and Rust rollouts: `from gimbal_gym.policies import PPC, PID, ADRC, PIDFF`.
+from gimbal_gym.policies import ADRC, PID, PIDFF, PPC, rollout
 
 register_envs()
 __all__ += [
@@ -58,4 +58,4 @@ __all__ += [
     "ResetNeededError",
     "SimulatorView",
 ]
-__all__ += ["PID", "PPC", "rollout"]
+__all__ += ["ADRC", "PID", "PIDFF", "PPC", "rollout"]

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "AdrcPolicy",
     "ClosedEnvironmentError",
     "ConcurrentUseError",
     "DTypeError",
@@ -14,6 +15,7 @@ __all__ = [
     "NonFiniteError",
     "OutOfRangeError",
     "PanicError",
+    "PidFfPolicy",
     "PidPolicy",
     "PpcPolicy",
     "ResetNeededError",
@@ -405,10 +407,98 @@ class PidPolicy:
     ) -> NDArray[np.float64]:
         """One period: normalized actions (num_envs, 2); resets where masked or t == 0."""
 
+@final
+class AdrcPolicy:
+    """Linear ADRC on (num_envs, obs_dim) observations; use gimbal_gym.policies.ADRC."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        obs_dim: int = 15,
+        dt: float = 1e-3,
+        params: dict[str, float] | None = None,
+    ) -> AdrcPolicy:
+        """Core defaults replaced by ``params`` (omega_o, omega_c, b0, u_max)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Environments per call."""
+
+    @property
+    def obs_dim(self) -> int:
+        """Entries per observation."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The parameters by name."""
+
+    def set_params(self, params: dict[str, float]) -> None:
+        """Replace the named parameters (checked first); clears the state."""
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Clear the state of all environments or where ``mask`` is True."""
+
+    def act(
+        self,
+        obs: ArrayLike,
+        reset_mask: ArrayLike | None = None,
+        detect_episode_starts: bool = True,
+    ) -> NDArray[np.float64]:
+        """One period: normalized actions (num_envs, 2); resets where masked or t == 0."""
+
+@final
+class PidFfPolicy:
+    """PID with friction feed-forward on privileged (num_envs, obs_dim) observations; use
+    gimbal_gym.policies.PIDFF."""
+
+    def __new__(
+        cls,
+        num_envs: int,
+        obs_dim: int = 17,
+        dt: float = 1e-3,
+        params: dict[str, float] | None = None,
+    ) -> PidFfPolicy:
+        """Core defaults replaced by ``params`` (the PID names, friction_smoothing,
+        friction_anticipation)."""
+
+    @property
+    def num_envs(self) -> int:
+        """Environments per call."""
+
+    @property
+    def obs_dim(self) -> int:
+        """Entries per observation."""
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The parameters by name."""
+
+    def set_params(self, params: dict[str, float]) -> None:
+        """Replace the named parameters (checked first); clears the state."""
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Clear the state of all environments or where ``mask`` is True."""
+
+    def act(
+        self,
+        obs: ArrayLike,
+        reset_mask: ArrayLike | None = None,
+        detect_episode_starts: bool = True,
+    ) -> NDArray[np.float64]:
+        """One period: normalized actions (num_envs, 2); resets where masked or t == 0."""
+
 def rollout(
     scenario_text: str,
     overrides: dict[str, Any] | None,
-    policy: PpcPolicy | PidPolicy,
+    policy: PpcPolicy | PidPolicy | AdrcPolicy | PidFfPolicy,
     num_envs: int,
     seed: int = 0,
     num_threads: int | None = None,

@@ -17,13 +17,14 @@ closed-loop rollouts.
     run.rate_error.shape              # (5000, 1000, 2): (time, instance, axis), rad/s
 
 The policies are implemented in Rust (``gimbal_gym._core.PpcPolicy``, ``PidPolicy``,
-``AdrcPolicy``, ``PidFfPolicy``) and see only what an agent sees: the observation of ``gimbal_gym`` environments (layout in
-``gimbal-core``'s ``observation.rs``: per axis a, rate error ``7a``, reference ``7a+1``, rate
-``7a+2``, torque ``7a+3``, envelope bound ``7a+4``, normalized error ``7a+5``, previous action
-``7a+6``; time since reset at index 14; with ``privileged=True`` the carrier rate of each
-axis at 15 + a, which only PIDFF reads). They return normalized actions u / u_max in
-[-1, 1] as float64 arrays, exactly what the Rust rollout applies, so feeding a policy the
-observations of an environment reproduces :func:`rollout` bit for bit.
+``AdrcPolicy``, ``PidFfPolicy``) and see only what an agent sees: the observation of
+``gimbal_gym`` environments (layout in ``gimbal-core``'s ``observation.rs``: per axis a,
+rate error ``7a``, reference ``7a+1``, rate ``7a+2``, torque ``7a+3``, envelope bound
+``7a+4``, normalized error ``7a+5``, previous action ``7a+6``; time since reset at index 14;
+with ``privileged=True`` the carrier rate of each axis at 15 + a, which only PIDFF reads).
+They return normalized actions u / u_max in [-1, 1] as float64 arrays, exactly what the Rust
+rollout applies, so feeding a policy the observations of an environment reproduces
+:func:`rollout` bit for bit.
 
 Default gains come from ``default_gains.toml`` beside this file, written by
 ``benchmarks/tune.py`` (a seeded search with the same budget and cost for every policy,
@@ -31,11 +32,12 @@ Default gains come from ``default_gains.toml`` beside this file, written by
 theta1, h_inf1, delta1) defaults to the paper scenarios' (10 /s, 0.1, 0.03 rad/s, 1);
 :func:`rollout` makes PPC adopt the scenario's envelope and every policy its u_max.
 
-Errors: a parameter out of range (k <= 0, delta <= 0, kappa <= 0, h_inf <= 0, u_max <= 0,
-a negative PID gain, an ADRC bandwidth or b0 <= 0, NaN) raises :class:`gimbal_gym.OutOfRangeError` (a ValueError) when
-the policy is built or the parameter set, before any step; an unknown name raises
-:class:`gimbal_gym.UnknownNameError`; observations of the wrong shape (a policy built for
-N environments given M != N) raise :class:`gimbal_gym.ShapeError` (a ValueError).
+Errors: a parameter out of range (k <= 0, delta <= 0, kappa <= 0, h_inf <= 0, u_max <= 0, a
+negative PID gain, an ADRC bandwidth or b0 <= 0, NaN) raises
+:class:`gimbal_gym.OutOfRangeError` (a ValueError) when the policy is built or the parameter
+set, before any step; an unknown name raises :class:`gimbal_gym.UnknownNameError`;
+observations of the wrong shape (a policy built for N environments given M != N) raise
+:class:`gimbal_gym.ShapeError` (a ValueError).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,6 +65,7 @@ __all__ = [
     "PIDFF",
     "PID_FF_PARAM_NAMES",
     "PID_PARAM_NAMES",
+    "POLICIES",
     "PPC",
     "PPC_PARAM_NAMES",
     "ReferencePolicy",
@@ -91,13 +94,6 @@ PID_PARAM_NAMES = ("kp", "ki", "kd", "derivative_filter", "u_max")
 ADRC_PARAM_NAMES = ("omega_o", "omega_c", "b0", "u_max")
 #: The parameter names of PID-FF, in order.
 PID_FF_PARAM_NAMES = (*PID_PARAM_NAMES, "friction_smoothing", "friction_anticipation")
-#: The sections of the gains file and their parameter names.
-_SECTIONS = {
-    "ppc": PPC_PARAM_NAMES,
-    "pid": PID_PARAM_NAMES,
-    "adrc": ADRC_PARAM_NAMES,
-    "pid-ff": PID_FF_PARAM_NAMES,
-}
 
 #: The tuned default gains, written by ``benchmarks/tune.py``.
 DEFAULT_GAINS_PATH = Path(__file__).with_name("default_gains.toml")
@@ -119,7 +115,8 @@ def default_gains(path: str | os.PathLike[str] = DEFAULT_GAINS_PATH) -> dict[str
     except FileNotFoundError:
         table = {}
     gains: dict[str, dict[str, float]] = {}
-    for policy, names in _SECTIONS.items():
+    for policy, cls in POLICIES.items():
+        names = cls.param_names
         section = table.get(policy, {})
         unknown = sorted(set(section) - set(names))
         if unknown:
@@ -153,15 +150,19 @@ def _real(name: str, value: Any) -> float:
 class _Policy:
     """What PPC and PID share: defaults, params, and the batch size fixed once."""
 
-    _names: tuple[str, ...]
-    _section: str
+    #: The name on the command line and in the gains file, e.g. "pid-ff".
+    name: ClassVar[str]
+    #: The name in tables and plots, e.g. "PID-FF".
+    label: ClassVar[str]
+    #: The parameter names, in the core's order.
+    param_names: ClassVar[tuple[str, ...]]
     #: The least observation length (and the default of the probe built for checks).
     _min_obs_dim = _OBS_DIM
     #: Scenario overrides that :func:`rollout` adds unless given (what the law reads).
-    scenario_overrides: Mapping[str, Any] = {}
+    scenario_overrides: ClassVar[Mapping[str, Any]] = {}
 
     def __init__(self, num_envs: int | None, obs_dim: int | None, params: Mapping[str, float]):
-        defaults = default_gains().get(self._section, {})
+        defaults = default_gains().get(self.name, {})
         self._params = {**defaults, **{k: _real(k, v) for k, v in params.items()}}
         # Build a one-environment policy now, so bad parameters fail here.
         probe = self._make(1, self._min_obs_dim if obs_dim is None else obs_dim, self._params)
@@ -268,8 +269,9 @@ class PPC(_Policy):
             tuned defaults.
     """
 
-    _names = PPC_PARAM_NAMES
-    _section = "ppc"
+    name = "ppc"
+    label = "PPC"
+    param_names = PPC_PARAM_NAMES
 
     def __init__(self, num_envs: int | None = None, *, obs_dim: int | None = None, **params: float):
         super().__init__(num_envs, obs_dim, params)
@@ -354,8 +356,9 @@ class PID(_Stateful):
             derivative_filter (tau, s), u_max (V), replacing the tuned defaults.
     """
 
-    _names = PID_PARAM_NAMES
-    _section = "pid"
+    name = "pid"
+    label = "PID"
+    param_names = PID_PARAM_NAMES
     _core_class = _core.PidPolicy
 
     @property
@@ -385,8 +388,9 @@ class ADRC(_Stateful):
             (V), each finite and > 0, replacing the tuned defaults.
     """
 
-    _names = ADRC_PARAM_NAMES
-    _section = "adrc"
+    name = "adrc"
+    label = "ADRC"
+    param_names = ADRC_PARAM_NAMES
     _core_class = _core.AdrcPolicy
 
 
@@ -412,15 +416,19 @@ class PIDFF(_Stateful):
             (s, >= 0), replacing the tuned defaults.
     """
 
-    _names = PID_FF_PARAM_NAMES
-    _section = "pid-ff"
+    name = "pid-ff"
+    label = "PID-FF"
+    param_names = PID_FF_PARAM_NAMES
     _core_class = _core.PidFfPolicy
     _min_obs_dim = _OBS_DIM + 2
-    scenario_overrides = {"privileged": True}
+    scenario_overrides: ClassVar[Mapping[str, Any]] = {"privileged": True}
 
 
 #: Any reference policy.
 ReferencePolicy = PPC | PID | ADRC | PIDFF
+
+#: The reference policies by name (``--policy`` and the gains file's tables).
+POLICIES: dict[str, type[ReferencePolicy]] = {cls.name: cls for cls in (PPC, PID, ADRC, PIDFF)}
 
 
 @dataclass(frozen=True)

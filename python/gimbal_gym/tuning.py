@@ -93,14 +93,18 @@ SEARCHES: dict[str, Search] = {
     "adrc": Search(
         lambda: ADRC(**_core.AdrcPolicy(1).params),
         {
-            "omega_o": (20.0, 5000.0),  # rad/s
-            "omega_c": (5.0, 1000.0),  # rad/s
+            "omega_o": (20.0, 2e4),  # rad/s
+            "omega_c": (5.0, 3000.0),  # rad/s
             "b0": (3e3, 3e5),  # rad/s³ per V (nominal b ≈ 3.15e4)
         },
     ),
     "pid-ff": Search(
         lambda: PIDFF(**_core.PidFfPolicy(1, 17).params),
-        {**_PID_BOUNDS, "friction_smoothing": (1e-3, 0.5)},  # rad/s
+        {
+            **_PID_BOUNDS,
+            "friction_smoothing": (1e-3, 0.5),  # rad/s
+            "friction_anticipation": (1e-4, 0.02),  # s
+        },
     ),
 }
 

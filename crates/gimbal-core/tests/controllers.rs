@@ -3,11 +3,13 @@
 //! 5 s at 1 ms. Metrics are printed (`cargo test --release --test controllers --
 //! --nocapture`).
 
+use gimbal_core::control::adrc::{AdrcParams, AdrcPolicy};
 use gimbal_core::control::pid::{PidParams, PidPolicy};
+use gimbal_core::control::pid_ff::{PidFfParams, PidFfPolicy};
 use gimbal_core::control::ppc::{PpcParams, PpcPolicy};
 use gimbal_core::eval::metrics::{MetricsSpec, Run, RunMetrics};
 use gimbal_core::task::envelope::Envelope;
-use gimbal_core::task::observation::{index, AxisField, BASE_DIM, TIME};
+use gimbal_core::task::observation::{carrier_rate, index, AxisField, PRIVILEGED_DIM, TIME};
 use gimbal_core::{Batch, Parallelism, AXES};
 
 const DT: f64 = 1e-3;
@@ -28,28 +30,44 @@ const ENVELOPE: Envelope = Envelope {
 enum Policy {
     Ppc(PpcPolicy),
     Pid(PidPolicy),
+    Adrc(AdrcPolicy),
+    PidFf(PidFfPolicy),
 }
 
 impl Policy {
     fn ppc(n: usize) -> Self {
-        Self::Ppc(PpcPolicy::new(PpcParams::default(), n, BASE_DIM).unwrap())
+        Self::Ppc(PpcPolicy::new(PpcParams::default(), n, OBS_DIM).unwrap())
     }
 
     fn pid(n: usize) -> Self {
-        Self::Pid(PidPolicy::new(PidParams::default(), n, BASE_DIM).unwrap())
+        Self::Pid(PidPolicy::new(PidParams::default(), n, OBS_DIM).unwrap())
+    }
+
+    fn adrc(n: usize) -> Self {
+        Self::Adrc(AdrcPolicy::new(AdrcParams::default(), n, OBS_DIM).unwrap())
+    }
+
+    fn pid_ff(n: usize) -> Self {
+        Self::PidFf(PidFfPolicy::new(PidFfParams::default(), n, OBS_DIM).unwrap())
     }
 
     fn act(&mut self, obs: &[f32], out: &mut [f64]) {
         match self {
             Self::Ppc(p) => p.act(obs, out).unwrap(),
             Self::Pid(p) => p.act(obs, DT, out).unwrap(),
+            Self::Adrc(p) => p.act(obs, DT, out).unwrap(),
+            Self::PidFf(p) => p.act(obs, DT, out).unwrap(),
         }
     }
 }
 
-/// Writes the observation of every instance per `gimbal_core::task::observation`.
-fn write_obs(batch: &Batch, previous_action: &[f64], obs: &mut [f32]) {
-    for (env, o) in obs.chunks_exact_mut(BASE_DIM).enumerate() {
+/// The privileged observation (with the carrier rate, which only PID-FF reads).
+const OBS_DIM: usize = PRIVILEGED_DIM;
+
+/// Writes the observation of every instance per `gimbal_core::task::observation`; instance
+/// `env` has disturbance phase `phases[env]`.
+fn write_obs(batch: &Batch, phases: &[f64], previous_action: &[f64], obs: &mut [f32]) {
+    for (env, o) in obs.chunks_exact_mut(OBS_DIM).enumerate() {
         let t = batch.time()[env];
         let bound = ENVELOPE.bound(t);
         for axis in 0..AXES {
@@ -63,6 +81,7 @@ fn write_obs(batch: &Batch, previous_action: &[f64], obs: &mut [f32]) {
             o[index(axis, AxisField::EnvelopeBound)] = bound as f32;
             o[index(axis, AxisField::NormalizedError)] = (e / bound) as f32;
             o[index(axis, AxisField::PreviousAction)] = previous_action[i] as f32;
+            o[carrier_rate(axis)] = (OMEGA * t + phases[env]).sin() as f32;
         }
         o[TIME] = t as f32;
     }
@@ -84,7 +103,7 @@ fn closed_loop(mut policy: Policy, phases: &[f64], parallelism: Parallelism) -> 
         .set_disturbance(&vec![1.0; 2 * n], &vec![OMEGA; 2 * n], &phase, 1)
         .unwrap();
     batch.set_voltage_limit(Some(U_MAX)).unwrap();
-    let mut obs = vec![0.0f32; n * BASE_DIM];
+    let mut obs = vec![0.0f32; n * OBS_DIM];
     let mut action = vec![0.0f64; n * AXES];
     let mut voltage = vec![0.0f64; n * AXES];
     let mut rec = Record {
@@ -92,7 +111,7 @@ fn closed_loop(mut policy: Policy, phases: &[f64], parallelism: Parallelism) -> 
         voltage: vec![Vec::with_capacity(STEPS); n * AXES],
     };
     for _ in 0..STEPS {
-        write_obs(&batch, &action, &mut obs);
+        write_obs(&batch, phases, &action, &mut obs);
         policy.act(&obs, &mut action);
         for i in 0..n * AXES {
             assert!(
@@ -174,11 +193,20 @@ fn report(name: &str, m: &RunMetrics, rate: &[f64]) {
 }
 
 #[test]
-fn pid_tracks_the_paper_step_inside_the_envelope() {
-    let rec = closed_loop(Policy::pid(1), &[-0.5], Parallelism::sequential());
+fn pid_and_adrc_track_the_paper_step_inside_the_envelope() {
+    for (name, make) in [
+        ("PID", Policy::pid as fn(usize) -> Policy),
+        ("ADRC", Policy::adrc),
+    ] {
+        tracks_the_paper_step_inside_the_envelope(name, make(1));
+    }
+}
+
+fn tracks_the_paper_step_inside_the_envelope(name: &str, policy: Policy) {
+    let rec = closed_loop(policy, &[-0.5], Parallelism::sequential());
     for axis in 0..AXES {
         let m = metrics(&rec, axis, -0.5);
-        report(&format!("PID axis {axis}"), &m, &rec.rate[axis]);
+        report(&format!("{name} axis {axis}"), &m, &rec.rate[axis]);
         assert!(rec.rate[axis].iter().all(|x| x.is_finite()));
         // Final error small: within the 3 % steady envelope over the last second.
         assert!(m.steady_state_error < 3.0, "{}", m.steady_state_error);
@@ -231,7 +259,12 @@ fn ppc_tracks_the_paper_step() {
 #[test]
 fn batched_policies_are_deterministic_and_per_instance() {
     let phases = [-0.5, 0.3, 2.0];
-    for make in [Policy::ppc as fn(usize) -> Policy, Policy::pid] {
+    for make in [
+        Policy::ppc as fn(usize) -> Policy,
+        Policy::pid,
+        Policy::adrc,
+        Policy::pid_ff,
+    ] {
         let a = closed_loop(make(3), &phases, Parallelism::sequential());
         let b = closed_loop(make(3), &phases, Parallelism::new(Some(2)).unwrap());
         let bits = |r: &Record| -> Vec<u64> {

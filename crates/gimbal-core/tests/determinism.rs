@@ -6,7 +6,9 @@
 //! different chunk, at a different offset, for every (size, threads) pair here, and must
 //! still give the same bits. Different seeds must give different runs.
 
+use gimbal_core::control::adrc::AdrcParams;
 use gimbal_core::control::pid::PidParams;
+use gimbal_core::control::pid_ff::PidFfParams;
 use gimbal_core::control::ppc::PpcParams;
 use gimbal_core::eval::rollout::{rollout, Controller, RolloutOptions, Trace};
 use gimbal_core::physics::perturbation::uniform;
@@ -32,6 +34,11 @@ episode_seconds = 0.1
 
 fn scenario() -> Scenario {
     Scenario::parse(SCENARIO, &[]).unwrap()
+}
+
+/// The scenario with the privileged observation (the carrier rate PID-FF reads).
+fn privileged() -> Scenario {
+    Scenario::parse(&format!("{SCENARIO}\nprivileged = true"), &[]).unwrap()
 }
 
 fn chunkings() -> impl Iterator<Item = (usize, usize)> {
@@ -154,15 +161,20 @@ fn watched(trace: &Trace) -> Vec<u64> {
 }
 
 #[test]
-fn rollouts_of_both_policies_are_bitwise_identical_for_any_threads_and_chunking() {
-    for controller in [
-        Controller::Ppc(vec![PpcParams::default()]),
-        Controller::Pid(vec![PidParams::default()]),
+fn rollouts_of_every_policy_are_bitwise_identical_for_any_threads_and_chunking() {
+    for (controller, scenario) in [
+        (Controller::Ppc(vec![PpcParams::default()]), scenario()),
+        (Controller::Pid(vec![PidParams::default()]), scenario()),
+        (Controller::Adrc(vec![AdrcParams::default()]), scenario()),
+        (
+            Controller::PidFf(vec![PidFfParams::default()]),
+            privileged(),
+        ),
     ] {
         let run = |n: usize, t: usize, seed: u64| {
             let p = Parallelism::new(Some(t)).unwrap();
             let opts = RolloutOptions::default();
-            watched(&rollout(scenario(), n, p, seed, &controller, &opts).unwrap())
+            watched(&rollout(scenario.clone(), n, p, seed, &controller, &opts).unwrap())
         };
         let reference = run(300, 1, 21);
         for (n, t) in chunkings() {

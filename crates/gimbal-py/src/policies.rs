@@ -319,7 +319,7 @@ fn law_with<L: NamedParams>(mut base: L, pairs: &[(String, f64)]) -> PyResult<L>
 
 /// The pyclass of a stateful law: the methods of [`Stateful`], each a line.
 macro_rules! stateful_pyclass {
-    ($class:ident, $law:ty, $obs_dim:literal, $doc:literal, { $($extra:tt)* }) => {
+    ($class:ident, $law:ty, $obs_dim:literal, $signature:literal, $doc:literal, { $($extra:tt)* }) => {
         #[doc = $doc]
         #[pyclass(module = "gimbal_gym._core")]
         pub struct $class {
@@ -329,7 +329,10 @@ macro_rules! stateful_pyclass {
         #[pymethods]
         impl $class {
             #[new]
-            #[pyo3(signature = (num_envs, obs_dim = $obs_dim, dt = 1e-3, params = None))]
+            #[pyo3(
+                signature = (num_envs, obs_dim = $obs_dim, dt = 1e-3, params = None),
+                text_signature = $signature
+            )]
             fn new(
                 #[pyo3(from_py_with = args::int::num_envs)] num_envs: i64,
                 #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
@@ -428,6 +431,7 @@ stateful_pyclass!(
     PidPolicy,
     PidParams,
     15,
+    "(num_envs, obs_dim=15, dt=0.001, params=None)",
     "The discrete PID on the rate error (docs/design.md section 2; filtered derivative,
 conditional-integration anti-windup, |u| <= u_max) for `num_envs` environments, each
 axis with its own state. Use `gimbal_gym.policies.PID`, which loads the tuned gains.
@@ -464,6 +468,7 @@ stateful_pyclass!(
     AdrcPolicy,
     AdrcParams,
     15,
+    "(num_envs, obs_dim=15, dt=0.001, params=None)",
     "Linear ADRC on the rate loop (gimbal-core `control::adrc`): a discrete extended state
 observer with bandwidth omega_o, a PD law with bandwidth omega_c, input gain b0, |u| <=
 u_max; reads the measured rate and the reference. Use `gimbal_gym.policies.ADRC`, which
@@ -485,6 +490,7 @@ stateful_pyclass!(
     PidFfPolicy,
     PidFfParams,
     17,
+    "(num_envs, obs_dim=17, dt=0.001, params=None)",
     "PID with Stribeck friction feed-forward (gimbal-core `control::pid_ff`) on privileged
 observations: the PID plus the voltage that drives the torque to the nominal friction at
 the desired relative rate x_d + w, w being the carrier rate of a base-mounted gyro (the

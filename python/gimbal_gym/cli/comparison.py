@@ -1,7 +1,8 @@
 """Policies named on the command line, run on exactly the same instances.
 
-A policy is named ``ppc``, ``pid`` (the tuned reference policies of
-``default_gains.toml``, run entirely in Rust by :func:`gimbal_gym.policies.rollout`) or
+A policy is named ``ppc``, ``pid``, ``adrc``, ``pid-ff`` (the tuned reference policies of
+``default_gains.toml``, run entirely in Rust by :func:`gimbal_gym.policies.rollout`; pid-ff
+reads the privileged carrier rate, which its rollout turns on) or
 ``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``, run batched from
 Python by :func:`gimbal_gym.agents.python_rollout`).
 
@@ -26,7 +27,7 @@ from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
 from gimbal_gym.agents import python_rollout as _python_rollout
 from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.cli.stats import METRICS, instance_metrics
-from gimbal_gym.policies import PID, PPC, Rollout, rollout
+from gimbal_gym.policies import POLICIES, Rollout, rollout
 
 __all__ = [
     "PolicySpec",
@@ -37,7 +38,7 @@ __all__ = [
     "run_policy",
 ]
 
-_CLASSICAL = {"ppc": ("PPC", PPC), "pid": ("PID", PID)}
+_NAMES = ", ".join(POLICIES)
 
 
 @dataclass
@@ -45,11 +46,12 @@ class PolicySpec:
     """A policy as named on the command line.
 
     Attributes:
-        text: the name as given (``ppc``, ``pid``, ``sb3:PATH``).
-        kind: "ppc", "pid" or "sb3".
-        label: the column heading (``PPC``, ``PID``, ``PPO <agent name>``).
-        identity: what decides its actions, for result metadata: the gains of PPC and
-            PID, the SHA-256 of an agent's model and normalization files.
+        text: the name as given (``ppc``, ``pid``, ``adrc``, ``pid-ff``, ``sb3:PATH``).
+        kind: a name of :data:`gimbal_gym.policies.POLICIES`, or "sb3".
+        label: the column heading (``PPC``, ``PID``, ``ADRC``, ``PID-FF``,
+            ``PPO <agent name>``).
+        identity: what decides its actions, for result metadata: the gains of a
+            reference policy, the SHA-256 of an agent's model and normalization files.
         files: the agent's bytes (sb3 only), so that workers need no file access.
     """
 
@@ -75,18 +77,19 @@ class PolicySpec:
 
 
 def parse_policy(text: str, verify: bool = False) -> PolicySpec:
-    """The policy named ``text``: ``ppc``, ``pid`` or ``sb3:PATH``. An agent is loaded
-    here, so a missing or unreadable file fails before any work; ``verify`` first checks
-    its files against the SHA-256 in its ``train.json`` (agent files are pickles).
+    """The policy named ``text``: ``ppc``, ``pid``, ``adrc``, ``pid-ff`` or ``sb3:PATH``. An
+    agent is loaded here, so a missing or unreadable file fails before any work; ``verify``
+    first checks its files against the SHA-256 in its ``train.json`` (agent files are
+    pickles).
 
     Raises:
         SettingsError: an unknown name. AgentError: a bad agent path or file.
     """
     name = text.strip()
     lower = name.lower()
-    if lower in _CLASSICAL:
-        label, cls = _CLASSICAL[lower]
-        return PolicySpec(name, lower, label, {"kind": lower, "params": cls().params})
+    if lower in POLICIES:
+        cls = POLICIES[lower]
+        return PolicySpec(name, lower, cls.label, {"kind": lower, "params": cls().params})
     if lower.startswith("sb3:"):
         path = name[4:]
         if not path:
@@ -105,7 +108,7 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
         }
         return spec
     raise SettingsError(
-        f"--policy {text!r}: expected ppc, pid or sb3:PATH (a directory written by "
+        f"--policy {text!r}: expected {_NAMES} or sb3:PATH (a directory written by "
         "`gimbal-gym train` or a model .zip)"
     )
 
@@ -121,7 +124,7 @@ def parse_policies(
             agent.
     """
     if not texts:
-        raise SettingsError("give at least one --policy (ppc, pid or sb3:PATH)")
+        raise SettingsError(f"give at least one --policy ({_NAMES} or sb3:PATH)")
     specs = [parse_policy(t, verify) for t in texts]
     labels = [s.label for s in specs]
     for s in specs:
@@ -155,10 +158,8 @@ def run_policy(
             label=spec.label,
             **overrides,
         )
-    dt = float(overrides.get("dt", 1e-3))
-    policy = PPC() if spec.kind == "ppc" else PID(dt=dt)
     return rollout(
-        policy,
+        POLICIES[spec.kind](),
         scenario,
         num_envs=len(seeds),
         seeds=seeds,

@@ -331,7 +331,7 @@ def add_evaluate(subparsers: Any) -> None:
     """``gimbal-gym evaluate``: the parser and its handler."""
     p = subparsers.add_parser(
         "evaluate",
-        help="compare policies (ppc, pid, sb3:PATH) on the same perturbed plants",
+        help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH) on the same perturbed plants",
         description="Run every --policy on the same instances of --scenario (same seeds, "
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "
         "mean, std, worst case, 95 %% CI per metric) and overlay plots into --out.",
@@ -344,9 +344,9 @@ def add_evaluate(subparsers: Any) -> None:
         default=[],
         required=True,
         metavar="POLICY",
-        help="ppc, pid or sb3:PATH (a `gimbal-gym train` directory or model .zip); repeat. "
-        "Agent files (model.zip, vecnormalize.pkl) are pickles: loading one runs its code, "
-        "so load only agents you trust",
+        help="ppc, pid, adrc, pid-ff or sb3:PATH (a `gimbal-gym train` directory or model "
+        ".zip); repeat. Agent files (model.zip, vecnormalize.pkl) are pickles: loading one "
+        "runs its code, so load only agents you trust",
     )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument(

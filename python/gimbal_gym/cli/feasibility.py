@@ -26,6 +26,7 @@ import csv
 import json
 import math
 import time
+import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,8 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
-from gimbal_gym.policies import PPC, Rollout, rollout
+from gimbal_gym.envs import load_scenario
+from gimbal_gym.cli._common import pyplot
 from gimbal_gym.cli.reproduce import TRANSIENT, control_period_analysis
+from gimbal_gym.policies import PPC, Rollout, rollout
 from gimbal_gym.tuning import SEARCHES, search
 
 #: Control periods of the map, s.
@@ -110,7 +113,12 @@ def cell(dt: float, width: float, settings: Settings, threads: int | None) -> di
     """Tune PPC for one (dt, width) and measure it on the step tasks (and on the sine
     tasks where ``paper-step`` is held)."""
     started = time.perf_counter()
-    overrides = {"dt": dt, "h_inf1": width, "delta1": 1.0, "episode_seconds": settings.episode_seconds}
+    overrides = {
+        "dt": dt,
+        "h_inf1": width,
+        "delta1": 1.0,
+        "episode_seconds": settings.episode_seconds,
+    }
     found = search(
         SEARCHES["ppc"],
         scenario="paper-step",
@@ -146,9 +154,11 @@ def run_map(
     dts: Iterable[float] = DTS,
     widths: Iterable[float] = WIDTHS,
     num_threads: int | None = None,
+    plots: bool = True,
     progress: Callable[..., Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every cell, computed or reused from ``out/cells``; writes the outputs."""
+    """Every cell, computed or reused from ``out/cells``; writes the outputs (the PNG only
+    with ``plots``)."""
     store = out / "cells"
     store.mkdir(parents=True, exist_ok=True)
     # The costly cells (short periods) first, so the remaining time shrinks fastest.
@@ -162,7 +172,7 @@ def run_map(
             stored = cell(dt, width, settings, num_threads)
             path.write_text(json.dumps(stored, indent=1), encoding="utf-8")
         cells.append(stored)
-    write(cells, settings, out)
+    write(cells, settings, out, plots)
     return cells
 
 
@@ -172,57 +182,76 @@ def _held(c: Mapping[str, Any], task: str) -> bool | None:
 
 
 def verdict(cells: list[dict[str, Any]]) -> list[str]:
-    """Does the simulation confirm the boundary, and where not: one line per finding."""
+    """Does the simulation confirm the boundary, and where not: one line per step task.
+
+    The boundary is derived for the nominal plant; with perturbation p the multiplier s_J
+    of 1/J_L reaches 1 + p, which lowers the sampled loop's stability limit
+    2 J_L / (s_J T) and so raises the least width by up to 1 + p times."""
+
+    def name(c: Mapping[str, Any]) -> str:
+        return f"({c['dt'] * 1e3:g} ms, {c['width'] * 100:g} %)"
+
     lines = []
     for task in STEP_TASKS:
-        agree, predicted_but_failed, held_beyond = 0, [], []
-        for c in cells:
-            predicted = c["width"] > c["boundary"]
-            held = bool(_held(c, task))
-            if predicted == held:
-                agree += 1
-            elif predicted:
-                predicted_but_failed.append(c)
-            else:
-                held_beyond.append(c)
-        name = lambda c: f"({c['dt'] * 1e3:g} ms, {c['width'] * 100:g} %)"  # noqa: E731
-        line = f"* `{task}`: {agree} of {len(cells)} cells as the boundary predicts."
-        if predicted_but_failed:
-            line += (
-                " Feasible by the boundary but not held: "
-                + ", ".join(
-                    f"{name(c)} {c['tasks'][task]['late_breach_rate']:.3g}"
-                    for c in predicted_but_failed
-                )
-                + "."
+        scale = 1.0 + float(tomllib.loads(load_scenario(task)).get("perturbation", 0.0))
+        feasible = [c for c in cells if c["width"] > scale * c["boundary"]]
+        infeasible = [c for c in cells if c["width"] <= scale * c["boundary"]]
+        held_feasible = [c for c in feasible if _held(c, task)]
+        held_infeasible = [c for c in infeasible if _held(c, task)]
+        which = "boundary" if scale == 1.0 else f"boundary x {scale:g} (the stiffest draw)"
+        line = (
+            f"* `{task}`, against the {which}: of the {len(infeasible)} cells it calls "
+            f"infeasible, {len(infeasible) - len(held_infeasible)} were not held"
+        )
+        if held_infeasible:
+            line += " (held nonetheless: " + ", ".join(map(name, held_infeasible)) + ")"
+        line += f"; of the {len(feasible)} it calls feasible, {len(held_feasible)} were held"
+        missed = [c for c in feasible if not _held(c, task)]
+        if missed:
+            line += "; not held: " + ", ".join(
+                f"{name(c)} at {c['tasks'][task]['late_breach_rate']:.3g} (worst "
+                f"instance {c['tasks'][task]['late_breach_rate_worst']:.3g})"
+                for c in missed
             )
-        if held_beyond:
-            line += " Held although the boundary says infeasible: " + ", ".join(
-                name(c) for c in held_beyond
-            ) + "."
-        lines.append(line)
+        lines.append(line + ".")
     return lines
 
 
-def write(cells: list[dict[str, Any]], settings: Settings, out: Path) -> None:
-    """feasibility.csv, feasibility.png and feasibility.md."""
+def write(cells: list[dict[str, Any]], settings: Settings, out: Path, plots: bool = True) -> None:
+    """feasibility.csv, feasibility.png (with ``plots``) and feasibility.md."""
     tasks = STEP_TASKS + SINE_TASKS
     with open(out / "feasibility.csv", "w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f)
         writer.writerow(
-            ["dt_s", "width_rad_s", "boundary_rad_s", "task", "late_breach_rate",
-             "late_breach_rate_worst", "rms_voltage", *SEARCHES["ppc"].bounds]
+            [
+                "dt_s",
+                "width_rad_s",
+                "boundary_rad_s",
+                "task",
+                "late_breach_rate",
+                "late_breach_rate_worst",
+                "rms_voltage",
+                *SEARCHES["ppc"].bounds,
+            ]
         )
         for c in cells:
             for task in tasks:
                 if task in c["tasks"]:
                     t = c["tasks"][task]
                     writer.writerow(
-                        [c["dt"], c["width"], c["boundary"], task, t["late_breach_rate"],
-                         t["late_breach_rate_worst"], t["rms_voltage"],
-                         *(c["params"][k] for k in SEARCHES["ppc"].bounds)]
+                        [
+                            c["dt"],
+                            c["width"],
+                            c["boundary"],
+                            task,
+                            t["late_breach_rate"],
+                            t["late_breach_rate_worst"],
+                            t["rms_voltage"],
+                            *(c["params"][k] for k in SEARCHES["ppc"].bounds),
+                        ]
                     )
-    _plot(cells, out / "feasibility.png")
+    if plots:
+        _plot(cells, out / "feasibility.png")
     dts = sorted({c["dt"] for c in cells}, reverse=True)
     widths = sorted({c["width"] for c in cells})
     by = {(c["dt"], c["width"]): c for c in cells}
@@ -288,8 +317,7 @@ def write(cells: list[dict[str, Any]], settings: Settings, out: Path) -> None:
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     lines += [
-        "![feasibility.png](feasibility.png)",
-        "",
+        *(["![feasibility.png](feasibility.png)", ""] if plots else []),
         f"Wall time of the cells: {sum(c['seconds'] for c in cells):.0f} s.",
         "",
     ]
@@ -297,11 +325,7 @@ def write(cells: list[dict[str, Any]], settings: Settings, out: Path) -> None:
 
 
 def _plot(cells: list[dict[str, Any]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     dts = sorted({c["dt"] for c in cells})
     widths = sorted({c["width"] for c in cells})
     by = {(c["dt"], c["width"]): c for c in cells}
@@ -318,13 +342,25 @@ def _plot(cells: list[dict[str, Any]], path: Path) -> None:
         for i in range(len(widths)):
             for j in range(len(dts)):
                 if not math.isnan(grid[i, j]):
-                    ax.text(j, i, f"{grid[i, j]:.2g}", ha="center", va="center", fontsize=7,
-                            color="white" if grid[i, j] > 0.5 else "black")
+                    ax.text(
+                        j,
+                        i,
+                        f"{grid[i, j]:.2g}",
+                        ha="center",
+                        va="center",
+                        fontsize=7,
+                        color="white" if grid[i, j] > 0.5 else "black",
+                    )
         # The boundary on the cells' index axes: log-linear interpolation between them.
         fine = np.geomspace(dts[0], dts[-1], 200)
         x = np.interp(np.log(fine), np.log(dts), np.arange(len(dts)))
-        y = np.interp(np.log([boundary(d) for d in fine]), np.log(widths), np.arange(len(widths)),
-                      left=-0.5, right=len(widths) - 0.5)
+        y = np.interp(
+            np.log([boundary(d) for d in fine]),
+            np.log(widths),
+            np.arange(len(widths)),
+            left=-0.5,
+            right=len(widths) - 0.5,
+        )
         ax.plot(x, y, color="tab:cyan", lw=2, label="analytic boundary")
         ax.set_xticks(range(len(dts)), [f"{d * 1e3:g}" for d in dts])
         ax.set_yticks(range(len(widths)), [f"{w * 100:g}" for w in widths])

@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from gimbal_gym import Simulator, __version__, _core
 from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, pyplot, require
 from gimbal_gym.metrics import rollout_metrics, summarize
-from gimbal_gym.policies import DEFAULT_GAINS_PATH, PID, PPC, Rollout, rollout
+from gimbal_gym.policies import DEFAULT_GAINS_PATH, POLICIES, PPC, ReferencePolicy, Rollout, rollout
 
 #: Time after which an error counts as steady: the envelope has decayed to within
 #: csch(kappa1 0.5 + theta1) of its steady half-width (0.012 rad/s for the paper's).
@@ -152,16 +152,16 @@ def experiments(num_envs: int, fine_envs: int, seconds: float | None) -> list[Ex
     ]
 
 
-def make_policy(name: str, dt: float) -> PPC | PID:
-    """The policy called ``name``: the tuned defaults, or the core's hand-designed PPC."""
-    if name == "PPC":
-        return PPC()
-    if name == "PPC hand-designed":
+def make_policy(label: str, dt: float) -> ReferencePolicy:
+    """The policy labelled ``label`` (``PPC``, ``PID``, ``ADRC``, ``PID-FF``: the tuned
+    defaults), or the core's hand-designed PPC (``PPC hand-designed``)."""
+    if label == "PPC hand-designed":
         # Gain names only: mypy cannot know that no key is num_envs or obs_dim.
         return PPC(**_core.PpcPolicy(1).params)  # type: ignore[arg-type]
-    if name == "PID":
-        return PID(dt=dt)
-    raise ValueError(f"unknown policy {name!r}")
+    for cls in POLICIES.values():
+        if cls.label == label:
+            return cls() if cls is PPC else cls(dt=dt)
+    raise ValueError(f"unknown policy {label!r}")
 
 
 def late_max_normalized_error(run: Rollout) -> NDArray[np.float64]:
@@ -623,13 +623,21 @@ def run(
     plots: bool = True,
     command: str = "gimbal-gym reproduce",
     progress: Callable[..., Any] | None = None,
+    extra_policies: Sequence[str] = (),
 ) -> Path:
-    """Run every experiment and write the report into ``out``; returns report.md's path."""
+    """Run every experiment and write the report into ``out``; returns report.md's path.
+    ``extra_policies`` (names of :data:`gimbal_gym.policies.POLICIES`, e.g. "adrc") run in
+    every experiment beside its own."""
     if num_envs < 1 or fine_envs < 1:
         raise _core.OutOfRangeError("num_envs and fine_envs must be >= 1")
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    jobs = [(e, p) for e in experiments(num_envs, fine_envs, seconds) for p in e.policies]
+    extra = [POLICIES[name].label for name in extra_policies]
+    jobs = [
+        (e, p)
+        for e in experiments(num_envs, fine_envs, seconds)
+        for p in dict.fromkeys([*e.policies, *extra])
+    ]
     iterator: Any = jobs
     if progress is not None:
         iterator = progress(jobs, desc="reproduce", unit="run")
@@ -668,6 +676,21 @@ def add_reproduce(subparsers: Any) -> None:
         default=64,
         help="instances of the 0.1 ms control-period run (10x the steps)",
     )
+    p.add_argument(
+        "--policy",
+        dest="policies",
+        action="append",
+        default=[],
+        choices=[n for n in POLICIES if n not in ("ppc", "pid")],
+        help="also run this reference policy in every experiment (PPC and PID always run); repeat",
+    )
+    p.add_argument(
+        "--feasibility",
+        action="store_true",
+        help="instead, compute the PPC feasibility map over control period x envelope width "
+        "(retuning PPC per cell; resumable: cells are stored in --out/cells) and write "
+        "feasibility.md, feasibility.csv and feasibility.png into --out",
+    )
     p.add_argument("--num-threads", type=positive_int, default=None, help="default: all")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -677,6 +700,13 @@ def add_reproduce(subparsers: Any) -> None:
 def reproduce(args: argparse.Namespace) -> int:
     if not args.no_plots:
         require("gimbal-gym reproduce", "reproduce", "matplotlib", instead="--no-plots")
+    progress = progress_bar(not args.no_progress)
+    if args.feasibility:
+        from gimbal_gym.cli.feasibility import run_map
+
+        run_map(args.out, num_threads=args.num_threads, plots=not args.no_plots, progress=progress)
+        print(f"report: {args.out / 'feasibility.md'}")
+        return 0
     report = run(
         args.out,
         num_envs=args.num_envs,
@@ -686,7 +716,8 @@ def reproduce(args: argparse.Namespace) -> int:
         num_threads=args.num_threads,
         plots=not args.no_plots,
         command="gimbal-gym " + shlex.join(args.argv),
-        progress=progress_bar(not args.no_progress),
+        progress=progress,
+        extra_policies=args.policies,
     )
     print(f"report: {report}")
     return 0

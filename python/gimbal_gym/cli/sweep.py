@@ -586,7 +586,8 @@ def add_sweep(subparsers: Any) -> None:
         default=[],
         required=True,
         metavar="POLICY",
-        help="ppc, pid or sb3:PATH; repeat (agent files are pickles: load only agents you trust)",
+        help="ppc, pid, adrc, pid-ff or sb3:PATH; repeat (agent files are pickles: load only "
+        "agents you trust)",
     )
     p.add_argument(
         "--grid",

@@ -40,14 +40,17 @@ use crate::physics::params::PlantParams;
 use crate::task::observation::{index, AxisField};
 
 /// LADRC parameters. Plain data: check with [`AdrcParams::validate`] (building an
-/// [`AdrcPolicy`] validates). Defaults: ω_o = 400 rad/s, ω_c = 100 rad/s, b0 the nominal
-/// b of Table 1 ([`AdrcParams::nominal_b0`], ≈ 31 502 rad/s³ per V), u_max = 10 V.
+/// [`AdrcPolicy`] validates). Defaults (a hand design; the tuning procedure shared with
+/// PID and PPC starts from it): ω_c = 200 rad/s, the default PID's closed-loop pole;
+/// ω_o = 10 ω_c, the usual observer-to-controller ratio (ω_o T = 2 at 1 ms, β ≈ 0.14);
+/// b0 the nominal b of Table 1 ([`AdrcParams::nominal_b0`], ≈ 31 502 rad/s³ per V);
+/// u_max = 10 V.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdrcParams {
     /// Observer bandwidth ω_o, rad/s (> 0): the ESO's error decays as exp(-ω_o t).
-    /// Default 400.
+    /// Default 2000.
     pub omega_o: f64,
-    /// Controller bandwidth ω_c, rad/s (> 0): the double closed-loop pole. Default 100.
+    /// Controller bandwidth ω_c, rad/s (> 0): the double closed-loop pole. Default 200.
     pub omega_c: f64,
     /// Input gain b0, rad/s³ per V (> 0): the guess of b = C_m k_PWM / (L_a J_L).
     /// Default the nominal plant's, ≈ 31 502.
@@ -66,8 +69,8 @@ impl AdrcParams {
 impl Default for AdrcParams {
     fn default() -> Self {
         Self {
-            omega_o: 400.0,
-            omega_c: 100.0,
+            omega_o: 2000.0,
+            omega_c: 200.0,
             b0: Self::nominal_b0(&PlantParams::default()),
             u_max: 10.0,
         }
@@ -266,7 +269,7 @@ mod tests {
         let u = p.voltage(&mut s, 0.2, 1.0, T);
         // z = (y, 0, 0) and no reference-rate kick: u = ω_c² (r - y) / b0.
         assert_eq!(s.estimate, [0.2, 0.0, 0.0]);
-        assert!((u - 100.0 * 100.0 * 0.8 / p.b0).abs() < 1e-15);
+        assert!((u - 200.0 * 200.0 * 0.8 / p.b0).abs() < 1e-15);
         assert_eq!(s.previous_voltage, u);
         // A huge error saturates, and the observer is fed the limited voltage.
         let mut s = AdrcState::default();
@@ -303,7 +306,7 @@ mod tests {
         let mut out = [0.0f64; 4];
         pol.act(&obs, T, &mut out).unwrap();
         let p = AdrcParams::default();
-        assert!((out[0] - 1e4 / p.b0 / 10.0).abs() < 1e-15);
+        assert!((out[0] - 4e4 / p.b0 / 10.0).abs() < 1e-15);
         assert_eq!(out[1], 0.0);
         assert!(out[3] < 0.0);
         let before = pol.state().to_vec();

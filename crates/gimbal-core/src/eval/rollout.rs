@@ -601,11 +601,45 @@ mod tests {
         .unwrap()
     }
 
-    fn controllers() -> [Controller; 2] {
+    fn controllers() -> [Controller; 3] {
         [
             Controller::Ppc(vec![PpcParams::default()]),
             Controller::Pid(vec![PidParams::default()]),
+            Controller::Adrc(vec![AdrcParams::default()]),
         ]
+    }
+
+    #[test]
+    fn pid_ff_needs_the_privileged_observation() {
+        let c = Controller::PidFf(vec![PidFfParams::default()]);
+        let run = |text: &str| {
+            rollout(
+                scenario(text),
+                2,
+                Parallelism::sequential(),
+                0,
+                &c,
+                &RolloutOptions::default(),
+            )
+        };
+        let err = run(STEP).unwrap_err().to_string();
+        assert!(err.contains("privileged = true"), "{err}");
+        let t = run(&format!("{STEP}\nprivileged = true")).unwrap();
+        assert!(t.rate.iter().all(|x| x.is_finite()));
+        // The privileged fields change what the policy sees, not the plant.
+        let pid = Controller::Pid(vec![PidParams::default()]);
+        let with = |text: &str| {
+            rollout(
+                scenario(text),
+                2,
+                Parallelism::sequential(),
+                0,
+                &pid,
+                &RolloutOptions::default(),
+            )
+            .unwrap()
+        };
+        assert_eq!(with(STEP), with(&format!("{STEP}\nprivileged = true")));
     }
 
     #[test]
