@@ -36,9 +36,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
-from gimbal_gym.envs import load_scenario
 from gimbal_gym.cli._common import pyplot
 from gimbal_gym.cli.reproduce import TRANSIENT, control_period_analysis
+from gimbal_gym.envs import load_scenario
 from gimbal_gym.policies import PPC, Rollout, rollout
 from gimbal_gym.tuning import SEARCHES, search
 
