@@ -75,11 +75,18 @@ class Search:
     bounds: Mapping[str, tuple[float, float]]
 
 
+def _core_defaults(policy: ReferencePolicy, core: Any) -> ReferencePolicy:
+    """``policy`` with every parameter set to the core's default (those of ``core``, a
+    freshly built ``gimbal_gym._core`` policy)."""
+    policy.set_params(**core.params)
+    return policy
+
+
 #: The search of each reference policy, by its ``--policy`` name. Each starts from the
 #: core's hand-designed parameters, not from a previous tuning's file.
 SEARCHES: dict[str, Search] = {
     "ppc": Search(
-        lambda: PPC(**_core.PpcPolicy(1).params),
+        lambda: _core_defaults(PPC(), _core.PpcPolicy(1)),
         {
             "k1": (1e-3, 10.0),  # N·m of virtual torque per unit of transformed rate error
             "k2": (1e-2, 100.0),  # V per unit of transformed torque error
@@ -89,9 +96,9 @@ SEARCHES: dict[str, Search] = {
             "delta2": (0.1, 10.0),
         },
     ),
-    "pid": Search(lambda: PID(**_core.PidPolicy(1).params), _PID_BOUNDS),
+    "pid": Search(lambda: _core_defaults(PID(), _core.PidPolicy(1)), _PID_BOUNDS),
     "adrc": Search(
-        lambda: ADRC(**_core.AdrcPolicy(1).params),
+        lambda: _core_defaults(ADRC(), _core.AdrcPolicy(1)),
         {
             "omega_o": (20.0, 2e4),  # rad/s
             "omega_c": (5.0, 3000.0),  # rad/s
@@ -99,7 +106,7 @@ SEARCHES: dict[str, Search] = {
         },
     ),
     "pid-ff": Search(
-        lambda: PIDFF(**_core.PidFfPolicy(1, 17).params),
+        lambda: _core_defaults(PIDFF(), _core.PidFfPolicy(1, 17)),
         {
             **_PID_BOUNDS,
             "friction_smoothing": (1e-3, 0.5),  # rad/s

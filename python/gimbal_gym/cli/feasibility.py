@@ -39,7 +39,7 @@ from gimbal_gym import __version__
 from gimbal_gym.cli._common import pyplot
 from gimbal_gym.cli.reproduce import TRANSIENT, control_period_analysis
 from gimbal_gym.envs import load_scenario
-from gimbal_gym.policies import PPC, Rollout, rollout
+from gimbal_gym.policies import ReferencePolicy, Rollout, rollout
 from gimbal_gym.tuning import SEARCHES, search
 
 #: Control periods of the map, s.
@@ -89,7 +89,11 @@ def _cell_name(dt: float, width: float) -> str:
 
 
 def _check(
-    policy: PPC, task: str, overrides: Mapping[str, Any], settings: Settings, threads: int | None
+    policy: ReferencePolicy,
+    task: str,
+    overrides: Mapping[str, Any],
+    settings: Settings,
+    threads: int | None,
 ) -> dict[str, float]:
     randomized = task.endswith("-dr")
     run = rollout(
@@ -301,8 +305,8 @@ def write(cells: list[dict[str, Any]], settings: Settings, out: Path, plots: boo
         for w in widths:
             row = [f"{w * 100:g} %"]
             for dt in dts:
-                c = by.get((dt, w))
-                t = None if c is None else c["tasks"].get(task)
+                found = by.get((dt, w))
+                t = None if found is None else found["tasks"].get(task)
                 if t is None:
                     row.append("—")
                     continue
@@ -311,7 +315,7 @@ def write(cells: list[dict[str, Any]], settings: Settings, out: Path, plots: boo
                     text += f" / {t['late_breach_rate_worst']:.3g}"
                 if t["late_breach_rate"] < HELD:
                     text = f"**{text}**"
-                if w > c["boundary"]:
+                if found is not None and w > found["boundary"]:
                     text += " *"
                 row.append(text)
             lines.append("| " + " | ".join(row) + " |")
@@ -330,7 +334,7 @@ def _plot(cells: list[dict[str, Any]], path: Path) -> None:
     widths = sorted({c["width"] for c in cells})
     by = {(c["dt"], c["width"]): c for c in cells}
     tasks = [t for t in STEP_TASKS + SINE_TASKS if any(t in c["tasks"] for c in cells)]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.6 * len(tasks), 4.0), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
         grid = np.full((len(widths), len(dts)), np.nan)
         for i, w in enumerate(widths):
@@ -351,7 +355,19 @@ def _plot(cells: list[dict[str, Any]], path: Path) -> None:
                         fontsize=7,
                         color="white" if grid[i, j] > 0.5 else "black",
                     )
-        # The boundary on the cells' index axes: log-linear interpolation between them.
+        # The boundary as the edge between the cells it calls infeasible and feasible
+        # (solid), and its exact value (dashed, log-linear between the cells' rows).
+        scale = 1.0 + float(tomllib.loads(load_scenario(task)).get("perturbation", 0.0))
+        edges = [(1.0, "-", "analytic boundary")]
+        if scale != 1.0:
+            edges.append((scale, ":", f"boundary x {scale:g} (stiffest draw)"))
+        for factor, style, label in edges:
+            edge_x, edge_y = [], []
+            for j, dt in enumerate(dts):
+                first = sum(w <= factor * boundary(dt) for w in widths)
+                edge_x += [j - 0.5, j + 0.5]
+                edge_y += [first - 0.5, first - 0.5]
+            ax.plot(edge_x, edge_y, style, color="tab:cyan", lw=2.5, label=label)
         fine = np.geomspace(dts[0], dts[-1], 200)
         x = np.interp(np.log(fine), np.log(dts), np.arange(len(dts)))
         y = np.interp(
@@ -361,13 +377,14 @@ def _plot(cells: list[dict[str, Any]], path: Path) -> None:
             left=-0.5,
             right=len(widths) - 0.5,
         )
-        ax.plot(x, y, color="tab:cyan", lw=2, label="analytic boundary")
+        ax.plot(x, y, "--", color="tab:cyan", lw=1.0, label="boundary value")
         ax.set_xticks(range(len(dts)), [f"{d * 1e3:g}" for d in dts])
         ax.set_yticks(range(len(widths)), [f"{w * 100:g}" for w in widths])
         ax.set_xlabel("control period T, ms")
-        ax.set_ylabel("steady width delta1 h_inf1, % of amplitude")
+        if ax is axes[0][0]:
+            ax.set_ylabel("steady width delta1 h_inf1, % of amplitude")
         ax.set_title(f"{task}: breach rate after 0.5 s", fontsize=9)
-        ax.legend(loc="upper left", fontsize=7)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=7, ncol=2)
     fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8)
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
