@@ -13,6 +13,7 @@
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{Batch, ChunkView, AXES};
+use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
 use crate::physics::perturbation::{self, uniform};
@@ -20,7 +21,7 @@ use crate::task::envelope::Envelope;
 use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
 use crate::task::reward;
-use crate::task::scenario::Scenario;
+use crate::task::scenario::{Coupling, Scenario};
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,6 +69,8 @@ pub fn contain_faults(batch: &mut Batch, faults: &mut [bool]) -> Result<usize> {
 const STREAM_SCALES: u64 = 0;
 const STREAM_DISTURBANCE: u64 = 1;
 const STREAM_NOISE: u64 = 2;
+const STREAM_CARRIER: u64 = 3;
+const STREAM_POSE: u64 = 4;
 
 /// A batch of task environments.
 #[derive(Debug)]
@@ -116,6 +119,9 @@ impl EnvBatch {
         sim.set_voltage_limit(Some(scenario.u_max))?;
         let zeros = vec![0.0; AXES * num_envs];
         sim.set_disturbance(&zeros, &zeros, &zeros, 1)?;
+        if scenario.coupling == Coupling::Gimbal {
+            sim.set_coupling(Some(GimbalInertia::default()))?;
+        }
         let obs_dim = if scenario.privileged {
             observation::PRIVILEGED_DIM
         } else {
@@ -278,7 +284,21 @@ impl EnvBatch {
         let s = &self.scenario;
         let scales = perturbation::scales(seed, s.perturbation, STREAM_SCALES, k);
         self.sim.set_env_scales(env, scales)?;
-        for axis in 0..AXES {
+        if s.coupling == Coupling::Gimbal {
+            let draw = |what: u64, i: u64| uniform(seed, &[STREAM_CARRIER, k, i, what]);
+            let body: [[Sinusoid; 1]; 3] = std::array::from_fn(|i| {
+                [Sinusoid {
+                    amplitude: s.carrier_amplitude[i].at(draw(0, i as u64)),
+                    omega: s.carrier_omega[i].at(draw(1, i as u64)),
+                    phase: s.carrier_phase[i].at(draw(2, i as u64)),
+                }]
+            });
+            self.sim.set_carrier(env, body.each_ref().map(|b| &b[..]))?;
+            let pose = |i: u64| uniform(seed, &[STREAM_POSE, k, i]);
+            let angle = [s.elevation.at(pose(0)), s.azimuth.at(pose(1))];
+            self.sim.set_initial_angle(env, angle)?;
+        }
+        for axis in (0..AXES).filter(|_| s.coupling == Coupling::None) {
             let draw = |what: u64| uniform(seed, &[STREAM_DISTURBANCE, k, axis as u64, what]);
             let component = Sinusoid {
                 amplitude: s.disturbance_amplitude.at(draw(0)),

@@ -65,6 +65,17 @@ pub enum ReferenceKind {
     Sine,
 }
 
+/// Which mechanics couple the two axes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Coupling {
+    /// Two independent copies of the paper's single-axis model (the default).
+    None,
+    /// The coupled two-axis gimbal (`physics::coupled`): the carrier's body rates drive
+    /// both gimbals through their angles, the gyros measure the line-of-sight rates.
+    Gimbal,
+}
+
 /// Which reward the environment pays (see `reward.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -122,6 +133,22 @@ pub struct Scenario {
     pub privileged: bool,
     /// Standard deviation of white gyro noise on the measured rate, rad/s. Default 0.
     pub gyro_noise: f64,
+    /// Axis mechanics, `"none"` (two independent axes) or `"gimbal"` (the coupled
+    /// two-axis gimbal). Default none.
+    pub coupling: Coupling,
+    /// Amplitudes of the carrier's body rates (roll p, pitch q, yaw r), rad/s, each fixed
+    /// or drawn per episode; `coupling = "gimbal"` only. Default [0, 0, 0].
+    pub carrier_amplitude: [Drawn; 3],
+    /// Angular frequencies of p, q, r, rad/s. Default [3, 3, 3].
+    pub carrier_omega: [Drawn; 3],
+    /// Phases of p, q, r, rad (p = A sin(ω t + φ)). Default [0, 0, 0].
+    pub carrier_phase: [Drawn; 3],
+    /// Elevation angle θ at each episode start, rad; `coupling = "gimbal"` only.
+    /// Default 0.
+    pub elevation: Drawn,
+    /// Azimuth angle ψ relative to the carrier at each episode start, rad;
+    /// `coupling = "gimbal"` only. Default 0.
+    pub azimuth: Drawn,
     /// Table 1 overrides for the pitch axis, e.g. `{ J_L = 0.0015 }`. Default none.
     pub pitch: BTreeMap<String, f64>,
     /// Table 1 overrides for the yaw axis. Default none.
@@ -129,7 +156,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 23] = [
+pub const SCENARIO_KEYS: [&str; 29] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -151,6 +178,12 @@ pub const SCENARIO_KEYS: [&str; 23] = [
     "terminate_on_breach",
     "privileged",
     "gyro_noise",
+    "coupling",
+    "carrier_amplitude",
+    "carrier_omega",
+    "carrier_phase",
+    "elevation",
+    "azimuth",
     "pitch",
     "yaw",
 ];
@@ -179,6 +212,12 @@ impl Default for Scenario {
             terminate_on_breach: false,
             privileged: false,
             gyro_noise: 0.0,
+            coupling: Coupling::None,
+            carrier_amplitude: [Drawn::Fixed(0.0); 3],
+            carrier_omega: [Drawn::Fixed(3.0); 3],
+            carrier_phase: [Drawn::Fixed(0.0); 3],
+            elevation: Drawn::Fixed(0.0),
+            azimuth: Drawn::Fixed(0.0),
             pitch: BTreeMap::new(),
             yaw: BTreeMap::new(),
         }
@@ -277,6 +316,7 @@ impl Scenario {
             .validate("disturbance_amplitude")?;
         self.disturbance_omega.validate("disturbance_omega")?;
         self.disturbance_phase.validate("disturbance_phase")?;
+        self.validate_coupling()?;
         self.envelope()
             .validate("1")
             .map_err(|e| GimbalError::Scenario(e.to_string()))?;
@@ -288,6 +328,50 @@ impl Scenario {
         }
         for axis in 0..2 {
             self.plant(axis)?;
+        }
+        Ok(())
+    }
+
+    /// The carrier keys belong to the coupled gimbal and the disturbance keys to the
+    /// decoupled axes: a scenario that sets the other model's input is an error, not a
+    /// silently ignored key.
+    fn validate_coupling(&self) -> Result<()> {
+        let axes = ["p", "q", "r"];
+        for (key, drawn) in [
+            ("carrier_amplitude", &self.carrier_amplitude),
+            ("carrier_omega", &self.carrier_omega),
+            ("carrier_phase", &self.carrier_phase),
+        ] {
+            for (axis, d) in axes.iter().zip(drawn) {
+                d.validate(&format!("{key} ({axis})"))?;
+            }
+        }
+        self.elevation.validate("elevation")?;
+        self.azimuth.validate("azimuth")?;
+        let set = |d: &Drawn| *d != Drawn::Fixed(0.0);
+        match self.coupling {
+            Coupling::None => {
+                let gimbal_keys = [
+                    ("carrier_amplitude", self.carrier_amplitude.iter().any(set)),
+                    ("elevation", set(&self.elevation)),
+                    ("azimuth", set(&self.azimuth)),
+                ];
+                if let Some((key, _)) = gimbal_keys.iter().find(|(_, s)| *s) {
+                    return Err(GimbalError::Scenario(format!(
+                        "{key} applies to the coupled gimbal only: set coupling = \"gimbal\" \
+                         (the decoupled axes' carrier rate is disturbance_amplitude/omega/phase)"
+                    )));
+                }
+            }
+            Coupling::Gimbal => {
+                if set(&self.disturbance_amplitude) {
+                    return Err(GimbalError::Scenario(
+                        "disturbance_amplitude applies to the decoupled axes only: with \
+                         coupling = \"gimbal\" the carrier moves by carrier_amplitude/omega/phase"
+                            .into(),
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -407,6 +491,41 @@ mod tests {
             "this is not toml",
         ] {
             assert!(Scenario::parse(text, &[]).is_err(), "{text} accepted");
+        }
+    }
+
+    #[test]
+    fn coupling_keys_parse_and_belong_to_their_model() {
+        let text = r#"
+            coupling = "gimbal"
+            carrier_amplitude = [0.2, { min = 0.1, max = 0.4 }, 0.3]
+            carrier_omega = [2.0, 4.0, 6.0]
+            elevation = { min = 0.0, max = 1.0 }
+        "#;
+        let s = Scenario::parse(text, &[]).unwrap();
+        assert_eq!(s.coupling, Coupling::Gimbal);
+        assert_eq!(s.carrier_amplitude[1], Drawn::Range { min: 0.1, max: 0.4 });
+        assert_eq!(s.carrier_omega[2], Drawn::Fixed(6.0));
+        assert_eq!(Scenario::default().coupling, Coupling::None);
+        for (text, needle) in [
+            ("carrier_amplitude = [0.1, 0, 0]", "coupling = \"gimbal\""),
+            ("elevation = 0.5", "coupling = \"gimbal\""),
+            (
+                "coupling = \"gimbal\"\ndisturbance_amplitude = 1.0",
+                "carrier_amplitude",
+            ),
+            (
+                "coupling = \"gimbal\"\ncarrier_omega = [1, 2]",
+                "carrier_omega",
+            ),
+            (
+                "coupling = \"gimbal\"\nelevation = { min = 1, max = 0 }",
+                "elevation",
+            ),
+            ("coupling = \"rigid\"", "coupling"),
+        ] {
+            let err = Scenario::parse(text, &[]).unwrap_err().to_string();
+            assert!(err.contains(needle), "{text}: {err}");
         }
     }
 

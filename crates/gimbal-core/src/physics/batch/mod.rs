@@ -9,11 +9,13 @@
 //! and splits them into the chunks the worker pool steps; `kernel` steps one chunk, in
 //! blocks whose quiet-period pass runs as SIMD.
 
+mod coupled;
 mod kernel;
 mod storage;
 
+pub(crate) use storage::filled;
+use storage::too_many;
 pub(crate) use storage::ChunkView;
-use storage::{filled, too_many};
 
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::Parallelism;
@@ -57,6 +59,8 @@ pub struct Batch {
     // Per instance (len N).
     steps: Vec<u64>,
     time: Vec<f64>,
+    /// The coupled gimbals' extra state, in coupled mode ([`Batch::set_coupling`]).
+    gimbal: Option<crate::physics::coupled::store::GimbalStore>,
 }
 
 impl Batch {
@@ -102,6 +106,7 @@ impl Batch {
             half_turn: filled(n, [1.0, 0.0])?,
             steps: filled(num_envs, 0)?,
             time: filled(num_envs, 0.0)?,
+            gimbal: None,
         };
         for i in 0..n {
             batch.update_coefficients(i);
@@ -263,6 +268,7 @@ impl Batch {
         phase: &[f64],
         components: usize,
     ) -> Result<()> {
+        self.refuse_in_coupled_mode()?;
         for (name, v) in [("amplitude", amplitude), ("omega", omega), ("phase", phase)] {
             ensure_len(name, v, &[self.num_envs, AXES, components])?;
             ensure_finite(name, v)?;
@@ -305,6 +311,9 @@ impl Batch {
     pub fn reset_env(&mut self, env: usize) {
         self.steps[env] = 0;
         self.time[env] = 0.0;
+        if self.gimbal.is_some() {
+            return self.reset_coupled(env);
+        }
         for i in env * AXES..(env + 1) * AXES {
             self.rate[i] = 0.0;
             self.sync_rotor(i);
@@ -343,6 +352,7 @@ impl Batch {
         components: &[crate::physics::disturbance::Sinusoid],
     ) -> Result<()> {
         self.check_env(env)?;
+        self.refuse_in_coupled_mode()?;
         let k = self.components;
         if axis >= AXES || components.len() != k {
             return Err(GimbalError::Shape {

@@ -42,6 +42,10 @@ impl Batch {
                 }
             }
         }
+        if self.gimbal.is_some() {
+            self.step_coupled(voltage, active, after);
+            return Ok(());
+        }
         let chunk_envs = self.parallelism.chunk_len(self.num_envs);
         let chunk = AXES * chunk_envs;
         let kernel = StepKernel {
@@ -180,7 +184,7 @@ impl Batch {
 }
 
 /// A vector of `n` copies of `value`, or an error (not an abort) if memory runs out.
-pub(super) fn filled<T: Clone>(n: usize, value: T) -> Result<Vec<T>> {
+pub(crate) fn filled<T: Clone>(n: usize, value: T) -> Result<Vec<T>> {
     let mut v = Vec::new();
     v.try_reserve_exact(n).map_err(|_| too_many(n))?;
     v.resize(n, value);

@@ -9,6 +9,7 @@
 //! sticking. Axis order is the batch's: elevation (pitch) is axis 0, azimuth (yaw) axis 1.
 
 pub mod integrator;
+pub mod store;
 
 use nalgebra::SVector;
 
