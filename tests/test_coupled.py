@@ -1,0 +1,107 @@
+"""The coupled two-axis gimbal (coupling = "gimbal") through every public entry point."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import gimbal_gym  # noqa: F401  (registers the environment)
+from gimbal_gym import GimbalEnv, NonFiniteError, ScenarioError
+from gimbal_gym.cli.main import main
+from gimbal_gym.sb3 import GimbalVecEnv
+
+SCENARIOS = ["coupled-step-dr", "coupled-sine-dr"]
+FAST = {"episode_seconds": 0.05}
+
+
+def trajectory(env, steps=40, seed=3):
+    obs, _ = env.reset(seed=seed)
+    rows = [obs.copy()]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, size=env.action_space.shape).astype(np.float32)
+        obs, reward, *_ = env.step(action)
+        rows.append(np.append(obs, reward))
+    return rows
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_gym_make_and_make_vec_agree_and_repeat(name):
+    single = gym.make("gimbal_gym/Gimbal-v0", scenario=name, **FAST)
+    first = trajectory(single)
+    again = trajectory(single)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    vec = gym.make_vec(
+        "gimbal_gym/Gimbal-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        scenario=name,
+        **FAST,
+    )
+    obs, _ = vec.reset(seed=[3, 4, 5])
+    # Instance 0 of a vector env seeded [3, ...] is the single env seeded 3.
+    assert np.array_equal(obs[0], first[0])
+    sim = vec.unwrapped.sim
+    assert np.all(np.isfinite(sim.rate))
+    vec.close()
+    single.close()
+
+
+def test_coupled_differs_from_decoupled_and_moves_the_line_of_sight():
+    coupled = GimbalEnv("coupled-sine-dr", **FAST)
+    decoupled = GimbalEnv("paper-sine-dr", **FAST)
+    a = trajectory(coupled, steps=20)
+    b = trajectory(decoupled, steps=20)
+    assert not all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert coupled.scenario["coupling"] == "gimbal"
+    assert decoupled.scenario["coupling"] == "none"
+
+
+def test_sb3_vec_env_runs_coupled_and_is_repeatable():
+    def run():
+        venv = GimbalVecEnv("coupled-step-dr", num_envs=4, seed=11, **FAST)
+        obs = [venv.reset()]
+        for k in range(80):
+            venv.step_async(np.full((4, 2), 0.1 * np.sin(k), dtype=np.float32))
+            o, r, d, _ = venv.step_wait()
+            obs.append(np.concatenate([o.ravel(), r, d.astype(np.float32)]))
+        venv.close()
+        return np.concatenate([x.ravel() for x in obs])
+
+    assert np.array_equal(run(), run())
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    key=st.sampled_from(["carrier_amplitude", "carrier_omega", "carrier_phase"]),
+    bad=st.sampled_from([[0.1, 0.2], [float("nan"), 0.0, 0.0], "fast", [{"min": 2, "max": 1}] * 3]),
+)
+def test_bad_carrier_keys_are_scenario_errors(key, bad):
+    with pytest.raises(ScenarioError, match=key):
+        GimbalEnv("coupled-step-dr", **{key: bad})
+
+
+def test_gimbal_keys_need_coupling_and_bad_actions_are_refused():
+    with pytest.raises(ScenarioError, match="coupling"):
+        GimbalEnv("paper-step", elevation=0.5)
+    with pytest.raises(ScenarioError, match="carrier_amplitude"):
+        GimbalEnv("coupled-step-dr", disturbance_amplitude=1.0)
+    env = GimbalEnv("coupled-step-dr", **FAST)
+    env.reset(seed=0)
+    with pytest.raises(NonFiniteError):
+        env.step(np.array([np.nan, 0.0], dtype=np.float32))
+    # The environment still steps normally afterwards.
+    obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert np.all(np.isfinite(obs))
+
+
+@pytest.mark.parametrize("command", ["evaluate", "sweep"])
+def test_evaluate_and_sweep_run_coupled_scenarios(tmp_path, command):
+    out = tmp_path / command
+    argv = [command, "--scenario", "coupled-sine-dr", "--policy", "pid", "--policy", "ppc"]
+    argv += ["--set", "episode_seconds=0.3", "--num-envs", "2", "--out", str(out), "--no-progress"]
+    if command == "sweep":
+        argv += ["--grid", "elevation=0,1.2", "--no-plots"]
+    assert main(argv) == 0
+    assert any(out.iterdir())
