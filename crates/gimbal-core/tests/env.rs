@@ -204,6 +204,13 @@ fn shipped_scenarios_parse() {
     names.sort();
     assert_eq!(
         names,
-        ["paper-sine", "paper-sine-dr", "paper-step", "paper-step-dr"]
+        [
+            "coupled-sine-dr",
+            "coupled-step-dr",
+            "paper-sine",
+            "paper-sine-dr",
+            "paper-step",
+            "paper-step-dr"
+        ]
     );
 }

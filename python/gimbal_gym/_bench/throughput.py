@@ -43,6 +43,7 @@ NUM_ENVS = (1, 16, 256, 4096, 16384)
 THREADS = (1, 2)
 ACTION_BATCHES = 64
 SCENARIO = "paper-step"
+COUPLED_SCENARIO = "coupled-step-dr"
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Row:
 
 
 def _gimbal_vector(
-    threads: int, policy: str | None = None
+    threads: int, policy: str | None = None, scenario: str = SCENARIO
 ) -> Callable[[int], Callable[[int], object]]:
     def make(n: int) -> Callable[[int], object]:
         import gymnasium as gym
@@ -71,7 +72,7 @@ def _gimbal_vector(
             "gimbal_gym/Gimbal-v0",
             num_envs=n,
             vectorization_mode="vector_entry_point",
-            scenario=SCENARIO,
+            scenario=scenario,
             num_threads=threads,
         )
         obs, _ = env.reset(seed=0)
@@ -194,6 +195,15 @@ def rows() -> list[Row]:
     out = []
     for t in THREADS:
         out.append(Row("gimbal_gym vector env (make_vec)", t, NUM_ENVS, _gimbal_vector(t)))
+    for t in THREADS:
+        out.append(
+            Row(
+                f"gimbal_gym vector env, coupled gimbal ({COUPLED_SCENARIO})",
+                t,
+                NUM_ENVS,
+                _gimbal_vector(t, scenario=COUPLED_SCENARIO),
+            )
+        )
     for t in THREADS:
         out.append(
             Row("gimbal_gym vector env + PPC in Rust", t, NUM_ENVS, _gimbal_vector(t, "ppc"))

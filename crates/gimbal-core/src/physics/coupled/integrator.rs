@@ -21,7 +21,7 @@ use crate::physics::integrator::{
 };
 use crate::physics::plant::AxisCoefficients;
 
-use super::{CarrierMotion, CoupledModel, StateVector, AZIMUTH, ELEVATION};
+use super::{AngleTrig, CarrierMotion, CoupledModel, StateVector, AZIMUTH, ELEVATION};
 
 /// Integration state of one coupled gimbal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +30,14 @@ pub struct CoupledState {
     pub y: StateVector,
     /// Friction branch of each bearing.
     pub mode: [FrictionMode; 2],
+}
+
+/// How a phase ended.
+enum Phase {
+    /// At an event, after this many seconds.
+    Event(f64),
+    /// At the end of the interval, with the angles' trig and the carrier motion there.
+    End(AngleTrig, CarrierMotion),
 }
 
 /// What ends a phase.
@@ -52,7 +60,7 @@ impl CoupledModel<'_> {
         t: f64,
     ) -> CoupledState {
         let y = StateVector::new(angle[0], angle[1], rate[0], rate[1], torque[0], torque[1]);
-        let n = self.stick_torques(&y, &self.carrier.motion(t));
+        let n = self.stick_torques(&y, &AngleTrig::of(&y), &self.carrier.motion(t));
         CoupledState {
             y,
             mode: std::array::from_fn(|i| self.friction[i].mode_at(rate[i], n[i])),
@@ -86,52 +94,90 @@ impl CoupledModel<'_> {
     }
 
     /// Advances `state` from episode time `t0` by `h` seconds under constant voltages `u`
-    /// (V), in `substeps` equal substeps ([`CoupledModel::substeps`]).
-    pub fn advance(&self, state: &mut CoupledState, u: [f64; 2], t0: f64, h: f64, substeps: usize) {
+    /// (V), in `substeps` equal substeps ([`CoupledModel::substeps`]). Returns the gyro
+    /// outputs `[ω_Ey, ω_Ez]` at the end, rad/s.
+    pub fn advance(
+        &self,
+        state: &mut CoupledState,
+        u: [f64; 2],
+        t0: f64,
+        h: f64,
+        substeps: usize,
+    ) -> [f64; 2] {
         let hs = h / substeps as f64;
+        let mut end = None;
         for j in 0..substeps {
-            self.advance_interval(state, u, t0 + j as f64 * hs, hs);
+            end = self.advance_interval(state, u, t0 + j as f64 * hs, hs);
         }
+        let y = &state.y;
+        let (trig, motion) = end.unwrap_or_else(|| (AngleTrig::of(y), self.carrier.motion(t0 + h)));
+        super::line_of_sight_rates_with(&trig, [y[2], y[3]], motion.rate)
     }
 
-    fn advance_interval(&self, state: &mut CoupledState, u: [f64; 2], t0: f64, h: f64) {
+    /// One interval; returns the angles' trig and the carrier motion at its end if its
+    /// last phase computed them.
+    fn advance_interval(
+        &self,
+        state: &mut CoupledState,
+        u: [f64; 2],
+        t0: f64,
+        h: f64,
+    ) -> Option<(AngleTrig, CarrierMotion)> {
         // Two bearings: twice the decoupled axis's event budget.
         let max_events = 2 * MAX_EVENTS_PER_STEP;
         let mut elapsed = 0.0;
         for event in 0..max_events {
             let remaining = h - elapsed;
             if remaining <= 0.0 {
-                return;
+                return None;
             }
             match self.phase(state, u, t0 + elapsed, remaining, event + 1 == max_events) {
-                Some(duration) => elapsed += duration,
-                None => return,
+                Phase::Event(duration) => elapsed += duration,
+                Phase::End(trig, motion) => return Some((trig, motion)),
             }
         }
+        None
     }
 
-    /// The state `tau` after `y0` (time `t`) with the modes of `signs`: one RK4 step of the
-    /// slipping axes (`k1` is the derivative at `y0`), the closed form for stuck torques.
+    /// The state `tau` after `y0` (time `t`, angles' trig `trig0`) with the modes of
+    /// `signs`, and its angles' trig: one RK4 step of the slipping axes (`k1` is the
+    /// derivative at `y0`; `motion` the carrier at `t + tau / 2` and `t + tau`, if known),
+    /// the closed form for stuck torques.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn phase_state(
         &self,
         y0: &StateVector,
+        trig0: &AngleTrig,
         k1: &StateVector,
         signs: [f64; 2],
         u: [f64; 2],
         t: f64,
         tau: f64,
-    ) -> StateVector {
-        let mut y = if signs == [0.0; 2] {
-            *y0
+        motion: Option<(&CarrierMotion, &CarrierMotion)>,
+    ) -> (StateVector, AngleTrig) {
+        let (mut y, trig) = if signs == [0.0; 2] {
+            (*y0, *trig0)
         } else {
-            let mid = self.carrier.motion(t + 0.5 * tau);
-            let end = self.carrier.motion(t + tau);
-            let k2 = self.derivative(&(y0 + k1 * (0.5 * tau)), signs, u, &mid);
-            let k3 = self.derivative(&(y0 + k2 * (0.5 * tau)), signs, u, &mid);
-            let k4 = self.derivative(&(y0 + k3 * tau), signs, u, &end);
-            y0 + (k1 + (k2 + k3) * 2.0 + k4) * (tau / 6.0)
+            let (mid, end) = match motion {
+                Some((mid, end)) => (*mid, *end),
+                None => (
+                    self.carrier.motion(t + 0.5 * tau),
+                    self.carrier.motion(t + tau),
+                ),
+            };
+            let half = 0.5 * tau;
+            let stage =
+                |k: &StateVector, dt: f64| (y0 + k * dt, trig0.turned(k[0] * dt, k[1] * dt));
+            let (y2, t2) = stage(k1, half);
+            let k2 = self.derivative(&y2, &t2, signs, u, &mid);
+            let (y3, t3) = stage(&k2, half);
+            let k3 = self.derivative(&y3, &t3, signs, u, &mid);
+            let (y4, t4) = stage(&k3, tau);
+            let k4 = self.derivative(&y4, &t4, signs, u, &end);
+            let y = y0 + (k1 + (k2 + k3) * 2.0 + k4) * (tau / 6.0);
+            let trig = trig0.turned(y[0] - y0[0], y[1] - y0[1]);
+            (y, trig)
         };
         for i in 0..2 {
             if signs[i] == 0.0 {
@@ -140,36 +186,37 @@ impl CoupledModel<'_> {
                 y[4 + i] = target + (y0[4 + i] - target) * exp(-c.resistance * tau);
             }
         }
-        y
+        (y, trig)
     }
 
-    /// Integrates one phase of at most `h` from `t`. Returns its duration if an event
-    /// ended it before `h`, `None` if it ran to the end.
-    fn phase(&self, s: &mut CoupledState, u: [f64; 2], t: f64, h: f64, last: bool) -> Option<f64> {
+    /// Integrates one phase of at most `h` from `t`: to an event before `h`, or to `h`.
+    fn phase(&self, s: &mut CoupledState, u: [f64; 2], t: f64, h: f64, last: bool) -> Phase {
         let signs = s.mode.map(FrictionMode::sign);
         let y0 = s.y;
+        let trig0 = AngleTrig::of(&y0);
         let start = self.carrier.motion(t);
-        let n0 = self.stick_torques(&y0, &start);
+        let n0 = self.stick_torques(&y0, &trig0, &start);
         let stuck = |i: usize| signs[i] == 0.0;
         // A stuck axis whose needed torque already exceeds F_s breaks away at once.
         if !last {
             for i in (0..2).filter(|&i| stuck(i)) {
                 if n0[i].abs() > self.friction[i].stiction {
                     s.mode[i] = FrictionMode::from_i8(n0[i].signum() as i8);
-                    return Some(0.0);
+                    return Phase::Event(0.0);
                 }
             }
         }
-        let k1 = self.derivative(&y0, signs, u, &start);
-        let y1 = self.phase_state(&y0, &k1, signs, u, t, h);
-        let end = self.carrier.motion(t + h);
-        let n1 = self.stick_torques(&y1, &end);
+        let k1 = self.derivative(&y0, &trig0, signs, u, &start);
+        let (mid, end) = (self.carrier.motion(t + 0.5 * h), self.carrier.motion(t + h));
+        let state_after = |tau: f64| self.phase_state(&y0, &trig0, &k1, signs, u, t, tau, None);
+        let (y1, trig1) = self.phase_state(&y0, &trig0, &k1, signs, u, t, h, Some((&mid, &end)));
+        let n1 = self.stick_torques(&y1, &trig1, &end);
         if last {
             s.y = y1;
             for i in (0..2).filter(|&i| !stuck(i)) {
                 s.mode[i] = self.friction[i].mode_at(y1[2 + i], n1[i]);
             }
-            return None;
+            return Phase::End(trig1, end);
         }
         let mut first: Option<(f64, Event, StateVector)> = None;
         let mut consider = |tau: f64, event: Event, y: StateVector| {
@@ -181,28 +228,26 @@ impl CoupledModel<'_> {
             let sign = signs[i];
             if sign == 0.0 {
                 let n = n1[i];
-                if n.abs() <= self.friction[i].stiction {
+                let stiction = self.friction[i].stiction;
+                if n.abs() <= stiction {
                     continue;
                 }
                 let direction = n.signum();
-                let stiction = self.friction[i].stiction;
                 let g = |tau: f64| {
-                    let y = self.phase_state(&y0, &k1, signs, u, t, tau);
-                    direction * self.stick_torques(&y, &self.carrier.motion(t + tau))[i] - stiction
+                    let (y, trig) = state_after(tau);
+                    let motion = self.carrier.motion(t + tau);
+                    direction * self.stick_torques(&y, &trig, &motion)[i] - stiction
                 };
-                let tau = find_root(g, 0.0, direction * n0[i] - stiction, h, n.abs() - stiction);
-                consider(
-                    tau,
-                    Event::BreakAway(i, direction),
-                    self.phase_state(&y0, &k1, signs, u, t, tau),
-                );
+                let g0 = direction * n0[i] - stiction;
+                let tau = find_root(g, 0.0, g0, h, n.abs() - stiction);
+                consider(tau, Event::BreakAway(i, direction), state_after(tau).0);
                 continue;
             }
             let (v0, v1) = (y0[2 + i], y1[2 + i]);
             let bracket = if sign * v1 <= 0.0 {
                 Some((h, y1))
             } else if let Some(tau) = dip_time(sign, v0, k1[2 + i], v1, h) {
-                let y_dip = self.phase_state(&y0, &k1, signs, u, t, tau);
+                let y_dip = state_after(tau).0;
                 (sign * y_dip[2 + i] < 0.0).then_some((tau, y_dip))
             } else {
                 None
@@ -211,21 +256,22 @@ impl CoupledModel<'_> {
                 let (tau, y) = if y_hi[2 + i] == 0.0 {
                     (hi, y_hi)
                 } else {
-                    self.locate_crossing(i, signs, &y0, &k1, u, t, hi, y_hi)
+                    self.locate_crossing(i, signs, &y0, &k1, &state_after, u, t, hi, y_hi)
                 };
                 consider(tau, Event::Crossing(i), y);
             }
         }
         let Some((tau, event, y)) = first else {
             s.y = y1;
-            return None;
+            return Phase::End(trig1, end);
         };
         s.y = y;
         match event {
             Event::BreakAway(i, direction) => s.mode[i] = FrictionMode::from_i8(direction as i8),
             Event::Crossing(i) => {
                 s.y[2 + i] = 0.0;
-                let n = self.stick_torques(&s.y, &self.carrier.motion(t + tau))[i];
+                let motion = self.carrier.motion(t + tau);
+                let n = self.stick_torques(&s.y, &AngleTrig::of(&s.y), &motion)[i];
                 let next = self.friction[i].mode_at(0.0, n);
                 // Arriving at zero from the `sign` side means the net torque points back,
                 // so a break-away in the same direction is only round-off: stick instead.
@@ -236,7 +282,7 @@ impl CoupledModel<'_> {
                 };
             }
         }
-        Some(tau)
+        Phase::Event(tau)
     }
 
     /// Time and state at which axis `i`'s relative rate reaches zero inside `(0, hi]`,
@@ -248,6 +294,7 @@ impl CoupledModel<'_> {
         signs: [f64; 2],
         y0: &StateVector,
         k1: &StateVector,
+        state_after: &impl Fn(f64) -> (StateVector, AngleTrig),
         u: [f64; 2],
         t: f64,
         hi: f64,
@@ -257,14 +304,15 @@ impl CoupledModel<'_> {
         let (v0, dv0, v_hi) = (y0[2 + i], k1[2 + i], y_hi[2 + i]);
         let q = (v_hi - v0 - dv0 * hi) / (hi * hi);
         let start = quadratic_root(v0, dv0, q, hi).unwrap_or(hi * v0 / (v0 - v_hi));
-        let dv_hi = self.derivative(&y_hi, signs, u, &self.carrier.motion(t + hi))[2 + i];
+        let motion = self.carrier.motion(t + hi);
+        let dv_hi = self.derivative(&y_hi, &AngleTrig::of(&y_hi), signs, u, &motion)[2 + i];
         let seed = hermite_root(v0, dv0, v_hi, dv_hi, hi, start);
         let (mut lo, mut f_lo) = (0.0, sign * v0);
         let (mut hi, mut f_hi, mut best) = (hi, sign * v_hi, (hi, y_hi));
         let mut tau = seed.clamp(0.0, hi);
         let mut side = 0i8;
         for _ in 0..ROOT_ITERATIONS {
-            let y = self.phase_state(y0, k1, signs, u, t, tau);
+            let y = state_after(tau).0;
             let f = sign * y[2 + i];
             if f.abs() <= RATE_TOLERANCE {
                 return (tau, y);

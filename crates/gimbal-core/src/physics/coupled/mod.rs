@@ -171,8 +171,82 @@ pub fn frame_rates(angle: [f64; 2], rate: [f64; 2], carrier_rate: [f64; 3]) -> F
 /// What the two gyros on the inner gimbal measure: `[ω_Ey, ω_Ez]`, rad/s (pitch and yaw
 /// line-of-sight rates, in the batch's axis order).
 pub fn line_of_sight_rates(angle: [f64; 2], rate: [f64; 2], carrier_rate: [f64; 3]) -> [f64; 2] {
-    let e = frame_rates(angle, rate, carrier_rate).elevation;
-    [e[1], e[2]]
+    let trig = AngleTrig {
+        elevation: angle[ELEVATION].sin_cos(),
+        azimuth: angle[AZIMUTH].sin_cos(),
+    };
+    line_of_sight_rates_with(&trig, rate, carrier_rate)
+}
+
+/// [`line_of_sight_rates`] with the angles' sines and cosines known.
+#[inline(always)]
+pub fn line_of_sight_rates_with(
+    trig: &AngleTrig,
+    rate: [f64; 2],
+    carrier_rate: [f64; 3],
+) -> [f64; 2] {
+    let (s, c) = trig.elevation;
+    let (s_psi, c_psi) = trig.azimuth;
+    let [p, q, r] = carrier_rate;
+    let w_ax = p * c_psi + q * s_psi;
+    let w_ay = -p * s_psi + q * c_psi;
+    let w_az = r + rate[AZIMUTH];
+    [w_ay + rate[ELEVATION], s * w_ax + c * w_az]
+}
+
+/// sin and cos of both gimbal angles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AngleTrig {
+    /// sin θ, cos θ.
+    pub elevation: (f64, f64),
+    /// sin ψ, cos ψ.
+    pub azimuth: (f64, f64),
+}
+
+impl AngleTrig {
+    /// Of the angles of `y`.
+    #[inline(always)]
+    pub fn of(y: &StateVector) -> Self {
+        Self {
+            elevation: y[ELEVATION].sin_cos(),
+            azimuth: y[AZIMUTH].sin_cos(),
+        }
+    }
+
+    /// Of the angles turned by `d_theta`, `d_psi` (rad) from these: within an RK4 step
+    /// the angles move little, so two rotations by a short polynomial replace the four
+    /// library calls.
+    #[inline(always)]
+    pub fn turned(&self, d_theta: f64, d_psi: f64) -> Self {
+        let rotate = |(s, c): (f64, f64), d: f64| {
+            let (sd, cd) = small_sin_cos(d);
+            (s * cd + c * sd, c * cd - s * sd)
+        };
+        Self {
+            elevation: rotate(self.elevation, d_theta),
+            azimuth: rotate(self.azimuth, d_psi),
+        }
+    }
+}
+
+/// sin and cos of `d`: Taylor polynomials for |d| <= 1/4 (truncation below 1e-17
+/// relative; exactly 0 and 1 at d = 0), the library beyond.
+#[inline(always)]
+fn small_sin_cos(d: f64) -> (f64, f64) {
+    if d.abs() > 0.25 {
+        return d.sin_cos();
+    }
+    let x = d * d;
+    // Horner forms of the series through d^13 and d^14.
+    let mut sin = 1.0;
+    for k in (1..=6).rev() {
+        sin = 1.0 - x / f64::from((2 * k) * (2 * k + 1)) * sin;
+    }
+    let mut cos = 1.0;
+    for k in (1..=7).rev() {
+        cos = 1.0 - x / f64::from((2 * k - 1) * (2 * k)) * cos;
+    }
+    (d * sin, cos)
 }
 
 /// Coupled rigid-body loads on the two bearings at one state.
@@ -228,9 +302,9 @@ impl<'a> CoupledModel<'a> {
     }
 
     #[inline(always)]
-    fn loads(&self, y: &StateVector, m: &CarrierMotion) -> BearingLoads {
-        let (s, c) = y[ELEVATION].sin_cos();
-        let (s_psi, c_psi) = y[AZIMUTH].sin_cos();
+    fn loads(&self, y: &StateVector, trig: &AngleTrig, m: &CarrierMotion) -> BearingLoads {
+        let (s, c) = trig.elevation;
+        let (s_psi, c_psi) = trig.azimuth;
         let (theta_dot, psi_dot) = (y[2 + ELEVATION], y[2 + AZIMUTH]);
         let [p, q, r] = m.rate;
         let [dp, dq, dr] = m.accel;
@@ -263,29 +337,20 @@ impl<'a> CoupledModel<'a> {
     }
 
     /// d/dt of the state with each axis on friction branch `signs[i]` (±1 slipping; 0
-    /// stuck: its rate and angle stay put) under voltages `u` (V).
+    /// stuck: its rate and angle stay put) under voltages `u` (V); `trig` holds the
+    /// sines and cosines of `y`'s angles.
     #[inline(always)]
     pub fn derivative(
         &self,
         y: &StateVector,
+        trig: &AngleTrig,
         signs: [f64; 2],
         u: [f64; 2],
         m: &CarrierMotion,
     ) -> StateVector {
-        let l = self.loads(y, m);
-        let mut d = StateVector::zeros();
-        for i in 0..2 {
-            let (rate, torque) = (y[2 + i], y[4 + i]);
-            let c = &self.coefficients[i];
-            d[i] = rate;
-            if signs[i] != 0.0 {
-                let friction = self.friction[i].slip_torque(rate, signs[i]);
-                d[2 + i] =
-                    l.inv_inertia[i] * (torque - friction - l.coupling[i]) - l.frame_accel[i];
-            }
-            d[4 + i] = -c.back_emf * rate - c.resistance * torque + c.input_gain * u[i];
-        }
-        d
+        self.derivative_with(y, trig, u, m, |i, v| {
+            (signs[i] != 0.0).then(|| self.friction[i].slip_torque(v, signs[i]))
+        })
     }
 
     /// The literal model, friction by eq. 2 with sgn(0) = 0 on both bearings: what the
@@ -296,14 +361,31 @@ impl<'a> CoupledModel<'a> {
         u: [f64; 2],
         m: &CarrierMotion,
     ) -> StateVector {
-        let l = self.loads(y, m);
+        self.derivative_with(y, &AngleTrig::of(y), u, m, |i, v| {
+            Some(self.friction[i].torque(v))
+        })
+    }
+
+    /// d/dt of the state with bearing `i`'s friction torque `friction(i, rate)`, `None`
+    /// for a stuck bearing.
+    #[inline(always)]
+    fn derivative_with(
+        &self,
+        y: &StateVector,
+        trig: &AngleTrig,
+        u: [f64; 2],
+        m: &CarrierMotion,
+        friction: impl Fn(usize, f64) -> Option<f64>,
+    ) -> StateVector {
+        let l = self.loads(y, trig, m);
         let mut d = StateVector::zeros();
         for i in 0..2 {
             let (rate, torque) = (y[2 + i], y[4 + i]);
             let c = &self.coefficients[i];
             d[i] = rate;
-            let friction = self.friction[i].torque(rate);
-            d[2 + i] = l.inv_inertia[i] * (torque - friction - l.coupling[i]) - l.frame_accel[i];
+            if let Some(f) = friction(i, rate) {
+                d[2 + i] = l.inv_inertia[i] * (torque - f - l.coupling[i]) - l.frame_accel[i];
+            }
             d[4 + i] = -c.back_emf * rate - c.resistance * torque + c.input_gain * u[i];
         }
         d
@@ -312,8 +394,8 @@ impl<'a> CoupledModel<'a> {
     /// The friction torque each bearing would have to supply to keep its relative rate
     /// constant (zero, when stuck), N·m: T_i - G_i - (I_i / s_J) a_i.
     #[inline(always)]
-    pub fn stick_torques(&self, y: &StateVector, m: &CarrierMotion) -> [f64; 2] {
-        let l = self.loads(y, m);
+    pub fn stick_torques(&self, y: &StateVector, trig: &AngleTrig, m: &CarrierMotion) -> [f64; 2] {
+        let l = self.loads(y, trig, m);
         std::array::from_fn(|i| y[4 + i] - l.coupling[i] - l.frame_accel[i] * l.inertia[i])
     }
 

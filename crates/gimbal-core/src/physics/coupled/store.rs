@@ -235,13 +235,8 @@ impl GimbalStore {
             let u = [2 * env, 2 * env + 1]
                 .map(|i| inputs.voltage[i].clamp(-inputs.limit, inputs.limit));
             let t0 = k as f64 * inputs.dt;
-            m.advance(&mut s, u, t0, inputs.dt, m.substeps(inputs.dt));
+            let los = m.advance(&mut s, u, t0, inputs.dt, m.substeps(inputs.dt));
             let y = &s.y;
-            let los = line_of_sight_rates(
-                [y[0], y[1]],
-                [y[2], y[3]],
-                m.carrier.motion(t0 + inputs.dt).rate,
-            );
             for (axis, i) in [a, b].into_iter().enumerate() {
                 angle[i] = y[axis];
                 relative_rate[i] = y[2 + axis];
