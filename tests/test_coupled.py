@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 import gimbal_gym  # noqa: F401  (registers the environment)
 from gimbal_gym import GimbalEnv, NonFiniteError, ScenarioError
 from gimbal_gym.cli.main import main
-from gimbal_gym.sb3 import GimbalVecEnv
+from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 SCENARIOS = ["coupled-step-dr", "coupled-sine-dr"]
 FAST = {"episode_seconds": 0.05}
@@ -60,7 +60,7 @@ def test_coupled_differs_from_decoupled_and_moves_the_line_of_sight():
 
 def test_sb3_vec_env_runs_coupled_and_is_repeatable():
     def run():
-        venv = GimbalVecEnv("coupled-step-dr", num_envs=4, seed=11, **FAST)
+        venv = GimbalSB3VecEnv("coupled-step-dr", num_envs=4, seed=11, **FAST)
         obs = [venv.reset()]
         for k in range(80):
             venv.step_async(np.full((4, 2), 0.1 * np.sin(k), dtype=np.float32))
