@@ -83,5 +83,19 @@ fn steps_allocate_nothing() {
             }
         });
         check(count, threads, "EnvBatch::step");
+
+        let text = "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\n\
+                    elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05";
+        let s = Scenario::parse(text, &[]).unwrap();
+        let par = Parallelism::new(Some(threads)).unwrap();
+        let mut e = EnvBatch::new(s, n, par, AutoresetMode::SameStep, 0).unwrap();
+        e.reset(None, None).unwrap();
+        e.step(&a).unwrap();
+        let count = allocations_during(|| {
+            for _ in 0..200 {
+                e.step(&a).unwrap();
+            }
+        });
+        check(count, threads, "coupled EnvBatch::step");
     }
 }
