@@ -43,6 +43,10 @@ CASES = [
     ("paper-step-dr", FAST),
     ("paper-sine-dr", STAGGERED),
     ("paper-step", {**FAST, "reward": "tracking", "disturbance_omega": {"min": 1, "max": 5}}),
+    (
+        "paper-sine-dr",
+        {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
+    ),
 ]
 
 
@@ -163,6 +167,31 @@ def test_unknown_scenario_and_key_list_the_valid_names():
         GimbalEnv("paper-step", render_mode="ansi")
     with pytest.raises(ValueError, match="autoreset"):
         GimbalVectorEnv(2, autoreset_mode="Sometimes")
+
+
+def test_learning_options_extend_the_observation_and_use_the_tuned_pid():
+    from gimbal_gym.policies import default_gains
+
+    env = GimbalEnv("paper-sine-dr", residual="pid", integral_error=True, privileged=True)
+    names = env.unwrapped.field_names
+    assert names[-4:] == [
+        "pitch.carrier_rate",
+        "yaw.carrier_rate",
+        "pitch.integral_error",
+        "yaw.integral_error",
+    ]
+    assert env.observation_space.shape == (19,)
+    tuned = default_gains()["pid"]
+    assert env.unwrapped.scenario["residual_pid"] == {
+        k: tuned[k] for k in ("kp", "ki", "kd", "derivative_filter")
+    }
+    own = {"kp": 1.0, "ki": 10.0, "kd": 0.0, "derivative_filter": 0.0}
+    env = GimbalEnv("paper-sine-dr", residual="pid", residual_pid=own)
+    assert env.unwrapped.scenario["residual_pid"] == own
+    with pytest.raises(ScenarioError, match="residual_scale"):
+        GimbalEnv("paper-sine-dr", residual="pid", residual_scale=2.0)
+    with pytest.raises(ScenarioError, match="action_mode"):
+        GimbalEnv("paper-sine-dr", action_mode="delta")
 
 
 def test_spaces():

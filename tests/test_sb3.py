@@ -29,7 +29,14 @@ def test_import_gimbal_gym_does_not_import_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-@pytest.mark.parametrize("overrides", [FAST, {**STAGGERED, "privileged": True}])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        FAST,
+        {**STAGGERED, "privileged": True},
+        {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
+    ],
+)
 def test_sb3_check_env_passes_without_warnings(overrides, strict_warnings):
     check_env(GimbalEnv("paper-sine-dr", **overrides), warn=True)
 

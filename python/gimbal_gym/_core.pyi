@@ -234,6 +234,10 @@ class EnvBatch:
         """(num_envs,) rewards of the last step."""
 
     @property
+    def voltage(self) -> NDArray[np.float64]:
+        """(num_envs, 2) voltages applied in the last step, V."""
+
+    @property
     def cost(self) -> NDArray[np.float64]:
         """(num_envs,) axes outside the envelope in the last step."""
 

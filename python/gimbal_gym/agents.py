@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gimbal_gym._core import EnvBatch, GimbalError
-from gimbal_gym.envs import load_scenario
+from gimbal_gym._core import GimbalError, ShapeError
+from gimbal_gym.envs import new_env_batch
 from gimbal_gym.policies import Rollout
 
 __all__ = ["Agent", "AgentError", "load_agent", "python_rollout"]
@@ -48,6 +48,10 @@ NORMALIZATION_FILE = "vecnormalize.pkl"
 TRAIN_FILE = "train.json"
 #: Rollout signals the evaluation needs.
 SIGNALS = ("rate_error", "reference", "rate", "voltage", "carrier_rate")
+
+
+# Index of the time since reset in every observation (observation.rs's TIME).
+_TIME_FIELD = 14
 
 
 class AgentError(GimbalError, ValueError):
@@ -145,6 +149,7 @@ class Agent:
         self.sha256 = files.sha256
         self._model, self.algo = _load_model(files)
         self._normalization = _load_normalization(files)
+        self._lstm_state: Any = None
         space = self._model.observation_space
         if len(space.shape) != 1:
             raise AgentError(
@@ -193,28 +198,53 @@ class Agent:
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            action, _ = self._model.predict(x, deterministic=True)
+            if self.algo == "RECURRENT-PPO":
+                # The LSTM state restarts with each episode: where the clock reads 0.
+                starts = np.asarray(obs)[:, _TIME_FIELD] == 0.0
+                if self._lstm_state is not None and len(self._lstm_state[0][0]) != len(x):
+                    self._lstm_state = None
+                action, self._lstm_state = self._model.predict(
+                    x, state=self._lstm_state, episode_start=starts, deterministic=True
+                )
+            else:
+                action, _ = self._model.predict(x, deterministic=True)
         finally:
             torch.set_num_threads(threads)
         return np.asarray(action, dtype=np.float32)
 
 
-def _load_model(files: AgentFiles) -> tuple[Any, str]:
+def algorithm_classes() -> dict[str, Any]:
+    """The model classes an agent's ``train.json`` ``algo`` may name (upper case): SB3's,
+    sb3-contrib's when it is installed, and gimbal_gym's PPO-Lagrangian."""
     try:
         from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
         from stable_baselines3.common.base_class import BaseAlgorithm
-        from stable_baselines3.common.save_util import load_from_zip_file
     except ImportError as e:  # pragma: no cover - stable-baselines3 is a dev requirement
         raise AgentError(
             "sb3 agents need stable-baselines3 and torch: pip install 'gimbal-gym[sb3]'"
         ) from e
+    from gimbal_gym.lagrangian import PPOLagrangian
+
     classes: dict[str, type[BaseAlgorithm]] = {
         "PPO": PPO,
         "SAC": SAC,
         "TD3": TD3,
         "A2C": A2C,
         "DDPG": DDPG,
+        "PPO-LAGRANGIAN": PPOLagrangian,
     }
+    try:
+        from sb3_contrib import TQC, CrossQ, RecurrentPPO
+    except ImportError:
+        return classes
+    classes.update({"RECURRENT-PPO": RecurrentPPO, "TQC": TQC, "CROSSQ": CrossQ})
+    return classes
+
+
+def _load_model(files: AgentFiles) -> tuple[Any, str]:
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    classes = algorithm_classes()
     try:
         data, _, _ = load_from_zip_file(io.BytesIO(files.model), device="cpu")
     except Exception as e:
@@ -269,6 +299,7 @@ def python_rollout(
     seeds: ArrayLike,
     num_threads: int | None = None,
     label: str = "policy",
+    episode_return: NDArray[np.float64] | None = None,
     **overrides: Any,
 ) -> Rollout:
     """One episode of ``policy`` on ``len(seeds)`` instances of ``scenario`` (instance i
@@ -277,8 +308,11 @@ def python_rollout(
     :func:`gimbal_gym.policies.rollout` (time-major (T, N, 2), rad/s and V).
 
     ``policy`` maps float32 observations (N, obs_dim) to normalized actions (N, 2); they
-    are clipped to [-1, 1] and applied as volts times u_max, as the environments do.
+    are applied as the environments do (by default clipped to [-1, 1] and times u_max;
+    the recorded voltage is what was applied, residual PID included).
     A PID given here is reset where the observation's time is 0 (its own rule).
+    ``episode_return``, if given ((N,) float64), receives each instance's return: the sum
+    of the environment's rewards over the episode.
 
     Raises:
         UnknownNameError, ScenarioError: a bad scenario, key or value.
@@ -286,13 +320,8 @@ def python_rollout(
     """
     seed_array = np.asarray(seeds, dtype=np.uint64).reshape(-1)
     n = int(seed_array.size)
-    batch = EnvBatch(
-        load_scenario(scenario),
-        dict(overrides),
-        num_envs=n,
-        num_threads=num_threads,
-        autoreset="same_step",
-        seed=0,
+    batch = new_env_batch(
+        scenario, overrides, num_envs=n, num_threads=num_threads, autoreset="same_step", seed=0
     )
     s = batch.scenario
     steps, dt, u_max = batch.episode_steps, batch.dt, float(s["u_max"])
@@ -303,13 +332,18 @@ def python_rollout(
     ended = np.empty((steps, n), dtype=bool)
     sim, obs = batch.sim, batch.obs
     batch.reset(seeds=seed_array)
+    if episode_return is not None:
+        if episode_return.shape != (n,):
+            raise ShapeError(f"episode_return: expected shape ({n},), got {episode_return.shape}")
+        episode_return[:] = 0.0
     for k in range(steps):
         time[k] = sim.time
         rate[k] = sim.rate
         np.subtract(sim.relative_rate, sim.rate, out=carrier[k])
-        action = np.asarray(policy(obs), dtype=np.float64)
-        np.multiply(np.clip(action, -1.0, 1.0), u_max, out=voltage[k])
-        batch.step(action)
+        batch.step(np.asarray(policy(obs), dtype=np.float64))
+        voltage[k] = batch.voltage
+        if episode_return is not None:
+            episode_return += batch.reward
         ended[k] = batch.ended
     reference = _reference(s, time)
     return Rollout(

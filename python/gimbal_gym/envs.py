@@ -18,6 +18,7 @@ semantics.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from gimbal_gym._common import SEED_END, as_actions, exclusive, new_batch, seed_value
+from gimbal_gym._common import (
+    SEED_END,
+    as_actions,
+    exclusive,
+    new_batch,
+    seed_value,
+    with_residual_gains,
+)
 from gimbal_gym._core import (
     ClosedEnvironmentError,
     DTypeError,
@@ -48,6 +56,7 @@ __all__ = [
     "GimbalEnv",
     "GimbalVectorEnv",
     "load_scenario",
+    "new_env_batch",
     "observation_space",
     "register_envs",
     "scenario_names",
@@ -103,6 +112,28 @@ def load_scenario(scenario: str | os.PathLike[str]) -> str:
         ScenarioError: a path that does not exist.
     """
     return _scenario_file(scenario).read_text(encoding="utf-8")
+
+
+def new_env_batch(
+    scenario: str | os.PathLike[str],
+    overrides: Mapping[str, Any],
+    *,
+    num_envs: int,
+    num_threads: int | None,
+    autoreset: str,
+    seed: int,
+) -> EnvBatch:
+    """An ``EnvBatch`` of ``scenario`` (a name or path) with ``overrides``; a residual PID
+    gets the tuned gains (:func:`gimbal_gym._common.with_residual_gains`)."""
+    text = load_scenario(scenario)
+    return EnvBatch(
+        text,
+        with_residual_gains(text, overrides),
+        num_envs=num_envs,
+        num_threads=num_threads,
+        autoreset=autoreset,
+        seed=seed,
+    )
 
 
 def observation_space(batch: EnvBatch) -> spaces.Box[np.float32]:

@@ -214,3 +214,190 @@ fn shipped_scenarios_parse() {
         ]
     );
 }
+
+fn options(extra: &[(&str, toml::Value)]) -> Scenario {
+    let mut all = vec![("perturbation", toml::Value::Float(0.5))];
+    all.extend_from_slice(extra);
+    scenario(&all)
+}
+
+fn str_value(s: &str) -> toml::Value {
+    toml::Value::String(s.into())
+}
+
+#[test]
+fn option_defaults_leave_the_run_unchanged_bit_for_bit() {
+    let trace = |s: Scenario| {
+        let mut e = env(s, 5, 2, AutoresetMode::NextStep);
+        e.reset(Some(&[4, 5, 6, 7, 8]), None).unwrap();
+        run(&mut e, 1100)
+    };
+    let explicit = options(&[
+        ("action_mode", str_value("absolute")),
+        ("residual", str_value("none")),
+        ("residual_scale", toml::Value::Float(0.3)),
+        ("increment_scale", toml::Value::Float(0.7)),
+        ("integral_error", toml::Value::Boolean(false)),
+    ]);
+    assert_eq!(trace(options(&[])), trace(explicit));
+}
+
+/// Instance `i` of a 3-instance batch equals a single env seeded like it, step for step,
+/// across two episode ends.
+fn assert_instances_equal_singles(s: &Scenario, mode: AutoresetMode) {
+    let seeds = [11, 12, 13];
+    let mut vec_env = env(s.clone(), 3, 2, mode);
+    vec_env.reset(Some(&seeds), None).unwrap();
+    let mut singles: Vec<EnvBatch> = seeds
+        .iter()
+        .map(|&seed| {
+            let mut e = env(s.clone(), 1, 1, mode);
+            e.reset(Some(&[seed]), None).unwrap();
+            e
+        })
+        .collect();
+    let d = vec_env.obs_dim();
+    for k in 0..1200 {
+        let a = actions(3, k);
+        vec_env.step(&a).unwrap();
+        for (i, single) in singles.iter_mut().enumerate() {
+            single.step(&a[2 * i..2 * i + 2]).unwrap();
+            assert_eq!(&vec_env.obs()[i * d..(i + 1) * d], single.obs(), "step {k}");
+            assert_eq!(vec_env.reward()[i], single.reward()[0], "step {k}");
+        }
+    }
+}
+
+#[test]
+fn every_option_is_the_same_for_any_thread_count_and_instance_equals_single() {
+    let variants = [
+        vec![("residual", str_value("pid"))],
+        vec![("action_mode", str_value("increment"))],
+        vec![
+            ("integral_error", toml::Value::Boolean(true)),
+            ("privileged", toml::Value::Boolean(true)),
+            ("gyro_noise", toml::Value::Float(0.01)),
+        ],
+        vec![
+            ("residual", str_value("pid")),
+            ("action_mode", str_value("increment")),
+            ("integral_error", toml::Value::Boolean(true)),
+        ],
+    ];
+    for extra in variants {
+        let s = options(&extra);
+        let trace = |threads| {
+            let mut e = env(s.clone(), 600, threads, AutoresetMode::SameStep);
+            e.reset(Some(&(20..620).collect::<Vec<_>>()), None).unwrap();
+            run(&mut e, 60)
+        };
+        assert_eq!(trace(1), trace(3), "{extra:?}");
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            assert_instances_equal_singles(&s, mode);
+        }
+    }
+}
+
+/// Steps `e` for `steps` periods with `policy` choosing each action from the observation.
+fn drive(e: &mut EnvBatch, steps: usize, mut policy: impl FnMut(&[f32]) -> [f64; 2]) -> Vec<f64> {
+    let mut rates = Vec::new();
+    for _ in 0..steps {
+        let a = policy(e.obs());
+        e.step(&a).unwrap();
+        rates.extend_from_slice(e.sim().rate());
+    }
+    rates
+}
+
+#[test]
+fn residual_with_zero_action_is_the_pid_policy_and_the_action_adds_scaled_volts() {
+    use gimbal_core::control::pid::{PidParams, PidPolicy};
+    let gains = toml::Value::Table(
+        [
+            ("kp", 2.7),
+            ("ki", 1078.0),
+            ("kd", 0.0234),
+            ("derivative_filter", 4.9e-4),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), toml::Value::Float(v)))
+        .collect(),
+    );
+    let residual = options(&[("residual", str_value("pid")), ("residual_pid", gains)]);
+    let plain = options(&[]);
+    let mut pid = PidPolicy::new(residual.residual_controller(), 1, observation::BASE_DIM).unwrap();
+    let mut a = env(plain, 1, 1, AutoresetMode::NextStep);
+    a.reset(Some(&[9]), None).unwrap();
+    let by_policy = drive(&mut a, 400, |obs| {
+        let mut out = [0.0; 2];
+        pid.act(obs, 1e-3, &mut out).unwrap();
+        out
+    });
+    let mut b = env(residual.clone(), 1, 1, AutoresetMode::NextStep);
+    b.reset(Some(&[9]), None).unwrap();
+    assert_eq!(by_policy, drive(&mut b, 400, |_| [0.0; 2]));
+    // The action adds residual_scale * u_max volts on top of the PID: the same as a plain
+    // env driven by PID + residual_scale * a (up to rounding of the normalization).
+    assert_ne!(residual.residual_controller().kp, PidParams::default().kp);
+    let scale = residual.residual_scale;
+    let mut pid = PidPolicy::new(residual.residual_controller(), 1, observation::BASE_DIM).unwrap();
+    a.reset(Some(&[9]), None).unwrap();
+    let by_policy = drive(&mut a, 400, |obs| {
+        let mut out = [0.0; 2];
+        pid.act(obs, 1e-3, &mut out).unwrap();
+        [out[0] + scale * 0.5, out[1] - scale]
+    });
+    b.reset(Some(&[9]), None).unwrap();
+    let by_residual = drive(&mut b, 400, |_| [0.5, -1.0]);
+    for (x, y) in by_policy.iter().zip(&by_residual) {
+        assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+    }
+    assert_ne!(by_policy, drive(&mut a, 400, |_| [0.0; 2]));
+}
+
+#[test]
+fn increment_mode_integrates_the_command() {
+    let s = options(&[
+        ("action_mode", str_value("increment")),
+        ("increment_scale", toml::Value::Float(0.25)),
+    ]);
+    let mut e = env(s, 1, 1, AutoresetMode::NextStep);
+    e.reset(Some(&[2]), None).unwrap();
+    let field = observation::index(0, AxisField::PreviousAction);
+    let mut seen = Vec::new();
+    for a in [1.0, 1.0, 3.0, 1.0, 1.0, -0.5] {
+        e.step(&[a, 0.0]).unwrap();
+        seen.push(e.obs()[field]);
+    }
+    // Increments of 0.25 (the 3.0 is clipped to 1), the command saturating at 1.
+    assert_eq!(seen, [0.25, 0.5, 0.75, 1.0, 1.0, 0.875]);
+    // The effort penalty weighs the applied voltage: at zero increment the command holds.
+    e.step(&[0.0, 0.0]).unwrap();
+    assert_eq!(e.obs()[field], 0.875);
+}
+
+#[test]
+fn integral_error_sums_the_observed_error_and_restarts_with_the_episode() {
+    let s = options(&[("integral_error", toml::Value::Boolean(true))]);
+    let mut e = env(s.clone(), 1, 1, AutoresetMode::NextStep);
+    e.reset(Some(&[2]), None).unwrap();
+    assert_eq!(e.obs_dim(), observation::BASE_DIM + 2);
+    let at = observation::integral_error(1, false);
+    assert_eq!(e.obs()[at], 0.0);
+    let mut sum = 0.0;
+    for k in 0..500 {
+        e.step(&actions(1, k)).unwrap();
+        if e.ended()[0] {
+            break;
+        }
+        sum += f64::from(e.obs()[observation::index(1, AxisField::RateError)]) * 1e-3;
+        assert!(
+            (f64::from(e.obs()[at]) - sum).abs() < 1e-6 * (1.0 + sum.abs()),
+            "step {k}"
+        );
+    }
+    assert!(sum.abs() > 1e-3);
+    // The episode ended (500 steps): the step after restarts the integral.
+    e.step(&[0.0, 0.0]).unwrap();
+    assert_eq!(e.obs()[at], 0.0);
+}

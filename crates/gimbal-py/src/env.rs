@@ -425,7 +425,8 @@ impl EnvBatch {
     #[getter]
     fn field_names(slf: &Bound<'_, Self>) -> PyResult<Vec<String>> {
         let this = borrow(slf, "EnvBatch.field_names")?;
-        Ok(observation::field_names(this.env.scenario().privileged))
+        let s = this.env.scenario();
+        Ok(observation::field_names(s.privileged, s.integral_error))
     }
 
     /// The scenario in effect, as a dict of every key (TOML types: str, float, bool,
@@ -460,6 +461,13 @@ impl EnvBatch {
     #[getter]
     fn reward<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         view(slf, per_env, CoreEnvBatch::reward)
+    }
+
+    /// Voltages applied in the last step, (num_envs, 2) float64, V: live read-only view.
+    /// With the default options, the clipped actions times u_max.
+    #[getter]
+    fn voltage<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, CoreEnvBatch::voltage)
     }
 
     /// Envelope breaches (axes outside, 0, 1 or 2) of the last step, (num_envs,) float64.

@@ -5,6 +5,7 @@
     gimbal-gym evaluate --scenario S --policy ppc --policy pid --policy sb3:PATH --out DIR
     gimbal-gym sweep --scenario S --policy ... --grid KEY=V1,V2 ... --out DIR [--backend ray]
     gimbal-gym bench --out DIR [--quick] [--no-kernel] [--only TEXT]
+    gimbal-gym benchmark --task T --algo A [--variant V] --seeds N --timesteps N --out DIR
 
 Each subcommand is registered by an ``add_<name>(subparsers)`` function listed in
 :data:`SUBCOMMANDS`, which adds its parser and sets ``handler`` to a function taking the
@@ -21,6 +22,7 @@ from typing import Any
 
 from gimbal_gym import GimbalError, __version__
 from gimbal_gym.cli.bench import add_bench
+from gimbal_gym.cli.benchmark import add_benchmark
 from gimbal_gym.cli.evaluate import add_evaluate
 from gimbal_gym.cli.reproduce import add_reproduce
 from gimbal_gym.cli.sweep import add_sweep
@@ -33,6 +35,7 @@ SUBCOMMANDS: list[Callable[[Any], None]] = [
     add_sweep,
     add_train,
     add_bench,
+    add_benchmark,
 ]
 
 

@@ -15,8 +15,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym._core import EnvBatch, GimbalError
-from gimbal_gym.envs import load_scenario
+from gimbal_gym._core import GimbalError
+from gimbal_gym.envs import new_env_batch
 
 __all__ = [
     "SettingsError",
@@ -82,13 +82,8 @@ def check_scenario(
         UnknownNameError: an unknown scenario name or key (the message lists the valid ones).
         ScenarioError: a value out of range or of the wrong type.
     """
-    batch = EnvBatch(
-        load_scenario(scenario),
-        dict(overrides),
-        num_envs=1,
-        num_threads=1,
-        autoreset="same_step",
-        seed=0,
+    batch = new_env_batch(
+        scenario, overrides, num_envs=1, num_threads=1, autoreset="same_step", seed=0
     )
     return dict(batch.scenario), int(batch.obs_dim)
 

@@ -5,11 +5,26 @@
 //! of this struct: each of their steps is one call to [`EnvBatch::step`], which writes into
 //! preallocated buffers.
 //!
+//! The action of each axis becomes a voltage in three stages, each a scenario option:
+//!
+//! 1. it is clipped to [-1, 1], giving a;
+//! 2. the normalized command c is a (`action_mode = "absolute"`), or
+//!    clip(c_prev + `increment_scale` a, -1, 1) (`"increment"`, c = 0 at reset);
+//! 3. the normalized voltage is c (`residual = "none"`), or
+//!    clip(u_PID / u_max + `residual_scale` c, -1, 1) (`"pid"`), where u_PID is the
+//!    `residual_pid` controller's output on the rate error of the observation the agent
+//!    acted on, the same law and state as [`crate::pid::PidPolicy`], reset with the episode.
+//!
+//! The voltage is that times u_max. The effort penalty of the reward is on the normalized
+//! voltage, so returns stay comparable across these options; the observation's
+//! `previous_action` is c.
+//!
 //! Randomness is counter-based: everything an episode draws is keyed by the instance's
 //! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
 //! reproduces a whole run whatever the thread count, and instance `i` of a vector env
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
+use crate::control::pid::{PidParams, PidState};
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{Batch, ChunkView, AXES};
@@ -21,7 +36,7 @@ use crate::task::envelope::Envelope;
 use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
 use crate::task::reward;
-use crate::task::scenario::{Coupling, Scenario};
+use crate::task::scenario::{ActionMode, Coupling, Residual, Scenario};
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,7 +103,11 @@ pub struct EnvBatch {
     needs_reset: Vec<bool>,
     active: Vec<bool>,
     voltage: Vec<f64>,
-    action: Vec<f64>,
+    command: Vec<f64>,
+    applied: Vec<f64>,
+    residual_pid: Option<PidParams>,
+    pid: Vec<PidState>,
+    integral: Vec<f64>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
     reward: Vec<f64>,
@@ -122,12 +141,12 @@ impl EnvBatch {
         if scenario.coupling == Coupling::Gimbal {
             sim.set_coupling(Some(GimbalInertia::default()))?;
         }
-        let obs_dim = if scenario.privileged {
-            observation::PRIVILEGED_DIM
-        } else {
-            observation::BASE_DIM
-        };
+        let obs_dim = observation::dim(scenario.privileged, scenario.integral_error);
         let n = AXES * num_envs;
+        let residual_pid = match scenario.residual {
+            Residual::None => None,
+            Residual::Pid => Some(scenario.residual_controller()),
+        };
         Ok(Self {
             envelope: scenario.envelope(),
             reference: scenario.rate_reference(),
@@ -142,7 +161,11 @@ impl EnvBatch {
             needs_reset: vec![false; num_envs],
             active: vec![true; num_envs],
             voltage: vec![0.0; n],
-            action: vec![0.0; n],
+            command: vec![0.0; n],
+            applied: vec![0.0; n],
+            residual_pid,
+            pid: vec![PidState::default(); n],
+            integral: vec![0.0; n],
             obs: vec![0.0; num_envs * obs_dim],
             final_obs: vec![0.0; num_envs * obs_dim],
             reward: vec![0.0; num_envs],
@@ -186,34 +209,59 @@ impl EnvBatch {
     }
 
     /// One control period for every instance. `actions` are `2 * num_envs` normalized
-    /// voltages, clipped to [-1, 1] and scaled by `u_max`. A non-finite action is an error
-    /// and no instance advances.
+    /// actions, clipped to [-1, 1] and turned into voltages as the module documentation
+    /// says (by default scaled by `u_max`). A non-finite action is an error and no
+    /// instance advances.
     pub fn step(&mut self, actions: &[f64]) -> Result<()> {
         let n = self.num_envs();
         ensure_len("action", actions, &[n, AXES])?;
         ensure_finite("action", actions)?;
-        let u_max = self.scenario.u_max;
+        let s = &self.scenario;
+        let u_max = s.u_max;
+        let inv_u_max = 1.0 / u_max;
         for (i, &a) in actions.iter().enumerate() {
             let env = i / AXES;
             // NextStep: the step after an episode's end only restarts it.
             let restart = self.autoreset == AutoresetMode::NextStep && self.needs_reset[env];
             self.active[env] = !restart;
-            let a = if restart { 0.0 } else { a.clamp(-1.0, 1.0) };
-            self.action[i] = a;
-            self.voltage[i] = a * u_max;
+            let normalized = if restart {
+                0.0
+            } else {
+                let a = a.clamp(-1.0, 1.0);
+                let c = match s.action_mode {
+                    ActionMode::Absolute => a,
+                    ActionMode::Increment => {
+                        (self.command[i] + s.increment_scale * a).clamp(-1.0, 1.0)
+                    }
+                };
+                self.command[i] = c;
+                match &self.residual_pid {
+                    None => c,
+                    Some(pid) => {
+                        let field = observation::index(i % AXES, AxisField::RateError);
+                        let error = -f64::from(self.obs[env * self.obs_dim + field]);
+                        let u = pid.voltage(&mut self.pid[i], error, s.dt);
+                        (u * inv_u_max + s.residual_scale * c).clamp(-1.0, 1.0)
+                    }
+                }
+            };
+            self.applied[i] = normalized;
+            self.voltage[i] = normalized * u_max;
         }
         let finish = Finish {
             scenario: &self.scenario,
             envelope: &self.envelope,
             reference: &self.reference,
             episode_steps: self.episode_steps,
-            action: &self.action,
+            command: &self.command,
+            applied: &self.applied,
             active: &self.active,
             seeds: &self.seeds,
             episode: &self.episode,
         };
         let d = self.obs_dim;
         let obs = DisjointMut::new(&mut self.obs);
+        let integral = DisjointMut::new(&mut self.integral);
         let normalized_error = DisjointMut::new(&mut self.normalized_error);
         let breach = DisjointMut::new(&mut self.breach);
         let reward = DisjointMut::new(&mut self.reward);
@@ -234,6 +282,7 @@ impl EnvBatch {
                     StepOutputs {
                         obs: obs.range(d * envs.start..d * envs.end),
                         normalized_error: normalized_error.range(axes.clone()),
+                        integral: integral.range(axes.clone()),
                         breach: breach.range(axes),
                         reward: reward.range(envs.clone()),
                         cost: cost.range(envs.clone()),
@@ -309,7 +358,10 @@ impl EnvBatch {
         }
         self.sim.reset_env(env);
         for i in env * AXES..(env + 1) * AXES {
-            self.action[i] = 0.0;
+            self.command[i] = 0.0;
+            self.applied[i] = 0.0;
+            self.pid[i] = PidState::default();
+            self.integral[i] = 0.0;
         }
         self.write_obs(env);
         Ok(())
@@ -327,14 +379,15 @@ impl EnvBatch {
         );
     }
 
-    /// The observation of `env` (see [`Finish::observe`]).
+    /// The first observation of `env`'s episode (see [`Finish::observe`]).
     fn write_obs(&mut self, env: usize) {
         let finish = Finish {
             scenario: &self.scenario,
             envelope: &self.envelope,
             reference: &self.reference,
             episode_steps: self.episode_steps,
-            action: &self.action,
+            command: &self.command,
+            applied: &self.applied,
             active: &self.active,
             seeds: &self.seeds,
             episode: &self.episode,
@@ -343,7 +396,9 @@ impl EnvBatch {
         let point = TaskPoint::at(&self.reference, &self.envelope, t);
         let d = self.obs_dim;
         let view = self.sim.view();
-        finish.observe(&view, env, &point, &mut self.obs[env * d..(env + 1) * d]);
+        let integral = &mut self.integral[env * AXES..(env + 1) * AXES];
+        let o = &mut self.obs[env * d..(env + 1) * d];
+        finish.observe(&view, env, &point, o, integral, false);
     }
 
     /// Number of instances.
@@ -390,6 +445,10 @@ impl EnvBatch {
     /// Rewards of this step.
     pub fn reward(&self) -> &[f64] {
         &self.reward
+    }
+    /// Voltages applied this step per `(env, axis)`, V (0 where an instance only restarted).
+    pub fn voltage(&self) -> &[f64] {
+        &self.voltage
     }
     /// Envelope breaches this step (0, 1 or 2 axes).
     pub fn cost(&self) -> &[f64] {
@@ -473,7 +532,10 @@ struct Finish<'a> {
     envelope: &'a Envelope,
     reference: &'a Reference,
     episode_steps: u64,
-    action: &'a [f64],
+    /// The agent's normalized commands c (observed as `previous_action`).
+    command: &'a [f64],
+    /// The normalized voltages u / u_max (what the effort penalty weighs).
+    applied: &'a [f64],
     active: &'a [bool],
     seeds: &'a [u64],
     episode: &'a [u64],
@@ -483,6 +545,7 @@ struct Finish<'a> {
 struct StepOutputs<'a> {
     obs: &'a mut [f32],
     normalized_error: &'a mut [f64],
+    integral: &'a mut [f64],
     breach: &'a mut [bool],
     reward: &'a mut [f64],
     cost: &'a mut [f64],
@@ -527,7 +590,7 @@ impl Finish<'_> {
             out.reward[e] = if fault {
                 0.0
             } else {
-                let a = &self.action[env * AXES..(env + 1) * AXES];
+                let a = &self.applied[env * AXES..(env + 1) * AXES];
                 reward::reward(
                     s.reward,
                     nu,
@@ -540,12 +603,29 @@ impl Finish<'_> {
             out.terminated[e] = s.terminate_on_breach && breaches > 0 && !fault;
             out.truncated[e] = fault || view.steps[e] >= self.episode_steps;
             out.ended[e] = out.terminated[e] || out.truncated[e];
-            self.observe(view, env, &point, &mut out.obs[e * d..(e + 1) * d]);
+            let integral = &mut out.integral[e * AXES..(e + 1) * AXES];
+            self.observe(
+                view,
+                env,
+                &point,
+                &mut out.obs[e * d..(e + 1) * d],
+                integral,
+                true,
+            );
         }
     }
 
     /// What a real controller measures, per the layout of [`crate::task::observation`].
-    fn observe(&self, view: &ChunkView<'_>, env: usize, point: &TaskPoint, o: &mut [f32]) {
+    /// `integral` holds ∫e1 dt of both axes; a step (`accumulate`) adds e1 dt first.
+    fn observe(
+        &self,
+        view: &ChunkView<'_>,
+        env: usize,
+        point: &TaskPoint,
+        o: &mut [f32],
+        integral: &mut [f64],
+        accumulate: bool,
+    ) {
         let sigma = self.scenario.gyro_noise;
         let e = env - view.env0;
         let step = view.steps[e];
@@ -566,10 +646,17 @@ impl Finish<'_> {
             o[observation::index(axis, AxisField::Torque)] = view.torque[local] as f32;
             o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
             o[observation::index(axis, AxisField::NormalizedError)] = (err / bound) as f32;
-            o[observation::index(axis, AxisField::PreviousAction)] = self.action[i] as f32;
-            if self.scenario.privileged {
+            o[observation::index(axis, AxisField::PreviousAction)] = self.command[i] as f32;
+            let privileged = self.scenario.privileged;
+            if privileged {
                 let carrier = view.relative_rate[local] - view.rate[local];
                 o[observation::carrier_rate(axis)] = carrier as f32;
+            }
+            if self.scenario.integral_error {
+                if accumulate {
+                    integral[axis] += err * self.scenario.dt;
+                }
+                o[observation::integral_error(axis, privileged)] = integral[axis] as f32;
             }
         }
         o[observation::TIME] = point.t as f32;

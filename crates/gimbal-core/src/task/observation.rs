@@ -14,6 +14,11 @@
 //! | `7 a + 6` | previous action of axis `a`, in [-1, 1] |
 //! | `14` | time since reset t, s |
 //! | `15 + a` | (privileged, optional) carrier rate w of axis `a`, rad/s |
+//! | `D + a` | (`integral_error`, optional) ∫e1 dt of axis `a` since reset, rad |
+//!
+//! `D` is the length without the integral fields: 15, or 17 with the privileged ones.
+//! `previous_action` is the agent's command after clipping (in increment mode, the
+//! accumulated command that the increments move).
 //!
 //! Axis `a` is 0 for pitch and 1 for yaw.
 
@@ -52,6 +57,17 @@ pub const fn index(axis: usize, field: AxisField) -> usize {
     axis * AXIS_FIELDS + field as usize
 }
 
+/// Length of an observation with the given optional fields.
+pub const fn dim(privileged: bool, integral_error: bool) -> usize {
+    BASE_DIM + 2 * privileged as usize + 2 * integral_error as usize
+}
+
+/// Index of ∫e1 dt of `axis` in an observation with `integral_error` fields.
+#[inline(always)]
+pub const fn integral_error(axis: usize, privileged: bool) -> usize {
+    dim(privileged, false) + axis
+}
+
 /// Index of the privileged carrier rate of `axis`.
 #[inline(always)]
 pub const fn carrier_rate(axis: usize) -> usize {
@@ -70,7 +86,7 @@ pub fn episode_starts(obs: &[f32], obs_dim: usize, out: &mut [bool]) {
 }
 
 /// Field names in index order, for documentation and the Python side.
-pub fn field_names(privileged: bool) -> Vec<String> {
+pub fn field_names(privileged: bool, integral_error: bool) -> Vec<String> {
     const AXIS: [&str; 2] = ["pitch", "yaw"];
     const FIELDS: [&str; AXIS_FIELDS] = [
         "rate_error",
@@ -89,6 +105,9 @@ pub fn field_names(privileged: bool) -> Vec<String> {
     if privileged {
         names.extend(AXIS.iter().map(|a| format!("{a}.carrier_rate")));
     }
+    if integral_error {
+        names.extend(AXIS.iter().map(|a| format!("{a}.integral_error")));
+    }
     names
 }
 
@@ -98,7 +117,7 @@ mod tests {
 
     #[test]
     fn indices_match_names() {
-        let names = field_names(true);
+        let names = field_names(true, false);
         assert_eq!(names.len(), PRIVILEGED_DIM);
         assert_eq!(names[index(1, AxisField::Torque)], "yaw.torque");
         assert_eq!(
@@ -107,7 +126,12 @@ mod tests {
         );
         assert_eq!(names[TIME], "time");
         assert_eq!(names[carrier_rate(1)], "yaw.carrier_rate");
-        assert_eq!(field_names(false).len(), BASE_DIM);
+        assert_eq!(field_names(false, false).len(), BASE_DIM);
+        for privileged in [false, true] {
+            let names = field_names(privileged, true);
+            assert_eq!(names.len(), dim(privileged, true));
+            assert_eq!(names[integral_error(1, privileged)], "yaw.integral_error");
+        }
     }
 
     #[test]

@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::pid::PidParams;
 use crate::error::{GimbalError, Result};
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
@@ -86,6 +87,54 @@ pub enum RewardKind {
     Tracking,
 }
 
+/// What the agent's action is (see [`crate::env`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    /// The action is the normalized voltage command (the default).
+    Absolute,
+    /// The action changes the normalized command by `increment_scale · a` per step.
+    Increment,
+}
+
+/// Whether a controller runs under the agent (see [`crate::env`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Residual {
+    /// The agent's command is the whole voltage (the default).
+    None,
+    /// The voltage is the PID's output plus `residual_scale · u_max` times the command.
+    Pid,
+}
+
+/// Gains of the PID under a residual agent (`u_max` is the scenario's). The defaults are
+/// [`PidParams::default`]'s; the Python environments fill in the tuned gains of
+/// `default_gains.toml` unless the scenario sets this table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ResidualPid {
+    /// Proportional gain, V per rad/s.
+    pub kp: f64,
+    /// Integral gain, V per rad.
+    pub ki: f64,
+    /// Derivative gain, V·s per rad/s.
+    pub kd: f64,
+    /// Derivative filter time constant, s.
+    pub derivative_filter: f64,
+}
+
+impl Default for ResidualPid {
+    fn default() -> Self {
+        let p = PidParams::default();
+        Self {
+            kp: p.kp,
+            ki: p.ki,
+            kd: p.kd,
+            derivative_filter: p.derivative_filter,
+        }
+    }
+}
+
 /// A task scenario. Units are SI; see each field for its default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -149,6 +198,22 @@ pub struct Scenario {
     /// Azimuth angle ψ relative to the carrier at each episode start, rad;
     /// `coupling = "gimbal"` only. Default 0.
     pub azimuth: Drawn,
+    /// What the action is: `"absolute"` (a normalized voltage command) or `"increment"`
+    /// (a change of the command per step). Default absolute.
+    pub action_mode: ActionMode,
+    /// Largest change of the normalized command per step in increment mode, in (0, 1].
+    /// Default 0.1 (a full swing takes 20 steps, 20 ms).
+    pub increment_scale: f64,
+    /// `"none"`, or `"pid"`: the voltage is the PID of `residual_pid` plus
+    /// `residual_scale · u_max · command`, clipped to ±u_max. Default none.
+    pub residual: Residual,
+    /// Authority of a residual agent as a fraction of u_max, in (0, 1]. Default 0.1.
+    pub residual_scale: f64,
+    /// The PID under a residual agent. Default [`ResidualPid::default`].
+    pub residual_pid: ResidualPid,
+    /// Append ∫e1 dt of both axes (rad, the measured rate error integrated since reset)
+    /// to the observation. Default false.
+    pub integral_error: bool,
     /// Table 1 overrides for the pitch axis, e.g. `{ J_L = 0.0015 }`. Default none.
     pub pitch: BTreeMap<String, f64>,
     /// Table 1 overrides for the yaw axis. Default none.
@@ -156,7 +221,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 29] = [
+pub const SCENARIO_KEYS: [&str; 35] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -184,6 +249,12 @@ pub const SCENARIO_KEYS: [&str; 29] = [
     "carrier_phase",
     "elevation",
     "azimuth",
+    "action_mode",
+    "increment_scale",
+    "residual",
+    "residual_scale",
+    "residual_pid",
+    "integral_error",
     "pitch",
     "yaw",
 ];
@@ -218,6 +289,12 @@ impl Default for Scenario {
             carrier_phase: [Drawn::Fixed(0.0); 3],
             elevation: Drawn::Fixed(0.0),
             azimuth: Drawn::Fixed(0.0),
+            action_mode: ActionMode::Absolute,
+            increment_scale: 0.1,
+            residual: Residual::None,
+            residual_scale: 0.1,
+            residual_pid: ResidualPid::default(),
+            integral_error: false,
             pitch: BTreeMap::new(),
             yaw: BTreeMap::new(),
         }
@@ -305,6 +382,19 @@ impl Scenario {
                 )));
             }
         }
+        for (name, v) in [
+            ("increment_scale", self.increment_scale),
+            ("residual_scale", self.residual_scale),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+                return Err(GimbalError::Scenario(format!(
+                    "{name} must be in (0, 1], got {v}"
+                )));
+            }
+        }
+        self.residual_controller()
+            .validate()
+            .map_err(|e| GimbalError::Scenario(format!("residual_pid: {e}")))?;
         if !self.reference_phase.is_finite() {
             return Err(GimbalError::Scenario(
                 "reference_phase must be finite".into(),
@@ -385,6 +475,18 @@ impl Scenario {
                 .h_inf1
                 .unwrap_or(0.03 * self.reference_amplitude / self.delta1),
             delta: self.delta1,
+        }
+    }
+
+    /// The PID under a residual agent, with the scenario's u_max (not validated).
+    pub fn residual_controller(&self) -> PidParams {
+        let g = self.residual_pid;
+        PidParams {
+            kp: g.kp,
+            ki: g.ki,
+            kd: g.kd,
+            derivative_filter: g.derivative_filter,
+            u_max: self.u_max,
         }
     }
 
@@ -488,6 +590,14 @@ mod tests {
             "reference = \"ramp\"",
             "[pitch]\nJ_L = -1",
             "dt = nan",
+            "residual = \"ppc\"",
+            "residual_scale = 0",
+            "residual_scale = 1.5",
+            "increment_scale = nan",
+            "action_mode = \"delta\"",
+            "residual_pid = { kp = -1.0 }",
+            "residual_pid = { kp = 0.0, ki = 0.0, kd = 0.0 }",
+            "residual_pid = { gain = 1.0 }",
             "this is not toml",
         ] {
             assert!(Scenario::parse(text, &[]).is_err(), "{text} accepted");

@@ -1,0 +1,122 @@
+"""gimbal-gym benchmark: disjoint seed ranges, a tiny configuration end to end (train,
+evaluate, aggregate with rliable, resume), and its command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gimbal_gym.cli import benchmark
+from gimbal_gym.cli.benchmark import (
+    EVAL_INSTANCES,
+    EVAL_SEED_BASE,
+    MAX_TRAIN_SEED,
+    TRAIN_SEED_STRIDE,
+    VALIDATION_SEED_BASE,
+    BenchmarkConfig,
+    evaluation_seeds,
+    training_seeds,
+)
+from gimbal_gym.cli.settings import SettingsError
+
+
+@settings(deadline=None)
+@given(st.integers(0, MAX_TRAIN_SEED - 1), st.integers(1, TRAIN_SEED_STRIDE))
+def test_training_can_never_draw_a_validation_or_evaluation_seed(seed, num_envs):
+    seeds = training_seeds(seed, num_envs)
+    held_out = np.concatenate(
+        [evaluation_seeds(), evaluation_seeds(benchmark.VALIDATION_INSTANCES, VALIDATION_SEED_BASE)]
+    )
+    assert len(seeds) == num_envs
+    assert int(seeds.max()) < VALIDATION_SEED_BASE < EVAL_SEED_BASE
+    assert not np.isin(seeds, held_out).any()
+    # Runs of different seeds never share an instance either.
+    if seed > 0:
+        assert not np.isin(seeds, training_seeds(seed - 1, num_envs)).any()
+
+
+@pytest.mark.parametrize(
+    ("seed", "num_envs"), [(-1, 1), (MAX_TRAIN_SEED, 1), (0, 0), (0, TRAIN_SEED_STRIDE + 1)]
+)
+def test_seeds_that_could_overlap_are_refused(seed, num_envs):
+    with pytest.raises(SettingsError):
+        training_seeds(seed, num_envs)
+
+
+def test_evaluation_set_is_the_protocols():
+    seeds = evaluation_seeds()
+    assert len(seeds) == EVAL_INSTANCES == 1000
+    assert int(seeds[0]) == EVAL_SEED_BASE
+
+
+def test_bad_settings_fail_before_any_work(tmp_path):
+    base = {"tasks": ["paper-step-dr"], "seeds": 1, "timesteps": 10, "out": tmp_path / "b"}
+    for bad, match in [
+        ({"algos": ["a2c"], "variants": ["plain"]}, "a2c"),
+        ({"algos": ["ppo"], "variants": ["fancy"]}, "fancy"),
+        ({"algos": ["ppo-lagrangian"], "variants": ["plain"]}, "cost-limit"),
+        ({"algos": ["ppo"], "variants": ["plain"], "first_seed": MAX_TRAIN_SEED}, "seed"),
+    ]:
+        with pytest.raises(SettingsError, match=match):
+            benchmark.validate(BenchmarkConfig(**{**base, **bad}))
+    assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.slow
+def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys):
+    pytest.importorskip("sb3_contrib")
+    out = tmp_path / "bench"
+    config = BenchmarkConfig(
+        tasks=["paper-step-dr"],
+        algos=["ppo", "ppo-lagrangian"],
+        variants=["residual"],
+        seeds=2,
+        timesteps=256,
+        out=out,
+        num_envs=2,
+        cost_limit=5.0,
+        eval_instances=4,
+    )
+    rows = benchmark.run(config, log=lambda _: None)
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    ppo, lag = "paper-step-dr__ppo__residual__s1", "paper-step-dr__ppo-lagrangian__residual__s0"
+    assert runs == sorted(
+        f"paper-step-dr__{algo}__residual__s{s}"
+        for algo in ("ppo", "ppo-lagrangian")
+        for s in (0, 1)
+    )
+    record = json.loads((out / "runs" / ppo / "run.json").read_text())
+    assert record["evaluation"]["instances"] == 4
+    train = json.loads((out / "runs" / ppo / "train.json").read_text())
+    assert train["instance_seeds"] == [TRAIN_SEED_STRIDE, TRAIN_SEED_STRIDE + 1]
+    assert train["overrides"] == {"residual": "pid", "residual_scale": 0.1}
+    lagrangian = json.loads((out / "runs" / lag / "run.json").read_text())["lagrangian"]
+    assert lagrangian and len(lagrangian[0]) == 3
+    with open(out / "results.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == len(rows) == 2 + 4
+    pid = next(r for r in table if r["algo"] == "pid")
+    zero = next(r for r in table if r["algo"] == "zero")
+    assert float(pid["score"]) == 1.0 and float(zero["score"]) == 0.0
+    agents = [r for r in table if r["variant"] == "residual"]
+    assert len(agents) == 4 and all(np.isfinite(float(r["score"])) for r in agents)
+    text = (out / "results.md").read_text()
+    assert "ppo (residual)" in text and "ppo-lagrangian (residual)" in text and "IQM" in text
+    for name in ("performance_profile.png", "learning_curves.png", "lagrangian_cost.png"):
+        assert (out / name).stat().st_size > 1000
+    # Resumed: nothing is trained again.
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/model.zip")}
+    logs: list[str] = []
+    benchmark.run(config, log=logs.append)
+    assert any("resuming: 4 of 4" in line for line in logs)
+    assert stamps == {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/model.zip")}
+    # The agent loads like any other.
+    from gimbal_gym.agents import load_agent
+
+    agent = load_agent(out / "runs" / lag)
+    assert agent.algo == "PPO-LAGRANGIAN"
