@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv
 __all__ = ["PPOLagrangian"]
 
 
-class PPOLagrangian(PPO):  # type: ignore[misc]
+class PPOLagrangian(PPO):
     """PPO under the constraint mean episode cost <= ``cost_limit`` (module docs).
 
     Args:
@@ -79,14 +79,14 @@ class PPOLagrangian(PPO):  # type: ignore[misc]
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        size = int(np.prod(self.observation_space.shape))
+        size = int(np.prod(self.observation_space.shape or ()))
         layers: list[th.nn.Module] = []
         for width in self.cost_net_arch:
             layers += [th.nn.Linear(size, width), th.nn.Tanh()]
             size = width
         layers.append(th.nn.Linear(size, 1))
         self.cost_critic = th.nn.Sequential(*layers).to(self.device)
-        self.cost_optimizer = th.optim.Adam(self.cost_critic.parameters(), lr=self.learning_rate)
+        self.cost_optimizer = th.optim.Adam(self.cost_critic.parameters(), lr=self.lr_schedule(1.0))
         self._cost_ring = np.zeros((self.cost_window, self.n_envs))
         self._ring_filled = 0
         self._step_costs: list[np.ndarray] = []
@@ -161,7 +161,7 @@ class PPOLagrangian(PPO):  # type: ignore[misc]
             values,
             last_values,
             rollout_buffer.episode_starts,
-            self._last_episode_starts,
+            np.asarray(self._last_episode_starts),
             self.gamma,
             self.gae_lambda,
         )

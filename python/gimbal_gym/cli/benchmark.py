@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
 import math
 import os
 import platform
@@ -245,7 +246,7 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int) -> Any:
     # SB3 seeds the VecEnv with the algorithm's seed (instance i: seed + i), so the
     # algorithm's seed is the first of the run's training instance seeds.
     seed = int(training_seeds(spec.seed, spec.num_envs)[0])
-    common = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": 0.99}
+    common: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": 0.99}
     policy_kwargs = _policy_kwargs(spec.algo, hp)
     if spec.algo == "ppo":
         from stable_baselines3 import PPO
@@ -332,7 +333,7 @@ def train_and_evaluate(
     if not np.array_equal(np.sort(drawn), seeds):
         raise SettingsError(f"training instances drew seeds {drawn}, not {seeds}")
     model.save(out / MODEL_FILE)
-    env.save(out / NORMALIZATION_FILE)
+    env.save(os.fspath(out / NORMALIZATION_FILE))
     _write_curve(
         callback.episodes, out, f"{spec.algo} {spec.variant} on {spec.task}, seed {spec.seed}"
     )
@@ -350,7 +351,7 @@ def train_and_evaluate(
         "instance_seeds": [int(seeds[0]), int(seeds[-1])],
         "hyperparameters": hyperparameters(spec.algo),
         "cost_limit": spec.cost_limit,
-        "observation_shape": list(env.observation_space.shape),
+        "observation_shape": list(env.observation_space.shape or ()),
         "field_names": list(base.batch.field_names),
         "train_seconds": round(train_seconds, 1),
         "episodes": len(callback.episodes),
@@ -486,7 +487,7 @@ def _run_ray(
 
     started = False
     if not ray.is_initialized():
-        ray.init(address=config.ray_address, include_dashboard=False, logging_level="warning")
+        ray.init(address=config.ray_address, include_dashboard=False, logging_level=logging.WARNING)
         started = True
     try:
         remote = ray.remote(num_cpus=1)(compute_run)
