@@ -874,7 +874,10 @@ def plot_learning_curves(records: Sequence[Mapping[str, Any]], path: Path) -> No
         ax.set_xlabel("environment steps")
         ax.set_ylabel("episode return")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if configs:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no training episode finished", ha="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
