@@ -17,6 +17,7 @@
 pub mod control;
 pub mod error;
 pub mod eval;
+mod named_params;
 pub mod parallel;
 pub mod physics;
 pub mod task;

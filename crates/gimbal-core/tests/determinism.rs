@@ -1,4 +1,4 @@
-//! Determinism (issue #7 item 4): an instance's trajectory is a function of its own seed,
+//! Determinism: an instance's trajectory is a function of its own seed,
 //! parameters and inputs only, bit for bit, whatever the thread count (1, 2, 7) and the
 //! chunking. Chunks are formed by `Parallelism::chunk_len(n)` (at least 256 instances,
 //! about four per thread), which is not a user knob, so the chunking is varied through

@@ -1,4 +1,4 @@
-//! Numerical faults (issue #7 item 2): an instance driven out of its physical bounds by
+//! Numerical faults: an instance driven out of its physical bounds by
 //! extreme parameters is flagged and reset, and every other instance stays bitwise
 //! identical to a run in which that instance was nominal, across the fault and its reset.
 

@@ -1,4 +1,4 @@
-//! Property tests ("fuzzing", issue #7 item 5) of the batch step: random sequences of
+//! Property tests ("fuzzing") of the batch step: random sequences of
 //! steps, resets, perturbations, parameter changes and disturbances, valid and not, on
 //! the raw batch and on the task batch. Never a panic; a refused call changes nothing;
 //! with fault containment the state is always finite and within bounds; instances never

@@ -1,4 +1,4 @@
-//! Property tests ("fuzzing", issue #7 item 5) of the scenario parser: any text and any
+//! Property tests ("fuzzing") of the scenario parser: any text and any
 //! override either parses into a scenario that validates and runs, or is refused with an
 //! error; never a panic.
 //!

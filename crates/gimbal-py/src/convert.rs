@@ -10,8 +10,9 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
+use crate::args;
 use crate::errors::{to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR, SHAPE_ERROR};
 
 /// `(4096, 2)`, `(4096,)` or `()`, as Python prints a shape.
@@ -285,4 +286,134 @@ pub unsafe fn readonly_view<'py, T: Element, D: Dimension>(
         .try_readwrite()
         .map_err(|e| PANIC_ERROR.err(format!("view of core buffer: {e}")))?;
     Ok((*writable.make_nonwriteable()).clone())
+}
+
+/// A count argument that must be >= 1.
+pub fn count(value: i64, name: &str) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1, got {value}"))),
+    }
+}
+
+/// A `num_threads` argument: a count, or `None` for all cores.
+pub fn num_threads(value: Option<i64>) -> PyResult<Option<usize>> {
+    value
+        .map(|t| match usize::try_from(t) {
+            Ok(n) if n >= 1 => Ok(n),
+            _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+                "num_threads: must be >= 1 (or None for all cores), got {t}"
+            ))),
+        })
+        .transpose()
+}
+
+/// Refuses a `num_envs` whose storage, about `bytes_per_env` bytes per instance, cannot
+/// be allocated, so that the constructor fails with an error instead of aborting.
+pub fn ensure_allocatable(num_envs: usize, bytes_per_env: usize) -> PyResult<()> {
+    let probe = num_envs
+        .checked_mul(bytes_per_env)
+        .map(|b| Vec::<u8>::new().try_reserve_exact(b));
+    match probe {
+        Some(Ok(())) => Ok(()),
+        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
+            "num_envs: {num_envs} instances need about {} GB, which cannot be allocated",
+            num_envs as f64 * bytes_per_env as f64 / 1e9
+        ))),
+    }
+}
+
+/// Scenario overrides (a dict of scenario keys, or `None`) as `(key, TOML value)` pairs.
+pub fn override_pairs(
+    overrides: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Vec<(String, toml::Value)>> {
+    let Some(overrides) = overrides
+        .map(|o| args::optional_dict(o, "overrides"))
+        .transpose()?
+        .flatten()
+    else {
+        return Ok(Vec::new());
+    };
+    overrides
+        .iter()
+        .map(|(k, v)| {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "overrides: keys must be str scenario keys, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let v = toml_value(&v, &k)?;
+            Ok((k, v))
+        })
+        .collect()
+}
+
+/// A Python override value as TOML.
+pub fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
+    let unsupported = || {
+        DTYPE_ERROR.err(format!(
+            "{key}: expected a bool, int, float, str, list or dict, got {}",
+            describe(obj)
+        ))
+    };
+    if let Ok(b) = obj.cast::<PyBool>() {
+        return Ok(toml::Value::Boolean(b.is_true()));
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return obj.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
+            OUT_OF_RANGE_ERROR.err(format!("{key}: integer {obj} does not fit in 64 bits"))
+        });
+    }
+    if let Ok(f) = obj.cast::<PyFloat>() {
+        return Ok(toml::Value::Float(f.value()));
+    }
+    if let Ok(s) = obj.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_owned()));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut table = toml::Table::new();
+        for (k, v) in d.iter() {
+            let k: String = k.extract().map_err(|_| {
+                DTYPE_ERROR.err(format!(
+                    "{key}: table keys must be str, got {}",
+                    describe(&k)
+                ))
+            })?;
+            let value = toml_value(&v, &format!("{key}.{k}"))?;
+            table.insert(k, value);
+        }
+        return Ok(toml::Value::Table(table));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let items = obj
+            .try_iter()?
+            .enumerate()
+            .map(|(i, item)| toml_value(&item?, &format!("{key}[{i}]")))
+            .collect::<PyResult<Vec<_>>>()?;
+        return Ok(toml::Value::Array(items));
+    }
+    // numpy scalars and other numbers: numpy.bool_, then __index__, then __float__.
+    let numpy_bool = obj
+        .get_type()
+        .name()
+        .is_ok_and(|n| n.to_str().is_ok_and(|n| n == "bool" || n == "bool_"));
+    if numpy_bool {
+        if let Ok(b) = obj.extract::<bool>() {
+            return Ok(toml::Value::Boolean(b));
+        }
+    }
+    if obj.hasattr("__index__")? {
+        return obj
+            .extract::<i64>()
+            .map(toml::Value::Integer)
+            .map_err(|_| unsupported());
+    }
+    if obj.hasattr("__float__")? {
+        return obj
+            .extract::<f64>()
+            .map(toml::Value::Float)
+            .map_err(|_| unsupported());
+    }
+    Err(unsupported())
 }

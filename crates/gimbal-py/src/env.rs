@@ -16,7 +16,7 @@ use numpy::{
     Element, PyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString};
 
 use crate::args;
 use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
@@ -28,6 +28,9 @@ use crate::errors::{
 /// Upper bound on the bytes one instance needs (simulator, observation and output
 /// buffers), used to refuse a `num_envs` that cannot be allocated instead of aborting.
 const BYTES_PER_ENV: usize = 1024;
+
+/// A 1-D float32 array.
+type Float32s = PyArray1<f32>;
 
 /// A batch of `num_envs` gimbal task environments (scenario, per-episode randomization,
 /// observations, rewards, envelope cost, time limit and autoreset), stepped together in
@@ -59,95 +62,6 @@ pub struct EnvBatch {
     actions: Vec<f64>,
     /// Instances that have never been reset (they cannot step).
     unstarted: Vec<bool>,
-}
-
-fn count(value: i64, name: &str, hint: &str) -> PyResult<usize> {
-    match usize::try_from(value) {
-        Ok(n) if n >= 1 => Ok(n),
-        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1{hint}, got {value}"))),
-    }
-}
-
-fn ensure_allocatable(num_envs: usize) -> PyResult<()> {
-    let probe = num_envs
-        .checked_mul(BYTES_PER_ENV)
-        .map(|b| Vec::<u8>::new().try_reserve_exact(b));
-    match probe {
-        Some(Ok(())) => Ok(()),
-        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
-            "num_envs: {num_envs} instances need about {} GB, which cannot be allocated",
-            num_envs as f64 * BYTES_PER_ENV as f64 / 1e9
-        ))),
-    }
-}
-
-/// A Python override value as TOML.
-fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
-    let unsupported = || {
-        DTYPE_ERROR.err(format!(
-            "{key}: expected a bool, int, float, str, list or dict, got {}",
-            describe(obj)
-        ))
-    };
-    if let Ok(b) = obj.cast::<PyBool>() {
-        return Ok(toml::Value::Boolean(b.is_true()));
-    }
-    if obj.is_instance_of::<PyInt>() {
-        return obj.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
-            OUT_OF_RANGE_ERROR.err(format!("{key}: integer {obj} does not fit in 64 bits"))
-        });
-    }
-    if let Ok(f) = obj.cast::<PyFloat>() {
-        return Ok(toml::Value::Float(f.value()));
-    }
-    if let Ok(s) = obj.cast::<PyString>() {
-        return Ok(toml::Value::String(s.to_str()?.to_owned()));
-    }
-    if let Ok(d) = obj.cast::<PyDict>() {
-        let mut table = toml::Table::new();
-        for (k, v) in d.iter() {
-            let k: String = k.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!(
-                    "{key}: table keys must be str, got {}",
-                    describe(&k)
-                ))
-            })?;
-            let value = toml_value(&v, &format!("{key}.{k}"))?;
-            table.insert(k, value);
-        }
-        return Ok(toml::Value::Table(table));
-    }
-    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
-        let items = obj
-            .try_iter()?
-            .enumerate()
-            .map(|(i, item)| toml_value(&item?, &format!("{key}[{i}]")))
-            .collect::<PyResult<Vec<_>>>()?;
-        return Ok(toml::Value::Array(items));
-    }
-    // numpy scalars and other numbers: numpy.bool_, then __index__, then __float__.
-    let numpy_bool = obj
-        .get_type()
-        .name()
-        .is_ok_and(|n| n.to_str().is_ok_and(|n| n == "bool" || n == "bool_"));
-    if numpy_bool {
-        if let Ok(b) = obj.extract::<bool>() {
-            return Ok(toml::Value::Boolean(b));
-        }
-    }
-    if obj.hasattr("__index__")? {
-        return obj
-            .extract::<i64>()
-            .map(toml::Value::Integer)
-            .map_err(|_| unsupported());
-    }
-    if obj.hasattr("__float__")? {
-        return obj
-            .extract::<f64>()
-            .map(toml::Value::Float)
-            .map_err(|_| unsupported());
-    }
-    Err(unsupported())
 }
 
 /// A TOML value as the matching Python object.
@@ -277,29 +191,11 @@ impl EnvBatch {
         autoreset: &str,
         #[pyo3(from_py_with = args::seed::seed)] seed: u64,
     ) -> PyResult<Self> {
-        let n = count(num_envs, "num_envs", "")?;
-        ensure_allocatable(n)?;
-        let threads = num_threads
-            .map(|t| count(t, "num_threads", " (or None for all cores)"))
-            .transpose()?;
+        let n = convert::count(num_envs, "num_envs")?;
+        convert::ensure_allocatable(n, BYTES_PER_ENV)?;
+        let threads = convert::num_threads(num_threads)?;
         let mode = autoreset_mode(autoreset)?;
-        let overrides = overrides
-            .map(|o| args::optional_dict(o, "overrides"))
-            .transpose()?
-            .flatten();
-        let mut pairs = Vec::new();
-        if let Some(overrides) = overrides {
-            for (key, value) in overrides.iter() {
-                let key: String = key.extract().map_err(|_| {
-                    DTYPE_ERROR.err(format!(
-                        "overrides: keys must be str scenario keys, got {}",
-                        describe(&key)
-                    ))
-                })?;
-                let value = toml_value(&value, &key)?;
-                pairs.push((key, value));
-            }
-        }
+        let pairs = convert::override_pairs(overrides)?;
         let env = detached(py, || {
             let scenario = Scenario::parse(&scenario, &pairs)?;
             CoreEnvBatch::new(scenario, n, Parallelism::new(threads)?, mode, seed)
@@ -427,6 +323,20 @@ impl EnvBatch {
         let this = borrow(slf, "EnvBatch.field_names")?;
         let s = this.env.scenario();
         Ok(observation::field_names(s.privileged, s.integral_error))
+    }
+
+    /// The `(low, high)` bounds of one observation, each (obs_dim,) float32: previous
+    /// actions in [-1, 1], time in [0, episode_seconds + dt], the envelope half-width in
+    /// [0, 1.001 times its value at t = 0], the reference within +-reference_amplitude;
+    /// the other fields span the finite float32 range.
+    fn observation_bounds<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, Float32s>, Bound<'py, Float32s>)> {
+        let (low, high) = borrow(slf, "EnvBatch.observation_bounds")?
+            .env
+            .observation_bounds();
+        let py = slf.py();
+        Ok((PyArray1::from_vec(py, low), PyArray1::from_vec(py, high)))
     }
 
     /// The scenario in effect, as a dict of every key (TOML types: str, float, bool,

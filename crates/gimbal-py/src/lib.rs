@@ -10,12 +10,19 @@ mod metrics;
 mod policies;
 mod simulator;
 
+use gimbal_core::control::pid::PID_PARAM_NAMES;
+use gimbal_core::control::ppc::PPC_PARAM_NAMES;
+use gimbal_core::task::observation::BASE_DIM;
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 
 /// The compiled core of gimbal_gym. Use it through `gimbal_gym`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("PPC_PARAM_NAMES", PyTuple::new(m.py(), PPC_PARAM_NAMES)?)?;
+    m.add("PID_PARAM_NAMES", PyTuple::new(m.py(), PID_PARAM_NAMES)?)?;
+    m.add("OBS_BASE_DIM", BASE_DIM)?;
     m.add_class::<simulator::Simulator>()?;
     m.add_function(wrap_pyfunction!(simulator::panic_for_tests, m)?)?;
     m.add_class::<env::EnvBatch>()?;

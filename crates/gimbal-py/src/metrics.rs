@@ -1,4 +1,4 @@
-//! Run metrics (`gimbal_core::eval::metrics`, DESIGN.md section 5) over numpy arrays. The
+//! Run metrics (`gimbal_core::eval::metrics`, docs/design.md section 5) over numpy arrays. The
 //! public Python API is `gimbal_gym.metrics`.
 //!
 //! Series are time-major: shape `(T,)` for one run or `(T, *batch)` for many (e.g. the
@@ -180,7 +180,7 @@ fn periods(value: i64) -> PyResult<usize> {
 ///     settling_threshold: settling band, fraction of the final value.
 ///     disturbance_omega: disturbance frequency for isolation, rad/s, or None.
 ///     isolation_periods: whole disturbance periods in the isolation window.
-///     isolation_signal: "rate" (x1, DESIGN.md's X1) or "rate_error" (x1 - x_d).
+///     isolation_signal: "rate" (x1, X1 of docs/design.md section 5) or "rate_error" (x1 - x_d).
 ///
 /// Returns:
 ///     A dict of floats (one run) or of float64 arrays of shape `batch`: iae (rad), ise

@@ -16,20 +16,13 @@ use gimbal_core::task::scenario::{Drawn, ReferenceKind, Scenario};
 use gimbal_core::{Parallelism, AXES};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use pyo3::types::PyDict;
 
 use crate::args;
 use crate::convert::{self, describe, shape_error, shape_str};
 use crate::errors::{
     borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR,
 };
-
-fn count(value: i64, name: &str) -> PyResult<usize> {
-    match usize::try_from(value) {
-        Ok(n) if n >= 1 => Ok(n),
-        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1, got {value}"))),
-    }
-}
 
 fn obs_dim_arg(value: i64) -> PyResult<usize> {
     match usize::try_from(value) {
@@ -64,12 +57,18 @@ fn param_pairs(params: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, f64)>
         .collect()
 }
 
-fn ppc_with(mut base: PpcParams, pairs: &[(String, f64)]) -> PyResult<PpcParams> {
+/// `base` with `pairs` applied by `set`, then checked by `validate`.
+fn with_pairs<P>(
+    mut base: P,
+    pairs: &[(String, f64)],
+    set: fn(&mut P, &str, f64) -> gimbal_core::Result<()>,
+    validate: fn(&P) -> gimbal_core::Result<()>,
+) -> PyResult<P> {
     guarded(|| {
         for (name, value) in pairs {
-            base.set(name, *value).map_err(to_py)?;
+            set(&mut base, name, *value).map_err(to_py)?;
         }
-        base.validate().map_err(to_py)?;
+        validate(&base).map_err(to_py)?;
         Ok(base)
     })
 }
@@ -130,8 +129,13 @@ impl PpcPolicy {
         #[pyo3(from_py_with = args::int::obs_dim)] obs_dim: i64,
         params: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
-        let p = ppc_with(PpcParams::default(), &param_pairs(params)?)?;
+        let (n, d) = (convert::count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
+        let p = with_pairs(
+            PpcParams::default(),
+            &param_pairs(params)?,
+            PpcParams::set,
+            PpcParams::validate,
+        )?;
         Ok(Self {
             policy: guarded(|| CorePpc::new(p, n, d).map_err(to_py))?,
         })
@@ -173,7 +177,12 @@ impl PpcPolicy {
     fn set_params(slf: &Bound<'_, Self>, params: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut this = borrow_mut(slf, "PpcPolicy.set_params")?;
         let params = args::dict(params, "params")?;
-        let p = ppc_with(*this.policy.law().params(), &param_pairs(Some(&params))?)?;
+        let p = with_pairs(
+            *this.policy.law().params(),
+            &param_pairs(Some(&params))?,
+            PpcParams::set,
+            PpcParams::validate,
+        )?;
         let (n, d) = (this.policy.num_envs(), this.policy.obs_dim());
         this.policy = guarded(|| CorePpc::new(p, n, d).map_err(to_py))?;
         Ok(())
@@ -234,13 +243,18 @@ impl<L: NamedParams> Stateful<L> {
         dt: f64,
         params: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let (n, d) = (count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
+        let (n, d) = (convert::count(num_envs, "num_envs")?, obs_dim_arg(obs_dim)?);
         if !(dt.is_finite() && dt > 0.0) {
             return Err(OUT_OF_RANGE_ERROR.err(format!(
                 "dt: must be a finite number of seconds > 0, got {dt}"
             )));
         }
-        let p = law_with(L::default(), &param_pairs(params)?)?;
+        let p = with_pairs(
+            L::default(),
+            &param_pairs(params)?,
+            L::set_named,
+            L::validate,
+        )?;
         Ok(Self {
             policy: guarded(|| StatefulPolicy::new(p, n, d).map_err(to_py))?,
             dt,
@@ -263,7 +277,12 @@ impl<L: NamedParams> Stateful<L> {
 
     fn set_params(&mut self, params: &Bound<'_, PyAny>) -> PyResult<()> {
         let params = args::dict(params, "params")?;
-        let p = law_with(*self.policy.params(), &param_pairs(Some(&params))?)?;
+        let p = with_pairs(
+            *self.policy.params(),
+            &param_pairs(Some(&params))?,
+            L::set_named,
+            L::validate,
+        )?;
         let (n, d) = (self.policy.num_envs(), self.policy.obs_dim());
         self.policy = guarded(|| StatefulPolicy::new(p, n, d).map_err(to_py))?;
         Ok(())
@@ -305,16 +324,6 @@ impl<L: NamedParams> Stateful<L> {
         })?;
         actions(py, out, n)
     }
-}
-
-fn law_with<L: NamedParams>(mut base: L, pairs: &[(String, f64)]) -> PyResult<L> {
-    guarded(|| {
-        for (name, value) in pairs {
-            base.set_named(name, *value).map_err(to_py)?;
-        }
-        base.validate().map_err(to_py)?;
-        Ok(base)
-    })
 }
 
 /// The pyclass of a stateful law: the methods of [`Stateful`], each a line.
@@ -508,68 +517,6 @@ Raises:
     {}
 );
 
-/// A Python scenario override value as TOML: bool, int, float, str, or a dict of them
-/// (`{"min": a, "max": b}` ranges, `pitch`/`yaw` tables).
-fn toml_value(obj: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
-    if let Ok(b) = obj.cast::<PyBool>() {
-        return Ok(toml::Value::Boolean(b.is_true()));
-    }
-    if obj.is_instance_of::<PyInt>() {
-        return obj.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
-            OUT_OF_RANGE_ERROR.err(format!("{key}: integer {obj} does not fit in 64 bits"))
-        });
-    }
-    if let Ok(s) = obj.cast::<PyString>() {
-        return Ok(toml::Value::String(s.to_str()?.to_owned()));
-    }
-    if let Ok(d) = obj.cast::<PyDict>() {
-        let mut table = toml::Table::new();
-        for (k, v) in d.iter() {
-            let k: String = k.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!(
-                    "{key}: table keys must be str, got {}",
-                    describe(&k)
-                ))
-            })?;
-            let value = toml_value(&v, &format!("{key}.{k}"))?;
-            table.insert(k, value);
-        }
-        return Ok(toml::Value::Table(table));
-    }
-    if obj.is_instance_of::<PyFloat>() || obj.hasattr("__float__")? {
-        if let Ok(f) = obj.extract::<f64>() {
-            return Ok(toml::Value::Float(f));
-        }
-    }
-    Err(DTYPE_ERROR.err(format!(
-        "{key}: expected a bool, int, float, str or dict, got {}",
-        describe(obj)
-    )))
-}
-
-fn override_pairs(overrides: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<(String, toml::Value)>> {
-    let Some(overrides) = overrides
-        .map(|o| args::optional_dict(o, "overrides"))
-        .transpose()?
-        .flatten()
-    else {
-        return Ok(Vec::new());
-    };
-    overrides
-        .iter()
-        .map(|(k, v)| {
-            let k: String = k.extract().map_err(|_| {
-                DTYPE_ERROR.err(format!(
-                    "overrides: keys must be str scenario keys, got {}",
-                    describe(&k)
-                ))
-            })?;
-            let v = toml_value(&v, &k)?;
-            Ok((k, v))
-        })
-        .collect()
-}
-
 /// Per-instance parameter sets: `base` with `params[name][i]` for instance i.
 fn per_instance<T: Copy>(
     base: T,
@@ -657,46 +604,17 @@ fn drawn_value(d: Drawn) -> Option<f64> {
     }
 }
 
-/// Per-instance seeds `(n,)`, integers >= 0.
-fn instance_seeds(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec<u64>>> {
-    let Some(obj) = obj.filter(|o| !o.is_none()) else {
-        return Ok(None);
-    };
-    let expected = format!("integers >= 0 of shape ({n},)");
-    let a = convert::real_array(obj, "seeds", &expected)?;
-    if a.shape != [n] {
-        return Err(shape_error("seeds", &expected, &a.description));
-    }
-    a.values
-        .iter()
-        .map(|&v| {
-            if v >= 0.0 && v.fract() == 0.0 && v < 2f64.powi(53) {
-                Ok(v as u64)
-            } else {
-                Err(OUT_OF_RANGE_ERROR.err(format!("seeds: {v} is not an integer in [0, 2**53)")))
-            }
-        })
-        .collect::<PyResult<Vec<u64>>>()
-        .map(Some)
-}
-
 /// The dict `rollout` returns.
-fn trace_dict<'py>(py: Python<'py>, trace: Trace, s: &Scenario) -> PyResult<Bound<'py, PyDict>> {
+fn trace_dict<'py>(
+    py: Python<'py>,
+    mut trace: Trace,
+    s: &Scenario,
+) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     let (t, n) = (trace.steps, trace.num_envs);
     let axis = [t, n, AXES];
     let env = [t, n];
-    let per_axis: [(&str, Vec<f64>); 8] = [
-        ("rate_error", trace.rate_error),
-        ("reference", trace.reference),
-        ("rate", trace.rate),
-        ("torque", trace.torque),
-        ("voltage", trace.voltage),
-        ("action", trace.action),
-        ("carrier_rate", trace.carrier_rate),
-        ("normalized_error", trace.normalized_error),
-    ];
-    for (name, values) in per_axis {
+    for (name, values) in trace.take_per_axis() {
         if !values.is_empty() {
             dict.set_item(name, PyArray1::from_vec(py, values).reshape(axis)?)?;
         }
@@ -779,9 +697,9 @@ pub fn rollout<'py>(
     fields: Option<Vec<String>>,
     seeds: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let n = count(num_envs, "num_envs")?;
-    let threads = num_threads.map(|t| count(t, "num_threads")).transpose()?;
-    let pairs = override_pairs(overrides)?;
+    let n = convert::count(num_envs, "num_envs")?;
+    let threads = convert::num_threads(num_threads)?;
+    let pairs = convert::override_pairs(overrides)?;
     let params = params
         .map(|p| args::optional_dict(p, "params"))
         .transpose()?
@@ -794,7 +712,7 @@ pub fn rollout<'py>(
             EpisodeEnd::Autoreset
         },
         fields: self::fields(fields)?,
-        seeds: instance_seeds(seeds, n)?,
+        seeds: convert::seeds(seeds, n)?,
     };
     let (trace, scenario) = detached(py, || {
         let scenario = Scenario::parse(&scenario_text, &pairs)?;

@@ -55,26 +55,6 @@ pub struct Simulator {
     faults: Vec<bool>,
 }
 
-/// A count argument that must be >= 1.
-fn count(value: i64, name: &str, hint: &str) -> PyResult<usize> {
-    match usize::try_from(value) {
-        Ok(n) if n >= 1 => Ok(n),
-        _ => Err(OUT_OF_RANGE_ERROR.err(format!("{name}: must be >= 1{hint}, got {value}"))),
-    }
-}
-
-fn ensure_allocatable(num_envs: usize) -> PyResult<()> {
-    let bytes = num_envs.checked_mul(BYTES_PER_ENV);
-    let probe = bytes.map(|b| Vec::<u8>::new().try_reserve_exact(b));
-    match probe {
-        Some(Ok(())) => Ok(()),
-        _ => Err(OUT_OF_RANGE_ERROR.err(format!(
-            "num_envs: {num_envs} instances need about {} GB, which cannot be allocated",
-            num_envs as f64 * BYTES_PER_ENV as f64 / 1e9
-        ))),
-    }
-}
-
 fn overlaps(a: &[f64], b: &[f64]) -> bool {
     let (a, b) = (a.as_ptr_range(), b.as_ptr_range());
     a.start < b.end && b.start < a.end
@@ -135,11 +115,9 @@ impl Simulator {
         #[pyo3(from_py_with = args::real::dt)] dt: f64,
         #[pyo3(from_py_with = args::optional_int::num_threads)] num_threads: Option<i64>,
     ) -> PyResult<Self> {
-        let n = count(num_envs, "num_envs", "")?;
-        ensure_allocatable(n)?;
-        let threads = num_threads
-            .map(|t| count(t, "num_threads", " (or None for all cores)"))
-            .transpose()?;
+        let n = convert::count(num_envs, "num_envs")?;
+        convert::ensure_allocatable(n, BYTES_PER_ENV)?;
+        let threads = convert::num_threads(num_threads)?;
         let batch = detached(py, || Batch::new(n, dt, Parallelism::new(threads)?))?;
         Ok(Self {
             batch,

@@ -36,6 +36,7 @@
 
 use crate::control::stateful::{AxisLaw, StatefulPolicy};
 use crate::error::{GimbalError, Result};
+use crate::named_params::parameter_names;
 use crate::physics::params::PlantParams;
 use crate::task::observation::{index, AxisField};
 
@@ -77,35 +78,17 @@ impl Default for AdrcParams {
     }
 }
 
-/// The parameter names in declaration order, as used by the bindings.
-pub const ADRC_PARAM_NAMES: [&str; 4] = ["omega_o", "omega_c", "b0", "u_max"];
+parameter_names! {
+    /// The parameter names in declaration order, as used by the bindings.
+    ADRC_PARAM_NAMES for AdrcParams, "ADRC parameter" {
+        omega_o => "omega_o",
+        omega_c => "omega_c",
+        b0 => "b0",
+        u_max => "u_max",
+    }
+}
 
 impl AdrcParams {
-    /// The parameters as `(name, value)` pairs, in [`ADRC_PARAM_NAMES`] order.
-    pub fn values(&self) -> [(&'static str, f64); 4] {
-        let v = [self.omega_o, self.omega_c, self.b0, self.u_max];
-        std::array::from_fn(|i| (ADRC_PARAM_NAMES[i], v[i]))
-    }
-
-    /// Sets one parameter by name (e.g. `"omega_o"`); the result is not validated.
-    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let slot = match name {
-            "omega_o" => &mut self.omega_o,
-            "omega_c" => &mut self.omega_c,
-            "b0" => &mut self.b0,
-            "u_max" => &mut self.u_max,
-            _ => {
-                return Err(GimbalError::UnknownName {
-                    kind: "ADRC parameter".into(),
-                    name: name.into(),
-                    valid: ADRC_PARAM_NAMES.join(", "),
-                })
-            }
-        };
-        *slot = value;
-        Ok(())
-    }
-
     /// Checks that every parameter is finite and > 0.
     pub fn validate(&self) -> Result<()> {
         for (name, value) in self.values() {

@@ -1,4 +1,4 @@
-//! A discrete PID on the rate error, the classical reference policy (DESIGN.md section 2).
+//! A discrete PID on the rate error, the classical reference policy (docs/design.md section 2).
 //!
 //! Per axis, with the tracking error r = x_d - x1 (the negated
 //! [`AxisField::RateError`] observation field), sampled every control period T:
@@ -26,6 +26,7 @@
 
 use crate::control::stateful::{AxisLaw, StatefulPolicy};
 use crate::error::{GimbalError, Result};
+use crate::named_params::parameter_names;
 use crate::physics::params::PlantParams;
 use crate::task::observation::{index, AxisField};
 
@@ -71,8 +72,8 @@ impl PidParams {
     /// The default pole, 200 rad/s, is 0.2 rad per 1 ms period: fast enough that the
     /// nominal paper-step run stays inside its envelope, slow enough that the zero-order
     /// hold and a one-period derivative filter leave it well damped (on that run 250
-    /// rad/s with a 2 ms filter already breaches). The tuning procedure shared with PPC
-    /// replaces it later.
+    /// rad/s with a 2 ms filter already breaches). The Python package's `PID()` starts
+    /// from tuned gains instead (`benchmarks/tune.py`).
     pub fn pole_placement(
         plant: &PlantParams,
         pole: f64,
@@ -95,42 +96,18 @@ impl PidParams {
     }
 }
 
-/// The parameter names in declaration order, as used by the bindings.
-pub const PID_PARAM_NAMES: [&str; 5] = ["kp", "ki", "kd", "derivative_filter", "u_max"];
+parameter_names! {
+    /// The parameter names in declaration order, as used by the bindings.
+    PID_PARAM_NAMES for PidParams, "PID parameter" {
+        kp => "kp",
+        ki => "ki",
+        kd => "kd",
+        derivative_filter => "derivative_filter",
+        u_max => "u_max",
+    }
+}
 
 impl PidParams {
-    /// The parameters as `(name, value)` pairs, in [`PID_PARAM_NAMES`] order.
-    pub fn values(&self) -> [(&'static str, f64); 5] {
-        let v = [
-            self.kp,
-            self.ki,
-            self.kd,
-            self.derivative_filter,
-            self.u_max,
-        ];
-        std::array::from_fn(|i| (PID_PARAM_NAMES[i], v[i]))
-    }
-
-    /// Sets one parameter by name (e.g. `"kp"`); the result is not validated.
-    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let slot = match name {
-            "kp" => &mut self.kp,
-            "ki" => &mut self.ki,
-            "kd" => &mut self.kd,
-            "derivative_filter" => &mut self.derivative_filter,
-            "u_max" => &mut self.u_max,
-            _ => {
-                return Err(GimbalError::UnknownName {
-                    kind: "PID parameter".into(),
-                    name: name.into(),
-                    valid: PID_PARAM_NAMES.join(", "),
-                })
-            }
-        };
-        *slot = value;
-        Ok(())
-    }
-
     /// Checks that all values are finite, the gains and the filter time constant are
     /// >= 0, at least one gain is > 0, and u_max > 0.
     pub fn validate(&self) -> Result<()> {

@@ -1,5 +1,5 @@
 //! The paper's Prescribed Performance Controller (eq. 14-15, typos resolved as in
-//! DESIGN.md section 2), per axis and batched on observations.
+//! docs/design.md section 2), per axis and batched on observations.
 //!
 //! ```text
 //! h1(t) = csch(kappa1 t + theta1) + h_inf1                       rate-error envelope
@@ -31,19 +31,21 @@
 //!
 //! # Default gains
 //!
-//! The rate envelope defaults are the paper-step scenario's (DESIGN.md section 3). The
+//! The rate envelope defaults are the paper-step scenario's (docs/design.md section 3). The
 //! gains `k1, k2` and the torque envelope come from an operating-point design on the
 //! nominal plant documented on [`PpcParams::default`], which also explains why no gains
-//! let this law hold the paper-step 3 % envelope at a 1 ms control period; the tuning
-//! procedure that replaces them comes later.
+//! let this law hold the paper-step 3 % envelope at a 1 ms control period. The Python
+//! package's `PPC()` starts from tuned gains instead (`benchmarks/tune.py` writes them
+//! to `python/gimbal_gym/default_gains.toml`); these are the fallback.
 
 use crate::control::policy::{check_batch_shape, check_io, ActionValue};
 use crate::error::{GimbalError, Result};
+use crate::named_params::parameter_names;
 use crate::task::envelope::Envelope;
 use crate::task::observation::{index, AxisField, TIME};
 use crate::AXES;
 
-/// Parameters of the PPC law, with the DESIGN.md section 2 names. Plain data: check with
+/// Parameters of the PPC law, with the docs/design.md section 2 names. Plain data: check with
 /// [`PpcParams::validate`] (or build a [`Ppc`] / [`PpcPolicy`], which validate). The
 /// defaults and how they were chosen are documented on [`PpcParams::default`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,7 +86,7 @@ impl Default for PpcParams {
     /// Rate envelope: the paper-step scenario's (κ1 = 10 /s, θ1 = 0.1, h1∞ = 0.03 rad/s,
     /// δ1 = 1). u_max = 10 V. The rest is an operating-point design on the nominal plant
     /// (Table 1) at the paper-step operating point, x1 = x_d = 1 rad/s with the mean
-    /// relative rate v = 1 rad/s (the tuning procedure shared with PID replaces it):
+    /// relative rate v = 1 rad/s (the Python package's tuned gains replace it):
     ///
     /// * PPC has no integral action, so in steady state each loop must hold its output
     ///   through its error alone: the rate loop a torque A1 = F_f(1) = F_c + (F_s - F_c)
@@ -125,57 +127,24 @@ impl Default for PpcParams {
     }
 }
 
-/// The parameter names in declaration order, as used by the bindings.
-pub const PPC_PARAM_NAMES: [&str; 11] = [
-    "k1", "k2", "kappa1", "theta1", "h_inf1", "delta1", "kappa2", "theta2", "h_inf2", "delta2",
-    "u_max",
-];
+parameter_names! {
+    /// The parameter names in declaration order, as used by the bindings.
+    PPC_PARAM_NAMES for PpcParams, "PPC parameter" {
+        k1 => "k1",
+        k2 => "k2",
+        kappa1 => "kappa1",
+        theta1 => "theta1",
+        h_inf1 => "h_inf1",
+        delta1 => "delta1",
+        kappa2 => "kappa2",
+        theta2 => "theta2",
+        h_inf2 => "h_inf2",
+        delta2 => "delta2",
+        u_max => "u_max",
+    }
+}
 
 impl PpcParams {
-    /// The parameters as `(name, value)` pairs, in [`PPC_PARAM_NAMES`] order.
-    pub fn values(&self) -> [(&'static str, f64); 11] {
-        let v = [
-            self.k1,
-            self.k2,
-            self.kappa1,
-            self.theta1,
-            self.h_inf1,
-            self.delta1,
-            self.kappa2,
-            self.theta2,
-            self.h_inf2,
-            self.delta2,
-            self.u_max,
-        ];
-        std::array::from_fn(|i| (PPC_PARAM_NAMES[i], v[i]))
-    }
-
-    /// Sets one parameter by name (e.g. `"k1"`); the result is not validated.
-    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let slot = match name {
-            "k1" => &mut self.k1,
-            "k2" => &mut self.k2,
-            "kappa1" => &mut self.kappa1,
-            "theta1" => &mut self.theta1,
-            "h_inf1" => &mut self.h_inf1,
-            "delta1" => &mut self.delta1,
-            "kappa2" => &mut self.kappa2,
-            "theta2" => &mut self.theta2,
-            "h_inf2" => &mut self.h_inf2,
-            "delta2" => &mut self.delta2,
-            "u_max" => &mut self.u_max,
-            _ => {
-                return Err(GimbalError::UnknownName {
-                    kind: "PPC parameter".into(),
-                    name: name.into(),
-                    valid: PPC_PARAM_NAMES.join(", "),
-                })
-            }
-        };
-        *slot = value;
-        Ok(())
-    }
-
     /// Checks that every parameter is finite and > 0; the error names the first that is
     /// not.
     pub fn validate(&self) -> Result<()> {
@@ -211,7 +180,7 @@ impl PpcParams {
     }
 
     /// These parameters with the rate envelope replaced by a scenario's: PPC adopts the
-    /// task's specification (DESIGN.md section 2).
+    /// task's specification (docs/design.md section 2).
     pub fn with_rate_envelope(self, envelope: Envelope) -> Self {
         Self {
             kappa1: envelope.kappa,

@@ -1,4 +1,4 @@
-//! Metrics of one run (DESIGN.md section 5), shared by `evaluate`, `sweep` and
+//! Metrics of one run (docs/design.md section 5), shared by `evaluate`, `sweep` and
 //! `reproduce`.
 //!
 //! Every series is one axis of one run sampled every `dt` seconds, sample `k` at
@@ -122,7 +122,7 @@ pub struct Run<'a> {
 /// Which series [`RunMetrics::compute`] measures disturbance isolation on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum IsolationSignal {
-    /// The inertial rate x1 (DESIGN.md section 5's X1). With a constant reference this is
+    /// The inertial rate x1 (X1 of docs/design.md section 5). With a constant reference this is
     /// the same as [`IsolationSignal::RateError`], since the window's mean is removed.
     #[default]
     Rate,

@@ -93,107 +93,127 @@ pub enum EpisodeEnd {
     StopAtFirstEnd,
 }
 
-/// Which signals a rollout records (all by default). A trace of `T` samples and `N`
-/// instances takes `16 T N` bytes per per-axis f64 signal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Fields {
+/// Declares the per-axis `f64` signals once: each becomes a flag of [`Fields`], a buffer
+/// of [`Trace`] and a name of [`Fields::NAMES`] (its field name). `breach`, a `bool`
+/// signal, follows them.
+macro_rules! per_axis_signals {
+    ($($(#[doc = $doc:literal])+ $field:ident,)+) => {
+        /// Which signals a rollout records (all by default). A trace of `T` samples and
+        /// `N` instances takes `16 T N` bytes per per-axis f64 signal.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub struct Fields {
+            $($(#[doc = $doc])+ pub $field: bool,)+
+            /// |normalized error| >= 1.
+            pub breach: bool,
+        }
+
+        impl Fields {
+            /// Every signal.
+            pub const ALL: Self = Self { $($field: true,)+ breach: true };
+            /// No per-axis signal (only time and episode ends).
+            pub const NONE: Self = Self { $($field: false,)+ breach: false };
+            /// The field names, as the bindings use them.
+            pub const NAMES: [&'static str; [$(stringify!($field)),+].len() + 1] =
+                [$(stringify!($field),)+ "breach"];
+
+            fn slot(&mut self, name: &str) -> Option<&mut bool> {
+                match name {
+                    $(stringify!($field) => Some(&mut self.$field),)+
+                    "breach" => Some(&mut self.breach),
+                    _ => None,
+                }
+            }
+
+            fn per_axis_f64(&self) -> usize {
+                [$(self.$field),+].iter().filter(|&&on| on).count()
+            }
+        }
+
+        /// The recorded signals of a rollout; see the module docs for layout and sampling.
+        /// Signals that were not requested are empty.
+        #[derive(Debug, Clone, PartialEq)]
+        pub struct Trace {
+            /// Samples recorded, T (the scenario's episode steps, or fewer after a stop).
+            pub steps: usize,
+            /// Instances, N.
+            pub num_envs: usize,
+            /// Control period, s.
+            pub dt: f64,
+            $($(#[doc = $doc])+ #[doc = "`(T, N, 2)`."] pub $field: Vec<f64>,)+
+            /// Envelope breached, `(T, N, 2)`.
+            pub breach: Vec<bool>,
+            /// Each instance's episode time t_k, s, `(T, N)` (always recorded).
+            pub time: Vec<f64>,
+            /// The episode ended in the step after sample k, `(T, N)` (always recorded).
+            pub ended: Vec<bool>,
+        }
+
+        impl Trace {
+            /// Buffers for `steps` samples of the signals `f` asks for.
+            fn allocate(f: &Fields, steps: usize, num_envs: usize, dt: f64) -> Result<Self> {
+                let per_axis = steps
+                    .checked_mul(num_envs * AXES)
+                    .filter(|&len| len.checked_mul(8 * f.per_axis_f64().max(1)).is_some())
+                    .ok_or_else(|| GimbalError::OutOfRange {
+                        name: "num_envs".into(),
+                        message: format!(
+                            "{num_envs} instances × {steps} steps is too large a trace"
+                        ),
+                    })?;
+                let per_env = steps * num_envs;
+                Ok(Self {
+                    steps,
+                    num_envs,
+                    dt,
+                    $($field: buffer(f.$field, per_axis)?,)+
+                    breach: buffer(f.breach, per_axis)?,
+                    time: buffer(true, per_env)?,
+                    ended: buffer(true, per_env)?,
+                })
+            }
+
+            /// The per-axis `f64` signals as `(name, values)`, in [`Fields::NAMES`] order,
+            /// moved out of the trace (they are left empty).
+            pub fn take_per_axis(&mut self) -> [(&'static str, Vec<f64>); Fields::NAMES.len() - 1] {
+                [$((stringify!($field), std::mem::take(&mut self.$field))),+]
+            }
+
+            fn per_axis_mut(&mut self) -> [&mut Vec<f64>; Fields::NAMES.len() - 1] {
+                [$(&mut self.$field),+]
+            }
+        }
+    };
+}
+
+per_axis_signals! {
     /// True rate error e1 = x1 - x_d, rad/s.
-    pub rate_error: bool,
+    rate_error,
     /// Reference x_d, rad/s.
-    pub reference: bool,
+    reference,
     /// Inertial rate x1, rad/s.
-    pub rate: bool,
+    rate,
     /// Motor torque x2, N·m.
-    pub torque: bool,
+    torque,
     /// Applied voltage u, V (the action clipped to [-1, 1] times u_max).
-    pub voltage: bool,
+    voltage,
     /// Normalized action in [-1, 1], as the policy returned it.
-    pub action: bool,
+    action,
     /// Carrier rate w, rad/s.
-    pub carrier_rate: bool,
+    carrier_rate,
     /// e1 / (δ1 h1(t)), true error over the task envelope's half-width.
-    pub normalized_error: bool,
-    /// |normalized error| >= 1.
-    pub breach: bool,
+    normalized_error,
 }
 
 impl Fields {
-    /// Every signal.
-    pub const ALL: Self = Self {
-        rate_error: true,
-        reference: true,
-        rate: true,
-        torque: true,
-        voltage: true,
-        action: true,
-        carrier_rate: true,
-        normalized_error: true,
-        breach: true,
-    };
-    /// No per-axis signal (only time and episode ends).
-    pub const NONE: Self = Self {
-        rate_error: false,
-        reference: false,
-        rate: false,
-        torque: false,
-        voltage: false,
-        action: false,
-        carrier_rate: false,
-        normalized_error: false,
-        breach: false,
-    };
-
-    /// The field names, as the bindings use them.
-    pub const NAMES: [&'static str; 9] = [
-        "rate_error",
-        "reference",
-        "rate",
-        "torque",
-        "voltage",
-        "action",
-        "carrier_rate",
-        "normalized_error",
-        "breach",
-    ];
-
     /// Turns on the signal called `name` (one of [`Fields::NAMES`]).
     pub fn enable(&mut self, name: &str) -> Result<()> {
-        let slot = match name {
-            "rate_error" => &mut self.rate_error,
-            "reference" => &mut self.reference,
-            "rate" => &mut self.rate,
-            "torque" => &mut self.torque,
-            "voltage" => &mut self.voltage,
-            "action" => &mut self.action,
-            "carrier_rate" => &mut self.carrier_rate,
-            "normalized_error" => &mut self.normalized_error,
-            "breach" => &mut self.breach,
-            _ => {
-                return Err(GimbalError::UnknownName {
-                    kind: "rollout field".into(),
-                    name: name.into(),
-                    valid: Self::NAMES.join(", "),
-                })
-            }
-        };
+        let slot = self.slot(name).ok_or_else(|| GimbalError::UnknownName {
+            kind: "rollout field".into(),
+            name: name.into(),
+            valid: Self::NAMES.join(", "),
+        })?;
         *slot = true;
         Ok(())
-    }
-
-    fn per_axis_f64(&self) -> usize {
-        [
-            self.rate_error,
-            self.reference,
-            self.rate,
-            self.torque,
-            self.voltage,
-            self.action,
-            self.carrier_rate,
-            self.normalized_error,
-        ]
-        .iter()
-        .filter(|&&on| on)
-        .count()
     }
 }
 
@@ -213,40 +233,6 @@ pub struct RolloutOptions {
     /// One seed per instance, replacing `seed + i` (e.g. the same perturbed plants for
     /// every gain candidate of a search). Default `None`.
     pub seeds: Option<Vec<u64>>,
-}
-
-/// The recorded signals of a rollout; see the module docs for layout and sampling.
-/// Signals that were not requested are empty.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trace {
-    /// Samples recorded, T (the scenario's episode steps, or fewer after a stop).
-    pub steps: usize,
-    /// Instances, N.
-    pub num_envs: usize,
-    /// Control period, s.
-    pub dt: f64,
-    /// e1 = x1 - x_d, rad/s, `(T, N, 2)`.
-    pub rate_error: Vec<f64>,
-    /// x_d, rad/s, `(T, N, 2)`.
-    pub reference: Vec<f64>,
-    /// x1, rad/s, `(T, N, 2)`.
-    pub rate: Vec<f64>,
-    /// x2, N·m, `(T, N, 2)`.
-    pub torque: Vec<f64>,
-    /// Applied voltage u, V, `(T, N, 2)`.
-    pub voltage: Vec<f64>,
-    /// Normalized action, `(T, N, 2)`.
-    pub action: Vec<f64>,
-    /// Carrier rate w, rad/s, `(T, N, 2)`.
-    pub carrier_rate: Vec<f64>,
-    /// e1 / (δ1 h1(t)), `(T, N, 2)`.
-    pub normalized_error: Vec<f64>,
-    /// Envelope breached, `(T, N, 2)`.
-    pub breach: Vec<bool>,
-    /// Each instance's episode time t_k, s, `(T, N)` (always recorded).
-    pub time: Vec<f64>,
-    /// The episode ended in the step after sample k, `(T, N)` (always recorded).
-    pub ended: Vec<bool>,
 }
 
 /// The policies of a rollout: one batched policy for all instances, or one per instance.
@@ -397,31 +383,7 @@ pub fn rollout(
     let scenario = env.scenario().clone();
     let (dt, u_max, obs_dim) = (scenario.dt, scenario.u_max, env.obs_dim());
     let mut policies = Policies::new(controller, &scenario, num_envs, obs_dim)?;
-    let f = options.fields;
-    let per_axis = steps
-        .checked_mul(num_envs * AXES)
-        .filter(|&len| len.checked_mul(8 * f.per_axis_f64().max(1)).is_some())
-        .ok_or_else(|| GimbalError::OutOfRange {
-            name: "num_envs".into(),
-            message: format!("{num_envs} instances × {steps} steps is too large a trace"),
-        })?;
-    let per_env = steps * num_envs;
-    let mut trace = Trace {
-        steps,
-        num_envs,
-        dt,
-        rate_error: buffer(f.rate_error, per_axis)?,
-        reference: buffer(f.reference, per_axis)?,
-        rate: buffer(f.rate, per_axis)?,
-        torque: buffer(f.torque, per_axis)?,
-        voltage: buffer(f.voltage, per_axis)?,
-        action: buffer(f.action, per_axis)?,
-        carrier_rate: buffer(f.carrier_rate, per_axis)?,
-        normalized_error: buffer(f.normalized_error, per_axis)?,
-        breach: buffer(f.breach, per_axis)?,
-        time: buffer(true, per_env)?,
-        ended: buffer(true, per_env)?,
-    };
+    let mut trace = Trace::allocate(&options.fields, steps, num_envs, dt)?;
     let (envelope, reference) = (env.envelope(), env.reference());
     let mut action = vec![0.0f64; num_envs * AXES];
     env.reset(options.seeds.as_deref(), None)?;
@@ -481,16 +443,7 @@ pub fn rollout(
 impl Trace {
     fn truncate(&mut self, steps: usize) {
         let per_axis = steps * self.num_envs * AXES;
-        for v in [
-            &mut self.rate_error,
-            &mut self.reference,
-            &mut self.rate,
-            &mut self.torque,
-            &mut self.voltage,
-            &mut self.action,
-            &mut self.carrier_rate,
-            &mut self.normalized_error,
-        ] {
+        for v in self.per_axis_mut() {
             v.truncate(per_axis);
         }
         self.breach.truncate(per_axis);

@@ -92,7 +92,7 @@ pub const RUN_PERIODS: usize = 2000;
 pub const REFERENCE_SUBSTEPS: usize = 10_000;
 
 impl OpenLoopRun {
-    /// The four runs of the physics issue: long stick phases under a small voltage and a
+    /// The four fidelity runs: long stick phases under a small voltage and a
     /// carrier rate larger than the axis rate; a voltage that changes sign; a square wave;
     /// and all three coefficients perturbed by ±50 %.
     pub fn all() -> Vec<OpenLoopRun> {

@@ -1,6 +1,7 @@
 //! Plant parameters of one gimbal axis (paper Table 1) and the three perturbed coefficients.
 
 use crate::error::{GimbalError, Result};
+use crate::named_params::parameter_names;
 
 /// Physical parameters of one axis: the DC motor, the load and the Stribeck friction
 /// (paper eq. 1, 2). SI units; the defaults are the paper's Table 1.
@@ -45,55 +46,23 @@ impl Default for PlantParams {
     }
 }
 
-/// The paper's symbols of the Table 1 parameters, in [`PlantParams::values`] order.
-pub const PLANT_PARAM_NAMES: [&str; 10] = [
-    "J_L", "C_m", "L_a", "R_a", "k_PWM", "C_e", "F_c", "F_s", "B_v", "v_s",
-];
+parameter_names! {
+    /// The paper's symbols of the Table 1 parameters, in declaration order.
+    PLANT_PARAM_NAMES for PlantParams, "plant parameter" {
+        inertia => "J_L",
+        torque_constant => "C_m",
+        inductance => "L_a",
+        resistance => "R_a",
+        pwm_gain => "k_PWM",
+        back_emf_constant => "C_e",
+        coulomb => "F_c",
+        stiction => "F_s",
+        viscous => "B_v",
+        stribeck_velocity => "v_s",
+    }
+}
 
 impl PlantParams {
-    /// The parameters as `(Table 1 symbol, value)` pairs.
-    pub fn values(&self) -> [(&'static str, f64); 10] {
-        let v = [
-            self.inertia,
-            self.torque_constant,
-            self.inductance,
-            self.resistance,
-            self.pwm_gain,
-            self.back_emf_constant,
-            self.coulomb,
-            self.stiction,
-            self.viscous,
-            self.stribeck_velocity,
-        ];
-        std::array::from_fn(|i| (PLANT_PARAM_NAMES[i], v[i]))
-    }
-
-    /// Sets one parameter by its Table 1 symbol (e.g. `"J_L"`). The result is not validated;
-    /// call [`PlantParams::validate`] once all are set.
-    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
-        let slot = match name {
-            "J_L" => &mut self.inertia,
-            "C_m" => &mut self.torque_constant,
-            "L_a" => &mut self.inductance,
-            "R_a" => &mut self.resistance,
-            "k_PWM" => &mut self.pwm_gain,
-            "C_e" => &mut self.back_emf_constant,
-            "F_c" => &mut self.coulomb,
-            "F_s" => &mut self.stiction,
-            "B_v" => &mut self.viscous,
-            "v_s" => &mut self.stribeck_velocity,
-            _ => {
-                return Err(GimbalError::UnknownName {
-                    kind: "plant parameter".into(),
-                    name: name.into(),
-                    valid: PLANT_PARAM_NAMES.join(", "),
-                })
-            }
-        };
-        *slot = value;
-        Ok(())
-    }
-
     /// Checks that every parameter is finite, the motor and load parameters are positive
     /// and the friction torques and viscous coefficient are non-negative.
     pub fn validate(&self) -> Result<()> {

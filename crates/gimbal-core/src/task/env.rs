@@ -409,6 +409,13 @@ impl EnvBatch {
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
     }
+    /// The `(low, high)` float32 bounds of one observation ([`observation::bounds`]):
+    /// time up to one period past the episode's end.
+    pub fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        let time_limit = (self.episode_steps() + 1) as f64 * self.scenario.dt;
+        let amplitude = self.scenario.reference_amplitude;
+        observation::bounds(&self.envelope, amplitude, time_limit, self.obs_dim)
+    }
     /// The scenario.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario

@@ -22,6 +22,8 @@
 //!
 //! Axis `a` is 0 for pitch and 1 for yaw.
 
+use crate::task::envelope::Envelope;
+
 /// One per-axis field of the observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(usize)]
@@ -85,30 +87,79 @@ pub fn episode_starts(obs: &[f32], obs_dim: usize, out: &mut [bool]) {
     }
 }
 
+impl AxisField {
+    /// Every field, in index order.
+    pub const ALL: [Self; AXIS_FIELDS] = [
+        Self::RateError,
+        Self::Reference,
+        Self::Rate,
+        Self::Torque,
+        Self::EnvelopeBound,
+        Self::NormalizedError,
+        Self::PreviousAction,
+    ];
+
+    /// The public name, as in [`field_names`] (after the axis).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::RateError => "rate_error",
+            Self::Reference => "reference",
+            Self::Rate => "rate",
+            Self::Torque => "torque",
+            Self::EnvelopeBound => "envelope_bound",
+            Self::NormalizedError => "normalized_error",
+            Self::PreviousAction => "previous_action",
+        }
+    }
+}
+
+const AXIS_NAMES: [&str; 2] = ["pitch", "yaw"];
+
 /// Field names in index order, for documentation and the Python side.
 pub fn field_names(privileged: bool, integral_error: bool) -> Vec<String> {
-    const AXIS: [&str; 2] = ["pitch", "yaw"];
-    const FIELDS: [&str; AXIS_FIELDS] = [
-        "rate_error",
-        "reference",
-        "rate",
-        "torque",
-        "envelope_bound",
-        "normalized_error",
-        "previous_action",
-    ];
-    let mut names: Vec<String> = AXIS
+    let mut names: Vec<String> = AXIS_NAMES
         .iter()
-        .flat_map(|a| FIELDS.iter().map(move |f| format!("{a}.{f}")))
+        .flat_map(|a| AxisField::ALL.map(|f| format!("{a}.{}", f.name())))
         .collect();
     names.push("time".into());
     if privileged {
-        names.extend(AXIS.iter().map(|a| format!("{a}.carrier_rate")));
+        names.extend(AXIS_NAMES.iter().map(|a| format!("{a}.carrier_rate")));
     }
     if integral_error {
-        names.extend(AXIS.iter().map(|a| format!("{a}.integral_error")));
+        names.extend(AXIS_NAMES.iter().map(|a| format!("{a}.integral_error")));
     }
     names
+}
+
+/// The `(low, high)` bounds of an observation of `obs_dim` fields, float32: previous
+/// actions in [-1, 1], time in [0, `time_limit`], the envelope half-width in
+/// [0, 1.001 δ (csch θ + h_∞)] (its value at t = 0, with a margin for rounding) and the
+/// reference within ±|`reference_amplitude`|. Rates, torques, errors and the privileged
+/// carrier rate have no physical bound short of the numerical-fault limit, so they span
+/// the finite float32 range.
+pub fn bounds(
+    envelope: &Envelope,
+    reference_amplitude: f64,
+    time_limit: f64,
+    obs_dim: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let bound0 = envelope.delta * (1.0 / envelope.theta.sinh() + envelope.h_inf);
+    let amplitude = reference_amplitude.abs();
+    (0..obs_dim)
+        .map(|i| {
+            let (low, high) = match i {
+                TIME => (0.0, time_limit),
+                i if i < TIME => match AxisField::ALL[i % AXIS_FIELDS] {
+                    AxisField::PreviousAction => (-1.0, 1.0),
+                    AxisField::EnvelopeBound => (0.0, 1.001 * bound0),
+                    AxisField::Reference => (-amplitude, amplitude),
+                    _ => (f64::from(-f32::MAX), f64::from(f32::MAX)),
+                },
+                _ => (f64::from(-f32::MAX), f64::from(f32::MAX)),
+            };
+            (low as f32, high as f32)
+        })
+        .unzip()
 }
 
 #[cfg(test)]
@@ -131,6 +182,28 @@ mod tests {
             let names = field_names(privileged, true);
             assert_eq!(names.len(), dim(privileged, true));
             assert_eq!(names[integral_error(1, privileged)], "yaw.integral_error");
+        }
+    }
+
+    #[test]
+    fn bounds_hold_the_envelope_at_t0_and_leave_rates_open() {
+        let e = Envelope {
+            kappa: 10.0,
+            theta: 0.1,
+            h_inf: 0.03,
+            delta: 1.0,
+        };
+        let (low, high) = bounds(&e, -2.0, 0.5, PRIVILEGED_DIM);
+        assert_eq!((low.len(), high.len()), (PRIVILEGED_DIM, PRIVILEGED_DIM));
+        let b = index(1, AxisField::EnvelopeBound);
+        assert!(high[b] as f64 > e.bound(0.0) && low[b] == 0.0);
+        assert_eq!((low[TIME], high[TIME]), (0.0, 0.5));
+        let r = index(0, AxisField::Reference);
+        assert_eq!((low[r], high[r]), (-2.0, 2.0));
+        let a = index(1, AxisField::PreviousAction);
+        assert_eq!((low[a], high[a]), (-1.0, 1.0));
+        for i in [index(0, AxisField::Rate), carrier_rate(1)] {
+            assert_eq!((low[i], high[i]), (-f32::MAX, f32::MAX));
         }
     }
 
