@@ -753,7 +753,7 @@ CASES: list[tuple[str, str, Any, type, list[str]]] = [
         "rollout seeds float",
         "none",
         lambda _: rollout(PID(), num_envs=2, seeds=[0.5, 1]),
-        OutOfRangeError,
+        DTypeError,
         ["seeds"],
     ),
     (

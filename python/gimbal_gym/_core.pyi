@@ -6,6 +6,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "ADRC_PARAM_NAMES",
+    "OBS_BASE_DIM",
+    "PID_FF_PARAM_NAMES",
+    "PID_PARAM_NAMES",
+    "PPC_PARAM_NAMES",
     "AdrcPolicy",
     "ClosedEnvironmentError",
     "ConcurrentUseError",
@@ -38,6 +43,16 @@ __all__ = [
 ]
 
 __version__: str
+#: PPC parameter names, in order.
+PPC_PARAM_NAMES: tuple[str, ...]
+#: PID parameter names, in order.
+PID_PARAM_NAMES: tuple[str, ...]
+#: ADRC parameter names, in order.
+ADRC_PARAM_NAMES: tuple[str, ...]
+#: PID-FF parameter names, in order.
+PID_FF_PARAM_NAMES: tuple[str, ...]
+#: Length of an observation without privileged fields.
+OBS_BASE_DIM: int
 
 class GimbalError(Exception):
     """Base class of every error raised by gimbal_gym."""
@@ -216,6 +231,9 @@ class EnvBatch:
     @property
     def field_names(self) -> list[str]:
         """Observation field names in index order."""
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """(low, high) bounds of one observation, each (obs_dim,) float32."""
 
     @property
     def scenario(self) -> dict[str, Any]:

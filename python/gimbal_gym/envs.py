@@ -78,8 +78,6 @@ SCENARIO_DIRS = tuple(d for d in (_PACKAGE_SCENARIOS, _REPO_SCENARIOS) if d.is_d
 (``gimbal_gym/scenarios``, links to ``envs/`` in the repository), then ``envs/`` of a
 source checkout."""
 
-_F32_MAX = float(np.finfo(np.float32).max)
-
 
 def scenario_names() -> list[str]:
     """The names accepted as ``scenario=`` (the ``envs/*.toml`` files, without suffix)."""
@@ -145,22 +143,8 @@ def observation_space(batch: EnvBatch) -> spaces.Box[np.float32]:
     so they span the finite float32 range. (An observation of a step that reports a
     numerical fault may hold inf or NaN; that step is truncated.)
     """
-    s = batch.scenario
-    low = np.full(batch.obs_dim, -_F32_MAX, dtype=np.float64)
-    high = np.full(batch.obs_dim, _F32_MAX, dtype=np.float64)
-    bound0 = s["delta1"] * (1.0 / np.sinh(s["theta1"]) + s["h_inf1"])
-    amplitude = abs(s["reference_amplitude"])
-    for i, name in enumerate(batch.field_names):
-        field = name.rsplit(".", 1)[-1]
-        if field == "previous_action":
-            low[i], high[i] = -1.0, 1.0
-        elif field == "time":
-            low[i], high[i] = 0.0, (batch.episode_steps + 1) * batch.dt
-        elif field == "envelope_bound":
-            low[i], high[i] = 0.0, 1.001 * bound0
-        elif field == "reference":
-            low[i], high[i] = -amplitude, amplitude
-    return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+    low, high = batch.observation_bounds()
+    return spaces.Box(low, high, dtype=np.float32)
 
 
 def action_space() -> spaces.Box[np.float32]:

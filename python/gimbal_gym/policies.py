@@ -74,31 +74,19 @@ __all__ = [
     "rollout",
 ]
 
-#: The section 2 parameter names of PPC, in order.
-PPC_PARAM_NAMES = (
-    "k1",
-    "k2",
-    "kappa1",
-    "theta1",
-    "h_inf1",
-    "delta1",
-    "kappa2",
-    "theta2",
-    "h_inf2",
-    "delta2",
-    "u_max",
-)
-#: The parameter names of PID, in order.
-PID_PARAM_NAMES = ("kp", "ki", "kd", "derivative_filter", "u_max")
-#: The parameter names of ADRC, in order.
-ADRC_PARAM_NAMES = ("omega_o", "omega_c", "b0", "u_max")
-#: The parameter names of PID-FF, in order.
-PID_FF_PARAM_NAMES = (*PID_PARAM_NAMES, "friction_smoothing", "friction_anticipation")
+#: The section 2 parameter names of PPC, in order (from the core).
+PPC_PARAM_NAMES: tuple[str, ...] = _core.PPC_PARAM_NAMES
+#: The parameter names of PID, in order (from the core).
+PID_PARAM_NAMES: tuple[str, ...] = _core.PID_PARAM_NAMES
+#: The parameter names of ADRC, in order (from the core).
+ADRC_PARAM_NAMES: tuple[str, ...] = _core.ADRC_PARAM_NAMES
+#: The parameter names of PID-FF, in order (from the core).
+PID_FF_PARAM_NAMES: tuple[str, ...] = _core.PID_FF_PARAM_NAMES
 
 #: The tuned default gains, written by ``benchmarks/tune.py``.
 DEFAULT_GAINS_PATH = Path(__file__).with_name("default_gains.toml")
 
-_OBS_DIM = 15
+_OBS_DIM = _core.OBS_BASE_DIM
 
 
 def default_gains(path: str | os.PathLike[str] = DEFAULT_GAINS_PATH) -> dict[str, dict[str, float]]:

@@ -10,7 +10,9 @@ mod metrics;
 mod policies;
 mod simulator;
 
+use gimbal_core::control::adrc::ADRC_PARAM_NAMES;
 use gimbal_core::control::pid::PID_PARAM_NAMES;
+use gimbal_core::control::pid_ff::PID_FF_PARAM_NAMES;
 use gimbal_core::control::ppc::PPC_PARAM_NAMES;
 use gimbal_core::task::observation::BASE_DIM;
 use pyo3::prelude::*;
@@ -22,6 +24,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PPC_PARAM_NAMES", PyTuple::new(m.py(), PPC_PARAM_NAMES)?)?;
     m.add("PID_PARAM_NAMES", PyTuple::new(m.py(), PID_PARAM_NAMES)?)?;
+    m.add("ADRC_PARAM_NAMES", PyTuple::new(m.py(), ADRC_PARAM_NAMES)?)?;
+    m.add(
+        "PID_FF_PARAM_NAMES",
+        PyTuple::new(m.py(), PID_FF_PARAM_NAMES)?,
+    )?;
     m.add("OBS_BASE_DIM", BASE_DIM)?;
     m.add_class::<simulator::Simulator>()?;
     m.add_function(wrap_pyfunction!(simulator::panic_for_tests, m)?)?;
