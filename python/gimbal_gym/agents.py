@@ -219,7 +219,7 @@ def algorithm_classes() -> dict[str, Any]:
     try:
         from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
         from stable_baselines3.common.base_class import BaseAlgorithm
-    except ImportError as e:  # pragma: no cover - stable-baselines3 is a dev requirement
+    except ImportError as e:
         raise AgentError(
             "sb3 agents need stable-baselines3 and torch: pip install 'gimbal-gym[sb3]'"
         ) from e
@@ -242,9 +242,9 @@ def algorithm_classes() -> dict[str, Any]:
 
 
 def _load_model(files: AgentFiles) -> tuple[Any, str]:
+    classes = algorithm_classes()  # first: it names the extra when stable-baselines3 is missing
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    classes = algorithm_classes()
     try:
         data, _, _ = load_from_zip_file(io.BytesIO(files.model), device="cpu")
     except Exception as e:
