@@ -16,8 +16,8 @@ use crate::physics::disturbance::Disturbance;
 use crate::physics::exp::exp;
 use crate::physics::friction::FrictionMode;
 use crate::physics::integrator::{
-    dip_time, find_root, hermite_root, quadratic_root, AxisModel, MAX_EVENTS_PER_STEP,
-    MAX_SUBSTEPS, RATE_TOLERANCE, ROOT_ITERATIONS, TIME_TOLERANCE,
+    crossing, dip_time, find_root, hermite_root, quadratic_root, AxisModel, MAX_EVENTS_PER_STEP,
+    MAX_SUBSTEPS,
 };
 use crate::physics::plant::AxisCoefficients;
 
@@ -307,39 +307,16 @@ impl CoupledModel<'_> {
         let motion = self.carrier.motion(t + hi);
         let dv_hi = self.derivative(&y_hi, &AngleTrig::of(&y_hi), signs, u, &motion)[2 + i];
         let seed = hermite_root(v0, dv0, v_hi, dv_hi, hi, start);
-        let (mut lo, mut f_lo) = (0.0, sign * v0);
-        let (mut hi, mut f_hi, mut best) = (hi, sign * v_hi, (hi, y_hi));
-        let mut tau = seed.clamp(0.0, hi);
-        let mut side = 0i8;
-        for _ in 0..ROOT_ITERATIONS {
-            let y = state_after(tau).0;
-            let f = sign * y[2 + i];
-            if f.abs() <= RATE_TOLERANCE {
-                return (tau, y);
-            }
-            if f < 0.0 {
-                (hi, f_hi, best) = (tau, f, (tau, y));
-                if side == -1 {
-                    f_lo *= 0.5;
-                }
-                side = -1;
-            } else {
-                (lo, f_lo) = (tau, f);
-                if side == 1 {
-                    f_hi *= 0.5;
-                }
-                side = 1;
-            }
-            if hi - lo <= TIME_TOLERANCE {
-                break;
-            }
-            tau = if f_lo > 0.0 {
-                lo + f_lo * (hi - lo) / (f_lo - f_hi)
-            } else {
-                0.5 * (lo + hi)
-            };
-        }
-        best
+        crossing(
+            seed.clamp(0.0, hi),
+            (0.0, sign * v0),
+            (hi, sign * v_hi),
+            (hi, y_hi),
+            |tau| {
+                let y = state_after(tau).0;
+                (sign * y[2 + i], y)
+            },
+        )
     }
 
     /// The gyro outputs `[ω_Ey, ω_Ez]` of `state` at time `t`, rad/s.

@@ -26,7 +26,7 @@ use crate::physics::disturbance::Disturbance;
 use crate::physics::exp::exp;
 use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::plant::AxisCoefficients;
-pub(crate) use roots::{find_root, hermite_root, quadratic_root};
+pub(crate) use roots::{crossing, find_root, hermite_root, quadratic_root};
 
 mod roots;
 
@@ -340,43 +340,20 @@ impl AxisModel<'_> {
             .slip_derivative(&self.friction, sign, y_hi, self.accel(t + hi), u)
             .x;
         let seed = hermite_root(y0.x, dv0, y_hi.x, dv_hi, hi, start);
-        let (mut lo, mut f_lo) = (0.0, sign * y0.x);
-        let (mut hi, mut f_hi, mut best) = (hi, sign * y_hi.x, (hi, y_hi));
-        let mut tau = seed.clamp(0.0, hi);
-        let mut side = 0i8;
         // Every trial step starts at y0: its first RK4 stage is computed once.
         let (c, f) = (&self.coefficients, &self.friction);
         let k1 = c.slip_derivative(f, sign, y0, self.accel(t), u);
-        for _ in 0..ROOT_ITERATIONS {
-            let accel = [self.accel(t + 0.5 * tau), self.accel(t + tau)];
-            let (y, _) = rk4_after_first_stage(c, f, sign, y0, k1, u, tau, accel);
-            let f = sign * y.x;
-            if f.abs() <= RATE_TOLERANCE {
-                return (tau, y);
-            }
-            if f < 0.0 {
-                (hi, f_hi, best) = (tau, f, (tau, y));
-                if side == -1 {
-                    f_lo *= 0.5;
-                }
-                side = -1;
-            } else {
-                (lo, f_lo) = (tau, f);
-                if side == 1 {
-                    f_hi *= 0.5;
-                }
-                side = 1;
-            }
-            if hi - lo <= TIME_TOLERANCE {
-                break;
-            }
-            tau = if f_lo > 0.0 {
-                lo + f_lo * (hi - lo) / (f_lo - f_hi)
-            } else {
-                0.5 * (lo + hi)
-            };
-        }
-        best
+        crossing(
+            seed.clamp(0.0, hi),
+            (0.0, sign * y0.x),
+            (hi, sign * y_hi.x),
+            (hi, y_hi),
+            |tau| {
+                let accel = [self.accel(t + 0.5 * tau), self.accel(t + tau)];
+                let (y, _) = rk4_after_first_stage(c, f, sign, y0, k1, u, tau, accel);
+                (sign * y.x, y)
+            },
+        )
     }
 
     /// Classical RK4 from `y0` at time `t` over `h` on branch `sign`; also returns dv/dt at

@@ -1,8 +1,8 @@
 //! The integrator's scalar root finders: the seeds of the zero-crossing search (a
 //! quadratic's root, refined on the cubic Hermite interpolant) and the Illinois method
-//! that times a break-away.
+//! that times a break-away and refines a crossing (shared by both integrators).
 
-use super::{ROOT_ITERATIONS, TIME_TOLERANCE};
+use super::{RATE_TOLERANCE, ROOT_ITERATIONS, TIME_TOLERANCE};
 
 /// Break-away torque tolerance, N·m.
 const TORQUE_TOLERANCE: f64 = 1e-14;
@@ -101,6 +101,49 @@ pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_h
         }
     }
     hi
+}
+
+/// Zero crossing of a relative rate that falls from `f_lo > 0` at `lo` to `f_hi < 0` at
+/// `hi` (`best` is the state at `hi`), by the Illinois method from the seed `tau`.
+/// `trial(tau)` integrates to `tau` and returns the signed rate there and the state.
+/// Returns the first trial within [`RATE_TOLERANCE`] of zero, else the last trial past
+/// the crossing, so the returned state never has the rate's old sign.
+pub(crate) fn crossing<S>(
+    mut tau: f64,
+    (mut lo, mut f_lo): (f64, f64),
+    (mut hi, mut f_hi): (f64, f64),
+    mut best: (f64, S),
+    mut trial: impl FnMut(f64) -> (f64, S),
+) -> (f64, S) {
+    let mut side = 0i8;
+    for _ in 0..ROOT_ITERATIONS {
+        let (f, y) = trial(tau);
+        if f.abs() <= RATE_TOLERANCE {
+            return (tau, y);
+        }
+        if f < 0.0 {
+            (hi, f_hi, best) = (tau, f, (tau, y));
+            if side == -1 {
+                f_lo *= 0.5;
+            }
+            side = -1;
+        } else {
+            (lo, f_lo) = (tau, f);
+            if side == 1 {
+                f_hi *= 0.5;
+            }
+            side = 1;
+        }
+        if hi - lo <= TIME_TOLERANCE {
+            break;
+        }
+        tau = if f_lo > 0.0 {
+            lo + f_lo * (hi - lo) / (f_lo - f_hi)
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    best
 }
 
 #[cfg(test)]
