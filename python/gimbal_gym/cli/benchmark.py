@@ -326,9 +326,12 @@ def train_and_evaluate(
     env = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False, gamma=0.99)
     model = make_model(spec, env, episode_steps)
     callback = _progress_callback(spec.timesteps, show)
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.timesteps, callback=callback)
     train_seconds = time.perf_counter() - started
+    # On a shared machine the wall time also counts other processes' turns; the process's
+    # CPU time is the budget that a rerun on one free core would take.
+    train_cpu_seconds = time.process_time() - started_cpu
     drawn = np.asarray(base.batch.seeds)
     if not np.array_equal(np.sort(drawn), seeds):
         raise SettingsError(f"training instances drew seeds {drawn}, not {seeds}")
@@ -354,6 +357,7 @@ def train_and_evaluate(
         "observation_shape": list(env.observation_space.shape or ()),
         "field_names": list(base.batch.field_names),
         "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
         "episodes": len(callback.episodes),
         "files": files,
         "sha256": {key: file_sha256(out / name) for key, name in files.items()},
@@ -374,6 +378,7 @@ def train_and_evaluate(
     return {
         "meta": spec.meta(),
         "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
         "eval_seconds": round(time.perf_counter() - started, 1),
         "timesteps": int(model.num_timesteps),
         "evaluation": evaluation,
@@ -593,6 +598,7 @@ def result_rows(
                     "seed": "",
                     "timesteps": 0,
                     "train_seconds": 0.0,
+                    "train_cpu_seconds": 0.0,
                     "J": e["J"],
                     "score": normalized_score(e["J"], ref),
                     "validation_score": normalized_score(
@@ -614,6 +620,7 @@ def result_rows(
                 "seed": meta["seed"],
                 "timesteps": r["timesteps"],
                 "train_seconds": r["train_seconds"],
+                "train_cpu_seconds": r["train_cpu_seconds"],
                 "J": e["J"],
                 "score": normalized_score(e["J"], ref),
                 "validation_score": normalized_score(
@@ -674,7 +681,7 @@ def summary_markdown(
     for task in refs:
         lines += [f"## {task}", ""]
         lines.append(
-            "| controller | seeds | steps per run | train min per run | score IQM [95 % CI] "
+            "| controller | seeds | steps per run | train CPU min per run | score IQM [95 % CI] "
             "| best seed score | breach rate after 0.5 s | RMSE (rad/s) | RMS voltage (V) |"
         )
         lines.append("|---|---|---|---|---|---|---|---|---|")
@@ -697,7 +704,7 @@ def summary_markdown(
             label = algo if variant == "plain" else f"{algo} ({variant})"
             lines.append(
                 f"| {label} | {len(members)} | {members[0]['timesteps']} | "
-                f"{np.median([m['train_seconds'] for m in members]) / 60:.1f} | "
+                f"{np.median([m['train_cpu_seconds'] for m in members]) / 60:.1f} | "
                 f"{_fmt(iqm)} [{_fmt(low)}, {_fmt(high)}] | {_fmt(max(scores))} | "
                 f"{_fmt(med['late_breach_rate'], '.4f')} | {_fmt(med['rmse'], '.4g')} | "
                 f"{_fmt(med['rms_voltage'], '.3f')} |"
