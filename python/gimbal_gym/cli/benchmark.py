@@ -645,13 +645,16 @@ def _groups(
 
 def interval_estimates(scores: Sequence[float], reps: int = 2000) -> tuple[float, float, float]:
     """IQM of ``scores`` (one per training seed) and its stratified-bootstrap 95 % CI
-    (rliable)."""
+    (rliable), with a fixed bootstrap seed so that the same runs give the same tables."""
     from rliable import library as rly
     from rliable import metrics
 
     data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
     point, interval = rly.get_interval_estimates(
-        data, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps
+        data,
+        lambda x: np.array([metrics.aggregate_iqm(x)]),
+        reps=reps,
+        random_state=np.random.RandomState(0),
     )
     return float(point["x"][0]), float(interval["x"][0][0]), float(interval["x"][1][0])
 
