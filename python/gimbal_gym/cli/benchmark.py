@@ -34,6 +34,7 @@ import shutil
 import tempfile
 import time
 import tomllib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -650,12 +651,15 @@ def interval_estimates(scores: Sequence[float], reps: int = 2000) -> tuple[float
     from rliable import metrics
 
     data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
-    point, interval = rly.get_interval_estimates(
-        data,
-        lambda x: np.array([metrics.aggregate_iqm(x)]),
-        reps=reps,
-        random_state=np.random.RandomState(0),
-    )
+    with warnings.catch_warnings():
+        # rliable 1.2 takes only a RandomState, which its bootstrap library (arch) deprecates.
+        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+        point, interval = rly.get_interval_estimates(
+            data,
+            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            reps=reps,
+            random_state=np.random.RandomState(0),
+        )
     return float(point["x"][0]), float(interval["x"][0][0]), float(interval["x"][1][0])
 
 
