@@ -99,13 +99,14 @@ def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys
     assert lagrangian and len(lagrangian[0]) == 3
     with open(out / "results.csv", newline="") as f:
         table = list(csv.DictReader(f))
-    assert len(table) == len(rows) == 2 + 4
+    assert len(table) == len(rows) == len(benchmark.REFERENCES) + 4
     pid = next(r for r in table if r["algo"] == "pid")
     zero = next(r for r in table if r["algo"] == "zero")
     assert float(pid["score"]) == 1.0 and float(zero["score"]) == 0.0
     agents = [r for r in table if r["variant"] == "residual"]
     assert len(agents) == 4 and all(np.isfinite(float(r["score"])) for r in agents)
     text = (out / "results.md").read_text()
+    assert all(label in text for label in benchmark.REFERENCE_LABELS.values())
     assert "ppo (residual)" in text and "ppo-lagrangian (residual)" in text and "IQM" in text
     for name in ("performance_profile.png", "learning_curves.png", "lagrangian_cost.png"):
         assert (out / name).stat().st_size > 1000

@@ -8,7 +8,8 @@ Each (task, algo, variant, seed) run trains in a temporary directory, is evaluat
 task's held-out instances and is then moved into ``DIR/runs/<task>__<algo>__<variant>__s<seed>``
 in one rename, with its ``run.json`` (settings, evaluation, timings); a rerun with the same
 settings skips finished runs, as ``gimbal-gym sweep`` skips finished cells. The reference
-rows (zero action, tuned PID) of each task are stored the same way in ``DIR/references``.
+rows of each task (the zero action and the tuned PID, ADRC and PID-FF) are stored the same
+way in ``DIR/references``.
 ``DIR`` then receives ``results.csv`` (one row per run), ``results.md`` (IQM and
 stratified-bootstrap 95 % CIs over seeds with rliable, and the primary figures),
 ``performance_profile.png``, ``learning_curves.png`` and, for PPO-Lagrangian,
@@ -83,7 +84,15 @@ VALIDATION_INSTANCES = 200
 EVAL_SEED_BASE = 2**40
 EVAL_INSTANCES = 1000
 HYPERPARAMETERS_PATH = Path(__file__).resolve().parent.parent / "hyperparameters.toml"
-REFERENCES = ("zero", "pid")
+REFERENCES = ("zero", "pid", "adrc", "pid-ff")
+#: Their rows in the tables: the zero action and PID anchor the score, the other tuned
+#: classical controllers are what a learned one has to beat.
+REFERENCE_LABELS = {
+    "zero": "zero action",
+    "pid": "PID (tuned)",
+    "adrc": "ADRC (tuned)",
+    "pid-ff": "PID-FF (tuned)",
+}
 #: The figures each evaluation reports (means over instances and axes).
 FIGURES = ("late_breach_rate", "rmse", "rms_voltage")
 
@@ -209,18 +218,20 @@ def evaluate_policy(
 def _reference_policy(name: str, dt: float) -> Callable[[NDArray[np.float32]], Any]:
     if name == "zero":
         return lambda obs: np.zeros((len(obs), 2), dtype=np.float32)
-    from gimbal_gym.policies import PID
+    from gimbal_gym.policies import ADRC, PID, PIDFF
 
-    return PID(dt=dt)
+    return {"pid": PID, "adrc": ADRC, "pid-ff": PIDFF}[name](dt=dt)
 
 
 def reference_record(task: str, instances: int) -> dict[str, Any]:
-    """Zero action and tuned PID on the task's evaluation and validation instances."""
+    """The reference controllers on the task's evaluation and validation instances."""
     scenario, _ = check_scenario(task, {})
     record: dict[str, Any] = {"task": task, "scenario_in_effect": scenario}
     for name in REFERENCES:
         policy = _reference_policy(name, float(scenario["dt"]))
-        record[name] = evaluate_policy(policy, task, {}, instances)
+        # PID-FF reads the privileged carrier rate; the plants and seeds stay the same.
+        overrides = getattr(policy, "scenario_overrides", {})
+        record[name] = evaluate_policy(policy, task, overrides, instances)
     return record
 
 
@@ -473,10 +484,15 @@ def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str,
     refs = {}
     for task in config.tasks:
         path = ref_dir / f"{task}.json"
-        meta = {"task": task, "instances": config.eval_instances, "gimbal_gym": __version__}
+        meta = {
+            "task": task,
+            "instances": config.eval_instances,
+            "references": list(REFERENCES),
+            "gimbal_gym": __version__,
+        }
         record = _read_json(path, meta)
         if record is None:
-            log(f"evaluating the zero action and PID on {task} ({config.eval_instances} instances)")
+            log(f"evaluating the references on {task} ({config.eval_instances} instances)")
             record = {"meta": meta, **reference_record(task, config.eval_instances)}
             write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
         refs[task] = record
@@ -694,7 +710,7 @@ def summary_markdown(
         lines.append("|---|---|---|---|---|---|---|---|---|")
         for row in rows:
             if row["task"] == task and row["variant"] == "reference":
-                label = "zero action" if row["algo"] == "zero" else "PID (tuned)"
+                label = REFERENCE_LABELS[row["algo"]]
                 lines.append(
                     f"| {label} | - | - | - | {_fmt(row['score'])} | - | "
                     f"{_fmt(row['late_breach_rate'], '.4f')} | {_fmt(row['rmse'], '.4g')} | "
