@@ -10,7 +10,7 @@ use gimbal_core::physics::params::ParamScale;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
 use gimbal_core::task::observation;
 use gimbal_core::task::scenario::Scenario;
-use gimbal_core::{Parallelism, PlantParams, AXES};
+use gimbal_core::{Batch, Parallelism, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{
     Element, PyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods,
@@ -21,9 +21,10 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString};
 use crate::args;
 use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
 use crate::errors::{
-    borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
+    borrow, borrow_mut, detached, guarded, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
     RESET_NEEDED_ERROR,
 };
+use crate::readout::{plant_readout, ReadsBatch};
 
 /// Upper bound on the bytes one instance needs (simulator, observation and output
 /// buffers), used to refuse a `num_envs` that cannot be allocated instead of aborting.
@@ -471,113 +472,15 @@ pub struct SimulatorView {
     env: Py<EnvBatch>,
 }
 
-impl SimulatorView {
-    fn view<'py, T: Element, D: numpy::ndarray::Dimension>(
-        &self,
-        py: Python<'py>,
-        shape: impl FnOnce(usize, usize) -> D,
-        data: impl FnOnce(&gimbal_core::Batch) -> &[T],
-    ) -> PyResult<Bound<'py, PyArray<T, D>>> {
-        view(self.env.bind(py), shape, |e| data(e.sim()))
-    }
-
-    fn with<R>(&self, py: Python<'_>, f: impl FnOnce(&gimbal_core::Batch) -> R) -> PyResult<R> {
-        Ok(f(borrow(self.env.bind(py), "SimulatorView")?.env.sim()))
+impl ReadsBatch for SimulatorView {
+    fn read<'py, R>(
+        slf: &Bound<'py, Self>,
+        what: &str,
+        f: impl FnOnce(&Bound<'py, PyAny>, &Batch) -> PyResult<R>,
+    ) -> PyResult<R> {
+        let env = slf.get().env.bind(slf.py());
+        f(env.as_any(), borrow(env, what)?.env.sim())
     }
 }
 
-#[pymethods]
-impl SimulatorView {
-    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
-        self.with(py, |b| {
-            format!(
-                "SimulatorView(num_envs={}, dt={:?}, num_threads={})",
-                b.num_envs(),
-                b.dt(),
-                b.num_threads()
-            )
-        })
-    }
-
-    /// Number of instances.
-    #[getter]
-    fn num_envs(&self, py: Python<'_>) -> PyResult<usize> {
-        self.with(py, gimbal_core::Batch::num_envs)
-    }
-
-    /// Control period, s.
-    #[getter]
-    fn dt(&self, py: Python<'_>) -> PyResult<f64> {
-        self.with(py, gimbal_core::Batch::dt)
-    }
-
-    /// Worker threads used by step.
-    #[getter]
-    fn num_threads(&self, py: Python<'_>) -> PyResult<usize> {
-        self.with(py, gimbal_core::Batch::num_threads)
-    }
-
-    /// Voltage limit u_max in V (the scenario's).
-    #[getter]
-    fn u_max(&self, py: Python<'_>) -> PyResult<Option<f64>> {
-        self.with(py, gimbal_core::Batch::voltage_limit)
-    }
-
-    /// Inertial rate x1 per (env, axis), rad/s, (num_envs, 2) float64: live read-only view.
-    #[getter]
-    fn rate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.view(py, per_axis, gimbal_core::Batch::rate)
-    }
-
-    /// Motor torque x2 per (env, axis), N·m, (num_envs, 2) float64: live read-only view.
-    #[getter]
-    fn torque<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.view(py, per_axis, gimbal_core::Batch::torque)
-    }
-
-    /// Relative rate v = x1 + w per (env, axis), rad/s: live read-only view.
-    #[getter]
-    fn relative_rate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.view(py, per_axis, gimbal_core::Batch::relative_rate)
-    }
-
-    /// Friction mode per (env, axis): 0 stuck, -1/+1 slipping, int8: live read-only view.
-    #[getter]
-    fn friction_mode<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i8>>> {
-        self.view(py, per_axis, gimbal_core::Batch::friction_mode)
-    }
-
-    /// Seconds since each instance's last reset, (num_envs,) float64: live read-only view.
-    #[getter]
-    fn time<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.view(py, per_env, gimbal_core::Batch::time)
-    }
-
-    /// A (num_envs, 2) float64 copy of the multipliers named `name` ("inv_inertia",
-    /// "back_emf" or "resistance").
-    fn param_scale<'py>(
-        &self,
-        py: Python<'py>,
-        #[pyo3(from_py_with = args::string::name)] name: String,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let which = ParamScale::from_name(&name).map_err(to_py)?;
-        let (values, n) = self.with(py, |b| (b.param_scale(which).to_vec(), b.num_envs()))?;
-        PyArray1::from_vec(py, values).reshape([n, AXES])
-    }
-
-    /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) by Table 1 symbol.
-    fn plant_params<'py>(
-        &self,
-        py: Python<'py>,
-        #[pyo3(from_py_with = args::int::axis)] axis: i64,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let axis = usize::try_from(axis).unwrap_or(usize::MAX);
-        let params: PlantParams =
-            guarded(|| self.with(py, |b| b.plant_params(axis))?.map_err(to_py))?;
-        let dict = PyDict::new(py);
-        for (name, value) in params.values() {
-            dict.set_item(name, value)?;
-        }
-        Ok(dict)
-    }
-}
+plant_readout!(SimulatorView);

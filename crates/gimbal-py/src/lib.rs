@@ -8,6 +8,7 @@ mod env;
 mod errors;
 mod metrics;
 mod policies;
+mod readout;
 mod simulator;
 
 use gimbal_core::control::adrc::ADRC_PARAM_NAMES;

@@ -1,18 +1,15 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
-use gimbal_core::physics::params::PLANT_PARAM_NAMES;
 use gimbal_core::task::env::contain_faults;
-use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
-use numpy::ndarray::{Ix1, Ix2};
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use gimbal_core::{Batch, Parallelism, ParamScale, AXES};
+use numpy::ndarray::Ix1;
+use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 use crate::args;
 use crate::convert::{self, readonly_view, shape_error};
-use crate::errors::{
-    borrow, borrow_mut, detached, guarded, to_py, OUT_OF_RANGE_ERROR, PANIC_ERROR,
-};
+use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, PANIC_ERROR};
+use crate::readout::{self, plant_readout, ReadsBatch};
 
 /// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
 /// bound used to refuse a `num_envs` that cannot be allocated instead of aborting.
@@ -36,6 +33,8 @@ const BYTES_PER_ENV: usize = 512;
 ///     OutOfRangeError: num_envs < 1 (or too large to allocate), dt not finite and > 0,
 ///         num_threads < 1.
 ///     ThreadPoolError: the thread pool could not be created.
+///
+/// Setting `u_max` to a value that is not finite and > 0 raises OutOfRangeError.
 ///
 /// `rate`, `torque`, `relative_rate`, `friction_mode` and `time` are live, read-only,
 /// zero-copy numpy views of the simulator's buffers: they change in place on every
@@ -65,16 +64,6 @@ impl Simulator {
         [self.batch.num_envs(), AXES]
     }
 
-    fn check_axis(axis: i64) -> PyResult<usize> {
-        match usize::try_from(axis) {
-            Ok(a) if a < AXES => Ok(a),
-            _ => {
-                Err(OUT_OF_RANGE_ERROR
-                    .err(format!("axis: must be 0 (pitch) or 1 (yaw), got {axis}")))
-            }
-        }
-    }
-
     /// The values of an `(num_envs, 2)` real array argument.
     fn axis_values(&self, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
         let shape = self.axis_shape();
@@ -95,15 +84,17 @@ impl Simulator {
     }
 }
 
-fn view2<'py, T: numpy::Element>(
-    slf: &Bound<'py, Simulator>,
-    data: impl FnOnce(&Batch) -> &[T],
-) -> PyResult<Bound<'py, PyArray2<T>>> {
-    let sim = borrow(slf, "Simulator")?;
-    let shape = Ix2(sim.batch.num_envs(), AXES);
-    // SAFETY: the batch owns the buffer and never reallocates it after construction.
-    unsafe { readonly_view(slf.as_any(), data(&sim.batch), shape) }
+impl ReadsBatch for Simulator {
+    fn read<'py, R>(
+        slf: &Bound<'py, Self>,
+        what: &str,
+        f: impl FnOnce(&Bound<'py, PyAny>, &Batch) -> PyResult<R>,
+    ) -> PyResult<R> {
+        f(slf.as_any(), &borrow(slf, what)?.batch)
+    }
 }
+
+plant_readout!(Simulator);
 
 #[pymethods]
 impl Simulator {
@@ -126,84 +117,11 @@ impl Simulator {
         })
     }
 
-    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
-        let b = &borrow(slf, "Simulator.__repr__")?.batch;
-        Ok(format!(
-            "Simulator(num_envs={}, dt={:?}, num_threads={})",
-            b.num_envs(),
-            b.dt(),
-            b.num_threads()
-        ))
-    }
-
-    /// Number of instances.
-    #[getter]
-    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
-        Ok(borrow(slf, "Simulator.num_envs")?.batch.num_envs())
-    }
-
-    /// Control period, s.
-    #[getter]
-    fn dt(slf: &Bound<'_, Self>) -> PyResult<f64> {
-        Ok(borrow(slf, "Simulator.dt")?.batch.dt())
-    }
-
-    /// Worker threads used by step (1 = the calling thread only).
-    #[getter]
-    fn num_threads(slf: &Bound<'_, Self>) -> PyResult<usize> {
-        Ok(borrow(slf, "Simulator.num_threads")?.batch.num_threads())
-    }
-
-    /// Voltage limit u_max in V: every step clamps |u| to it. None (the default) runs
-    /// unlimited. Setting a value that is not finite and > 0 raises OutOfRangeError.
-    #[getter]
-    fn get_u_max(slf: &Bound<'_, Self>) -> PyResult<Option<f64>> {
-        Ok(borrow(slf, "Simulator.u_max")?.batch.voltage_limit())
-    }
-
     #[setter]
     fn set_u_max(slf: &Bound<'_, Self>, u_max: &Bound<'_, PyAny>) -> PyResult<()> {
         let u_max = args::optional_real::u_max(u_max)?;
         let mut sim = borrow_mut(slf, "Simulator.u_max")?;
         guarded(|| sim.batch.set_voltage_limit(u_max).map_err(to_py))
-    }
-
-    /// Inertial angular rate x1 per (env, axis), rad/s: a live read-only float64 view of
-    /// shape (num_envs, 2) that changes on every step and reset.
-    #[getter]
-    fn rate<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        view2(slf, Batch::rate)
-    }
-
-    /// Motor torque x2 per (env, axis), N·m: a live read-only float64 view of shape
-    /// (num_envs, 2) that changes on every step and reset.
-    #[getter]
-    fn torque<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        view2(slf, Batch::torque)
-    }
-
-    /// Relative rate v = x1 + w(t) seen by the bearing per (env, axis), rad/s: a live
-    /// read-only float64 view of shape (num_envs, 2).
-    #[getter]
-    fn relative_rate<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        view2(slf, Batch::relative_rate)
-    }
-
-    /// Friction mode per (env, axis): 0 stuck to the carrier, -1 or +1 slipping in that
-    /// direction of v. A live read-only int8 view of shape (num_envs, 2).
-    #[getter]
-    fn friction_mode<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<i8>>> {
-        view2(slf, Batch::friction_mode)
-    }
-
-    /// Seconds since each instance's last reset (its episode clock): a live read-only
-    /// float64 view of shape (num_envs,).
-    #[getter]
-    fn time<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let sim = borrow(slf, "Simulator.time")?;
-        let shape = Ix1(sim.batch.num_envs());
-        // SAFETY: the batch owns the buffer and never reallocates it after construction.
-        unsafe { readonly_view(slf.as_any(), sim.batch.time(), shape) }
     }
 
     /// Where the last step took an instance's state out of its physical bounds (|x1| or
@@ -301,17 +219,6 @@ impl Simulator {
         detached(slf.py(), || batch.set_param_scale(which, &values))
     }
 
-    /// A copy (num_envs, 2) float64 of the multipliers named `name` (see set_param_scale).
-    fn param_scale<'py>(
-        slf: &Bound<'py, Self>,
-        #[pyo3(from_py_with = args::string::name)] name: String,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let this = borrow(slf, "Simulator.param_scale")?;
-        let which = ParamScale::from_name(&name).map_err(to_py)?;
-        let flat = PyArray1::from_slice(slf.py(), this.batch.param_scale(which));
-        flat.reshape(this.axis_shape())
-    }
-
     /// Draws s_J, s_E and s_R independently per coefficient, axis and instance from
     /// U[1 - perturbation, 1 + perturbation] (the paper's "50% perturbation" is 0.5).
     ///
@@ -386,29 +293,12 @@ impl Simulator {
         params: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let mut this = borrow_mut(slf, "Simulator.set_plant_params")?;
-        let axis = Self::check_axis(axis)?;
+        let axis = readout::axis_index(axis)?;
         let params = args::dict(params, "params")?;
         let current = guarded(|| this.batch.plant_params(axis).map_err(to_py))?;
         let new = convert::plant_params(current, &params)?;
         let batch = &mut this.batch;
         detached(slf.py(), || batch.set_plant_params(axis, new))
-    }
-
-    /// The nominal plant parameters of `axis` (0 pitch, 1 yaw) as a dict from Table 1
-    /// symbol to value (SI units).
-    fn plant_params<'py>(
-        slf: &Bound<'py, Self>,
-        #[pyo3(from_py_with = args::int::axis)] axis: i64,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let this = borrow(slf, "Simulator.plant_params")?;
-        let axis = Self::check_axis(axis)?;
-        let params: PlantParams = guarded(|| this.batch.plant_params(axis).map_err(to_py))?;
-        let dict = PyDict::new(slf.py());
-        for (name, value) in params.values() {
-            dict.set_item(name, value)?;
-        }
-        debug_assert_eq!(dict.len(), PLANT_PARAM_NAMES.len());
-        Ok(dict)
     }
 }
 
