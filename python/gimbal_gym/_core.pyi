@@ -8,6 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "ADRC_PARAM_NAMES",
     "OBS_BASE_DIM",
+    "PARAM_SCALE_NAMES",
     "PID_FF_PARAM_NAMES",
     "PID_PARAM_NAMES",
     "PPC_PARAM_NAMES",
@@ -53,6 +54,8 @@ ADRC_PARAM_NAMES: tuple[str, ...]
 PID_FF_PARAM_NAMES: tuple[str, ...]
 #: Length of an observation without privileged fields.
 OBS_BASE_DIM: int
+#: Names of the perturbed coefficients' multipliers (s_J, s_E, s_R), in order.
+PARAM_SCALE_NAMES: tuple[str, ...]
 
 class GimbalError(Exception):
     """Base class of every error raised by gimbal_gym."""

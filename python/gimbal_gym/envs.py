@@ -38,6 +38,7 @@ from gimbal_gym._common import (
     with_residual_gains,
 )
 from gimbal_gym._core import (
+    PARAM_SCALE_NAMES,
     ClosedEnvironmentError,
     DTypeError,
     EnvBatch,
@@ -65,7 +66,7 @@ __all__ = [
 ENV_ID = "gimbal_gym/Gimbal-v0"
 """The Gymnasium id of the environment."""
 
-SCALE_NAMES = ("inv_inertia", "back_emf", "resistance")
+SCALE_NAMES: tuple[str, ...] = PARAM_SCALE_NAMES
 """The episode's plant multipliers s_J, s_E, s_R, reported in every info."""
 
 STEP_INFO_KEYS = ("cost", "normalized_error", "breach", "numerical_fault")
@@ -423,13 +424,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._obs[0].copy(), float(self._reward[0]), terminated, truncated, info
 
     def _scale_info(self) -> dict[str, Any]:
-        # Written out (not a comprehension over SCALE_NAMES): this runs on every step.
-        s_j, s_e, s_r = self._scales
-        return {
-            "inv_inertia": s_j[0].copy(),
-            "back_emf": s_e[0].copy(),
-            "resistance": s_r[0].copy(),
-        }
+        return {name: s[0].copy() for name, s in zip(SCALE_NAMES, self._scales, strict=True)}
 
     def render(self) -> NDArray[np.uint8] | None:
         """``"rgb_array"``: the scope picture of the episode so far ((360, 480, 3) uint8,
