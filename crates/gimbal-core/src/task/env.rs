@@ -248,17 +248,7 @@ impl EnvBatch {
             self.applied[i] = normalized;
             self.voltage[i] = normalized * u_max;
         }
-        let finish = Finish {
-            scenario: &self.scenario,
-            envelope: &self.envelope,
-            reference: &self.reference,
-            episode_steps: self.episode_steps,
-            command: &self.command,
-            applied: &self.applied,
-            active: &self.active,
-            seeds: &self.seeds,
-            episode: &self.episode,
-        };
+        let finish = finish!(self);
         let d = self.obs_dim;
         let obs = DisjointMut::new(&mut self.obs);
         let integral = DisjointMut::new(&mut self.integral);
@@ -381,17 +371,7 @@ impl EnvBatch {
 
     /// The first observation of `env`'s episode (see [`Finish::observe`]).
     fn write_obs(&mut self, env: usize) {
-        let finish = Finish {
-            scenario: &self.scenario,
-            envelope: &self.envelope,
-            reference: &self.reference,
-            episode_steps: self.episode_steps,
-            command: &self.command,
-            applied: &self.applied,
-            active: &self.active,
-            seeds: &self.seeds,
-            episode: &self.episode,
-        };
+        let finish = finish!(self);
         let t = self.sim.time()[env];
         let point = TaskPoint::at(&self.reference, &self.envelope, t);
         let d = self.obs_dim;
@@ -532,6 +512,25 @@ impl TaskPoint {
         (nu, e)
     }
 }
+
+/// The `Finish` of an `EnvBatch`, built from borrows of its fields (not by a method on
+/// it), so that its output buffers can be borrowed mutably beside it.
+macro_rules! finish {
+    ($env:expr) => {
+        Finish {
+            scenario: &$env.scenario,
+            envelope: &$env.envelope,
+            reference: &$env.reference,
+            episode_steps: $env.episode_steps,
+            command: &$env.command,
+            applied: &$env.applied,
+            active: &$env.active,
+            seeds: &$env.seeds,
+            episode: &$env.episode,
+        }
+    };
+}
+use finish;
 
 /// What the post-step pass reads: the task and the simulator after the physics step.
 struct Finish<'a> {
