@@ -1,14 +1,19 @@
 """What the subcommands share: argument types, the check for optional packages, the
-progress bar and the matplotlib set-up."""
+progress bar, the matplotlib set-up and the Ray runner."""
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
-from collections.abc import Callable
-from typing import Any
+import logging
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
 
 from gimbal_gym.cli.settings import SettingsError
+
+Task = TypeVar("Task")
+Result = TypeVar("Result")
 
 
 def require(what: str, extra: str, *modules: str, instead: str = "") -> None:
@@ -37,6 +42,39 @@ def positive_float(text: str) -> float:
     return value
 
 
+def add_run_arguments(
+    p: argparse.ArgumentParser,
+    *,
+    num_envs: int,
+    policies: bool = False,
+    set_help: str = "scenario override (repeatable), e.g. --set perturbation=0.3",
+    threads_help: str = "physics threads",
+) -> None:
+    """The arguments of every command that runs a scenario: --scenario, --policy
+    (repeatable, into ``policies``; only with ``policies``), --out, --set (into
+    ``overrides``), --num-envs (default ``num_envs``), --seed and --num-threads."""
+    p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
+    if policies:
+        p.add_argument(
+            "--policy",
+            dest="policies",
+            action="append",
+            default=[],
+            required=True,
+            metavar="POLICY",
+            help="ppc, pid, adrc, pid-ff or sb3:PATH (a `gimbal-gym train` directory or model "
+            ".zip); repeat. Agent files (model.zip, vecnormalize.pkl) are pickles: loading one "
+            "runs its code, so load only agents you trust",
+        )
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=set_help
+    )
+    p.add_argument("--num-envs", type=positive_int, default=num_envs, help="instances per batch")
+    p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
+    p.add_argument("--num-threads", type=positive_int, default=None, help=threads_help)
+
+
 def progress_bar(show: bool) -> Callable[..., Any] | None:
     """``tqdm.tqdm`` (the ``progress`` argument of the commands' ``run``), or None when
     ``show`` is false (``--no-progress``)."""
@@ -56,3 +94,32 @@ def pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def run_on_ray(
+    compute: Callable[..., Result],
+    tasks: Sequence[Task],
+    address: str | None,
+    done: Callable[[Task, Result], None],
+    *args: Any,
+) -> None:
+    """Runs ``compute(task, *args)`` for every task as a Ray task of one CPU, on the
+    cluster at ``address`` (None: a local one, started and shut down here unless Ray is
+    already running), and calls ``done(task, result)`` as each finishes. ``compute`` must
+    be a module-level function, so that the workers import it."""
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(compute)
+        pending = {remote.remote(task, *args): task for task in tasks}
+        while pending:
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                done(pending.pop(ref), ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()

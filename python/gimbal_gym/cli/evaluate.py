@@ -34,7 +34,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import positive_int, progress_bar, pyplot, require
+from gimbal_gym.cli._common import (
+    add_run_arguments,
+    positive_int,
+    progress_bar,
+    pyplot,
+    require,
+)
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -336,31 +342,8 @@ def add_evaluate(subparsers: Any) -> None:
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "
         "mean, std, worst case, 95 %% CI per metric) and overlay plots into --out.",
     )
-    p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
-    p.add_argument(
-        "--policy",
-        dest="policies",
-        action="append",
-        default=[],
-        required=True,
-        metavar="POLICY",
-        help="ppc, pid, adrc, pid-ff or sb3:PATH (a `gimbal-gym train` directory or model "
-        ".zip); repeat. Agent files (model.zip, vecnormalize.pkl) are pickles: loading one "
-        "runs its code, so load only agents you trust",
-    )
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override (repeatable), e.g. --set perturbation=0.3",
-    )
-    p.add_argument("--num-envs", type=positive_int, default=1000, help="instances per batch")
+    add_run_arguments(p, num_envs=1000, policies=True)
     p.add_argument("--episodes", type=positive_int, default=1, help="batches (episodes each)")
-    p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
-    p.add_argument("--num-threads", type=positive_int, default=None, help="physics threads")
     p.add_argument(
         "--verify",
         action="store_true",

@@ -43,7 +43,6 @@ import hashlib
 import io
 import itertools
 import json
-import logging
 import math
 import re
 import shlex
@@ -57,7 +56,14 @@ import numpy as np
 
 from gimbal_gym import __version__
 from gimbal_gym._core import GimbalError
-from gimbal_gym.cli._common import positive_int, progress_bar, pyplot, require
+from gimbal_gym.cli._common import (
+    add_run_arguments,
+    positive_int,
+    progress_bar,
+    pyplot,
+    require,
+    run_on_ray,
+)
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
@@ -279,29 +285,6 @@ def _run_local(tasks: Iterable[CellTask], done: Callable[[CellTask, dict[str, An
         done(task, compute_cell(task))
 
 
-def _run_ray(
-    tasks: Sequence[CellTask],
-    address: str | None,
-    done: Callable[[CellTask, dict[str, Any]], None],
-) -> None:
-    import ray
-
-    started = False
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(compute_cell)
-        pending = {remote.remote(task): task for task in tasks}
-        while pending:
-            finished, _ = ray.wait(list(pending), num_returns=1)
-            for ref in finished:
-                done(pending.pop(ref), ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()
-
-
 def run(
     config: SweepConfig,
     progress: Callable[..., Any] | None = None,
@@ -349,7 +332,7 @@ def run(
 
     try:
         if config.backend == "ray" and todo:
-            _run_ray(todo, config.ray_address, done)
+            run_on_ray(compute_cell, todo, config.ray_address, done)
         else:
             _run_local(todo, done)
     finally:
@@ -578,16 +561,12 @@ def add_sweep(subparsers: Any) -> None:
         "(results.csv, results.parquet), summary.md and sweep.png into --out. Finished cells "
         "are kept in --out/cells, so an interrupted sweep resumes.",
     )
-    p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
-    p.add_argument(
-        "--policy",
-        dest="policies",
-        action="append",
-        default=[],
-        required=True,
-        metavar="POLICY",
-        help="ppc, pid, adrc, pid-ff or sb3:PATH; repeat (agent files are pickles: load only "
-        "agents you trust)",
+    add_run_arguments(
+        p,
+        num_envs=1000,
+        policies=True,
+        set_help="scenario override applied to every cell (repeatable)",
+        threads_help="physics threads per cell (default: all cores locally, 1 per Ray task)",
     )
     p.add_argument(
         "--grid",
@@ -597,24 +576,7 @@ def add_sweep(subparsers: Any) -> None:
         metavar="KEY=V1,V2,...",
         help="a scenario key and its values (repeatable: the grid is the product)",
     )
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override applied to every cell (repeatable)",
-    )
-    p.add_argument("--num-envs", type=positive_int, default=1000, help="instances per batch")
     p.add_argument("--episodes", type=positive_int, default=1, help="batches per cell")
-    p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
-    p.add_argument(
-        "--num-threads",
-        type=positive_int,
-        default=None,
-        help="physics threads per cell (default: all cores locally, 1 per Ray task)",
-    )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="where cells run")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
     p.add_argument(

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import positive_int, pyplot, require
+from gimbal_gym.cli._common import add_run_arguments, positive_int, pyplot, require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
 
 __all__ = [
@@ -370,20 +370,8 @@ def add_train(subparsers: Any) -> None:
         "and settings) and learning_curve.png/.csv into --out.",
     )
     p.add_argument("--algo", choices=ALGOS, required=True, help="the algorithm")
-    p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
+    add_run_arguments(p, num_envs=16)
     p.add_argument("--timesteps", type=positive_int, required=True, help="environment steps")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override (repeatable), e.g. --set perturbation=0.3",
-    )
-    p.add_argument("--num-envs", type=positive_int, default=16, help="instances per step")
-    p.add_argument("--seed", type=int, default=0, help="seed (instance i: seed + i)")
-    p.add_argument("--num-threads", type=positive_int, default=None, help="physics threads")
     p.add_argument("--torch-threads", type=positive_int, default=1, help="torch threads")
     p.add_argument(
         "--net-arch", default="64,64", help="hidden layer sizes, comma-separated (default 64,64)"
