@@ -8,7 +8,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gimbal_gym import GimbalError, OutOfRangeError, ShapeError, UnknownNameError
+from conftest import (
+    OBS_DIM,
+    PRIVILEGED_DIM,
+    TIME,
+    assert_bad_gain_refused,
+    assert_policy_equals_rollout,
+)
+from gimbal_gym import OutOfRangeError, ShapeError, UnknownNameError
 from gimbal_gym.policies import (
     ADRC,
     ADRC_PARAM_NAMES,
@@ -19,33 +26,11 @@ from gimbal_gym.policies import (
     rollout,
 )
 
-OBS_DIM, PRIVILEGED_DIM, TIME = 15, 17, 14
-
-
-def observations_of(run, k):
-    """The privileged observations of every instance at sample k, rebuilt from the true
-    signals (the paper scenarios have no gyro noise; 15-entry policies ignore the rest)."""
-    n = run.num_envs
-    obs = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
-    for axis in range(2):
-        obs[:, 7 * axis] = run.rate_error[k, :, axis]
-        obs[:, 7 * axis + 1] = run.reference[k, :, axis]
-        obs[:, 7 * axis + 2] = run.rate[k, :, axis]
-        obs[:, 7 * axis + 3] = run.torque[k, :, axis]
-        obs[:, 15 + axis] = run.carrier_rate[k, :, axis]
-    obs[:, TIME] = run.time[k]
-    return obs
-
 
 @pytest.mark.parametrize("cls", [ADRC, PIDFF])
 @pytest.mark.parametrize("scenario", ["paper-step-dr", "paper-sine-dr"])
 def test_policies_on_observations_equal_the_rust_rollout(cls, scenario):
-    n = 3
-    run = rollout(cls(), scenario, num_envs=n, seed=11, episode_seconds=0.4)
-    policy = cls(num_envs=n)
-    for k in range(run.steps):
-        obs = observations_of(run, k)
-        np.testing.assert_array_equal(policy(obs), run.action[k], err_msg=f"sample {k}")
+    assert_policy_equals_rollout(cls, scenario, PRIVILEGED_DIM)
 
 
 @pytest.mark.parametrize("cls", [ADRC, PIDFF])
@@ -98,14 +83,7 @@ def test_params_names_defaults_and_overrides():
     ],
 )
 def test_bad_gains_raise_value_error_before_any_step(cls, name, value):
-    with pytest.raises(OutOfRangeError, match=name) as info:
-        cls(**{name: value})
-    assert isinstance(info.value, ValueError) and isinstance(info.value, GimbalError)
-    policy = cls()
-    before = policy.params
-    with pytest.raises(OutOfRangeError, match=name):
-        policy.set_params(**{name: value})
-    assert policy.params == before
+    assert_bad_gain_refused(cls, name, value)
     if name != "u_max":  # a rollout takes the scenario's u_max
         with pytest.raises(OutOfRangeError, match=name):
             rollout(cls(), "paper-step", params={name: np.array([value])}, episode_seconds=0.01)

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import OBS_DIM, TIME, assert_bad_gain_refused, assert_policy_equals_rollout
 from gimbal_gym import GimbalError, OutOfRangeError, ShapeError, UnknownNameError
 from gimbal_gym.policies import (
     PID,
@@ -14,9 +15,6 @@ from gimbal_gym.policies import (
     default_gains,
     rollout,
 )
-
-OBS_DIM = 15
-TIME = 14
 
 
 def rate_error_index(axis):
@@ -134,14 +132,7 @@ def test_params_names_defaults_and_overrides():
     ],
 )
 def test_bad_gains_raise_value_error_before_any_step(cls, name, value):
-    with pytest.raises(OutOfRangeError, match=name) as info:
-        cls(**{name: value})
-    assert isinstance(info.value, ValueError) and isinstance(info.value, GimbalError)
-    policy = cls()
-    before = policy.params
-    with pytest.raises(ValueError, match=name):
-        policy.set_params(**{name: value})
-    assert policy.params == before
+    assert_bad_gain_refused(cls, name, value)
 
 
 def test_unknown_parameter_names():
@@ -255,26 +246,9 @@ def test_bad_observations_change_nothing():
         PPC()(bad)
 
 
-def observations_of(run, env, k):
-    """The observation instance ``env`` saw at sample k, rebuilt from the true signals
-    (no gyro noise in the paper scenarios)."""
-    o = np.zeros(OBS_DIM, dtype=np.float32)
-    for axis in range(2):
-        o[rate_error_index(axis)] = run.rate_error[k, env, axis]
-        o[torque_index(axis)] = run.torque[k, env, axis]
-    o[TIME] = run.time[k, env]
-    return o
-
-
 @pytest.mark.parametrize("policy_class", [PPC, PID])
 def test_policies_on_observations_equal_the_rust_rollout(policy_class):
-    n = 3
-    run = rollout(policy_class(), "paper-step-dr", num_envs=n, seed=11, episode_seconds=0.4)
-    assert run.rate_error.shape == (400, n, 2)
-    policy = policy_class(num_envs=n)
-    for k in range(run.steps):
-        obs = np.stack([observations_of(run, e, k) for e in range(n)])
-        np.testing.assert_array_equal(policy(obs), run.action[k], err_msg=f"sample {k}")
+    assert_policy_equals_rollout(policy_class, "paper-step-dr", OBS_DIM)
 
 
 def test_rollout_per_instance_params_and_thread_count():
