@@ -1,0 +1,117 @@
+"""The benchmark's figures: rliable performance profiles of the score, learning curves,
+and PPO-Lagrangian's episode cost against its limit."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gimbal_gym.cli._common import pyplot
+from gimbal_gym.cli.benchmark.results import run_groups
+
+
+def plot_performance_profile(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """rliable performance profiles of the normalized score, one panel per task: the
+    fraction of runs scoring above tau, with stratified-bootstrap 95 % bands."""
+    from rliable import library as rly
+
+    plt = pyplot()
+    groups = run_groups(rows)
+    tasks = sorted({t for t, _, _ in groups})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        data = {
+            (algo if variant == "plain" else f"{algo} ({variant})"): np.array(
+                [[m["score"]] for m in members]
+            )
+            for (t, algo, variant), members in groups.items()
+            if t == task
+        }
+        all_scores = np.concatenate([v.ravel() for v in data.values()])
+        low = min(0.0, float(np.nanmin(all_scores)))
+        high = max(1.2, float(np.nanmax(all_scores)))
+        taus = np.linspace(low, high, 101)
+        profiles, cis = rly.create_performance_profile(data, taus, reps=500)
+        for i, (name, profile) in enumerate(profiles.items()):
+            ax.plot(taus, profile, label=name, color=f"C{i % 10}")
+            ax.fill_between(taus, cis[name][0], cis[name][1], alpha=0.15, color=f"C{i % 10}")
+        ax.axvline(1.0, color="k", lw=0.8, ls="--")
+        ax.set_title(f"{task}: runs with score > tau (PID = 1, dashed)", fontsize=9)
+        ax.set_xlabel("normalized score tau")
+        ax.set_ylabel("fraction of runs")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_learning_curves(records: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """Episode return against environment steps, median over seeds per configuration."""
+    plt = pyplot()
+    tasks = sorted({r["meta"]["task"] for r in records})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 4), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        configs: dict[str, list[Any]] = {}
+        for r in records:
+            m = r["meta"]
+            if m["task"] == task and r["curve"]:
+                label = m["algo"] if m["variant"] == "plain" else f"{m['algo']} ({m['variant']})"
+                configs.setdefault(label, []).append(np.asarray(r["curve"], dtype=np.float64))
+        for i, (label, curves) in enumerate(sorted(configs.items())):
+            for j, c in enumerate(curves):
+                ax.plot(
+                    c[:, 0],
+                    c[:, 1],
+                    ".-",
+                    ms=2,
+                    lw=0.6,
+                    alpha=0.6,
+                    color=f"C{i % 10}",
+                    label=label if j == 0 else None,
+                )
+        ax.set_title(f"{task}: training episode return (each seed)", fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("episode return")
+        ax.grid(alpha=0.3)
+        if configs:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no training episode finished", ha="center", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_lagrangian(records: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """PPO-Lagrangian: episode cost J_c against its limit, and the multiplier, per seed."""
+    plt = pyplot()
+    lag = [r for r in records if r["meta"]["algo"] == "ppo-lagrangian" and r["lagrangian"]]
+    tasks = sorted({r["meta"]["task"] for r in lag})
+    fig, axes = plt.subplots(
+        2, len(tasks), figsize=(6 * len(tasks), 6), squeeze=False, sharex="col"
+    )
+    for col, task in enumerate(tasks):
+        top, bottom = axes[0][col], axes[1][col]
+        limit = None
+        for i, r in enumerate(x for x in lag if x["meta"]["task"] == task):
+            h = np.asarray(r["lagrangian"], dtype=np.float64)
+            limit = r["meta"]["cost_limit"]
+            top.plot(h[:, 0], h[:, 1], color=f"C{i}", lw=1, label=f"seed {r['meta']['seed']}")
+            bottom.plot(h[:, 0], h[:, 2], color=f"C{i}", lw=1)
+        if limit is not None:
+            top.axhline(limit, color="k", ls="--", lw=1, label=f"limit {limit:g}")
+        top.set_title(f"{task}: PPO-Lagrangian episode cost (breached axis-samples)", fontsize=9)
+        top.set_ylabel("mean episode cost J_c")
+        top.set_yscale("symlog", linthresh=10)
+        top.grid(alpha=0.3)
+        top.legend(fontsize=7)
+        bottom.set_ylabel("Lagrange multiplier")
+        bottom.set_xlabel("environment steps")
+        bottom.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,189 @@
+"""The benchmark's protocol: the algorithm and variant names, the disjoint training,
+validation and evaluation seeds, the hyperparameter file, a run's settings, the evaluation
+of a policy and of the reference controllers, and the normalized score."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gimbal_gym.cli.settings import SettingsError, check_scenario
+
+#: ``--algo`` names and the class each trains.
+ALGOS = ("ppo", "sac", "td3", "recurrent-ppo", "tqc", "crossq", "ppo-lagrangian")
+#: ``--variant`` names: scenario overrides on top of the task.
+VARIANTS: dict[str, dict[str, Any]] = {
+    "plain": {},
+    "residual": {"residual": "pid", "residual_scale": 0.1},
+    "residual-integral": {"residual": "pid", "residual_scale": 0.1, "integral_error": True},
+    "increment": {"action_mode": "increment"},
+}
+#: Instance seeds of training run s: s * TRAIN_SEED_STRIDE + i, i < num_envs <= stride.
+TRAIN_SEED_STRIDE = 2**16
+#: Training seeds s must be below this, so every training instance seed is < 2**31.
+MAX_TRAIN_SEED = 2**15
+#: First instance seed of the validation set (model selection only) and its size (or
+#: the evaluation's, if that is smaller).
+VALIDATION_SEED_BASE = 2**39
+VALIDATION_INSTANCES = 200
+#: First instance seed of the held-out evaluation set.
+EVAL_SEED_BASE = 2**40
+EVAL_INSTANCES = 1000
+HYPERPARAMETERS_PATH = Path(__file__).resolve().parents[2] / "hyperparameters.toml"
+REFERENCES = ("zero", "pid", "adrc", "pid-ff")
+#: Their rows in the tables: the zero action and PID anchor the score, the other tuned
+#: classical controllers are what a learned one has to beat.
+REFERENCE_LABELS = {
+    "zero": "zero action",
+    "pid": "PID (tuned)",
+    "adrc": "ADRC (tuned)",
+    "pid-ff": "PID-FF (tuned)",
+}
+#: The figures each evaluation reports (means over instances and axes).
+FIGURES = ("late_breach_rate", "rmse", "rms_voltage")
+
+
+def training_seeds(seed: int, num_envs: int) -> NDArray[np.uint64]:
+    """Instance seeds of training run ``seed`` (the batch's seed and the algorithm's).
+
+    Raises:
+        SettingsError: ``seed`` outside [0, MAX_TRAIN_SEED) or ``num_envs`` outside
+            [1, TRAIN_SEED_STRIDE]: then the ranges could overlap.
+    """
+    if not 0 <= seed < MAX_TRAIN_SEED:
+        raise SettingsError(f"training seed must be in [0, {MAX_TRAIN_SEED}), got {seed}")
+    if not 1 <= num_envs <= TRAIN_SEED_STRIDE:
+        raise SettingsError(f"num_envs must be in [1, {TRAIN_SEED_STRIDE}], got {num_envs}")
+    first = seed * TRAIN_SEED_STRIDE
+    return np.arange(first, first + num_envs, dtype=np.uint64)
+
+
+def evaluation_seeds(count: int = EVAL_INSTANCES, base: int = EVAL_SEED_BASE) -> NDArray[np.uint64]:
+    """Instance seeds of the held-out evaluation (or, with VALIDATION_SEED_BASE, validation) set."""
+    return np.arange(base, base + count, dtype=np.uint64)
+
+
+def hyperparameters(algo: str, path: Path = HYPERPARAMETERS_PATH) -> dict[str, Any]:
+    """The ``[algo]`` table of the hyperparameter file."""
+    with open(path, "rb") as f:
+        table = tomllib.load(f)
+    if algo not in table:
+        raise SettingsError(f"{path}: no [{algo}] table")
+    return dict(table[algo])
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run."""
+
+    task: str
+    algo: str
+    variant: str
+    seed: int
+    timesteps: int
+    num_envs: int
+    cost_limit: float | None
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}__{self.algo}__{self.variant}__s{self.seed}"
+
+    @property
+    def overrides(self) -> dict[str, Any]:
+        return dict(VARIANTS[self.variant])
+
+    def meta(self) -> dict[str, Any]:
+        """What decides the run's result (a stored run with other meta is redone)."""
+        return {
+            **asdict(self),
+            "hyperparameters": hyperparameters(self.algo),
+            "overrides": self.overrides,
+            "eval_seeds": [EVAL_SEED_BASE, EVAL_INSTANCES],
+            "validation_seeds": [VALIDATION_SEED_BASE, VALIDATION_INSTANCES],
+        }
+
+
+@dataclass
+class BenchmarkConfig:
+    """What ``gimbal-gym benchmark`` does (see the module docs)."""
+
+    tasks: list[str]
+    algos: list[str]
+    variants: list[str]
+    seeds: int
+    timesteps: int
+    out: Path
+    first_seed: int = 0
+    num_envs: int = 16
+    cost_limit: float | None = None
+    eval_instances: int = EVAL_INSTANCES
+    backend: str = "local"
+    ray_address: str | None = None
+    plots: bool = True
+    command: str = "gimbal-gym benchmark"
+
+
+def evaluate_policy(
+    policy: Callable[[NDArray[np.float32]], Any],
+    task: str,
+    overrides: Mapping[str, Any],
+    eval_instances: int,
+) -> dict[str, Any]:
+    """One episode of ``policy`` on each evaluation instance and, in the same batch (the
+    instances are independent), each validation instance: per set, the mean episode
+    return J under the task's reward and the primary figures (means over instances and
+    axes). The validation figures are under ``"validation"``."""
+    from gimbal_gym.agents import python_rollout
+    from gimbal_gym.cli.stats import instance_metrics
+
+    validation = min(VALIDATION_INSTANCES, eval_instances)
+    seeds = np.concatenate(
+        [evaluation_seeds(eval_instances), evaluation_seeds(validation, VALIDATION_SEED_BASE)]
+    )
+    returns = np.zeros(len(seeds))
+    rollout = python_rollout(
+        policy, task, seeds=seeds, num_threads=1, episode_return=returns, **overrides
+    )
+    values = instance_metrics(rollout)
+
+    def figures(rows: slice) -> dict[str, Any]:
+        result: dict[str, Any] = {"J": float(returns[rows].mean()), "instances": len(returns[rows])}
+        for key in FIGURES:
+            result[key] = float(np.mean(values[key][rows]))
+        late = values["late_breach_rate"][rows]
+        result["breach_free_fraction"] = float(np.mean(np.all(late == 0, axis=1)))
+        return result
+
+    return {**figures(slice(0, eval_instances)), "validation": figures(slice(eval_instances, None))}
+
+
+def _reference_policy(name: str, dt: float) -> Callable[[NDArray[np.float32]], Any]:
+    if name == "zero":
+        return lambda obs: np.zeros((len(obs), 2), dtype=np.float32)
+    from gimbal_gym.policies import ADRC, PID, PIDFF
+
+    return {"pid": PID, "adrc": ADRC, "pid-ff": PIDFF}[name](dt=dt)
+
+
+def reference_record(task: str, instances: int) -> dict[str, Any]:
+    """The reference controllers on the task's evaluation and validation instances."""
+    scenario, _ = check_scenario(task, {})
+    record: dict[str, Any] = {"task": task, "scenario_in_effect": scenario}
+    for name in REFERENCES:
+        policy = _reference_policy(name, float(scenario["dt"]))
+        # PID-FF reads the privileged carrier rate; the plants and seeds stay the same.
+        overrides = getattr(policy, "scenario_overrides", {})
+        record[name] = evaluate_policy(policy, task, overrides, instances)
+    return record
+
+
+def normalized_score(j: float, reference: Mapping[str, Any]) -> float:
+    """(J - J_zero) / (J_PID - J_zero)."""
+    zero, pid = reference["zero"]["J"], reference["pid"]["J"]
+    return (j - zero) / (pid - zero)

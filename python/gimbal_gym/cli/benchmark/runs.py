@@ -1,0 +1,215 @@
+"""How ``gimbal-gym benchmark`` runs: every check before any work, the runs not on disk
+yet (here or on Ray), and the result files from every finished run in the directory."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from gimbal_gym import __version__
+from gimbal_gym.cli._common import run_on_ray
+from gimbal_gym.cli.benchmark.plots import (
+    plot_lagrangian,
+    plot_learning_curves,
+    plot_performance_profile,
+)
+from gimbal_gym.cli.benchmark.protocol import (
+    ALGOS,
+    REFERENCES,
+    VARIANTS,
+    BenchmarkConfig,
+    RunSpec,
+    reference_record,
+    training_seeds,
+)
+from gimbal_gym.cli.benchmark.results import result_rows, summary_markdown
+from gimbal_gym.cli.benchmark.training import compute_run
+from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario, write_atomic
+
+
+def _read_json(path: Path, meta: dict[str, Any]) -> dict[str, Any] | None:
+    try:
+        record = json.loads(path.read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("meta") != json.loads(json.dumps(meta)):
+        return None
+    return record
+
+
+def validate(config: BenchmarkConfig) -> list[RunSpec]:
+    """Every check before any training: names, sizes, seeds, tasks, the output directory.
+
+    Raises:
+        SettingsError, UnknownNameError, ScenarioError.
+    """
+    if not config.tasks or not config.algos or not config.variants:
+        raise SettingsError("give at least one --task, --algo and --variant")
+    for algo in config.algos:
+        if algo not in ALGOS:
+            raise SettingsError(f"--algo {algo!r}: choose one of {', '.join(ALGOS)}")
+    for variant in config.variants:
+        if variant not in VARIANTS:
+            raise SettingsError(f"--variant {variant!r}: choose one of {', '.join(VARIANTS)}")
+    if config.seeds < 1 or config.timesteps < 1 or config.eval_instances < 1:
+        raise SettingsError("--seeds, --timesteps and --eval-instances must be >= 1")
+    if "ppo-lagrangian" in config.algos and config.cost_limit is None:
+        raise SettingsError("--algo ppo-lagrangian needs --cost-limit (mean episode cost)")
+    if config.cost_limit is not None and not config.cost_limit >= 0:
+        raise SettingsError(f"--cost-limit must be >= 0, got {config.cost_limit}")
+    if config.backend not in ("local", "ray"):
+        raise SettingsError(f"--backend {config.backend!r}: choose local or ray")
+    training_seeds(config.first_seed + config.seeds - 1, config.num_envs)
+    training_seeds(config.first_seed, config.num_envs)
+    for task in config.tasks:
+        for variant in config.variants:
+            check_scenario(task, VARIANTS[variant])
+    check_output_dir(config.out)
+    return [
+        RunSpec(
+            task,
+            algo,
+            variant,
+            seed,
+            config.timesteps,
+            config.num_envs,
+            config.cost_limit if algo == "ppo-lagrangian" else None,
+        )
+        for task in config.tasks
+        for algo in config.algos
+        for variant in config.variants
+        for seed in range(config.first_seed, config.first_seed + config.seeds)
+    ]
+
+
+def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str, dict[str, Any]]:
+    ref_dir = Path(config.out) / "references"
+    ref_dir.mkdir(exist_ok=True)
+    refs = {}
+    for task in config.tasks:
+        path = ref_dir / f"{task}.json"
+        meta = {
+            "task": task,
+            "instances": config.eval_instances,
+            "references": list(REFERENCES),
+            "gimbal_gym": __version__,
+        }
+        record = _read_json(path, meta)
+        if record is None:
+            log(f"evaluating the references on {task} ({config.eval_instances} instances)")
+            record = {"meta": meta, **reference_record(task, config.eval_instances)}
+            write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
+        refs[task] = record
+    return refs
+
+
+def run(
+    config: BenchmarkConfig,
+    progress: Callable[..., Any] | None = None,
+    log: Callable[[str], Any] = print,
+) -> list[dict[str, Any]]:
+    """Validates, runs what is not on disk yet, aggregates and writes the results; returns
+    the rows of results.csv."""
+    specs = validate(config)
+    out = Path(config.out)
+    runs_dir = out / "runs"
+    runs_dir.mkdir(exist_ok=True)
+    refs = _references(config, log)
+    for path in sorted((out / "references").glob("*.json")):
+        refs.setdefault(path.stem, json.loads(path.read_text("utf-8")))
+    records: dict[str, dict[str, Any]] = {}
+    todo = []
+    for spec in specs:
+        record = _read_json(runs_dir / spec.name / "run.json", spec.meta())
+        if record is None or record["evaluation"]["instances"] != config.eval_instances:
+            todo.append(spec)
+        else:
+            records[spec.name] = record
+    if records:
+        log(f"resuming: {len(records)} of {len(specs)} runs already done in {runs_dir}")
+    bar = progress(total=len(todo), desc="benchmark", unit="run") if progress and todo else None
+
+    def done(spec: RunSpec, record: dict[str, Any]) -> None:
+        records[spec.name] = record
+        if bar is not None:
+            bar.set_postfix_str(spec.name, refresh=False)
+            bar.update(1)
+
+    try:
+        if config.backend == "ray" and todo:
+            run_on_ray(
+                compute_run,
+                todo,
+                config.ray_address,
+                done,
+                os.fspath(runs_dir),
+                config.eval_instances,
+            )
+        else:
+            for spec in todo:
+                if bar is not None:
+                    bar.set_postfix_str(spec.name)
+                done(
+                    spec,
+                    compute_run(
+                        spec,
+                        os.fspath(runs_dir),
+                        config.eval_instances,
+                        show=bar is None and progress is not None,
+                    ),
+                )
+    finally:
+        if bar is not None:
+            bar.close()
+    return write_results(out, refs, stored_runs(runs_dir), config, log)
+
+
+def stored_runs(runs_dir: Path) -> list[dict[str, Any]]:
+    """Every finished run in ``runs_dir`` (a run.json whose meta matches its current
+    settings), in name order: the results cover all of them, so that invocations with
+    different budgets or cost limits per task add to one directory."""
+    records = []
+    for path in sorted(runs_dir.glob("*/run.json")):
+        try:
+            record = json.loads(path.read_text("utf-8"))
+            spec = RunSpec(**{k: record["meta"][k] for k in RunSpec.__dataclass_fields__})
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if path.parent.name == spec.name and _read_json(path, spec.meta()) is not None:
+            records.append(record)
+    return records
+
+
+def write_results(
+    out: Path,
+    refs: Mapping[str, Mapping[str, Any]],
+    records: Sequence[Mapping[str, Any]],
+    config: BenchmarkConfig | None,
+    log: Callable[[str], Any] = print,
+    plots: bool = True,
+) -> list[dict[str, Any]]:
+    """results.csv, results.md and the plots from the references and run records."""
+    rows = result_rows(refs, records)
+    buffer = []
+    columns = list(rows[0]) if rows else []
+    with tempfile.NamedTemporaryFile("w", delete=False, dir=out, suffix=".csv", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+        buffer.append(f.name)
+    os.replace(buffer[0], out / "results.csv")
+    text = summary_markdown(refs, rows, config)
+    write_atomic(out / "results.md", (text + "\n").encode())
+    if plots and (config is None or config.plots) and records:
+        plot_performance_profile(rows, out / "performance_profile.png")
+        plot_learning_curves(records, out / "learning_curves.png")
+        if any(r["meta"]["algo"] == "ppo-lagrangian" for r in records):
+            plot_lagrangian(records, out / "lagrangian_cost.png")
+    log(text)
+    log(f"wrote {out / 'results.md'}, results.csv and the plots")
+    return rows

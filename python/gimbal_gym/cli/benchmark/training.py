@@ -1,0 +1,199 @@
+"""One benchmark run: the model of its algorithm with the hyperparameter file's values,
+its training and evaluation, and its directory moved into place in one rename."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gimbal_gym import __version__
+from gimbal_gym.cli.benchmark.protocol import (
+    ALGOS,
+    RunSpec,
+    evaluate_policy,
+    hyperparameters,
+    training_seeds,
+)
+from gimbal_gym.cli.settings import SettingsError, write_atomic
+
+
+def _policy_kwargs(algo: str, hp: dict[str, Any]) -> dict[str, Any]:
+    kwargs: dict[str, Any] = {"net_arch": list(hp.pop("net_arch"))}
+    if algo == "recurrent-ppo":
+        kwargs["lstm_hidden_size"] = int(hp.pop("lstm_hidden_size"))
+    return kwargs
+
+
+def make_model(spec: RunSpec, env: Any, episode_steps: int) -> Any:
+    """The untrained model of ``spec`` on ``env`` with the hyperparameter file's values."""
+    hp = hyperparameters(spec.algo)
+    # SB3 seeds the VecEnv with the algorithm's seed (instance i: seed + i), so the
+    # algorithm's seed is the first of the run's training instance seeds.
+    seed = int(training_seeds(spec.seed, spec.num_envs)[0])
+    common: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": 0.99}
+    policy_kwargs = _policy_kwargs(spec.algo, hp)
+    if spec.algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    if spec.algo == "ppo-lagrangian":
+        from gimbal_gym.lagrangian import PPOLagrangian
+
+        if spec.cost_limit is None:
+            raise SettingsError("--algo ppo-lagrangian needs --cost-limit")
+        return PPOLagrangian(
+            "MlpPolicy",
+            env,
+            cost_limit=spec.cost_limit,
+            cost_window=episode_steps,
+            policy_kwargs=policy_kwargs,
+            **hp,
+            **common,
+        )
+    if spec.algo == "recurrent-ppo":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO("MlpLstmPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    if spec.algo == "td3":
+        from stable_baselines3 import TD3
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        std = float(hp.pop("action_noise_std"))
+        noise = NormalActionNoise(np.zeros(2), np.full(2, std))
+        return TD3(
+            "MlpPolicy", env, action_noise=noise, policy_kwargs=policy_kwargs, **hp, **common
+        )
+    if spec.algo == "sac":
+        from stable_baselines3 import SAC
+
+        return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    if spec.algo == "tqc":
+        from sb3_contrib import TQC
+
+        policy_kwargs["n_critics"] = int(hp.pop("n_critics"))
+        policy_kwargs["n_quantiles"] = int(hp.pop("n_quantiles"))
+        return TQC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    if spec.algo == "crossq":
+        from sb3_contrib import CrossQ
+
+        return CrossQ("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    raise SettingsError(f"--algo {spec.algo!r}: choose one of {', '.join(ALGOS)}")
+
+
+def train_and_evaluate(
+    spec: RunSpec, out: Path, eval_instances: int, show: bool = False
+) -> dict[str, Any]:
+    """Trains ``spec`` into ``out`` (model.zip, vecnormalize.pkl, train.json,
+    learning_curve.csv/png) and evaluates it; returns the run record. Module-level so that
+    Ray workers import it."""
+    import stable_baselines3
+    import torch
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from gimbal_gym.agents import load_agent
+    from gimbal_gym.cli.train import (
+        MODEL_FILE,
+        NORMALIZATION_FILE,
+        TRAIN_FILE,
+        _progress_callback,
+        _write_curve,
+        file_sha256,
+    )
+    from gimbal_gym.sb3 import GimbalSB3VecEnv
+
+    torch.set_num_threads(1)
+    seeds = training_seeds(spec.seed, spec.num_envs)
+    base = GimbalSB3VecEnv(
+        spec.task, num_envs=spec.num_envs, seed=int(seeds[0]), num_threads=1, **spec.overrides
+    )
+    episode_steps = int(base.batch.episode_steps)
+    env = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False, gamma=0.99)
+    model = make_model(spec, env, episode_steps)
+    callback = _progress_callback(spec.timesteps, show)
+    started, started_cpu = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=spec.timesteps, callback=callback)
+    train_seconds = time.perf_counter() - started
+    # On a shared machine the wall time also counts other processes' turns; the process's
+    # CPU time is the budget that a rerun on one free core would take.
+    train_cpu_seconds = time.process_time() - started_cpu
+    drawn = np.asarray(base.batch.seeds)
+    if not np.array_equal(np.sort(drawn), seeds):
+        raise SettingsError(f"training instances drew seeds {drawn}, not {seeds}")
+    model.save(out / MODEL_FILE)
+    env.save(os.fspath(out / NORMALIZATION_FILE))
+    _write_curve(
+        callback.episodes, out, f"{spec.algo} {spec.variant} on {spec.task}, seed {spec.seed}"
+    )
+    files = {"model": MODEL_FILE, "normalization": NORMALIZATION_FILE}
+    lagrangian = getattr(model, "history", None)
+    record = {
+        "command": f"gimbal-gym benchmark --task {spec.task} --algo {spec.algo} "
+        f"--variant {spec.variant} --seeds 1 --first-seed {spec.seed} --timesteps {spec.timesteps}",
+        "algo": spec.algo,
+        "scenario": spec.task,
+        "overrides": spec.overrides,
+        "timesteps": int(model.num_timesteps),
+        "num_envs": spec.num_envs,
+        "seed": spec.seed,
+        "instance_seeds": [int(seeds[0]), int(seeds[-1])],
+        "hyperparameters": hyperparameters(spec.algo),
+        "cost_limit": spec.cost_limit,
+        "observation_shape": list(env.observation_space.shape or ()),
+        "field_names": list(base.batch.field_names),
+        "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
+        "episodes": len(callback.episodes),
+        "files": files,
+        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
+        "versions": {
+            "gimbal_gym": __version__,
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+            "python": platform.python_version(),
+        },
+        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+    }
+    (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    env.close()
+    started = time.perf_counter()
+    agent = load_agent(out)
+    evaluation = evaluate_policy(agent, spec.task, spec.overrides, eval_instances)
+    validation = evaluation.pop("validation")
+    return {
+        "meta": spec.meta(),
+        "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
+        "eval_seconds": round(time.perf_counter() - started, 1),
+        "timesteps": int(model.num_timesteps),
+        "evaluation": evaluation,
+        "validation": validation,
+        "lagrangian": [list(h) for h in lagrangian] if lagrangian is not None else None,
+        "curve": [list(e) for e in callback.episodes],
+    }
+
+
+def compute_run(
+    spec: RunSpec, runs_dir: str, eval_instances: int, show: bool = False
+) -> dict[str, Any]:
+    """Trains and evaluates ``spec`` in a temporary directory under ``runs_dir`` and moves
+    it into place in one rename, ``run.json`` last inside it."""
+    final = Path(runs_dir) / spec.name
+    tmp = Path(tempfile.mkdtemp(prefix=f".{spec.name}.", dir=runs_dir))
+    try:
+        record = train_and_evaluate(spec, tmp, eval_instances, show)
+        write_atomic(tmp / "run.json", (json.dumps(record, indent=1) + "\n").encode())
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return record
