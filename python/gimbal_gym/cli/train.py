@@ -114,6 +114,24 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return digest.hexdigest()
 
 
+def provenance(out: Path, files: Mapping[str, str]) -> dict[str, Any]:
+    """The end of a train.json: the SHA-256 of each of ``files`` (key to name in ``out``),
+    the package versions and the machine."""
+    import stable_baselines3
+    import torch
+
+    return {
+        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
+        "versions": {
+            "gimbal_gym": __version__,
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+            "python": platform.python_version(),
+        },
+        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+    }
+
+
 def validate(config: TrainConfig) -> dict[str, Any]:
     """Checks everything before training; returns the scenario in effect.
 
@@ -297,8 +315,6 @@ def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = 
         out,
         f"{config.algo.upper()} on {config.scenario}, {config.num_envs} instances",
     )
-    import stable_baselines3
-
     record = {
         "command": config.command,
         "algo": config.algo,
@@ -315,14 +331,7 @@ def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = 
         "final_episode_return_mean": _tail_mean([e[1] for e in callback.episodes]),
         "final_episode_cost_mean": _tail_mean([e[3] for e in callback.episodes]),
         "files": files,
-        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
-        "versions": {
-            "gimbal_gym": __version__,
-            "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__,
-            "python": platform.python_version(),
-        },
-        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+        **provenance(out, files),
     }
     (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     log(

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import shutil
 import tempfile
 import time
@@ -14,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym import __version__
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
     RunSpec,
@@ -94,7 +92,6 @@ def train_and_evaluate(
     """Trains ``spec`` into ``out`` (model.zip, vecnormalize.pkl, train.json,
     learning_curve.csv/png) and evaluates it; returns the run record. Module-level so that
     Ray workers import it."""
-    import stable_baselines3
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -105,7 +102,7 @@ def train_and_evaluate(
         TRAIN_FILE,
         _progress_callback,
         _write_curve,
-        file_sha256,
+        provenance,
     )
     from gimbal_gym.sb3 import GimbalSB3VecEnv
 
@@ -152,14 +149,7 @@ def train_and_evaluate(
         "train_cpu_seconds": round(train_cpu_seconds, 1),
         "episodes": len(callback.episodes),
         "files": files,
-        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
-        "versions": {
-            "gimbal_gym": __version__,
-            "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__,
-            "python": platform.python_version(),
-        },
-        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+        **provenance(out, files),
     }
     (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     env.close()
