@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode
 import gimbal_gym
 from gimbal_gym import GimbalEnv, GimbalVectorEnv, OutOfRangeError
 from gimbal_gym.policies import PID
-from gimbal_gym.scope import _AXES, _ENVELOPE, HEIGHT, WIDTH, Scope
+from gimbal_gym.scope import _AXES, _ENVELOPE, _LABELS, _PANELS, _TEXT, HEIGHT, WIDTH, Scope
 
 FAST = {"episode_seconds": 0.2}
 
@@ -117,6 +117,25 @@ def test_the_picture_shows_the_signals_where_they_are():
         np.array([1e-3]), np.zeros((1, 2)), np.array([0.02]), np.zeros((1, 2)), np.zeros((1, 2))
     )
     assert scope.count[0] == 1
+
+
+def test_each_panel_names_its_signal_over_the_traces():
+    scope = Scope(1, 1e-3, u_max=10.0)
+    for k in range(300):  # every trace at the top of its panel, through the labels
+        scope.record(
+            np.array([(k + 1) * 1e-3]),
+            np.array([[1.0, 1.0]]),
+            np.array([0.02]),
+            np.array([[10.0, 10.0]]),
+            np.array([[1.0, 1.0]]),
+        )
+    frame = scope.frame(0)
+    for (top, _), label in zip(_PANELS, _LABELS, strict=True):
+        box = frame[top + 4 : top + 14, 12 : 12 + 8 * len(label)]
+        # Each glyph has at least 5 of its 15 cells lit, each cell 2x2 pixels.
+        assert colour_mask(box, _TEXT).sum() >= 4 * 5 * len(label.replace(" ", "")), label
+    legend = frame[10:20, 12 + 8 * (len(_LABELS[0]) + 1) : WIDTH // 2]
+    assert colour_mask(legend, _AXES[0]).any() and colour_mask(legend, _AXES[1]).any()
 
 
 @pytest.mark.parametrize("mode", list(AutoresetMode))

@@ -4,7 +4,8 @@
 Top: the rate error e1 of pitch (amber) and yaw (cyan) against the envelope
 +-delta1 h1(t) (green band; an error outside it is a breach). Middle: the voltages u, on
 +-u_max. Bottom: the carrier rate w(t). Time runs left to right, newest sample at the right
-edge once the window is full; the top right corner shows the episode clock in seconds.
+edge once the window is full; each panel's top left corner names it and its unit (the
+top one also the axes' colours), the top right corner shows the episode clock in seconds.
 Each panel's vertical scale is symmetric about zero: the error panel spans 1.2 times the
 larger of the envelope and the error, the carrier panel 1.2 times the largest |w|.
 """
@@ -35,8 +36,28 @@ _AXES = ((255, 176, 40), (70, 200, 255))  # pitch, yaw
 _TEXT = (200, 200, 215)
 _MARGIN = 6
 
-# 3x5 glyphs of the clock readout, one string of five rows per character.
+# 3x5 glyphs of the panel labels and the clock readout, one string of five rows per
+# character.
 _GLYPHS = {
+    "A": "010101111101101",
+    "C": "011100100100011",
+    "D": "110101101101110",
+    "E": "111100110100111",
+    "G": "011100101101011",
+    "H": "101101111101101",
+    "I": "111010010010111",
+    "L": "100100100100111",
+    "O": "010101101101010",
+    "P": "110101110100100",
+    "R": "110101110101101",
+    "S": "011100010001110",
+    "T": "111010010010010",
+    "V": "101101101101010",
+    "W": "101101111111101",
+    "Y": "101101010010010",
+    "/": "001001010100100",
+    "(": "010100100100010",
+    ")": "010001001001010",
     "0": "111101101101111",
     "1": "010110010010111",
     "2": "111001111100111",
@@ -142,6 +163,8 @@ class Scope:
                     _band(image, top, h, columns, bound / span)
                 for axis in (1, 0):  # pitch drawn last, on top
                     _trace(image, top, h, columns, traces[:, axis] / span, _AXES[axis])
+        where, pixels = _labels()
+        image[where] = pixels
         clock = f"{self.time[i, (count - 1) % self.length] if count else 0.0:6.3f} s"
         _text(image, clock, WIDTH - _MARGIN - 4 - len(clock) * 8, _MARGIN + 4)
         return image
@@ -151,7 +174,9 @@ _Image = NDArray[np.uint8]
 _Ints = NDArray[np.int64]
 _HEIGHT_PANEL = (HEIGHT - 4 * _MARGIN) // 3
 _PANELS = [(_MARGIN + k * (_HEIGHT_PANEL + _MARGIN), _HEIGHT_PANEL) for k in range(3)]
+_LABELS = ("RATE ERROR (RAD/S)", "VOLTAGE (V)", "CARRIER RATE (RAD/S)")
 _TEMPLATE: list[NDArray[np.uint8]] = []
+_LABEL_LAYER: list[tuple[NDArray[np.bool_], NDArray[np.uint8]]] = []
 
 
 def _template() -> NDArray[np.uint8]:
@@ -165,6 +190,22 @@ def _template() -> NDArray[np.uint8]:
             panel[h // 4] = panel[h // 2] = panel[3 * h // 4] = _GRID
         _TEMPLATE.append(image)
     return _TEMPLATE[0]
+
+
+def _labels() -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
+    """The panel labels and the axes' colours (drawn once, painted over the traces so that
+    they stay legible): where their pixels are, and the pixels."""
+    if not _LABEL_LAYER:
+        layer = np.zeros((HEIGHT, WIDTH, 3), dtype=np.uint8)
+        for (top, _), label in zip(_PANELS, _LABELS, strict=True):
+            _text(layer, label, 2 * _MARGIN, top + 4)
+        left = 2 * _MARGIN + (len(_LABELS[0]) + 1) * 8
+        for name, colour in zip(("PITCH", "YAW"), _AXES, strict=True):
+            _text(layer, name, left, _MARGIN + 4, colour=colour)
+            left += (len(name) + 1) * 8
+        where = layer.any(axis=2)
+        _LABEL_LAYER.append((where, layer[where]))
+    return _LABEL_LAYER[0]
 
 
 def _peak(values: NDArray[np.float64]) -> float:
@@ -222,12 +263,19 @@ def _band(
     image[lower, drawn] = _ENVELOPE_EDGE
 
 
-def _text(image: _Image, text: str, left: int, top: int, scale: int = 2) -> None:
+def _text(
+    image: _Image,
+    text: str,
+    left: int,
+    top: int,
+    scale: int = 2,
+    colour: tuple[int, int, int] = _TEXT,
+) -> None:
     for k, char in enumerate(text):
         glyph = np.array([int(b) for b in _GLYPHS[char]], dtype=bool).reshape(5, 3)
         glyph = glyph.repeat(scale, axis=0).repeat(scale, axis=1)
         x = left + k * 4 * scale
-        image[top : top + 5 * scale, x : x + 3 * scale][glyph] = _TEXT
+        image[top : top + 5 * scale, x : x + 3 * scale][glyph] = colour
 
 
 class Window:
