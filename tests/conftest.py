@@ -19,6 +19,18 @@ OBS_DIM, PRIVILEGED_DIM, TIME = 15, 17, 14
 """Observation lengths without and with the privileged fields; the index of time."""
 
 
+# Every gyro and amplifier option on at once (each defaults to off).
+SENSORS = {
+    "gyro_omega_n": 800.0,
+    "gyro_zeta": 0.5,
+    "gyro_bias": {"min": -0.02, "max": 0.02},
+    "gyro_quantization": 1e-3,
+    "gyro_delay": 2,
+    "amplifier_dead_zone": 0.2,
+    "amplifier_slew_rate": 5000.0,
+}
+
+
 def bits(*arrays):
     """The dtype, shape and bytes of each array: equal only where the arrays are bit for bit
     equal (so -0.0 != 0.0, and a NaN equals the same NaN)."""

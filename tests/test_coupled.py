@@ -82,6 +82,30 @@ def test_bad_carrier_keys_are_scenario_errors(key, bad):
         GimbalEnv("coupled-step-dr", **{key: bad})
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    case=st.sampled_from(
+        [
+            ("gyro_omega_n", 0.0),
+            ("gyro_omega_n", float("inf")),
+            ("gyro_zeta", -0.5),
+            ("gyro_bias", {"min": 1.0, "max": -1.0}),
+            ("gyro_quantization", -1e-3),
+            ("gyro_delay", -1),
+            ("gyro_delay", 2.5),
+            ("gyro_delay", 10**6),
+            ("amplifier_dead_zone", 10.0),
+            ("amplifier_slew_rate", float("nan")),
+        ]
+    ),
+    scenario=st.sampled_from(["paper-step", "coupled-step-dr"]),
+)
+def test_bad_sensor_and_amplifier_keys_are_scenario_errors(case, scenario):
+    key, bad = case
+    with pytest.raises(ScenarioError, match=key):
+        GimbalEnv(scenario, **{key: bad})
+
+
 def test_gimbal_keys_need_coupling_and_bad_actions_are_refused():
     with pytest.raises(ScenarioError, match="coupling"):
         GimbalEnv("paper-step", elevation=0.5)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
+from conftest import SENSORS
 from gimbal_gym import ENV_ID
 from gimbal_gym.policies import PID, PPC, rollout
 from gimbal_gym.sb3 import GimbalSB3VecEnv
@@ -20,14 +21,16 @@ WATCH = [0, 1, 255, 256, 299]
 SCENARIO = {"scenario": "paper-sine-dr", "episode_seconds": 0.04, "gyro_noise": 0.001}
 
 
-def closed_loop(make_policy, num_envs, threads, seed, mode=AutoresetMode.NEXT_STEP):
+def closed_loop(
+    make_policy, num_envs, threads, seed, mode=AutoresetMode.NEXT_STEP, scenario=SCENARIO
+):
     venv = gym.make_vec(
         ENV_ID,
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
         num_threads=threads,
         autoreset_mode=mode,
-        **SCENARIO,
+        **scenario,
     )
     policy = make_policy()
     obs, _ = venv.reset(seed=seed)
@@ -48,6 +51,15 @@ def test_vector_env_with_python_policies_is_bitwise_identical(make_policy, mode)
             if (n, threads) != (SIZES[0], 1):
                 assert closed_loop(make_policy, n, threads, 5, mode) == reference, (n, threads)
     assert closed_loop(make_policy, SIZES[0], 2, seed=6, mode=mode) != reference
+
+
+@pytest.mark.parametrize("base", ["paper-sine-dr", "coupled-sine-dr"])
+def test_sensor_and_amplifier_options_are_bitwise_identical(base):
+    scenario = {**SCENARIO, **SENSORS, "scenario": base}
+    reference = closed_loop(PID, SIZES[0], 1, seed=5, scenario=scenario)
+    for threads in THREADS[1:]:
+        assert closed_loop(PID, SIZES[1], threads, 5, scenario=scenario) == reference, threads
+    assert closed_loop(PID, SIZES[0], 1, 5) != reference
 
 
 def test_sb3_vec_env_is_bitwise_identical_for_any_threads():

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gimbal_gym
-from conftest import ROOT, bits
+from conftest import ROOT, SENSORS, bits
 from gimbal_gym import (
     ClosedEnvironmentError,
     DTypeError,
@@ -47,6 +47,8 @@ CASES = [
         "paper-sine-dr",
         {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
     ),
+    ("paper-sine-dr", {**STAGGERED, **SENSORS}),
+    ("coupled-sine-dr", {**FAST, **SENSORS, "privileged": True}),
 ]
 
 

@@ -13,7 +13,7 @@ from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
 
-from conftest import bits
+from conftest import SENSORS, bits
 from gimbal_gym import ClosedEnvironmentError, GimbalEnv, NonFiniteError, ResetNeededError
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 
@@ -35,6 +35,7 @@ def test_import_gimbal_gym_does_not_import_torch():
         FAST,
         {**STAGGERED, "privileged": True},
         {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
+        {**STAGGERED, **SENSORS},
     ],
 )
 def test_sb3_check_env_passes_without_warnings(overrides, strict_warnings):

@@ -234,7 +234,7 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     |---|-------|------|--------|
     | 0 | ``rate_error``: e1 = measured x1 - x_d | rad/s | float32 range |
     | 1 | ``reference``: x_d | rad/s | +-reference_amplitude |
-    | 2 | ``rate``: measured x1 (with ``gyro_noise``) | rad/s | float32 range |
+    | 2 | ``rate``: measured x1 (through the ``gyro_*`` options) | rad/s | float32 range |
     | 3 | ``torque``: motor torque x2 | N·m | float32 range |
     | 4 | ``envelope_bound``: delta1 h1(t) | rad/s | [0, delta1 h1(0)] |
     | 5 | ``normalized_error``: e1 / (delta1 h1(t)) | - | float32 range |

@@ -194,7 +194,8 @@ per_axis_signals! {
     rate,
     /// Motor torque x2, N·m.
     torque,
-    /// Applied voltage u, V (the action clipped to [-1, 1] times u_max).
+    /// Applied voltage u, V: the action clipped to [-1, 1] times u_max, through the
+    /// scenario's amplifier (dead zone, slew limit) when it has one.
     voltage,
     /// Normalized action in [-1, 1], as the policy returned it.
     action,
@@ -381,7 +382,7 @@ pub fn rollout(
         seed,
     )?;
     let scenario = env.scenario().clone();
-    let (dt, u_max, obs_dim) = (scenario.dt, scenario.u_max, env.obs_dim());
+    let (dt, obs_dim) = (scenario.dt, env.obs_dim());
     let mut policies = Policies::new(controller, &scenario, num_envs, obs_dim)?;
     let mut trace = Trace::allocate(&options.fields, steps, num_envs, dt)?;
     let (envelope, reference) = (env.envelope(), env.reference());
@@ -422,11 +423,11 @@ pub fn rollout(
             if let Some(slot) = trace.action.get_mut(s) {
                 *slot = a;
             }
-            if let Some(slot) = trace.voltage.get_mut(s) {
-                *slot = a.clamp(-1.0, 1.0) * u_max;
-            }
         }
         env.step(&action)?;
+        if let Some(slots) = trace.voltage.get_mut(row * AXES..(row + num_envs) * AXES) {
+            slots.copy_from_slice(env.voltage());
+        }
         trace.ended[row..row + num_envs].copy_from_slice(env.ended());
         if env.ended().iter().any(|&e| e) {
             policies.reset(env.ended())?;

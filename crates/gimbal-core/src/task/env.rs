@@ -27,7 +27,7 @@
 use crate::control::pid::{PidParams, PidState};
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::{DisjointMut, Parallelism};
-use crate::physics::batch::{Batch, ChunkView, AXES};
+use crate::physics::batch::{filled, Batch, ChunkView, AXES};
 use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
@@ -37,6 +37,7 @@ use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
 use crate::task::reward;
 use crate::task::scenario::{ActionMode, Coupling, Residual, Scenario};
+use crate::task::sensor::{Amplifier, FilterState, Gyro};
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,6 +87,7 @@ const STREAM_DISTURBANCE: u64 = 1;
 const STREAM_NOISE: u64 = 2;
 const STREAM_CARRIER: u64 = 3;
 const STREAM_POSE: u64 = 4;
+const STREAM_GYRO_BIAS: u64 = 5;
 
 /// A batch of task environments.
 #[derive(Debug)]
@@ -108,6 +110,15 @@ pub struct EnvBatch {
     residual_pid: Option<PidParams>,
     pid: Vec<PidState>,
     integral: Vec<f64>,
+    gyro: Gyro,
+    /// This episode's gyro bias per `(env, axis)`, rad/s.
+    gyro_bias: Vec<f64>,
+    gyro_filter: Vec<FilterState>,
+    /// [`Gyro::slots`] delayed measurements per `(env, axis)`.
+    gyro_ring: Vec<f64>,
+    amplifier: Option<Amplifier>,
+    /// The amplifier's last output per `(env, axis)`, V (0 at an episode's start).
+    amplifier_output: Vec<f64>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
     reward: Vec<f64>,
@@ -143,6 +154,7 @@ impl EnvBatch {
         }
         let obs_dim = observation::dim(scenario.privileged, scenario.integral_error);
         let n = AXES * num_envs;
+        let (gyro, amplifier) = (scenario.gyro(), scenario.amplifier());
         let residual_pid = match scenario.residual {
             Residual::None => None,
             Residual::Pid => Some(scenario.residual_controller()),
@@ -166,6 +178,12 @@ impl EnvBatch {
             residual_pid,
             pid: vec![PidState::default(); n],
             integral: vec![0.0; n],
+            gyro_bias: vec![0.0; n],
+            gyro_filter: vec![FilterState::default(); n],
+            gyro_ring: filled(n * gyro.slots(), 0.0)?,
+            gyro,
+            amplifier,
+            amplifier_output: vec![0.0; n],
             obs: vec![0.0; num_envs * obs_dim],
             final_obs: vec![0.0; num_envs * obs_dim],
             reward: vec![0.0; num_envs],
@@ -245,13 +263,26 @@ impl EnvBatch {
                     }
                 }
             };
-            self.applied[i] = normalized;
-            self.voltage[i] = normalized * u_max;
+            match &self.amplifier {
+                Some(amp) if !restart => {
+                    let u = amp.output(normalized * u_max, self.amplifier_output[i]);
+                    self.amplifier_output[i] = u;
+                    self.applied[i] = u * inv_u_max;
+                    self.voltage[i] = u;
+                }
+                _ => {
+                    self.applied[i] = normalized;
+                    self.voltage[i] = normalized * u_max;
+                }
+            }
         }
         let finish = finish!(self);
         let d = self.obs_dim;
         let obs = DisjointMut::new(&mut self.obs);
         let integral = DisjointMut::new(&mut self.integral);
+        let gyro_filter = DisjointMut::new(&mut self.gyro_filter);
+        let gyro_ring = DisjointMut::new(&mut self.gyro_ring);
+        let slots = self.gyro.slots();
         let normalized_error = DisjointMut::new(&mut self.normalized_error);
         let breach = DisjointMut::new(&mut self.breach);
         let reward = DisjointMut::new(&mut self.reward);
@@ -271,6 +302,10 @@ impl EnvBatch {
                 let out = unsafe {
                     StepOutputs {
                         obs: obs.range(d * envs.start..d * envs.end),
+                        gyro: GyroMemory {
+                            filter: gyro_filter.range(axes.clone()),
+                            ring: gyro_ring.range(slots * axes.start..slots * axes.end),
+                        },
                         normalized_error: normalized_error.range(axes.clone()),
                         integral: integral.range(axes.clone()),
                         breach: breach.range(axes),
@@ -347,7 +382,12 @@ impl EnvBatch {
             self.sim.set_axis_disturbance(env, axis, &[component])?;
         }
         self.sim.reset_env(env);
+        for axis in 0..AXES {
+            let u = uniform(seed, &[STREAM_GYRO_BIAS, k, axis as u64]);
+            self.gyro_bias[env * AXES + axis] = self.scenario.gyro_bias.at(u);
+        }
         for i in env * AXES..(env + 1) * AXES {
+            self.amplifier_output[i] = 0.0;
             self.command[i] = 0.0;
             self.applied[i] = 0.0;
             self.pid[i] = PidState::default();
@@ -378,7 +418,11 @@ impl EnvBatch {
         let view = self.sim.view();
         let integral = &mut self.integral[env * AXES..(env + 1) * AXES];
         let o = &mut self.obs[env * d..(env + 1) * d];
-        finish.observe(&view, env, &point, o, integral, false);
+        let mut gyro = GyroMemory {
+            filter: &mut self.gyro_filter,
+            ring: &mut self.gyro_ring,
+        };
+        finish.observe(&view, env, &point, o, integral, &mut gyro, false);
     }
 
     /// Number of instances.
@@ -527,6 +571,8 @@ macro_rules! finish {
             active: &$env.active,
             seeds: &$env.seeds,
             episode: &$env.episode,
+            gyro: &$env.gyro,
+            gyro_bias: &$env.gyro_bias,
         }
     };
 }
@@ -545,11 +591,14 @@ struct Finish<'a> {
     active: &'a [bool],
     seeds: &'a [u64],
     episode: &'a [u64],
+    gyro: &'a Gyro,
+    gyro_bias: &'a [f64],
 }
 
 /// The per-instance outputs of one chunk of instances.
 struct StepOutputs<'a> {
     obs: &'a mut [f32],
+    gyro: GyroMemory<'a>,
     normalized_error: &'a mut [f64],
     integral: &'a mut [f64],
     breach: &'a mut [bool],
@@ -561,10 +610,26 @@ struct StepOutputs<'a> {
     ended: &'a mut [bool],
 }
 
+/// The gyro filter states and delay slots of a range of instances.
+struct GyroMemory<'a> {
+    filter: &'a mut [FilterState],
+    ring: &'a mut [f64],
+}
+
+impl GyroMemory<'_> {
+    /// Those of local axis `local` (`slots` ring entries per axis).
+    fn axis(&mut self, local: usize, slots: usize) -> (&mut FilterState, &mut [f64]) {
+        (
+            &mut self.filter[local],
+            &mut self.ring[local * slots..(local + 1) * slots],
+        )
+    }
+}
+
 impl Finish<'_> {
     /// Fault check, errors, cost, reward, end flags and observation of every instance of
     /// `out` that stepped (the others are restarted afterwards, one by one).
-    fn run(&self, view: &ChunkView<'_>, out: StepOutputs<'_>) {
+    fn run(&self, view: &ChunkView<'_>, mut out: StepOutputs<'_>) {
         let d = out.obs.len() / out.reward.len().max(1);
         // Instances stepped in lock-step share their clock: evaluate the reference and the
         // envelope once per distinct time, not once per instance.
@@ -616,13 +681,16 @@ impl Finish<'_> {
                 &point,
                 &mut out.obs[e * d..(e + 1) * d],
                 integral,
+                &mut out.gyro,
                 true,
             );
         }
     }
 
-    /// What a real controller measures, per the layout of [`crate::task::observation`].
+    /// What a real controller measures, per the layout of [`crate::task::observation`]:
+    /// the rate through the gyro ([`Gyro::measure`]; `gyro` holds the chunk's memory).
     /// `integral` holds ∫e1 dt of both axes; a step (`accumulate`) adds e1 dt first.
+    #[allow(clippy::too_many_arguments)]
     fn observe(
         &self,
         view: &ChunkView<'_>,
@@ -630,6 +698,7 @@ impl Finish<'_> {
         point: &TaskPoint,
         o: &mut [f32],
         integral: &mut [f64],
+        gyro: &mut GyroMemory<'_>,
         accumulate: bool,
     ) {
         let sigma = self.scenario.gyro_noise;
@@ -644,7 +713,11 @@ impl Finish<'_> {
             } else {
                 0.0
             };
-            let rate = view.rate[local] + noise;
+            let (filter, ring) = gyro.axis(local, self.gyro.slots());
+            let offset = self.gyro_bias[i] + noise;
+            let rate = self
+                .gyro
+                .measure(filter, ring, step, view.rate[local], offset);
             let err = rate - x_d;
             o[observation::index(axis, AxisField::RateError)] = err as f32;
             o[observation::index(axis, AxisField::Reference)] = x_d as f32;

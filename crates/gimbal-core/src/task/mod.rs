@@ -1,6 +1,6 @@
 //! The tracking task on top of the physics: scenarios, rate references, the prescribed
-//! performance envelope, rewards and cost, the observation layout and the batched
-//! environment. Nothing here knows about controllers.
+//! performance envelope, rewards and cost, the observation layout, the gyro and amplifier
+//! models and the batched environment. Nothing here knows about controllers.
 
 pub mod env;
 pub mod envelope;
@@ -8,3 +8,4 @@ pub mod observation;
 pub mod reference;
 pub mod reward;
 pub mod scenario;
+pub mod sensor;

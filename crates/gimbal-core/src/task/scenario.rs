@@ -16,6 +16,7 @@ use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
 use crate::task::envelope::Envelope;
 use crate::task::reference::Reference;
+use crate::task::sensor::{self, Amplifier, Gyro, GyroFilter};
 
 /// A value fixed by the scenario, or drawn uniformly per episode, axis and instance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -182,6 +183,23 @@ pub struct Scenario {
     pub privileged: bool,
     /// Standard deviation of white gyro noise on the measured rate, rad/s. Default 0.
     pub gyro_noise: f64,
+    /// Natural frequency ω_n of the gyro's second-order bandwidth, rad/s (> 0).
+    /// Default none: an ideal gyro (see [`crate::task::sensor`]).
+    pub gyro_omega_n: Option<f64>,
+    /// Damping ratio ζ of the gyro's bandwidth (> 0); with `gyro_omega_n` only.
+    /// Default 0.7.
+    pub gyro_zeta: f64,
+    /// Gyro bias added to the measured rate, rad/s, fixed or drawn per episode, axis and
+    /// instance. Default 0.
+    pub gyro_bias: Drawn,
+    /// Quantization step of the measured rate, rad/s (>= 0; 0: none). Default 0.
+    pub gyro_quantization: f64,
+    /// Delay of the measured rate, whole control periods (0 to 1000). Default 0.
+    pub gyro_delay: u32,
+    /// Half-width of the amplifier's dead zone, V, in [0, u_max). Default 0.
+    pub amplifier_dead_zone: f64,
+    /// Largest rate of change of the applied voltage, V/s (> 0). Default none: unlimited.
+    pub amplifier_slew_rate: Option<f64>,
     /// Axis mechanics, `"none"` (two independent axes) or `"gimbal"` (the coupled
     /// two-axis gimbal). Default none.
     pub coupling: Coupling,
@@ -221,7 +239,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 35] = [
+pub const SCENARIO_KEYS: [&str; 42] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -243,6 +261,13 @@ pub const SCENARIO_KEYS: [&str; 35] = [
     "terminate_on_breach",
     "privileged",
     "gyro_noise",
+    "gyro_omega_n",
+    "gyro_zeta",
+    "gyro_bias",
+    "gyro_quantization",
+    "gyro_delay",
+    "amplifier_dead_zone",
+    "amplifier_slew_rate",
     "coupling",
     "carrier_amplitude",
     "carrier_omega",
@@ -258,6 +283,9 @@ pub const SCENARIO_KEYS: [&str; 35] = [
     "pitch",
     "yaw",
 ];
+
+/// Default damping ratio of the gyro's bandwidth filter.
+pub const DEFAULT_GYRO_ZETA: f64 = 0.7;
 
 impl Default for Scenario {
     fn default() -> Self {
@@ -283,6 +311,13 @@ impl Default for Scenario {
             terminate_on_breach: false,
             privileged: false,
             gyro_noise: 0.0,
+            gyro_omega_n: None,
+            gyro_zeta: DEFAULT_GYRO_ZETA,
+            gyro_bias: Drawn::Fixed(0.0),
+            gyro_quantization: 0.0,
+            gyro_delay: 0,
+            amplifier_dead_zone: 0.0,
+            amplifier_slew_rate: None,
             coupling: Coupling::None,
             carrier_amplitude: [Drawn::Fixed(0.0); 3],
             carrier_omega: [Drawn::Fixed(3.0); 3],
@@ -406,6 +441,7 @@ impl Scenario {
             .validate("disturbance_amplitude")?;
         self.disturbance_omega.validate("disturbance_omega")?;
         self.disturbance_phase.validate("disturbance_phase")?;
+        self.validate_sensors()?;
         self.validate_coupling()?;
         self.envelope()
             .validate("1")
@@ -420,6 +456,47 @@ impl Scenario {
             self.plant(axis)?;
         }
         Ok(())
+    }
+
+    fn validate_sensors(&self) -> Result<()> {
+        sensor::validate(
+            self.gyro_omega_n,
+            self.gyro_zeta,
+            self.gyro_quantization,
+            self.gyro_delay,
+            self.amplifier_dead_zone,
+            self.amplifier_slew_rate,
+            self.u_max,
+        )?;
+        self.gyro_bias.validate("gyro_bias")?;
+        if self.gyro_omega_n.is_none() && self.gyro_zeta != DEFAULT_GYRO_ZETA {
+            return Err(GimbalError::Scenario(
+                "gyro_zeta applies to the gyro's bandwidth filter: set gyro_omega_n too".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The gyro model, ideal by default.
+    pub fn gyro(&self) -> Gyro {
+        Gyro {
+            filter: self
+                .gyro_omega_n
+                .map(|w| GyroFilter::new(w, self.gyro_zeta, self.dt)),
+            quantum: self.gyro_quantization,
+            delay: self.gyro_delay as usize,
+        }
+    }
+
+    /// The amplifier model, or `None` for an ideal amplifier (the default).
+    pub fn amplifier(&self) -> Option<Amplifier> {
+        let max_change = self
+            .amplifier_slew_rate
+            .map_or(f64::INFINITY, |s| s * self.dt);
+        (self.amplifier_dead_zone > 0.0 || max_change.is_finite()).then_some(Amplifier {
+            dead_zone: self.amplifier_dead_zone,
+            max_change,
+        })
     }
 
     /// The carrier keys belong to the coupled gimbal and the disturbance keys to the
@@ -598,6 +675,16 @@ mod tests {
             "residual_pid = { kp = -1.0 }",
             "residual_pid = { kp = 0.0, ki = 0.0, kd = 0.0 }",
             "residual_pid = { gain = 1.0 }",
+            "gyro_omega_n = 0",
+            "gyro_zeta = 0.5",
+            "gyro_omega_n = 500\ngyro_zeta = -1",
+            "gyro_bias = { min = 1, max = 0 }",
+            "gyro_quantization = -0.1",
+            "gyro_delay = -1",
+            "gyro_delay = 1.5",
+            "gyro_delay = 1001",
+            "amplifier_dead_zone = 10",
+            "amplifier_slew_rate = 0",
             "this is not toml",
         ] {
             assert!(Scenario::parse(text, &[]).is_err(), "{text} accepted");
@@ -637,6 +724,39 @@ mod tests {
             let err = Scenario::parse(text, &[]).unwrap_err().to_string();
             assert!(err.contains(needle), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn sensor_keys_default_to_ideal_and_parse() {
+        let s = Scenario::default();
+        assert_eq!(
+            s.gyro(),
+            Gyro {
+                filter: None,
+                quantum: 0.0,
+                delay: 0
+            }
+        );
+        assert_eq!(s.amplifier(), None);
+        let text = r#"
+            gyro_omega_n = 600.0
+            gyro_zeta = 0.5
+            gyro_bias = { min = -0.01, max = 0.01 }
+            gyro_quantization = 0.001
+            gyro_delay = 2
+            amplifier_dead_zone = 0.3
+            amplifier_slew_rate = 2000.0
+        "#;
+        let s = Scenario::parse(text, &[]).unwrap();
+        let g = s.gyro();
+        assert_eq!(g.filter, Some(GyroFilter::new(600.0, 0.5, 1e-3)));
+        assert_eq!((g.quantum, g.delay), (0.001, 2));
+        let a = s.amplifier().unwrap();
+        assert_eq!((a.dead_zone, a.max_change), (0.3, 2.0));
+        let err = Scenario::parse("gyro_delay = 2.5", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("gyro_delay"), "{err}");
     }
 
     #[test]
