@@ -85,7 +85,9 @@ fn steps_allocate_nothing() {
         check(count, threads, "EnvBatch::step");
 
         let text = "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\n\
-                    elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05";
+                    elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05\n\
+                    gyro_omega_n = 500.0\ngyro_bias = 0.01\ngyro_quantization = 0.001\n\
+                    gyro_delay = 3\namplifier_dead_zone = 0.2\namplifier_slew_rate = 4000.0";
         let s = Scenario::parse(text, &[]).unwrap();
         let par = Parallelism::new(Some(threads)).unwrap();
         let mut e = EnvBatch::new(s, n, par, AutoresetMode::SameStep, 0).unwrap();
@@ -96,6 +98,10 @@ fn steps_allocate_nothing() {
                 e.step(&a).unwrap();
             }
         });
-        check(count, threads, "coupled EnvBatch::step");
+        check(
+            count,
+            threads,
+            "coupled EnvBatch::step with the gyro and amplifier options",
+        );
     }
 }
