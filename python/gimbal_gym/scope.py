@@ -203,7 +203,7 @@ def _labels() -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
         for name, colour in zip(("PITCH", "YAW"), _AXES, strict=True):
             _text(layer, name, left, _MARGIN + 4, colour=colour)
             left += (len(name) + 1) * 8
-        where = layer.any(axis=2)
+        where = layer.max(axis=2) > 0
         _LABEL_LAYER.append((where, layer[where]))
     return _LABEL_LAYER[0]
 
