@@ -50,12 +50,12 @@ pub enum GimbalError {
     /// A scenario file or override that cannot be used.
     #[error("invalid scenario: {0}")]
     Scenario(String),
-    /// The thread pool could not be built.
+    /// The worker threads could not be started.
     #[error("could not build a thread pool with {threads} threads: {reason}")]
     ThreadPool {
         /// Requested thread count.
         threads: usize,
-        /// What rayon reported.
+        /// Why the operating system could not start the worker threads.
         reason: String,
     },
 }

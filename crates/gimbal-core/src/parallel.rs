@@ -1,19 +1,21 @@
-//! Explicit parallelism: an owned rayon pool of a chosen size, or the sequential path.
+//! Explicit parallelism: an owned worker gang of a chosen size, or the sequential path.
+
+mod gang;
 
 use std::marker::PhantomData;
 use std::ops::Range;
 
-use rayon::{ThreadPool, ThreadPoolBuilder};
-
 use crate::error::{GimbalError, Result};
+use gang::Gang;
 
 /// How a batch runs its per-instance kernels.
 ///
-/// One thread runs on the calling thread with no pool at all; more threads use a pool that
-/// this value owns, so two simulators never contend for rayon's global pool.
+/// One thread runs on the calling thread with no helpers at all; more threads use a gang
+/// of helper threads that this value owns (the calling thread works too), so two
+/// simulators never contend for one pool.
 #[derive(Debug)]
 pub struct Parallelism {
-    pool: Option<ThreadPool>,
+    gang: Option<Gang>,
     threads: usize,
 }
 
@@ -33,16 +35,12 @@ impl Parallelism {
         if threads == 1 {
             return Ok(Self::sequential());
         }
-        let pool = ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("gimbal-{i}"))
-            .build()
-            .map_err(|e| GimbalError::ThreadPool {
-                threads,
-                reason: e.to_string(),
-            })?;
+        let gang = Gang::new(threads).map_err(|e| GimbalError::ThreadPool {
+            threads,
+            reason: e.to_string(),
+        })?;
         Ok(Self {
-            pool: Some(pool),
+            gang: Some(gang),
             threads,
         })
     }
@@ -50,25 +48,27 @@ impl Parallelism {
     /// Runs everything on the calling thread.
     pub fn sequential() -> Self {
         Self {
-            pool: None,
+            gang: None,
             threads: 1,
         }
     }
 
-    /// Number of worker threads (1 for the sequential path).
+    /// Number of worker threads, the calling thread included (1 for the sequential path).
     pub fn threads(&self) -> usize {
         self.threads
     }
 
-    /// Runs `f` inside the pool, or directly when sequential.
-    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        match &self.pool {
-            Some(pool) => pool.install(f),
-            None => f(),
+    /// Runs `f(c)` for every chunk `c` in `0..chunks`, each once, spread over the threads
+    /// (in order on the calling thread when sequential); returns when all are done. A
+    /// panic in `f` reaches the caller.
+    pub fn for_each_chunk(&self, chunks: usize, f: impl Fn(usize) + Sync) {
+        match &self.gang {
+            Some(gang) if chunks > 1 => gang.run(chunks, &f),
+            _ => (0..chunks).for_each(f),
         }
     }
 
-    /// Instances per rayon task for a batch of `n`: a few tasks per thread, and never so
+    /// Instances per chunk for a batch of `n`: a few chunks per thread, and never so
     /// few instances that dispatch dominates.
     pub fn chunk_len(&self, n: usize) -> usize {
         const MIN_CHUNK: usize = 256;
@@ -98,6 +98,11 @@ impl<'a, T> DisjointMut<'a, T> {
         }
     }
 
+    /// Number of elements.
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
     /// The elements in `range`.
     ///
     /// # Safety
@@ -121,14 +126,9 @@ mod tests {
     fn zero_threads_is_an_error_and_one_is_sequential() {
         assert!(Parallelism::new(Some(0)).is_err());
         let p = Parallelism::new(Some(1)).unwrap();
-        assert!(p.pool.is_none());
+        assert!(p.gang.is_none());
         assert_eq!(p.threads(), 1);
-        assert_eq!(
-            Parallelism::new(Some(3))
-                .unwrap()
-                .install(rayon::current_num_threads),
-            3
-        );
+        assert_eq!(Parallelism::new(Some(3)).unwrap().threads(), 3);
     }
 
     #[test]

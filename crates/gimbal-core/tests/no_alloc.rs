@@ -1,8 +1,5 @@
-//! A running step allocates nothing on the sequential path. On the pooled path the only
-//! allocations are rayon's: each `install` pushes one job onto the pool's crossbeam
-//! injector queue, which allocates a new block every 63 pushes, i.e. one small allocation
-//! per ~63 steps (measured: 3-4 in 200 steps on an idle machine, up to 6 under load),
-//! none of it ours.
+//! A running step allocates nothing, on the sequential path and with the worker gang
+//! alike: the gang hands out a step's chunks through a fixed job slot, with no queue.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -38,23 +35,19 @@ fn allocations_during(f: impl FnOnce()) -> usize {
     ALLOCATIONS.load(Ordering::SeqCst) - before
 }
 
-/// 200 steps: none sequentially. With a pool, only rayon's own: its injector allocates one
-/// block per 63 jobs, and under load its worker deques and epoch-based reclamation add a
-/// few more; the allowance (one per 16 steps) is still far below the one-per-step that an
-/// allocation of ours would make.
+/// 200 steps, no allocation at all.
 fn check(count: usize, threads: usize, what: &str) {
-    let allowed = if threads == 1 { 0 } else { 200 / 16 };
     assert!(
-        count <= allowed,
+        count == 0,
         "{what} made {count} allocations in 200 steps with {threads} threads"
     );
 }
 
-// One test function: the counter is global, so concurrent tests would see each other.
-#[test]
-fn steps_allocate_nothing() {
+// One function run as the test binary's `main` (no harness, see Cargo.toml): the counter
+// is global, so concurrent tests or the harness's own threads would show up in it.
+fn main() {
     let n = 3000;
-    for threads in [1, 2] {
+    for threads in [1, 2, 3] {
         let mut b = Batch::new(n, 1e-3, Parallelism::new(Some(threads)).unwrap()).unwrap();
         b.perturb(0.5, 1, &vec![0; n], None).unwrap();
         let ones = vec![1.0; 2 * n];
@@ -103,5 +96,6 @@ fn steps_allocate_nothing() {
             threads,
             "coupled EnvBatch::step with the gyro and amplifier options",
         );
+        println!("no_alloc: {threads} threads: no allocation in 3 x 200 steps");
     }
 }

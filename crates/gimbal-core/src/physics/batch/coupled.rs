@@ -2,10 +2,9 @@
 //! line-of-sight rate each gyro measures, the relative rate the bearing rate θ̇ or ψ̇),
 //! plus the [`GimbalStore`] of angles and carrier motion.
 
-use rayon::prelude::*;
-
 use super::{Batch, ChunkView, AXES};
 use crate::error::{GimbalError, Result};
+use crate::parallel::DisjointMut;
 use crate::physics::coupled::store::{CoupledChunk, CoupledInputs, GimbalStore, BODY_AXES};
 use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
@@ -162,24 +161,30 @@ impl Batch {
                 &mut self.time,
             );
         } else {
-            let (rate, torque, relative_rate, mode, steps, time) = (
-                &mut self.rate,
-                &mut self.torque,
-                &mut self.relative_rate,
-                &mut self.mode,
-                &mut self.steps,
-                &mut self.time,
-            );
-            self.parallelism.install(|| {
-                rate.par_chunks_mut(chunk)
-                    .zip(torque.par_chunks_mut(chunk))
-                    .zip(relative_rate.par_chunks_mut(chunk))
-                    .zip(mode.par_chunks_mut(chunk))
-                    .zip(angle.par_chunks_mut(chunk))
-                    .zip(steps.par_chunks_mut(chunk_envs))
-                    .zip(time.par_chunks_mut(chunk_envs))
-                    .enumerate()
-                    .for_each(|(c, ((((((r, x2), v), m), a), k), t))| run(c, r, x2, v, m, a, k, t));
+            let rate = DisjointMut::new(&mut self.rate);
+            let torque = DisjointMut::new(&mut self.torque);
+            let relative_rate = DisjointMut::new(&mut self.relative_rate);
+            let mode = DisjointMut::new(&mut self.mode);
+            let angle = DisjointMut::new(&mut angle);
+            let steps = DisjointMut::new(&mut self.steps);
+            let time = DisjointMut::new(&mut self.time);
+            let chunks = self.num_envs.div_ceil(chunk_envs);
+            self.parallelism.for_each_chunk(chunks, |c| {
+                let envs = c * chunk_envs..((c + 1) * chunk_envs).min(time.len());
+                let axes = AXES * envs.start..AXES * envs.end;
+                // SAFETY: every chunk index is handed out once, so the ranges are disjoint.
+                unsafe {
+                    run(
+                        c,
+                        rate.range(axes.clone()),
+                        torque.range(axes.clone()),
+                        relative_rate.range(axes.clone()),
+                        mode.range(axes.clone()),
+                        angle.range(axes),
+                        steps.range(envs.clone()),
+                        time.range(envs),
+                    )
+                }
             });
         }
         if let Some(g) = self.gimbal.as_mut() {

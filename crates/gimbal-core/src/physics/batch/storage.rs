@@ -2,11 +2,10 @@
 //! and state (coefficients, rotors, friction modes), the mutable per-chunk slices and
 //! read-only views of a step, and the dispatch of chunks to the worker pool.
 
-use rayon::prelude::*;
-
 use super::kernel::StepKernel;
 use super::{Batch, AXES};
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::parallel::DisjointMut;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::Stribeck;
 use crate::physics::integrator::{AxisModel, AxisState};
@@ -101,32 +100,13 @@ impl Batch {
             kernel.run(0, state.reborrow());
             finish(0, state);
         } else {
-            self.parallelism.install(|| {
-                state
-                    .rate
-                    .par_chunks_mut(chunk)
-                    .zip(state.torque.par_chunks_mut(chunk))
-                    .zip(state.relative_rate.par_chunks_mut(chunk))
-                    .zip(state.mode.par_chunks_mut(chunk))
-                    .zip(state.rotor.par_chunks_mut(chunk * stride))
-                    .zip(state.steps.par_chunks_mut(chunk_envs))
-                    .zip(state.time.par_chunks_mut(chunk_envs))
-                    .enumerate()
-                    .for_each(
-                        |(c, ((((((rate, torque), relative_rate), mode), rotor), steps), time))| {
-                            let mut chunk_state = AxisSlices {
-                                rate,
-                                torque,
-                                relative_rate,
-                                mode,
-                                rotor,
-                                steps,
-                                time,
-                            };
-                            kernel.run(c * chunk, chunk_state.reborrow());
-                            finish(c * chunk_envs, chunk_state);
-                        },
-                    );
+            let chunks = state.rate.len().div_ceil(chunk);
+            let shared = SharedAxisSlices::new(state);
+            self.parallelism.for_each_chunk(chunks, |c| {
+                // SAFETY: every chunk index is handed out once, so the ranges are disjoint.
+                let mut chunk_state = unsafe { shared.chunk(c, chunk_envs, stride) };
+                kernel.run(c * chunk, chunk_state.reborrow());
+                finish(c * chunk_envs, chunk_state);
             });
         }
         Ok(())
@@ -220,6 +200,59 @@ impl AxisSlices<'_> {
             rotor: self.rotor,
             steps: self.steps,
             time: self.time,
+        }
+    }
+}
+
+/// [`AxisSlices`] of the whole batch, from which each worker takes its chunk.
+pub(super) struct SharedAxisSlices<'a> {
+    rate: DisjointMut<'a, f64>,
+    torque: DisjointMut<'a, f64>,
+    relative_rate: DisjointMut<'a, f64>,
+    mode: DisjointMut<'a, i8>,
+    rotor: DisjointMut<'a, [f64; 2]>,
+    steps: DisjointMut<'a, u64>,
+    time: DisjointMut<'a, f64>,
+}
+
+impl<'a> SharedAxisSlices<'a> {
+    pub(super) fn new(s: AxisSlices<'a>) -> Self {
+        Self {
+            rate: DisjointMut::new(s.rate),
+            torque: DisjointMut::new(s.torque),
+            relative_rate: DisjointMut::new(s.relative_rate),
+            mode: DisjointMut::new(s.mode),
+            rotor: DisjointMut::new(s.rotor),
+            steps: DisjointMut::new(s.steps),
+            time: DisjointMut::new(s.time),
+        }
+    }
+
+    /// Chunk `c` of `chunk_envs` instances (the last one may be shorter), with `stride`
+    /// rotors per axis.
+    ///
+    /// # Safety
+    /// A chunk index must not be taken again while its slices are in use.
+    pub(super) unsafe fn chunk(
+        &self,
+        c: usize,
+        chunk_envs: usize,
+        stride: usize,
+    ) -> AxisSlices<'a> {
+        let envs = c * chunk_envs..((c + 1) * chunk_envs).min(self.time.len());
+        let axes = AXES * envs.start..AXES * envs.end;
+        let rotors = stride * axes.start..stride * axes.end;
+        // SAFETY: chunks of distinct indices cover disjoint ranges.
+        unsafe {
+            AxisSlices {
+                rate: self.rate.range(axes.clone()),
+                torque: self.torque.range(axes.clone()),
+                relative_rate: self.relative_rate.range(axes.clone()),
+                mode: self.mode.range(axes),
+                rotor: self.rotor.range(rotors),
+                steps: self.steps.range(envs.clone()),
+                time: self.time.range(envs),
+            }
         }
     }
 }
