@@ -54,6 +54,21 @@ def test_evaluation_set_is_the_protocols():
     assert int(seeds[0]) == EVAL_SEED_BASE
 
 
+def test_confidence_intervals_do_not_depend_on_the_global_random_state():
+    # rliable's bootstrap reads numpy's legacy global generator, hence the legacy calls.
+    pytest.importorskip("rliable")
+    scores = [0.1, 0.5, 0.9, 1.2, 0.3]
+    np.random.seed(1)  # noqa: NPY002
+    first = benchmark.interval_estimates(scores, reps=200)
+    after = np.random.random()  # noqa: NPY002
+    np.random.seed(2)  # noqa: NPY002
+    assert benchmark.interval_estimates(scores, reps=200) == first
+    # The caller's global state is given back.
+    np.random.seed(1)  # noqa: NPY002
+    benchmark.interval_estimates(scores, reps=200)
+    assert np.random.random() == after  # noqa: NPY002
+
+
 def test_bad_settings_fail_before_any_work(tmp_path):
     base = {"tasks": ["paper-step-dr"], "seeds": 1, "timesteps": 10, "out": tmp_path / "b"}
     for bad, match in [

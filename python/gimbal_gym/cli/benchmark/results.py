@@ -91,15 +91,24 @@ def interval_estimates(scores: Sequence[float], reps: int = 2000) -> tuple[float
     from rliable import metrics
 
     data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
-    with warnings.catch_warnings():
-        # rliable 1.2 takes only a RandomState, which its bootstrap library (arch) deprecates.
-        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-        point, interval = rly.get_interval_estimates(
-            data,
-            lambda x: np.array([metrics.aggregate_iqm(x)]),
-            reps=reps,
-            random_state=np.random.RandomState(0),
-        )
+    # rliable 1.2's stratified bootstrap draws its resamples from numpy's global generator
+    # (np.random.choice), whatever random_state it is given: seed that one for the call,
+    # and give the caller's state back.
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(0)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            # rliable 1.2 takes only a RandomState, which its bootstrap library (arch)
+            # deprecates.
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            point, interval = rly.get_interval_estimates(
+                data,
+                lambda x: np.array([metrics.aggregate_iqm(x)]),
+                reps=reps,
+                random_state=np.random.RandomState(0),
+            )
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
     return float(point["x"][0]), float(interval["x"][0][0]), float(interval["x"][1][0])
 
 
