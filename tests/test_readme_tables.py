@@ -22,10 +22,18 @@ def test_readme_tables_are_current() -> None:
 
 def test_render_replaces_only_the_block() -> None:
     text = "before\n<!-- generated:benchmark -->\nstale\n<!-- /generated:benchmark -->\nafter\n"
-    new = readme_tables.render(text)
+    new = readme_tables.render(text, ["benchmark"])
     assert new.startswith("before\n<!-- generated:benchmark -->\n| controller |")
     assert new.endswith("\n<!-- /generated:benchmark -->\nafter\n") and "stale" not in new
-    assert readme_tables.render(new) == new
+    assert readme_tables.render(new, ["benchmark"]) == new
+
+
+def test_throughput_block_has_every_target_with_a_verdict() -> None:
+    text = "a\n<!-- generated:throughput -->\nstale\n<!-- /generated:throughput -->\nb\n"
+    new = readme_tables.render(text, ["throughput"])
+    rows = [line for line in new.splitlines() if line.startswith("| ") and "target" not in line]
+    assert len(rows) == 7 and all(r.endswith(("| met |", "| not met |")) for r in rows)
+    assert "stale" not in new and readme_tables.render(new, ["throughput"]) == new
 
 
 def test_render_names_a_missing_block() -> None:

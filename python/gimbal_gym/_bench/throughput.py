@@ -341,6 +341,8 @@ def run(
     with a label before each configuration.
     """
     out.mkdir(parents=True, exist_ok=True)
+    # Other processes' load shifts every row, the multi-threaded ones most: say what it was.
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     seconds, repeats = (0.02, 2) if quick else (0.3, 5)
     results = []
     for row in selected(only):
@@ -358,7 +360,11 @@ def run(
         writer.writeheader()
         writer.writerows(results)
     header = machine()
-    (out / "results.md").write_text(markdown(results, header, quick))
+    busy = header
+    if load is not None:
+        end = os.getloadavg()[0]
+        busy += f". Load average (1 min) {load:.1f} at the start, {end:.1f} at the end"
+    (out / "results.md").write_text(markdown(results, busy, quick))
     plot(results, out / "throughput.png", header)
     return out / "results.md"
 
