@@ -72,4 +72,7 @@ def test_parameter_names_are_the_policies_params() -> None:
     assert tuple(ADRC().params) == _core.ADRC_PARAM_NAMES
     assert tuple(PIDFF().params) == _core.PID_FF_PARAM_NAMES
     assert len(set(_core.PPC_PARAM_NAMES)) == len(_core.PPC_PARAM_NAMES) == 11
-    assert len(set(_core.PID_PARAM_NAMES)) == len(_core.PID_PARAM_NAMES) == 5
+    assert len(set(_core.PID_PARAM_NAMES)) == len(_core.PID_PARAM_NAMES) == 6
+    # PID-FF takes the PID's gains and limit, not its coupled-gimbal secant correction.
+    assert _core.PID_FF_PARAM_NAMES[:5] == _core.PID_PARAM_NAMES[:5]
+    assert "secant_limit" not in _core.PID_FF_PARAM_NAMES

@@ -241,11 +241,13 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 6 | ``previous_action`` (clipped) | - | [-1, 1] |
 
     then index 14 ``time`` (s since the episode started, in [0, episode_seconds + dt])
-    and, with ``privileged=True``, indices 15 + a ``carrier_rate`` (the true w, rad/s).
+    and, with ``privileged=True``, indices 15 + a ``carrier_rate`` (the true w, rad/s);
+    then ``integral_error`` of both axes (with ``integral_error=True``) and, last, the
+    ``elevation`` angle theta (rad, ``coupling="gimbal"`` only; docs/environment.md).
 
     ## Rewards
 
-    With nu_a = e1_a / (delta1 h1(t)) the true normalized error (no gyro noise), a_a the
+    With nu_a = e1_a / (delta1 h1(t)) the true normalized error (no gyro effects), a_a the
     clipped action and lambda = ``effort_penalty`` (0.01):
 
     - ``reward="envelope"`` (default): mean_a (1 - min(nu_a^2, 1)) - lambda mean_a a_a^2,

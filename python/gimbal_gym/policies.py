@@ -341,7 +341,12 @@ class PID(_Stateful):
         obs_dim: entries per observation; None takes it from the first call.
         detect_episode_starts: reset on observations whose time is 0 (see above).
         **params: kp (V per rad/s), ki (V per rad), kd (V·s per rad/s),
-            derivative_filter (tau, s), u_max (V), replacing the tuned defaults.
+            derivative_filter (tau, s), u_max (V), replacing the tuned defaults, and
+            secant_limit (default 0: off): the coupled gimbal's secant correction of yaw,
+            which multiplies the yaw error by sec(theta) clamped to +-secant_limit (>= 1;
+            theta is the elevation, the last field of the coupled observation). It reads
+            that field whatever the observation is, so use it on coupled scenarios only
+            (:func:`rollout` refuses it on the decoupled ones).
     """
 
     name = "pid"

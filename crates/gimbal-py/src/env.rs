@@ -8,7 +8,6 @@
 
 use gimbal_core::physics::params::ParamScale;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
-use gimbal_core::task::observation;
 use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism, AXES};
 use numpy::ndarray::{Ix1, Ix2};
@@ -323,7 +322,7 @@ impl EnvBatch {
     fn field_names(slf: &Bound<'_, Self>) -> PyResult<Vec<String>> {
         let this = borrow(slf, "EnvBatch.field_names")?;
         let s = this.env.scenario();
-        Ok(observation::field_names(s.privileged, s.integral_error))
+        Ok(s.field_names())
     }
 
     /// The `(low, high)` bounds of one observation, each (obs_dim,) float32: previous

@@ -23,12 +23,20 @@
 //!
 //! The integral uses the current error (backward Euler), so a constant error r from reset
 //! gives u_k = kp r + (k + 1) ki T r while unsaturated.
+//!
+//! * **Secant correction** (coupled gimbal, optional): the yaw gyro sees the azimuth
+//!   motor's rate through cos θ, so the yaw loop's gain falls with the elevation θ. With
+//!   [`PidParams::secant_limit`] L > 0 the yaw tracking error is multiplied by
+//!   sec θ, clamped to [-L, L], before the law above, which schedules all three terms by
+//!   sec θ (the anti-windup still judges the real output). Near θ = ±90° (|cos θ| < 1/L)
+//!   the factor holds at ±L with the sign of cos θ. θ is the observation's last field,
+//!   which the coupled model's observation carries; pitch is unchanged.
 
 use crate::control::stateful::{AxisLaw, StatefulPolicy};
 use crate::error::{GimbalError, Result};
 use crate::named_params::parameter_names;
 use crate::physics::params::PlantParams;
-use crate::task::observation::{index, AxisField};
+use crate::task::observation::{elevation, index, AxisField};
 
 /// PID gains and limits. Plain data: check with [`PidParams::validate`] (building a
 /// [`PidPolicy`] validates). The defaults are [`PidParams::pole_placement`] on the nominal
@@ -47,6 +55,9 @@ pub struct PidParams {
     pub derivative_filter: f64,
     /// Voltage limit u_max, V. Default 10.
     pub u_max: f64,
+    /// Largest secant factor |sec θ| of the yaw correction (>= 1), or 0 for none (coupled
+    /// gimbal only: it reads the elevation field). Default 0.
+    pub secant_limit: f64,
 }
 
 /// Closed-loop pole of the default PID design, rad/s (triple).
@@ -92,6 +103,7 @@ impl PidParams {
             kd: ((3.0 * pole - a1) / g).max(0.0),
             derivative_filter,
             u_max,
+            secant_limit: 0.0,
         }
     }
 }
@@ -104,13 +116,25 @@ parameter_names! {
         kd => "kd",
         derivative_filter => "derivative_filter",
         u_max => "u_max",
+        secant_limit => "secant_limit",
     }
 }
 
 impl PidParams {
     /// Checks that all values are finite, the gains and the filter time constant are
-    /// >= 0, at least one gain is > 0, and u_max > 0.
+    /// >= 0, at least one gain is > 0, u_max > 0 and the secant limit 0 or >= 1.
     pub fn validate(&self) -> Result<()> {
+        if !(self.secant_limit == 0.0 || self.secant_limit >= 1.0)
+            || self.secant_limit.is_infinite()
+        {
+            return Err(GimbalError::OutOfRange {
+                name: "secant_limit".into(),
+                message: format!(
+                    "must be 0 (no secant correction) or a finite factor >= 1, got {}",
+                    self.secant_limit
+                ),
+            });
+        }
         for (name, value) in self.values() {
             let positive = name == "u_max";
             let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
@@ -203,13 +227,25 @@ impl AxisLaw for PidParams {
         self.u_max
     }
 
+    fn reads_elevation(&self) -> bool {
+        self.secant_limit > 0.0
+    }
+
     #[inline(always)]
     fn voltage_of(&self, state: &mut PidState, obs: &[f32], axis: usize, dt: f64) -> f64 {
-        self.voltage(
-            state,
-            -f64::from(obs[index(axis, AxisField::RateError)]),
-            dt,
-        )
+        let mut error = -f64::from(obs[index(axis, AxisField::RateError)]);
+        if axis == 1 && self.secant_limit > 0.0 {
+            error *= self.secant(f64::from(obs[elevation(obs.len())]));
+        }
+        self.voltage(state, error, dt)
+    }
+}
+
+impl PidParams {
+    /// The yaw correction factor sec θ, clamped to ±[`PidParams::secant_limit`] (> 0).
+    #[inline]
+    pub fn secant(&self, theta: f64) -> f64 {
+        (1.0 / theta.cos()).clamp(-self.secant_limit, self.secant_limit)
     }
 }
 
@@ -231,6 +267,7 @@ mod tests {
             kd: 0.01,
             derivative_filter: 0.004,
             u_max: 10.0,
+            secant_limit: 0.0,
         }
     }
 
@@ -265,6 +302,7 @@ mod tests {
             kd: 0.02,
             derivative_filter: 0.0,
             u_max: 10.0,
+            secant_limit: 0.0,
         };
         let mut s = PidState::default();
         assert_eq!(p.voltage(&mut s, 1.0, T), 0.0);
@@ -322,6 +360,48 @@ mod tests {
     }
 
     #[test]
+    fn secant_correction_scales_the_yaw_error_only() {
+        let dim = BASE_DIM + 1; // a coupled observation: the elevation last
+        let p = PidParams {
+            secant_limit: 5.0,
+            ..params()
+        };
+        let act = |p: PidParams, theta: f32| {
+            let mut pol = PidPolicy::new(p, 1, dim).unwrap();
+            let mut obs = vec![0.0f32; dim];
+            obs[index(0, AxisField::RateError)] = -0.1;
+            obs[index(1, AxisField::RateError)] = -0.1;
+            obs[dim - 1] = theta;
+            let mut out = [0.0f64; 2];
+            pol.act(&obs, T, &mut out).unwrap();
+            out
+        };
+        let plain = act(params(), 0.0);
+        // sec 60° = 2: the first sample (P + I, linear in the error) doubles on yaw only.
+        let at60 = act(p, std::f32::consts::FRAC_PI_3);
+        assert_eq!(at60[0], plain[0]);
+        assert!(
+            (at60[1] - 2.0 * plain[1]).abs() < 1e-6 * plain[1],
+            "{at60:?}"
+        );
+        assert_eq!(act(p, 0.0), plain);
+        // Clamped near 90° (sec 89° = 57 > 5), with the sign of cos θ past it.
+        assert!((p.secant(89f64.to_radians()) - 5.0).abs() < 1e-12);
+        assert!((p.secant(91f64.to_radians()) + 5.0).abs() < 1e-12);
+        assert!((p.secant(std::f64::consts::FRAC_PI_2) - 5.0).abs() < 1e-12);
+        assert!((p.secant(120f64.to_radians()) + 2.0).abs() < 1e-12);
+        // Without the correction the last field is not read; with it, it must be finite.
+        let mut pol = PidPolicy::new(p, 1, dim).unwrap();
+        let mut obs = vec![0.0f32; dim];
+        obs[dim - 1] = f32::NAN;
+        let mut out = [0.0f64; 2];
+        assert!(pol.act(&obs, T, &mut out).is_err());
+        assert_eq!(pol.state()[1], PidState::default());
+        let mut plain_pol = PidPolicy::new(params(), 1, dim).unwrap();
+        plain_pol.act(&obs, T, &mut out).unwrap();
+    }
+
+    #[test]
     fn validation() {
         for name in PID_PARAM_NAMES {
             let mut p = PidParams::default();
@@ -343,6 +423,14 @@ mod tests {
         };
         assert!(p.validate().is_err());
         assert!(PidParams::default().set("kf", 1.0).is_err());
+        for bad in [0.5, -1.0, f64::INFINITY] {
+            let p = PidParams {
+                secant_limit: bad,
+                ..PidParams::default()
+            };
+            let err = p.validate().unwrap_err().to_string();
+            assert!(err.contains("secant_limit"), "{err}");
+        }
         PidParams::default().validate().unwrap();
     }
 

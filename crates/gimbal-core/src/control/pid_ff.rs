@@ -106,11 +106,17 @@ impl Nominal {
 impl PidFfParams {
     /// The parameters as `(name, value)` pairs, in [`PID_FF_PARAM_NAMES`] order.
     pub fn values(&self) -> [(&'static str, f64); 7] {
+        // The PID's parameters lead, all but its secant correction (a coupled-gimbal
+        // option PID-FF does not take).
         let pid = self.pid.values();
+        let shared = PID_FF_PARAM_NAMES.len() - 2;
         let own = [self.friction_smoothing, self.friction_anticipation];
-        std::array::from_fn(|i| match pid.get(i) {
-            Some(&pair) => pair,
-            None => (PID_FF_PARAM_NAMES[i], own[i - pid.len()]),
+        std::array::from_fn(|i| {
+            if i < shared {
+                pid[i]
+            } else {
+                (PID_FF_PARAM_NAMES[i], own[i - shared])
+            }
         })
     }
 
@@ -119,6 +125,13 @@ impl PidFfParams {
         match name {
             "friction_smoothing" => self.friction_smoothing = value,
             "friction_anticipation" => self.friction_anticipation = value,
+            _ if !PID_FF_PARAM_NAMES.contains(&name) => {
+                return Err(GimbalError::UnknownName {
+                    kind: "PID-FF parameter".into(),
+                    name: name.into(),
+                    valid: PID_FF_PARAM_NAMES.join(", "),
+                })
+            }
             _ => {
                 return self
                     .pid

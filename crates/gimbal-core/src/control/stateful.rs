@@ -12,7 +12,7 @@ use std::fmt::Debug;
 
 use crate::control::policy::{check_batch_shape, check_io, ActionValue};
 use crate::error::{GimbalError, Result};
-use crate::task::observation::BASE_DIM;
+use crate::task::observation::{elevation, BASE_DIM};
 use crate::AXES;
 
 /// One axis's control law with memory: its parameters are `Self`, its memory
@@ -31,6 +31,12 @@ pub trait AxisLaw: Copy + PartialEq + Debug + Send + Sync {
 
     /// Checks the parameters.
     fn validate(&self) -> Result<()>;
+
+    /// Whether the law also reads the observation's last field, the coupled gimbal's
+    /// elevation (checked finite with [`AxisLaw::READS`]).
+    fn reads_elevation(&self) -> bool {
+        false
+    }
 
     /// Voltage limit u_max, V.
     fn u_max(&self) -> f64;
@@ -128,6 +134,10 @@ impl<L: AxisLaw> StatefulPolicy<L> {
             });
         }
         check_io(obs, out, self.num_envs, self.obs_dim, L::READS)?;
+        if self.params.reads_elevation() {
+            let last = [elevation(self.obs_dim)];
+            check_io(obs, out, self.num_envs, self.obs_dim, &last)?;
+        }
         let inv_u_max = 1.0 / self.params.u_max();
         let rows = obs
             .chunks_exact(self.obs_dim)

@@ -48,7 +48,7 @@ use crate::eval::metrics::{MetricsSpec, Run, RunMetrics};
 use crate::parallel::Parallelism;
 use crate::task::env::{AutoresetMode, EnvBatch};
 use crate::task::reward;
-use crate::task::scenario::Scenario;
+use crate::task::scenario::{Coupling, Scenario};
 use crate::AXES;
 
 /// The policy of a rollout and its parameters: one set for every instance, or one per
@@ -291,6 +291,14 @@ impl Policies {
         }
         let batch = if count == 1 { n } else { 1 };
         let u_max = scenario.u_max;
+        if let Controller::Pid(sets) = controller {
+            if scenario.coupling != Coupling::Gimbal && sets.iter().any(|p| p.secant_limit > 0.0) {
+                return Err(GimbalError::Scenario(
+                    "the PID's secant correction reads the coupled gimbal's elevation: it needs                      coupling = \"gimbal\" (set secant_limit = 0 for the decoupled axes)"
+                        .into(),
+                ));
+            }
+        }
         Ok(match controller {
             Controller::Ppc(sets) => Self::Ppc(
                 sets.iter()

@@ -152,7 +152,7 @@ impl EnvBatch {
         if scenario.coupling == Coupling::Gimbal {
             sim.set_coupling(Some(GimbalInertia::default()))?;
         }
-        let obs_dim = observation::dim(scenario.privileged, scenario.integral_error);
+        let obs_dim = scenario.obs_dim();
         let n = AXES * num_envs;
         let (gyro, amplifier) = (scenario.gyro(), scenario.amplifier());
         let residual_pid = match scenario.residual {
@@ -739,6 +739,9 @@ impl Finish<'_> {
             }
         }
         o[observation::TIME] = point.t as f32;
+        if self.scenario.coupling == Coupling::Gimbal {
+            o[observation::elevation(o.len())] = view.angle[AXES * e] as f32;
+        }
     }
 }
 

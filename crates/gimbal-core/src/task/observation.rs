@@ -15,8 +15,11 @@
 //! | `14` | time since reset t, s |
 //! | `15 + a` | (privileged, optional) carrier rate w of axis `a`, rad/s |
 //! | `D + a` | (`integral_error`, optional) ∫e1 dt of axis `a` since reset, rad |
+//! | last | (coupled gimbal only) elevation angle θ, rad |
 //!
 //! `D` is the length without the integral fields: 15, or 17 with the privileged ones.
+//! The elevation is the encoder angle of the inner gimbal, which a controller needs for
+//! the secant correction of yaw (the yaw gyro sees the azimuth motor through cos θ).
 //! `previous_action` is the agent's command after clipping (in increment mode, the
 //! accumulated command that the increments move).
 //!
@@ -59,15 +62,23 @@ pub const fn index(axis: usize, field: AxisField) -> usize {
     axis * AXIS_FIELDS + field as usize
 }
 
-/// Length of an observation with the given optional fields.
-pub const fn dim(privileged: bool, integral_error: bool) -> usize {
-    BASE_DIM + 2 * privileged as usize + 2 * integral_error as usize
+/// Length of an observation with the given optional fields (`elevation`: the coupled
+/// gimbal's).
+pub const fn dim(privileged: bool, integral_error: bool, elevation: bool) -> usize {
+    BASE_DIM + 2 * privileged as usize + 2 * integral_error as usize + elevation as usize
+}
+
+/// Index of the elevation angle θ in a coupled observation of `obs_dim` entries: the
+/// last.
+#[inline(always)]
+pub const fn elevation(obs_dim: usize) -> usize {
+    obs_dim - 1
 }
 
 /// Index of ∫e1 dt of `axis` in an observation with `integral_error` fields.
 #[inline(always)]
 pub const fn integral_error(axis: usize, privileged: bool) -> usize {
-    dim(privileged, false) + axis
+    dim(privileged, false, false) + axis
 }
 
 /// Index of the privileged carrier rate of `axis`.
@@ -116,7 +127,7 @@ impl AxisField {
 const AXIS_NAMES: [&str; 2] = ["pitch", "yaw"];
 
 /// Field names in index order, for documentation and the Python side.
-pub fn field_names(privileged: bool, integral_error: bool) -> Vec<String> {
+pub fn field_names(privileged: bool, integral_error: bool, elevation: bool) -> Vec<String> {
     let mut names: Vec<String> = AXIS_NAMES
         .iter()
         .flat_map(|a| AxisField::ALL.map(|f| format!("{a}.{}", f.name())))
@@ -127,6 +138,9 @@ pub fn field_names(privileged: bool, integral_error: bool) -> Vec<String> {
     }
     if integral_error {
         names.extend(AXIS_NAMES.iter().map(|a| format!("{a}.integral_error")));
+    }
+    if elevation {
+        names.push("elevation".into());
     }
     names
 }
@@ -168,7 +182,7 @@ mod tests {
 
     #[test]
     fn indices_match_names() {
-        let names = field_names(true, false);
+        let names = field_names(true, false, false);
         assert_eq!(names.len(), PRIVILEGED_DIM);
         assert_eq!(names[index(1, AxisField::Torque)], "yaw.torque");
         assert_eq!(
@@ -177,11 +191,18 @@ mod tests {
         );
         assert_eq!(names[TIME], "time");
         assert_eq!(names[carrier_rate(1)], "yaw.carrier_rate");
-        assert_eq!(field_names(false, false).len(), BASE_DIM);
+        assert_eq!(field_names(false, false, false).len(), BASE_DIM);
         for privileged in [false, true] {
-            let names = field_names(privileged, true);
-            assert_eq!(names.len(), dim(privileged, true));
+            let names = field_names(privileged, true, false);
+            assert_eq!(names.len(), dim(privileged, true, false));
             assert_eq!(names[integral_error(1, privileged)], "yaw.integral_error");
+            for integral in [false, true] {
+                let names = field_names(privileged, integral, true);
+                let d = dim(privileged, integral, true);
+                assert_eq!(names.len(), d);
+                assert_eq!(names[elevation(d)], "elevation");
+                assert_eq!(d, dim(privileged, integral, false) + 1);
+            }
         }
     }
 

@@ -15,6 +15,7 @@ use crate::error::{GimbalError, Result};
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
 use crate::task::envelope::Envelope;
+use crate::task::observation;
 use crate::task::reference::Reference;
 use crate::task::sensor::{self, Amplifier, Gyro, GyroFilter};
 
@@ -564,6 +565,7 @@ impl Scenario {
             kd: g.kd,
             derivative_filter: g.derivative_filter,
             u_max: self.u_max,
+            secant_limit: 0.0,
         }
     }
 
@@ -579,6 +581,24 @@ impl Scenario {
                 phase: self.reference_phase,
             },
         }
+    }
+
+    /// Length of the observation (see [`crate::task::observation`]).
+    pub fn obs_dim(&self) -> usize {
+        observation::dim(
+            self.privileged,
+            self.integral_error,
+            self.coupling == Coupling::Gimbal,
+        )
+    }
+
+    /// The observation's field names, in index order.
+    pub fn field_names(&self) -> Vec<String> {
+        observation::field_names(
+            self.privileged,
+            self.integral_error,
+            self.coupling == Coupling::Gimbal,
+        )
     }
 
     /// Control periods per episode: `episode_seconds / dt`, rounded.

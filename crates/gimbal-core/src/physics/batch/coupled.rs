@@ -145,6 +145,7 @@ impl Batch {
                 rate,
                 torque,
                 relative_rate,
+                angle,
                 time,
                 steps,
             });

@@ -81,6 +81,7 @@ impl Batch {
                 rate,
                 torque,
                 relative_rate,
+                angle: &[],
                 time,
                 steps,
             });
@@ -119,6 +120,7 @@ impl Batch {
             rate: &self.rate,
             torque: &self.torque,
             relative_rate: &self.relative_rate,
+            angle: self.gimbal.as_ref().map_or(&[], |g| g.angle()),
             time: &self.time,
             steps: &self.steps,
         }
@@ -268,6 +270,8 @@ pub(crate) struct ChunkView<'a> {
     pub torque: &'a [f64],
     /// Relative rate v = x1 + w, rad/s.
     pub relative_rate: &'a [f64],
+    /// The coupled gimbal's `[θ, ψ]` per instance, rad (empty for the decoupled axes).
+    pub angle: &'a [f64],
     /// Episode clocks, s.
     pub time: &'a [f64],
     /// Control periods since reset.
