@@ -62,7 +62,8 @@ def add_run_arguments(
             default=[],
             required=True,
             metavar="POLICY",
-            help="ppc, pid, adrc, pid-ff or sb3:PATH (a `gimbal-gym train` directory or model "
+            help="ppc, pid, adrc, pid-ff (NAME:KEY=VALUE,... replaces parameters, e.g. "
+            "pid:secant_limit=6) or sb3:PATH (a `gimbal-gym train` directory or model "
             ".zip); repeat. Agent files (model.zip, vecnormalize.pkl) are pickles: loading one "
             "runs its code, so load only agents you trust",
         )

@@ -2,7 +2,9 @@
 
 A policy is named ``ppc``, ``pid``, ``adrc``, ``pid-ff`` (the tuned reference policies of
 ``default_gains.toml``, run entirely in Rust by :func:`gimbal_gym.policies.rollout`; pid-ff
-reads the privileged carrier rate, which its rollout turns on) or
+reads the privileged carrier rate, which its rollout turns on), optionally with parameters
+replacing the tuned ones, ``NAME:KEY=VALUE,...`` (e.g. ``pid:secant_limit=6``, PID with the
+coupled gimbal's secant correction), or
 ``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``, run batched from
 Python by :func:`gimbal_gym.agents.python_rollout`).
 
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gimbal_gym._core import GimbalError
 from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
 from gimbal_gym.agents import python_rollout as _python_rollout
 from gimbal_gym.cli.settings import SettingsError
@@ -53,6 +56,7 @@ class PolicySpec:
         identity: what decides its actions, for result metadata: the gains of a
             reference policy, the SHA-256 of an agent's model and normalization files.
         files: the agent's bytes (sb3 only), so that workers need no file access.
+        params: the parameters given after ``NAME:`` (reference policies only).
     """
 
     text: str
@@ -60,6 +64,7 @@ class PolicySpec:
     label: str
     identity: dict[str, Any]
     files: AgentFiles | None = None
+    params: dict[str, float] = field(default_factory=dict)
     _agent: Agent | None = field(default=None, repr=False, compare=False)
 
     def agent(self) -> Agent:
@@ -87,9 +92,19 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
     """
     name = text.strip()
     lower = name.lower()
-    if lower in POLICIES:
-        cls = POLICIES[lower]
-        return PolicySpec(name, lower, cls.label, {"kind": lower, "params": cls().params})
+    kind, colon, assignments = lower.partition(":")
+    if kind in POLICIES:
+        cls = POLICIES[kind]
+        params = _policy_params(text, assignments) if colon else {}
+        try:
+            policy = cls(**params)
+        except GimbalError as e:  # OutOfRangeError, UnknownNameError
+            raise SettingsError(f"--policy {text!r}: {e}") from e
+        label = cls.label
+        if params:
+            label += " (" + ", ".join(f"{k}={v:g}" for k, v in params.items()) + ")"
+        identity = {"kind": kind, "params": policy.params}
+        return PolicySpec(name, kind, label, identity, params=params)
     if lower.startswith("sb3:"):
         path = name[4:]
         if not path:
@@ -111,6 +126,23 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
         f"--policy {text!r}: expected {_NAMES} or sb3:PATH (a directory written by "
         "`gimbal-gym train` or a model .zip)"
     )
+
+
+def _policy_params(text: str, assignments: str) -> dict[str, float]:
+    """``KEY=VALUE,...`` of a reference policy's name, as floats."""
+    params = {}
+    for item in assignments.split(","):
+        key, eq, value = item.partition("=")
+        try:
+            if not (eq and key.strip()):
+                raise ValueError
+            params[key.strip()] = float(value)
+        except ValueError:
+            raise SettingsError(
+                f"--policy {text!r}: parameters are NAME:KEY=VALUE,... with numeric values "
+                f"(e.g. pid:secant_limit=6), got {item!r}"
+            ) from None
+    return params
 
 
 def parse_policies(
@@ -159,7 +191,7 @@ def run_policy(
             **overrides,
         )
     return rollout(
-        POLICIES[spec.kind](),
+        POLICIES[spec.kind](**spec.params),
         scenario,
         num_envs=len(seeds),
         seeds=seeds,

@@ -4,11 +4,12 @@ per cell, resumable, locally or as Ray tasks.
     gimbal-gym sweep --scenario paper-step-dr --policy ppc --policy pid \\
         --grid perturbation=0,0.1,0.2,0.3,0.4,0.5 --grid disturbance_omega=1,3,10,30 \\
         [--num-envs 1000] [--episodes 1] [--seed 0] [--set KEY=VALUE ...] \\
-        --out DIR [--backend local|ray] [--ray-address ADDRESS]
+        [--axis both|pitch|yaw] --out DIR [--backend local|ray] [--ray-address ADDRESS]
 
 A *cell* is one point of the grid (the Cartesian product of the ``--grid`` values, applied
 as scenario overrides on top of ``--set``) and one policy. Each cell runs
-``num_envs x episodes`` instances in the Rust batch, seeded as in
+``num_envs x episodes`` instances in the Rust batch (the statistics pool both axes, or
+take the one ``--axis`` names), seeded as in
 :mod:`gimbal_gym.cli.comparison` (the same seeds in every cell: every policy and every grid
 point faces the same underlying draws, common random numbers), and reduces every metric of
 :data:`gimbal_gym.cli.stats.METRICS` to n, mean, std, worst, 95 % CI and NaN share.
@@ -79,6 +80,7 @@ from gimbal_gym.envs import load_scenario
 
 __all__ = [
     "BACKENDS",
+    "SWEEP_AXES",
     "CellTask",
     "SweepConfig",
     "add_sweep",
@@ -88,6 +90,8 @@ __all__ = [
 ]
 
 BACKENDS = ("local", "ray")
+#: ``--axis`` choices; the metric columns are (pitch, yaw).
+SWEEP_AXES = ("both", "pitch", "yaw")
 #: Metrics of summary.md and sweep.png unless --plot-metric says otherwise.
 PLOT_METRICS = ("late_breach_rate", "rmse", "rms_voltage")
 RESULT_FILES = ("results.csv", "results.parquet", "summary.md", "sweep.png")
@@ -113,6 +117,8 @@ class SweepConfig:
     plot_metrics: tuple[str, ...] = PLOT_METRICS
     plots: bool = True
     command: str = "gimbal-gym sweep"
+    #: Which axis the statistics describe: "both" (pooled), "pitch" or "yaw".
+    axis: str = "both"
 
 
 @dataclass
@@ -183,6 +189,8 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         raise SettingsError("--num-envs and --episodes must be >= 1")
     if config.seed < 0:
         raise SettingsError(f"--seed must be >= 0, got {config.seed}")
+    if config.axis not in SWEEP_AXES:
+        raise SettingsError(f"--axis {config.axis!r}: choose one of {', '.join(SWEEP_AXES)}")
     if config.backend not in BACKENDS:
         raise SettingsError(f"--backend {config.backend!r}: choose one of {', '.join(BACKENDS)}")
     if not config.grid or any(not v for v in config.grid.values()):
@@ -225,6 +233,8 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         "episodes": config.episodes,
         "gimbal_gym": __version__,
     }
+    if config.axis != "both":  # pooled cells keep the settings (and names) they had
+        base["axis"] = config.axis
     threads = config.num_threads if config.backend == "local" else config.num_threads or 1
     tasks = [
         CellTask(
@@ -256,6 +266,9 @@ def compute_cell(task: CellTask) -> dict[str, Any]:
             episodes=meta["episodes"],
             num_threads=task.num_threads,
         )
+    if "axis" in meta:
+        column = SWEEP_AXES.index(meta["axis"]) - 1
+        values = {key: v[:, column] for key, v in values.items()}
     rows = [{"metric": m.key, **describe(values[m.key], m.worst)} for m in METRICS]
     return {"meta": meta, "label": task.policy.label, "rows": rows}
 
@@ -424,9 +437,12 @@ def summary_markdown(
     lines = [
         f"Sweep of `{config.scenario}`"
         + (f" with `{json.dumps(config.overrides)}`" if config.overrides else "")
-        + f" over {' x '.join(f'{k} in {config.grid[k]}' for k in keys)}: {n} instances x 2 "
-        f"axes per cell (seeds {config.seed} to {config.seed + n - 1}, the same in every "
-        "cell). Cells: mean over instances and axes (sd in the CSV).",
+        + f" over {' x '.join(f'{k} in {config.grid[k]}' for k in keys)}: {n} instances x "
+        + ("2 axes" if config.axis == "both" else f"the {config.axis} axis")
+        + f" per cell (seeds {config.seed} to {config.seed + n - 1}, the same in every "
+        "cell). Cells: mean over instances"
+        + (" and axes" if config.axis == "both" else "")
+        + " (sd in the CSV).",
         "",
     ]
     metrics = {m.key: m for m in METRICS}
@@ -577,6 +593,12 @@ def add_sweep(subparsers: Any) -> None:
         help="a scenario key and its values (repeatable: the grid is the product)",
     )
     p.add_argument("--episodes", type=positive_int, default=1, help="batches per cell")
+    p.add_argument(
+        "--axis",
+        choices=SWEEP_AXES,
+        default="both",
+        help="the statistics of both axes pooled (default), or of pitch or yaw alone",
+    )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="where cells run")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
     p.add_argument(
@@ -606,6 +628,7 @@ def add_sweep(subparsers: Any) -> None:
             plot_metrics=tuple(args.plot_metrics or PLOT_METRICS),
             plots=not args.no_plots,
             command="gimbal-gym " + shlex.join(args.argv),
+            axis=args.axis,
         )
         run(config, progress=progress_bar(not args.no_progress))
         return 0
