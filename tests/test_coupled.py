@@ -8,7 +8,10 @@ from hypothesis import strategies as st
 
 import gimbal_gym  # noqa: F401  (registers the environment)
 from gimbal_gym import GimbalEnv, NonFiniteError, ScenarioError
+from gimbal_gym.cli.comparison import parse_policy
 from gimbal_gym.cli.main import main
+from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.policies import PID, rollout
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 
 SCENARIOS = ["coupled-step-dr", "coupled-sine-dr"]
@@ -129,3 +132,81 @@ def test_evaluate_and_sweep_run_coupled_scenarios(tmp_path, command):
         argv += ["--grid", "elevation=0,1.2", "--no-plots"]
     assert main(argv) == 0
     assert any(out.iterdir())
+
+
+def test_the_coupled_observation_ends_with_the_elevation():
+    env = GimbalEnv("coupled-step-dr", **FAST)
+    obs, _ = env.reset(seed=2)
+    assert env.field_names[-1] == "elevation" and obs.shape == (16,)
+    assert env.observation_space.shape == (16,)
+    assert -0.5 <= obs[-1] <= -0.2  # the scenario's starting elevation range
+    assert GimbalEnv("paper-step-dr").observation_space.shape == (15,)
+    with_all = GimbalEnv("coupled-step-dr", privileged=True, integral_error=True)
+    assert with_all.field_names[-1] == "elevation" and len(with_all.field_names) == 20
+
+
+def test_pid_secant_from_python_equals_its_rust_rollout():
+    """PID(secant_limit) acting on the vector env's observations (which end with the
+    elevation it reads) drives the plant exactly as its Rust rollout does."""
+    n, steps = 3, 120
+    pid = PID(secant_limit=6.0)
+    run = rollout(pid, "coupled-sine-dr", num_envs=n, seed=4, elevation=1.2, **FAST)
+    venv = gym.make_vec(
+        "gimbal_gym/Gimbal-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        scenario="coupled-sine-dr",
+        elevation=1.2,
+        **FAST,
+    )
+    obs, _ = venv.reset(seed=4)
+    policy = PID(secant_limit=6.0)
+    for k in range(min(steps, run.rate.shape[0])):
+        assert np.array_equal(venv.unwrapped.sim.rate, run.rate[k]), k
+        obs, *_ = venv.step(policy(obs))
+    # And the correction acts: the plain PID drives the yaw axis differently.
+    plain = rollout(PID(), "coupled-sine-dr", num_envs=n, seed=4, elevation=1.2, **FAST)
+    assert not np.array_equal(plain.rate[:, :, 1], run.rate[:, :, 1])
+    assert np.array_equal(plain.rate[0], run.rate[0])
+
+
+def test_secant_correction_is_refused_on_the_decoupled_model():
+    with pytest.raises(ScenarioError, match="coupling"):
+        rollout(PID(secant_limit=4.0), "paper-step", num_envs=1, **FAST)
+    with pytest.raises(ValueError, match="secant_limit"):
+        PID(secant_limit=0.5)
+
+
+def test_policies_on_the_command_line_take_parameters():
+    spec = parse_policy("pid:secant_limit=6")
+    assert spec.kind == "pid" and spec.params == {"secant_limit": 6.0}
+    assert spec.label == "PID (secant_limit=6)"
+    assert spec.identity["params"]["secant_limit"] == 6.0
+    assert parse_policy("pid").identity["params"]["secant_limit"] == 0.0
+    for bad, needle in [
+        ("pid:secant_limit", "KEY=VALUE"),
+        ("pid:secant_limit=fast", "KEY=VALUE"),
+        ("pid:gain=1", "gain"),
+        ("pid:secant_limit=0.5", "secant_limit"),
+    ]:
+        with pytest.raises(SettingsError, match=needle):
+            parse_policy(bad)
+
+
+def test_sweep_describes_one_axis(tmp_path):
+    def sweep(out, axis):
+        argv = ["sweep", "--scenario", "coupled-sine-dr", "--policy", "pid:secant_limit=6"]
+        argv += ["--grid", "elevation=1.2", "--set", "episode_seconds=0.2", "--num-envs", "3"]
+        argv += ["--out", str(out), "--no-progress", "--no-plots", "--axis", axis]
+        assert main(argv) == 0
+        rows = (out / "results.csv").read_text().splitlines()
+        header = rows[0].split(",")
+        rmse = next(r.split(",") for r in rows if ",rmse," in r)
+        return float(rmse[header.index("mean")]), int(rmse[header.index("n")])
+
+    both, n_both = sweep(tmp_path / "both", "both")
+    pitch, n_pitch = sweep(tmp_path / "pitch", "pitch")
+    yaw, n_yaw = sweep(tmp_path / "yaw", "yaw")
+    assert (n_both, n_pitch, n_yaw) == (6, 3, 3)
+    assert both == pytest.approx((pitch + yaw) / 2, rel=1e-12)
+    assert pitch != yaw
