@@ -124,7 +124,7 @@ def test_gimbal_keys_need_coupling_and_bad_actions_are_refused():
 
 
 @pytest.mark.parametrize("command", ["evaluate", "sweep"])
-def test_evaluate_and_sweep_run_coupled_scenarios(tmp_path, command):
+def test_evaluate_and_sweep_run_coupled_scenarios(tmp_path, command, strict_warnings):
     out = tmp_path / command
     argv = [command, "--scenario", "coupled-sine-dr", "--policy", "pid", "--policy", "ppc"]
     argv += ["--set", "episode_seconds=0.3", "--num-envs", "2", "--out", str(out), "--no-progress"]

@@ -286,7 +286,8 @@ def plot_rate_error(results: Sequence[PolicyResult], config: EvaluateConfig, pat
     left.set_ylabel("rate error e1 (rad/s)")
     left.set_title(f"transient, t < {TRANSIENT_SECONDS} s", fontsize=9)
     right.set_title("after the transient (median, 5-95 % band)", fontsize=9)
-    right.legend(fontsize=7, loc="upper right")
+    # An episode shorter than the transient has no right panel: the legend goes left.
+    (right if right.get_visible() else left).legend(fontsize=7, loc="upper right")
     fig.suptitle(
         f"{config.scenario}: {config.num_envs} instances x 2 axes, same plants for every policy",
         fontsize=10,
