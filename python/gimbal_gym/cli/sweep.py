@@ -373,6 +373,7 @@ def _manifest(config: SweepConfig, specs: Sequence[PolicySpec]) -> dict[str, Any
         "scenario": config.scenario,
         "overrides": config.overrides,
         "grid": config.grid,
+        "axis": config.axis,
         "policies": [{"policy": s.text, "label": s.label, **s.identity} for s in specs],
         "num_envs": config.num_envs,
         "episodes": config.episodes,
@@ -503,7 +504,10 @@ def plot_sweep(
                     color=f"C{i}",
                     label=label,
                 )
-            ax.set_xticks(np.arange(len(xs)), [str(x) for x in xs])
+            ticks = [str(x) for x in xs]
+            # Long values (e.g. angles in rad) would run into each other level.
+            slant = 30 if max(map(len, ticks)) * len(ticks) > 40 else 0
+            ax.set_xticks(np.arange(len(xs)), ticks, rotation=slant, fontsize=7)
             ax.set_xlabel(keys[0])
             ax.set_title(f"{m.heading} ({m.unit})", fontsize=9)
             ax.grid(alpha=0.3)
@@ -562,7 +566,8 @@ def plot_sweep(
         if len(keys) > 2:
             fig.text(0.01, 0.005, f"mean over {', '.join(keys[2:])}", fontsize=7)
     n = config.num_envs * config.episodes
-    fig.suptitle(f"{config.scenario} sweep: {n} instances x 2 axes per cell", fontsize=10)
+    axes_text = "2 axes" if config.axis == "both" else f"the {config.axis} axis"
+    fig.suptitle(f"{config.scenario} sweep: {n} instances x {axes_text} per cell", fontsize=10)
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
