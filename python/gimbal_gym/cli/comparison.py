@@ -96,8 +96,9 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
     if kind in POLICIES:
         cls = POLICIES[kind]
         params = _policy_params(text, assignments) if colon else {}
+        policy = cls()
         try:
-            policy = cls(**params)
+            policy.set_params(**params)
         except GimbalError as e:  # OutOfRangeError, UnknownNameError
             raise SettingsError(f"--policy {text!r}: {e}") from e
         label = cls.label
@@ -190,8 +191,10 @@ def run_policy(
             label=spec.label,
             **overrides,
         )
+    policy = POLICIES[spec.kind]()
+    policy.set_params(**spec.params)
     return rollout(
-        POLICIES[spec.kind](**spec.params),
+        policy,
         scenario,
         num_envs=len(seeds),
         seeds=seeds,
