@@ -15,9 +15,10 @@
 //!    `residual_pid` controller's output on the rate error of the observation the agent
 //!    acted on, the same law and state as [`crate::pid::PidPolicy`], reset with the episode.
 //!
-//! The voltage is that times u_max. The effort penalty of the reward is on the normalized
-//! voltage, so returns stay comparable across these options; the observation's
-//! `previous_action` is c.
+//! The voltage is that times u_max, through the scenario's amplifier (dead zone and slew
+//! limit, [`crate::task::sensor`]; ideal by default). The effort penalty of the reward is
+//! on the normalized applied voltage, so returns stay comparable across these options;
+//! the observation's `previous_action` is c.
 //!
 //! Randomness is counter-based: everything an episode draws is keyed by the instance's
 //! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
