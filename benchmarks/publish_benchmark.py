@@ -1,0 +1,58 @@
+"""Copies a finished ``gimbal-gym benchmark`` directory into the repository without its
+models, so that the committed tables, plots and run records are the command's own output.
+
+    python benchmarks/publish_benchmark.py DIR [--dest docs/benchmark]
+
+Copies ``results.md``, ``results.csv``, the plots and ``references/*.json`` as they are, and
+each ``runs/<name>/run.json`` as ``runs/<name>.json`` (the models stay in DIR: a few MB per
+run; ``gimbal-gym benchmark --export-best agents`` commits the best one per task). Files in
+the destination that DIR no longer has are removed, so the copy is never a mix of two runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULT_FILES = (
+    "results.md",
+    "results.csv",
+    "performance_profile.png",
+    "learning_curves.png",
+    "lagrangian_cost.png",
+)
+
+
+def publish(src: Path, dest: Path) -> int:
+    """Copies ``src`` into ``dest``; returns the number of runs."""
+    if not (src / "results.csv").is_file():
+        raise SystemExit(f"{src} has no results.csv: run gimbal-gym benchmark --out {src} first")
+    for sub in ("references", "runs"):
+        shutil.rmtree(dest / sub, ignore_errors=True)
+        (dest / sub).mkdir(parents=True)
+    for name in RESULT_FILES:
+        (dest / name).unlink(missing_ok=True)
+        if (src / name).is_file():
+            shutil.copy2(src / name, dest / name)
+    for path in sorted((src / "references").glob("*.json")):
+        shutil.copy2(path, dest / "references" / path.name)
+    runs = sorted((src / "runs").glob("*/run.json"))
+    for path in runs:
+        shutil.copy2(path, dest / "runs" / f"{path.parent.name}.json")
+    return len(runs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("src", type=Path, help="the benchmark's --out directory")
+    parser.add_argument("--dest", type=Path, default=ROOT / "docs" / "benchmark")
+    args = parser.parse_args(argv)
+    print(f"copied {publish(args.src, args.dest)} runs to {args.dest}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
