@@ -129,7 +129,8 @@ def test_each_scenario_builds_and_reports_its_values(name):
     assert env.scenario["perturbation"] == text_value
     assert env.scenario["reference"] == ("sine" if "sine" in name else "step")
     assert env.episode_steps == 5000
-    assert env.observation_space.shape == (15,)
+    # The coupled model's observation ends with the elevation angle.
+    assert env.observation_space.shape == (16 if env.scenario["coupling"] == "gimbal" else 15,)
 
 
 def test_scenario_path_and_overrides(tmp_path):
