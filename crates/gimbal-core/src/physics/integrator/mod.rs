@@ -29,6 +29,8 @@ use crate::physics::plant::AxisCoefficients;
 pub(crate) use roots::{crossing, find_root, hermite_root, quadratic_root};
 
 mod roots;
+#[cfg(feature = "event-stats")]
+pub mod stats;
 
 /// At most this many phase changes are resolved per control period; a period that would
 /// need more (pathological parameters) finishes in its last phase without further events.

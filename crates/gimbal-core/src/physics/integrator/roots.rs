@@ -74,6 +74,13 @@ pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
 pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
     let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
     let mut side = 0i8;
+    #[cfg(feature = "event-stats")]
+    let tally = super::stats::Tally::new(super::stats::Search::BreakAway);
+    #[cfg(feature = "event-stats")]
+    let g = |x| {
+        tally.add();
+        g(x)
+    };
     for _ in 0..ROOT_ITERATIONS {
         if hi - lo <= TIME_TOLERANCE {
             break;
@@ -115,6 +122,13 @@ pub(crate) fn crossing<S>(
     mut best: (f64, S),
     mut trial: impl FnMut(f64) -> (f64, S),
 ) -> (f64, S) {
+    #[cfg(feature = "event-stats")]
+    let tally = super::stats::Tally::new(super::stats::Search::Crossing);
+    #[cfg(feature = "event-stats")]
+    let mut trial = |tau| {
+        tally.add();
+        trial(tau)
+    };
     let mut side = 0i8;
     for _ in 0..ROOT_ITERATIONS {
         let (f, y) = trial(tau);
