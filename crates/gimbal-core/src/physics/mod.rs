@@ -1,5 +1,6 @@
 //! The plant: parameters, friction, the equations of motion, the carrier disturbance, the
-//! integrator of one control period and the struct-of-arrays batch that steps many gimbals.
+//! integrator of one control period, the struct-of-arrays batch that steps many gimbals and
+//! the choice of SIMD path its kernel runs on.
 //! Nothing here knows about tasks or controllers.
 
 pub mod batch;
@@ -11,3 +12,4 @@ pub mod integrator;
 pub mod params;
 pub mod perturbation;
 pub mod plant;
+pub mod simd;

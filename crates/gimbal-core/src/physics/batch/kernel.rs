@@ -8,6 +8,7 @@ use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::integrator::{quiet_period, AxisModel, AxisState, PeriodSamples};
 use crate::physics::plant::AxisCoefficients;
+use crate::physics::simd::{self, lane_loop, Selected, SimdPath};
 
 /// Rotors are re-synchronized with sin_cos every this many steps, so rounding in the
 /// rotations never accumulates over long runs.
@@ -32,6 +33,15 @@ pub(super) struct StepKernel<'a> {
 /// Axes per block of [`StepKernel::run`]: enough for full SIMD registers, small enough that
 /// a block's scratch arrays stay in L1.
 const BLOCK: usize = 64;
+
+/// Where a block lies: axes `start + j0 ..` of the batch, `n` of them (`j0` counts from
+/// the chunk's first axis `start`).
+#[derive(Clone, Copy)]
+struct Block {
+    start: usize,
+    j0: usize,
+    n: usize,
+}
 
 /// Per-axis inputs of one block as plain arrays, so that the quiet-period pass vectorizes.
 struct BlockInputs {
@@ -150,13 +160,24 @@ impl StepKernel<'_> {
             quiet: [false; BLOCK],
             step: [[0.0; BLOCK]; 3],
         };
+        let selected = simd::selected();
+        let mut passes = [0; 3];
         let len = state.rate.len();
         let mut j = 0;
         while j < len {
             let n = BLOCK.min(len - j);
-            self.run_block(start, j, n, &mut state, &mut inputs, &mut out);
+            let block = Block { start, j0: j, n };
+            self.run_block(
+                block,
+                selected,
+                &mut passes,
+                &mut state,
+                &mut inputs,
+                &mut out,
+            );
             j += n;
         }
+        simd::record(&passes);
     }
 
     /// Axes `start + j0 ..` (`n` of them): rotors turned and inputs gathered per axis, then
@@ -164,13 +185,14 @@ impl StepKernel<'_> {
     /// holds a friction event (or needs stability substeps) take the exact path.
     fn run_block(
         &self,
-        start: usize,
-        j0: usize,
-        n: usize,
+        block: Block,
+        selected: Selected,
+        passes: &mut [u64; 3],
         state: &mut AxisSlices<'_>,
         inputs: &mut BlockInputs,
         out: &mut BlockOutputs,
     ) {
+        let Block { start, j0, n } = block;
         let k = self.stride;
         let mut carrier = [0.0; BLOCK];
         let mut moving = [false; BLOCK];
@@ -203,7 +225,7 @@ impl StepKernel<'_> {
                 self.voltage[i].clamp(-self.limit, self.limit),
             );
         }
-        quiet_block(inputs, self.dt, n, out);
+        passes[quiet_block(selected, inputs, self.dt, n, out) as usize] += 1;
         for l in 0..n {
             if !moving[l] {
                 continue;
@@ -275,46 +297,25 @@ impl StepKernel<'_> {
 }
 
 /// [`quiet_period`] of every lane of a block: straight-line code over arrays, so that the
-/// compiler runs several axes per instruction (AVX-512 or AVX2 where the CPU has them).
-fn quiet_block(b: &BlockInputs, h: f64, n: usize, out: &mut BlockOutputs) {
-    // The loop is written out in each feature-enabled function: LLVM vectorizes it only
-    // there, not when inlined from a shared helper.
-    macro_rules! lanes {
-        ($b:expr, $h:expr, $out:expr, $n:expr) => {
-            for l in 0..$n {
-                let (c, f, p) = $b.lane(l, $h);
-                let (r, step) = quiet_period(&c, &f, &p, $b.v[l], $b.x2[l], $b.sign[l], $b.u[l]);
-                $out.quiet[l] = r.is_some();
-                ($out.v[l], $out.x2[l]) = r.unwrap_or((0.0, 0.0));
-                for q in 0..3 {
-                    $out.step[q][l] = step[q];
-                }
+/// compiler runs several axes per instruction.
+fn quiet_block(
+    selected: Selected,
+    b: &BlockInputs,
+    h: f64,
+    n: usize,
+    out: &mut BlockOutputs,
+) -> SimdPath {
+    lane_loop!(
+        selected, n, width BLOCK,
+        (b: &BlockInputs = b, h: f64 = h, out: &mut BlockOutputs = out),
+        |l| {
+            let (c, f, p) = b.lane(l, h);
+            let (r, step) = quiet_period(&c, &f, &p, b.v[l], b.x2[l], b.sign[l], b.u[l]);
+            out.quiet[l] = r.is_some();
+            (out.v[l], out.x2[l]) = r.unwrap_or((0.0, 0.0));
+            for q in 0..3 {
+                out.step[q][l] = step[q];
             }
-        };
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f,avx512dq")]
-        unsafe fn avx512(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
-            lanes!(b, h, out, BLOCK);
         }
-        #[target_feature(enable = "avx2")]
-        unsafe fn avx2(b: &BlockInputs, h: f64, out: &mut BlockOutputs) {
-            lanes!(b, h, out, BLOCK);
-        }
-        // SAFETY: each is called only when the CPU reports the features it was compiled
-        // for. The features change instruction selection, never results: the code uses
-        // no fused multiply-add, and IEEE arithmetic is exact to the bit at any width.
-        // A nearly empty block (small batches) is cheaper lane by lane.
-        if n >= SIMD_MIN_LANES && std::arch::is_x86_feature_detected!("avx512dq") {
-            return unsafe { avx512(b, h, out) };
-        }
-        if n >= SIMD_MIN_LANES && std::arch::is_x86_feature_detected!("avx2") {
-            return unsafe { avx2(b, h, out) };
-        }
-    }
-    lanes!(b, h, out, n);
+    )
 }
-
-/// Below this many lanes a block is computed lane by lane.
-const SIMD_MIN_LANES: usize = 16;

@@ -66,7 +66,10 @@ pub struct Batch {
 impl Batch {
     /// `num_envs` gimbals with the nominal plant on both axes, zero state, no disturbance
     /// and no voltage limit. `dt` is the control period in seconds (the paper's 1e-3).
+    /// Fails if [`simd::ENV_VAR`](crate::physics::simd::ENV_VAR) asks for a SIMD path
+    /// that is unknown or that this CPU lacks.
     pub fn new(num_envs: usize, dt: f64, parallelism: Parallelism) -> Result<Self> {
+        crate::physics::simd::check_request()?;
         if num_envs == 0 {
             return Err(GimbalError::OutOfRange {
                 name: "num_envs".into(),
