@@ -1,30 +1,68 @@
-//! A fixed workload for profilers: 4096 perturbed paper-step gimbals, random voltages,
-//! 2000 sequential steps.
+//! A fixed workload for profilers and old/new comparisons, one thread, 4096 instances:
+//!
+//! * `physics` (the default): `Batch::step` of perturbed paper-step gimbals with random
+//!   voltages in [-3, 3] V, 2000 steps;
+//! * `task`: `EnvBatch::step` of the paper-step task with random normalized actions in
+//!   [-1, 1] (the bench's workload), 2000 steps.
+//!
+//! Build and run:
 //!
 //!     cargo build --release -p gimbal-core --example profile_step
-//!     perf record -g target/release/examples/profile_step
+//!     perf record -g target/release/examples/profile_step [physics|task]
 use gimbal_core::physics::perturbation::uniform;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
+use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism};
 
-fn main() {
-    let n = 4096;
-    let mut b = Batch::new(n, 1e-3, Parallelism::sequential()).unwrap();
-    b.perturb(0.5, 1, &vec![0; n], None).unwrap();
-    let ones = vec![1.0; 2 * n];
-    b.set_disturbance(&ones, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
-        .unwrap();
-    b.set_voltage_limit(Some(10.0)).unwrap();
-    let voltages: Vec<Vec<f64>> = (0..64u64)
+const NUM_ENVS: usize = 4096;
+const STEPS: usize = 2000;
+
+/// One step of the workload with the given inputs.
+type Step = Box<dyn FnMut(&[f64])>;
+
+/// 64 pre-drawn input vectors in [-scale, scale], cycled.
+fn inputs(scale: f64) -> Vec<Vec<f64>> {
+    (0..64u64)
         .map(|k| {
-            (0..2 * n as u64)
-                .map(|i| 6.0 * uniform(5, &[k, i]) - 3.0)
+            (0..2 * NUM_ENVS as u64)
+                .map(|i| scale * (2.0 * uniform(5, &[k, i]) - 1.0))
                 .collect()
         })
-        .collect();
+        .collect()
+}
+
+fn main() {
+    let n = NUM_ENVS;
+    let workload = std::env::args().nth(1).unwrap_or_else(|| "physics".into());
+    let mut step: Step = match workload.as_str() {
+        "physics" => {
+            let mut b = Batch::new(n, 1e-3, Parallelism::sequential()).unwrap();
+            b.perturb(0.5, 1, &vec![0; n], None).unwrap();
+            let ones = vec![1.0; 2 * n];
+            b.set_disturbance(&ones, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
+                .unwrap();
+            b.set_voltage_limit(Some(10.0)).unwrap();
+            Box::new(move |u| b.step(u).unwrap())
+        }
+        "task" => {
+            let text = include_str!("../../../envs/paper-step.toml");
+            let scenario = Scenario::parse(text, &[]).unwrap();
+            let p = Parallelism::sequential();
+            let mut e = EnvBatch::new(scenario, n, p, AutoresetMode::NextStep, 0).unwrap();
+            e.reset(None, None).unwrap();
+            Box::new(move |a| e.step(a).unwrap())
+        }
+        other => panic!("unknown workload {other:?}: physics or task"),
+    };
+    let scale = if workload == "task" { 1.0 } else { 3.0 };
+    let u = inputs(scale);
     let start = std::time::Instant::now();
-    for k in 0..2000 {
-        b.step(&voltages[k % 64]).unwrap();
+    for k in 0..STEPS {
+        step(&u[k % u.len()]);
     }
     let s = start.elapsed().as_secs_f64();
-    println!("{:.2} M env steps/s", 2000.0 * n as f64 / s / 1e6);
+    println!(
+        "{workload}: {:.3} M env steps/s",
+        (STEPS * n) as f64 / s / 1e6
+    );
 }
