@@ -220,40 +220,58 @@ fn ensure_supported(path: SimdPath, how: &str) -> Result<()> {
 /// [`SimdPath`] it took.
 ///
 /// ```ignore
-/// lane_loop!(selected, n, width BLOCK, (a: &[f64; BLOCK] = &x, out: &mut [f64; BLOCK] = &mut y), |l| {
-///     out[l] = 2.0 * a[l];
-/// })
+/// lane_loop!(
+///     selected, n, width n,
+///     (n: usize = n, a: &[f64] = &x[..], out: &mut [f64; BLOCK] = &mut y),
+///     setup { let a = &a[..n]; },
+///     |l| { out[l] = 2.0 * a[l]; }
+/// )
 /// ```
 ///
 /// The body is compiled once per path, inside a function with that path's target
 /// features: LLVM vectorizes a loop only there, not when the loop is inlined into such a
 /// function from a shared helper. The functions see only the listed arguments (each
-/// `name: type = value`) and items in scope. On the SIMD paths the loop runs
-/// `0..width` (a constant such as the block size, so that the compiler needs no
-/// remainder loop, or an expression of the arguments); lane by lane, and for blocks of
-/// fewer than [`MIN_LANES`] lanes, it runs `0..n`. Lanes in `n..width` must therefore be
-/// harmless to compute (finite padding whose results nobody reads).
+/// `name: type = value`) and items in scope. The optional `setup` statements run before
+/// the loop; re-slicing each slice to the loop's length there lets the compiler drop the
+/// bounds checks that would otherwise stop it from vectorizing. On the SIMD paths the loop
+/// runs `0..width`: a constant such as the block size, so that no remainder loop is
+/// needed (lanes in `n..width` must then be harmless to compute: finite padding whose
+/// results nobody reads), or an expression of the arguments. Lane by lane, and for blocks
+/// of fewer than [`MIN_LANES`] lanes, it runs `0..n`.
 macro_rules! lane_loop {
     (
         $selected:expr, $n:expr, width $width:expr,
         ($($arg:ident: $ty:ty = $val:expr),* $(,)?),
         |$l:ident| $body:block
+    ) => {
+        $crate::physics::simd::lane_loop!(
+            $selected, $n, width $width, ($($arg: $ty = $val),*), setup {}, |$l| $body
+        )
+    };
+    (
+        $selected:expr, $n:expr, width $width:expr,
+        ($($arg:ident: $ty:ty = $val:expr),* $(,)?),
+        setup { $($setup:tt)* },
+        |$l:ident| $body:block
     ) => {{
         #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
         #[inline(always)]
         fn scalar(lanes: usize, $($arg: $ty),*) {
+            $($setup)*
             for $l in 0..lanes $body
         }
         #[cfg(target_arch = "x86_64")]
         #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
         #[target_feature(enable = "avx512f,avx512dq")]
         unsafe fn avx512($($arg: $ty),*) {
+            $($setup)*
             for $l in 0..$width $body
         }
         #[cfg(target_arch = "x86_64")]
         #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
         #[target_feature(enable = "avx2")]
         unsafe fn avx2($($arg: $ty),*) {
+            $($setup)*
             for $l in 0..$width $body
         }
         let lanes: usize = $n;

@@ -61,9 +61,42 @@ struct BlockInputs {
     x2: [f64; BLOCK],
     sign: [f64; BLOCK],
     u: [f64; BLOCK],
+    /// Carrier rate w at the period's end, rad/s.
+    carrier: [f64; BLOCK],
+    /// Whether the lane's instance is stepped (the others keep their state).
+    moving: [bool; BLOCK],
+    /// Whether the lane's rotors are re-synchronized at the period's end.
+    resync: [bool; BLOCK],
 }
 
 impl BlockInputs {
+    /// Zeros, with the friction of each lane's axis: blocks start on an instance, so lane
+    /// `l` is axis `l % AXES` in every block.
+    fn new(friction: &[Stribeck; AXES]) -> Self {
+        let f = |field: fn(&Stribeck) -> f64| std::array::from_fn(|l| field(&friction[l % AXES]));
+        Self {
+            inv_inertia: [0.0; BLOCK],
+            inertia: [0.0; BLOCK],
+            back_emf: [0.0; BLOCK],
+            resistance: [0.0; BLOCK],
+            input_gain: [0.0; BLOCK],
+            coulomb: f(|f| f.coulomb),
+            stiction: f(|f| f.stiction),
+            viscous: f(|f| f.viscous),
+            stribeck_velocity: f(|f| f.stribeck_velocity),
+            inv_stribeck_velocity: f(|f| f.inv_stribeck_velocity),
+            t0: [0.0; BLOCK],
+            accel: [[0.0; BLOCK]; 3],
+            v: [0.0; BLOCK],
+            x2: [0.0; BLOCK],
+            sign: [0.0; BLOCK],
+            u: [0.0; BLOCK],
+            carrier: [0.0; BLOCK],
+            moving: [false; BLOCK],
+            resync: [false; BLOCK],
+        }
+    }
+
     /// Lane `l` as the integrator's types.
     #[inline(always)]
     fn lane(&self, l: usize, h: f64) -> (AxisCoefficients, Stribeck, PeriodSamples) {
@@ -89,77 +122,33 @@ impl BlockInputs {
             },
         )
     }
-
-    /// Stores the inputs of lane `l`.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn set(
-        &mut self,
-        l: usize,
-        c: &AxisCoefficients,
-        f: &Stribeck,
-        p: &PeriodSamples,
-        v: f64,
-        x2: f64,
-        sign: f64,
-        u: f64,
-    ) {
-        self.inv_inertia[l] = c.inv_inertia;
-        self.inertia[l] = c.inertia;
-        self.back_emf[l] = c.back_emf;
-        self.resistance[l] = c.resistance;
-        self.input_gain[l] = c.input_gain;
-        self.coulomb[l] = f.coulomb;
-        self.stiction[l] = f.stiction;
-        self.viscous[l] = f.viscous;
-        self.stribeck_velocity[l] = f.stribeck_velocity;
-        self.inv_stribeck_velocity[l] = f.inv_stribeck_velocity;
-        self.t0[l] = p.t0;
-        for (q, a) in p.accel.iter().enumerate() {
-            self.accel[q][l] = *a;
-        }
-        (self.v[l], self.x2[l], self.sign[l], self.u[l]) = (v, x2, sign, u);
-    }
 }
 
 /// The quiet-period results of a block: new `(v, x2)`, whether the lane was quiet, and
-/// the lane's whole-period RK4 step ([`quiet_period`]).
+/// the lane's whole-period RK4 step ([`quiet_period`]); and which lanes need the exact
+/// path.
 struct BlockOutputs {
     v: [f64; BLOCK],
     x2: [f64; BLOCK],
     quiet: [bool; BLOCK],
     step: [[f64; BLOCK]; 3],
+    exact: [bool; BLOCK],
 }
 
 impl StepKernel<'_> {
     /// Advances the axes `start..start + state.rate.len()`, in blocks of [`BLOCK`].
     pub(super) fn run(&self, start: usize, mut state: AxisSlices<'_>) {
-        // Lanes past a block's end and inactive lanes compute on whatever finite inputs they
-        // last held (zeros at first); their results are never read.
-        let mut inputs = BlockInputs {
-            inv_inertia: [0.0; BLOCK],
-            inertia: [0.0; BLOCK],
-            back_emf: [0.0; BLOCK],
-            resistance: [0.0; BLOCK],
-            input_gain: [0.0; BLOCK],
-            coulomb: [0.0; BLOCK],
-            stiction: [0.0; BLOCK],
-            viscous: [0.0; BLOCK],
-            stribeck_velocity: [0.0; BLOCK],
-            inv_stribeck_velocity: [0.0; BLOCK],
-            t0: [0.0; BLOCK],
-            accel: [[0.0; BLOCK]; 3],
-            v: [0.0; BLOCK],
-            x2: [0.0; BLOCK],
-            sign: [0.0; BLOCK],
-            u: [0.0; BLOCK],
-        };
+        // Lanes past a block's end compute on whatever finite inputs they last held (zeros
+        // at first); their results are never read.
+        let mut inputs = BlockInputs::new(&self.friction);
         let mut out = BlockOutputs {
             v: [0.0; BLOCK],
             x2: [0.0; BLOCK],
             quiet: [false; BLOCK],
             step: [[0.0; BLOCK]; 3],
+            exact: [false; BLOCK],
         };
+        debug_assert!(start.is_multiple_of(AXES) && BLOCK.is_multiple_of(AXES));
         let selected = simd::selected();
         let mut passes = [0; 3];
         let len = state.rate.len();
@@ -180,9 +169,12 @@ impl StepKernel<'_> {
         simd::record(&passes);
     }
 
-    /// Axes `start + j0 ..` (`n` of them): rotors turned and inputs gathered per axis, then
-    /// one branch-free pass computes every axis's quiet period, then the axes whose period
-    /// holds a friction event (or needs stability substeps) take the exact path.
+    /// Axes `start + j0 ..` (`n` of them): inputs gathered and rotors turned, then one
+    /// branch-free pass computes every axis's quiet period and the results are stored,
+    /// then the axes whose period holds a friction event (or needs stability substeps)
+    /// take the exact path. The gather, the rotor turn (one component per axis), the
+    /// quiet pass and the store run as SIMD; clocks, coefficients, several components,
+    /// the rotors' re-synchronization and the exact path run per axis.
     fn run_block(
         &self,
         block: Block,
@@ -193,87 +185,173 @@ impl StepKernel<'_> {
         out: &mut BlockOutputs,
     ) {
         let Block { start, j0, n } = block;
-        let k = self.stride;
-        let mut carrier = [0.0; BLOCK];
-        let mut moving = [false; BLOCK];
-        for l in 0..n {
-            let (j, i) = (j0 + l, start + j0 + l);
-            let env = i / AXES;
-            moving[l] = self.active.is_none_or(|m| m[env]);
-            if !moving[l] {
-                continue;
-            }
-            let steps = state.steps[j / AXES];
+        let (i0, k) = (start + j0, self.stride);
+        let mut resync = false;
+        for e in 0..n / AXES {
+            let steps = state.steps[j0 / AXES + e];
+            let moving = self.active.is_none_or(|m| m[i0 / AXES + e]);
             let t0 = steps as f64 * self.dt;
-            let resync = (steps + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
-            let rotor = &mut state.rotor[j * k..(j + 1) * k];
-            let (accel, carrier_end) = self.advance_rotors(i * k, rotor, t0, resync);
-            carrier[l] = carrier_end;
-            let samples = PeriodSamples {
-                t0,
-                h: self.dt,
-                accel,
-            };
-            inputs.set(
-                l,
-                &self.coefficients[i],
-                &self.friction[i % AXES],
-                &samples,
-                state.relative_rate[j],
-                state.torque[j],
-                FrictionMode::from_i8(state.mode[j]).sign(),
-                self.voltage[i].clamp(-self.limit, self.limit),
-            );
+            let r = moving && (steps + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
+            resync |= r;
+            for l in AXES * e..AXES * (e + 1) {
+                (inputs.moving[l], inputs.t0[l], inputs.resync[l]) = (moving, t0, r);
+            }
+        }
+        let axes = i0..i0 + n;
+        let local = j0..j0 + n;
+        passes[self.gather(selected, block, state, inputs) as usize] += 1;
+        if k == 1 {
+            let rotor = &mut state.rotor[local.clone()];
+            passes[self.turn_rotors(selected, block, rotor, inputs) as usize] += 1;
+        } else {
+            for l in 0..n {
+                if inputs.moving[l] {
+                    let rotor = &mut state.rotor[(j0 + l) * k..(j0 + l + 1) * k];
+                    self.advance_rotors((i0 + l) * k, rotor, inputs, l);
+                }
+            }
+        }
+        if resync {
+            for l in 0..n {
+                if inputs.resync[l] {
+                    let rotor = &mut state.rotor[(j0 + l) * k..(j0 + l + 1) * k];
+                    self.resync_rotors((i0 + l) * k, rotor, inputs, l);
+                }
+            }
         }
         passes[quiet_block(selected, inputs, self.dt, n, out) as usize] += 1;
+        let substeps = &self.substeps[axes];
+        passes[store_quiet(selected, n, substeps, inputs, out, state, local) as usize] += 1;
         for l in 0..n {
-            if !moving[l] {
+            if !out.exact[l] {
                 continue;
             }
-            let (j, i) = (j0 + l, start + j0 + l);
-            let substeps = self.substeps[i] as usize;
-            let (v, x2) = if out.quiet[l] && substeps <= 1 {
-                (out.v[l], out.x2[l])
-            } else {
-                let (coefficients, friction, p) = inputs.lane(l, self.dt);
-                let r = i * k..(i + 1) * k;
-                let model = AxisModel {
-                    coefficients,
-                    friction,
-                    disturbance: Disturbance {
-                        amplitude: &self.amplitude[r.clone()],
-                        omega: &self.omega[r.clone()],
-                        phase: &self.phase[r],
-                    },
-                    period: None,
-                };
-                let mut s = AxisState {
-                    relative_rate: inputs.v[l],
-                    torque: inputs.x2[l],
-                    mode: FrictionMode::from_i8(state.mode[j]),
-                };
-                let step = out.step.map(|q| q[l]);
-                let (u, accel) = (inputs.u[l], Some(p.accel));
-                model.advance_period(&mut s, u, p.t0, p.h, accel, substeps, Some(step));
-                state.mode[j] = s.mode as i8;
-                (s.relative_rate, s.torque)
+            let (j, i) = (j0 + l, i0 + l);
+            let (coefficients, friction, p) = inputs.lane(l, self.dt);
+            let r = i * k..(i + 1) * k;
+            let model = AxisModel {
+                coefficients,
+                friction,
+                disturbance: Disturbance {
+                    amplitude: &self.amplitude[r.clone()],
+                    omega: &self.omega[r.clone()],
+                    phase: &self.phase[r],
+                },
+                period: None,
             };
-            state.relative_rate[j] = v;
-            state.torque[j] = x2;
-            state.rate[j] = v - carrier[l];
+            let mut s = AxisState {
+                relative_rate: inputs.v[l],
+                torque: inputs.x2[l],
+                mode: FrictionMode::from_i8(state.mode[j]),
+            };
+            let step = out.step.map(|q| q[l]);
+            let (u, accel) = (inputs.u[l], Some(p.accel));
+            let substeps = self.substeps[i] as usize;
+            model.advance_period(&mut s, u, p.t0, p.h, accel, substeps, Some(step));
+            state.mode[j] = s.mode as i8;
+            state.relative_rate[j] = s.relative_rate;
+            state.torque[j] = s.torque;
+            state.rate[j] = s.relative_rate - inputs.carrier[l];
         }
     }
 
-    /// Turns the rotors of one axis (components from flat index `g0`) through one period,
-    /// returning dw/dt at t0, t0 + dt/2, t0 + dt and w(t0 + dt): no trigonometric calls.
-    #[inline(always)]
+    /// Gathers the block's per-axis coefficients, state and clamped voltages into
+    /// `inputs` (voltage 0 for lanes that do not move, whose voltage may be anything).
+    fn gather(
+        &self,
+        selected: Selected,
+        block: Block,
+        state: &AxisSlices<'_>,
+        inputs: &mut BlockInputs,
+    ) -> SimdPath {
+        let Block { start, j0, n } = block;
+        let (axes, local) = (start + j0..start + j0 + n, j0..j0 + n);
+        // Out of the SIMD pass: LLVM does not vectorize these stride-5 loads from an array of
+        // structs, and with them in the loop it vectorized none of it.
+        for (l, c) in self.coefficients[axes.clone()].iter().enumerate() {
+            inputs.inv_inertia[l] = c.inv_inertia;
+            inputs.inertia[l] = c.inertia;
+            inputs.back_emf[l] = c.back_emf;
+            inputs.resistance[l] = c.resistance;
+            inputs.input_gain[l] = c.input_gain;
+        }
+        lane_loop!(
+            selected, n, width n,
+            (
+                n: usize = n,
+                limit: f64 = self.limit,
+                voltage: &[f64] = &self.voltage[axes],
+                relative_rate: &[f64] = &state.relative_rate[local.clone()],
+                torque: &[f64] = &state.torque[local.clone()],
+                mode: &[i8] = &state.mode[local],
+                b: &mut BlockInputs = inputs,
+            ),
+            setup {
+                let voltage = &voltage[..n];
+                let (relative_rate, torque, mode) = (&relative_rate[..n], &torque[..n], &mode[..n]);
+            },
+            |l| {
+                let m = mode[l];
+                // FrictionMode::from_i8(m).sign(), as arithmetic.
+                b.sign[l] = f64::from(i8::from(m == 1) - i8::from(m == -1));
+                b.v[l] = relative_rate[l];
+                b.x2[l] = torque[l];
+                let u = voltage[l].clamp(-limit, limit);
+                b.u[l] = if b.moving[l] { u } else { 0.0 };
+            }
+        )
+    }
+
+    /// [`StepKernel::advance_rotors`] for one component per axis, as a SIMD pass over the
+    /// block (`rotor` holds the block's rotors); the rotors of lanes that do not move stay.
+    fn turn_rotors(
+        &self,
+        selected: Selected,
+        block: Block,
+        rotor: &mut [[f64; 2]],
+        inputs: &mut BlockInputs,
+    ) -> SimdPath {
+        let (i0, n) = (block.start + block.j0, block.n);
+        lane_loop!(
+            selected, n, width n,
+            (
+                n: usize = n,
+                amplitude: &[f64] = &self.amplitude[i0..],
+                omega: &[f64] = &self.omega[i0..],
+                half_turn: &[[f64; 2]] = &self.half_turn[i0..],
+                rotor: &mut [[f64; 2]] = rotor,
+                b: &mut BlockInputs = inputs,
+            ),
+            setup {
+                let (amplitude, omega, half_turn) = (&amplitude[..n], &omega[..n], &half_turn[..n]);
+                let rotor = &mut rotor[..n];
+            },
+            |l| {
+                let (a, w) = (amplitude[l], omega[l]);
+                let [hc, hs] = half_turn[l];
+                let [s0, c0] = rotor[l];
+                let (s1, c1) = (s0 * hc + c0 * hs, c0 * hc - s0 * hs);
+                let (s2, c2) = (s1 * hc + c1 * hs, c1 * hc - s1 * hs);
+                // The sums start at 0.0 as in `advance_rotors` (0.0 + -0.0 is +0.0).
+                b.accel[0][l] = 0.0 + a * w * c0;
+                b.accel[1][l] = 0.0 + a * w * c1;
+                b.accel[2][l] = 0.0 + a * w * c2;
+                b.carrier[l] = 0.0 + a * s2;
+                rotor[l] = if b.moving[l] { [s2, c2] } else { [s0, c0] };
+            }
+        )
+    }
+
+    /// Turns the rotors of lane `l` (components from flat index `g0`) through one period,
+    /// storing dw/dt at t0, t0 + dt/2, t0 + dt and w(t0 + dt) in `inputs`: no
+    /// trigonometric calls.
     fn advance_rotors(
         &self,
         g0: usize,
         rotor: &mut [[f64; 2]],
-        t0: f64,
-        resync: bool,
-    ) -> ([f64; 3], f64) {
+        inputs: &mut BlockInputs,
+        l: usize,
+    ) {
         let mut accel = [0.0; 3];
         let mut carrier = 0.0;
         for (q, slot) in rotor.iter_mut().enumerate() {
@@ -285,14 +363,31 @@ impl StepKernel<'_> {
             (sn, cs) = (sn * hc + cs * hs, cs * hc - sn * hs);
             accel[1] += a * w * cs;
             (sn, cs) = (sn * hc + cs * hs, cs * hc - sn * hs);
-            if resync {
-                (sn, cs) = (w * (t0 + self.dt) + self.phase[g]).sin_cos();
-            }
             accel[2] += a * w * cs;
             carrier += a * sn;
             *slot = [sn, cs];
         }
-        (accel, carrier)
+        for (q, a) in accel.into_iter().enumerate() {
+            inputs.accel[q][l] = a;
+        }
+        inputs.carrier[l] = carrier;
+    }
+
+    /// Sets the rotors of lane `l` (components from flat index `g0`) to the exact phase at
+    /// the period's end, and w and dw/dt there to match.
+    fn resync_rotors(&self, g0: usize, rotor: &mut [[f64; 2]], inputs: &mut BlockInputs, l: usize) {
+        let t1 = inputs.t0[l] + self.dt;
+        let (mut accel, mut carrier) = (0.0, 0.0);
+        for (q, slot) in rotor.iter_mut().enumerate() {
+            let g = g0 + q;
+            let (a, w) = (self.amplitude[g], self.omega[g]);
+            let (sn, cs) = (w * t1 + self.phase[g]).sin_cos();
+            accel += a * w * cs;
+            carrier += a * sn;
+            *slot = [sn, cs];
+        }
+        inputs.accel[2][l] = accel;
+        inputs.carrier[l] = carrier;
     }
 }
 
@@ -316,6 +411,47 @@ fn quiet_block(
             for q in 0..3 {
                 out.step[q][l] = step[q];
             }
+        }
+    )
+}
+
+/// Stores the quiet results of the moving lanes that need nothing more (`local`: the
+/// block's axes in the chunk's slices) and marks the lanes that need the exact path: a
+/// friction event in the period, or stability substeps.
+fn store_quiet(
+    selected: Selected,
+    n: usize,
+    substeps: &[u32],
+    inputs: &BlockInputs,
+    out: &mut BlockOutputs,
+    state: &mut AxisSlices<'_>,
+    local: std::ops::Range<usize>,
+) -> SimdPath {
+    lane_loop!(
+        selected, n, width n,
+        (
+            n: usize = n,
+            substeps: &[u32] = substeps,
+            b: &BlockInputs = inputs,
+            out: &mut BlockOutputs = out,
+            rate: &mut [f64] = &mut state.rate[local.clone()],
+            torque: &mut [f64] = &mut state.torque[local.clone()],
+            relative_rate: &mut [f64] = &mut state.relative_rate[local],
+        ),
+        setup {
+            let substeps = &substeps[..n];
+            let (rate, torque) = (&mut rate[..n], &mut torque[..n]);
+            let relative_rate = &mut relative_rate[..n];
+        },
+        |l| {
+            // Bitwise `&`, not `&&`: no branches in the loop. The lanes that take the exact
+            // path overwrite what is stored here.
+            let moving = b.moving[l];
+            out.exact[l] = moving & !(out.quiet[l] & (substeps[l] <= 1));
+            let v = out.v[l];
+            relative_rate[l] = if moving { v } else { relative_rate[l] };
+            torque[l] = if moving { out.x2[l] } else { torque[l] };
+            rate[l] = if moving { v - b.carrier[l] } else { rate[l] };
         }
     )
 }
