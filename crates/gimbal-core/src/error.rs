@@ -63,21 +63,28 @@ pub enum GimbalError {
 /// Result alias used throughout the core.
 pub type Result<T> = std::result::Result<T, GimbalError>;
 
-/// Returns an error naming the first non-finite entry of `values`.
-pub fn ensure_finite(name: &str, values: &[f64]) -> Result<()> {
-    match values.iter().position(|v| !v.is_finite()) {
+/// Returns an error naming the first non-finite entry of `values` (f64, or any type that
+/// widens to f64 exactly, such as f32).
+pub fn ensure_finite<T: Copy + Into<f64>>(name: &str, values: &[T]) -> Result<()> {
+    // The pass over blocks has no early exit inside a block, so it vectorizes; the index
+    // is looked for only when a block fails.
+    let finite = |block: &[T]| block.iter().fold(true, |ok, &v| ok & v.into().is_finite());
+    if values.chunks(256).all(finite) {
+        return Ok(());
+    }
+    match values.iter().position(|&v| !v.into().is_finite()) {
         None => Ok(()),
         Some(index) => Err(GimbalError::NonFinite {
             name: name.to_string(),
             index,
-            value: values[index],
+            value: values[index].into(),
         }),
     }
 }
 
 /// Returns an error unless `values` has as many elements as an array of `shape` (builds
 /// the message only on failure, so the hot path allocates nothing).
-pub fn ensure_len(name: &str, values: &[f64], shape: &[usize]) -> Result<()> {
+pub fn ensure_len<T>(name: &str, values: &[T], shape: &[usize]) -> Result<()> {
     let expected: usize = shape.iter().product();
     if values.len() == expected {
         Ok(())
@@ -108,6 +115,19 @@ mod tests {
             other => panic!("unexpected {other:?}"),
         }
         assert!(ensure_finite("voltage", &[0.0, -3.0]).is_ok());
+        // Past the first block, and in f32.
+        let mut long = vec![0.5f32; 1000];
+        assert!(ensure_finite("action", &long).is_ok());
+        long[700] = f32::NEG_INFINITY;
+        let err = ensure_finite("action", &long).unwrap_err();
+        assert_eq!(
+            err,
+            GimbalError::NonFinite {
+                name: "action".into(),
+                index: 700,
+                value: f64::NEG_INFINITY
+            }
+        );
     }
 
     #[test]

@@ -5,27 +5,15 @@
 //! of this struct: each of their steps is one call to [`EnvBatch::step`], which writes into
 //! preallocated buffers.
 //!
-//! The action of each axis becomes a voltage in three stages, each a scenario option:
-//!
-//! 1. it is clipped to [-1, 1], giving a;
-//! 2. the normalized command c is a (`action_mode = "absolute"`), or
-//!    clip(c_prev + `increment_scale` a, -1, 1) (`"increment"`, c = 0 at reset);
-//! 3. the normalized voltage is c (`residual = "none"`), or
-//!    clip(u_PID / u_max + `residual_scale` c, -1, 1) (`"pid"`), where u_PID is the
-//!    `residual_pid` controller's output on the rate error of the observation the agent
-//!    acted on, the same law and state as [`crate::pid::PidPolicy`], reset with the episode.
-//!
-//! The voltage is that times u_max, through the scenario's amplifier (dead zone and slew
-//! limit, [`crate::task::sensor`]; ideal by default). The effort penalty of the reward is
-//! on the normalized applied voltage, so returns stay comparable across these options;
-//! the observation's `previous_action` is c.
+//! The action of each axis becomes a voltage in the stages of [`crate::task::action`]
+//! (clip, absolute or increment command, optional residual PID, amplifier).
 //!
 //! Randomness is counter-based: everything an episode draws is keyed by the instance's
 //! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
 //! reproduces a whole run whatever the thread count, and instance `i` of a vector env
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
-use crate::control::pid::{PidParams, PidState};
+use crate::control::pid::PidParams;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{filled, Batch, ChunkView, AXES};
@@ -33,11 +21,12 @@ use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
 use crate::physics::perturbation::{self, uniform};
+use crate::task::action::{ActionChunk, ActionPass, ActionState};
 use crate::task::envelope::Envelope;
 use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
 use crate::task::reward;
-use crate::task::scenario::{ActionMode, Coupling, Residual, Scenario};
+use crate::task::scenario::{Coupling, Residual, Scenario};
 use crate::task::sensor::{Amplifier, FilterState, Gyro};
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
@@ -104,12 +93,8 @@ pub struct EnvBatch {
     next_episode: Vec<u64>,
     episode: Vec<u64>,
     needs_reset: Vec<bool>,
-    active: Vec<bool>,
-    voltage: Vec<f64>,
-    command: Vec<f64>,
-    applied: Vec<f64>,
+    action: ActionState,
     residual_pid: Option<PidParams>,
-    pid: Vec<PidState>,
     integral: Vec<f64>,
     gyro: Gyro,
     /// This episode's gyro bias per `(env, axis)`, rad/s.
@@ -118,8 +103,6 @@ pub struct EnvBatch {
     /// [`Gyro::slots`] delayed measurements per `(env, axis)`.
     gyro_ring: Vec<f64>,
     amplifier: Option<Amplifier>,
-    /// The amplifier's last output per `(env, axis)`, V (0 at an episode's start).
-    amplifier_output: Vec<f64>,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
     reward: Vec<f64>,
@@ -172,19 +155,14 @@ impl EnvBatch {
             next_episode: vec![0; num_envs],
             episode: vec![0; num_envs],
             needs_reset: vec![false; num_envs],
-            active: vec![true; num_envs],
-            voltage: vec![0.0; n],
-            command: vec![0.0; n],
-            applied: vec![0.0; n],
+            action: ActionState::new(num_envs)?,
             residual_pid,
-            pid: vec![PidState::default(); n],
             integral: vec![0.0; n],
             gyro_bias: vec![0.0; n],
             gyro_filter: vec![FilterState::default(); n],
             gyro_ring: filled(n * gyro.slots(), 0.0)?,
             gyro,
             amplifier,
-            amplifier_output: vec![0.0; n],
             obs: vec![0.0; num_envs * obs_dim],
             final_obs: vec![0.0; num_envs * obs_dim],
             reward: vec![0.0; num_envs],
@@ -228,55 +206,25 @@ impl EnvBatch {
     }
 
     /// One control period for every instance. `actions` are `2 * num_envs` normalized
-    /// actions, clipped to [-1, 1] and turned into voltages as the module documentation
-    /// says (by default scaled by `u_max`). A non-finite action is an error and no
-    /// instance advances.
-    pub fn step(&mut self, actions: &[f64]) -> Result<()> {
+    /// actions, f64 or f32 (widened exactly: the same values give the same bits either
+    /// way), clipped to [-1, 1] and turned into voltages as [`crate::task::action`] says (by
+    /// default scaled by `u_max`). A non-finite action is an error and no instance advances.
+    pub fn step<A: Copy + Into<f64> + Sync>(&mut self, actions: &[A]) -> Result<()> {
         let n = self.num_envs();
         ensure_len("action", actions, &[n, AXES])?;
+        // A read-only pass before anything moves (it vectorizes, see `ensure_finite`): the
+        // action pass itself runs inside the dispatch, where an error could no longer stop
+        // the chunks already stepped.
         ensure_finite("action", actions)?;
-        let s = &self.scenario;
-        let u_max = s.u_max;
-        let inv_u_max = 1.0 / u_max;
-        for (i, &a) in actions.iter().enumerate() {
-            let env = i / AXES;
-            // NextStep: the step after an episode's end only restarts it.
-            let restart = self.autoreset == AutoresetMode::NextStep && self.needs_reset[env];
-            self.active[env] = !restart;
-            let normalized = if restart {
-                0.0
-            } else {
-                let a = a.clamp(-1.0, 1.0);
-                let c = match s.action_mode {
-                    ActionMode::Absolute => a,
-                    ActionMode::Increment => {
-                        (self.command[i] + s.increment_scale * a).clamp(-1.0, 1.0)
-                    }
-                };
-                self.command[i] = c;
-                match &self.residual_pid {
-                    None => c,
-                    Some(pid) => {
-                        let field = observation::index(i % AXES, AxisField::RateError);
-                        let error = -f64::from(self.obs[env * self.obs_dim + field]);
-                        let u = pid.voltage(&mut self.pid[i], error, s.dt);
-                        (u * inv_u_max + s.residual_scale * c).clamp(-1.0, 1.0)
-                    }
-                }
-            };
-            match &self.amplifier {
-                Some(amp) if !restart => {
-                    let u = amp.output(normalized * u_max, self.amplifier_output[i]);
-                    self.amplifier_output[i] = u;
-                    self.applied[i] = u * inv_u_max;
-                    self.voltage[i] = u;
-                }
-                _ => {
-                    self.applied[i] = normalized;
-                    self.voltage[i] = normalized * u_max;
-                }
-            }
-        }
+        let pass = ActionPass {
+            scenario: &self.scenario,
+            residual_pid: self.residual_pid.as_ref(),
+            amplifier: self.amplifier.as_ref(),
+            next_step: self.autoreset == AutoresetMode::NextStep,
+            obs_dim: self.obs_dim,
+        };
+        let needs_reset = &self.needs_reset;
+        let action = self.action.shared();
         let finish = finish!(self);
         let d = self.obs_dim;
         let obs = DisjointMut::new(&mut self.obs);
@@ -292,15 +240,16 @@ impl EnvBatch {
         let truncated = DisjointMut::new(&mut self.truncated);
         let numerical_fault = DisjointMut::new(&mut self.numerical_fault);
         let ended = DisjointMut::new(&mut self.ended);
-        // Each chunk's outputs are written by the worker that stepped it, in the same
-        // dispatch.
-        self.sim
-            .step_then(&self.voltage, Some(&self.active), |view| {
-                let envs = view.env0..view.env0 + view.time.len();
-                let axes = AXES * envs.start..AXES * envs.end;
-                // SAFETY: the batch hands each chunk of instances to exactly one worker, so
-                // these ranges never overlap between concurrent calls.
-                let out = unsafe {
+        // Each chunk's actions are turned into voltages, stepped and their outputs written
+        // by one worker, in one dispatch.
+        self.sim.step_chunks(|chunk| {
+            let envs = chunk.envs();
+            let axes = AXES * envs.start..AXES * envs.end;
+            // SAFETY: the batch hands each chunk of instances to exactly one worker, so
+            // these ranges never overlap between concurrent calls.
+            let (mut act, out) = unsafe {
+                (
+                    action.chunk(envs.clone()),
                     StepOutputs {
                         obs: obs.range(d * envs.start..d * envs.end),
                         gyro: GyroMemory {
@@ -309,20 +258,23 @@ impl EnvBatch {
                         },
                         normalized_error: normalized_error.range(axes.clone()),
                         integral: integral.range(axes.clone()),
-                        breach: breach.range(axes),
+                        breach: breach.range(axes.clone()),
                         reward: reward.range(envs.clone()),
                         cost: cost.range(envs.clone()),
                         terminated: terminated.range(envs.clone()),
                         truncated: truncated.range(envs.clone()),
                         numerical_fault: numerical_fault.range(envs.clone()),
-                        ended: ended.range(envs),
-                    }
-                };
-                finish.run(&view, out);
-            })?;
+                        ended: ended.range(envs.clone()),
+                    },
+                )
+            };
+            pass.run(&actions[axes], &needs_reset[envs], out.obs, &mut act);
+            let view = chunk.step(act.voltage, Some(act.active));
+            finish.run(&view, &act, out);
+        });
         // Episode starts change the simulator's per-instance parameters: one at a time.
         for env in 0..n {
-            if !self.active[env] {
+            if !self.action.active[env] {
                 self.restart(env)?;
             } else if self.ended[env] {
                 match self.autoreset {
@@ -387,13 +339,8 @@ impl EnvBatch {
             let u = uniform(seed, &[STREAM_GYRO_BIAS, k, axis as u64]);
             self.gyro_bias[env * AXES + axis] = self.scenario.gyro_bias.at(u);
         }
-        for i in env * AXES..(env + 1) * AXES {
-            self.amplifier_output[i] = 0.0;
-            self.command[i] = 0.0;
-            self.applied[i] = 0.0;
-            self.pid[i] = PidState::default();
-            self.integral[i] = 0.0;
-        }
+        self.action.reset_env(env);
+        self.integral[env * AXES..(env + 1) * AXES].fill(0.0);
         self.write_obs(env);
         Ok(())
     }
@@ -423,7 +370,8 @@ impl EnvBatch {
             filter: &mut self.gyro_filter,
             ring: &mut self.gyro_ring,
         };
-        finish.observe(&view, env, &point, o, integral, &mut gyro, false);
+        let command = &self.action.command[env * AXES..(env + 1) * AXES];
+        finish.observe(&view, env, &point, o, command, integral, &mut gyro, false);
     }
 
     /// Number of instances.
@@ -480,7 +428,7 @@ impl EnvBatch {
     }
     /// Voltages applied this step per `(env, axis)`, V (0 where an instance only restarted).
     pub fn voltage(&self) -> &[f64] {
-        &self.voltage
+        &self.action.voltage
     }
     /// Envelope breaches this step (0, 1 or 2 axes).
     pub fn cost(&self) -> &[f64] {
@@ -567,9 +515,6 @@ macro_rules! finish {
             envelope: &$env.envelope,
             reference: &$env.reference,
             episode_steps: $env.episode_steps,
-            command: &$env.command,
-            applied: &$env.applied,
-            active: &$env.active,
             seeds: &$env.seeds,
             episode: &$env.episode,
             gyro: &$env.gyro,
@@ -585,11 +530,6 @@ struct Finish<'a> {
     envelope: &'a Envelope,
     reference: &'a Reference,
     episode_steps: u64,
-    /// The agent's normalized commands c (observed as `previous_action`).
-    command: &'a [f64],
-    /// The normalized voltages u / u_max (what the effort penalty weighs).
-    applied: &'a [f64],
-    active: &'a [bool],
     seeds: &'a [u64],
     episode: &'a [u64],
     gyro: &'a Gyro,
@@ -629,8 +569,9 @@ impl GyroMemory<'_> {
 
 impl Finish<'_> {
     /// Fault check, errors, cost, reward, end flags and observation of every instance of
-    /// `out` that stepped (the others are restarted afterwards, one by one).
-    fn run(&self, view: &ChunkView<'_>, mut out: StepOutputs<'_>) {
+    /// `out` that stepped (the others are restarted afterwards, one by one); `act` is the
+    /// chunk's action state after its action pass.
+    fn run(&self, view: &ChunkView<'_>, act: &ActionChunk<'_>, mut out: StepOutputs<'_>) {
         let d = out.obs.len() / out.reward.len().max(1);
         // Instances stepped in lock-step share their clock: evaluate the reference and the
         // envelope once per distinct time, not once per instance.
@@ -638,7 +579,7 @@ impl Finish<'_> {
         for e in 0..out.reward.len() {
             let env = view.env0 + e;
             out.ended[e] = false;
-            if !self.active[env] {
+            if !act.active[e] {
                 continue;
             }
             let t = view.time[e];
@@ -662,7 +603,7 @@ impl Finish<'_> {
             out.reward[e] = if fault {
                 0.0
             } else {
-                let a = &self.applied[env * AXES..(env + 1) * AXES];
+                let a = &act.applied[e * AXES..(e + 1) * AXES];
                 reward::reward(
                     s.reward,
                     nu,
@@ -681,6 +622,7 @@ impl Finish<'_> {
                 env,
                 &point,
                 &mut out.obs[e * d..(e + 1) * d],
+                &act.command[e * AXES..(e + 1) * AXES],
                 integral,
                 &mut out.gyro,
                 true,
@@ -690,7 +632,8 @@ impl Finish<'_> {
 
     /// What a real controller measures, per the layout of [`crate::task::observation`]:
     /// the rate through the gyro ([`Gyro::measure`]; `gyro` holds the chunk's memory).
-    /// `integral` holds ∫e1 dt of both axes; a step (`accumulate`) adds e1 dt first.
+    /// `command` holds the agent's commands c of both axes, `integral` ∫e1 dt of both
+    /// axes; a step (`accumulate`) adds e1 dt first.
     #[allow(clippy::too_many_arguments)]
     fn observe(
         &self,
@@ -698,6 +641,7 @@ impl Finish<'_> {
         env: usize,
         point: &TaskPoint,
         o: &mut [f32],
+        command: &[f64],
         integral: &mut [f64],
         gyro: &mut GyroMemory<'_>,
         accumulate: bool,
@@ -726,7 +670,7 @@ impl Finish<'_> {
             o[observation::index(axis, AxisField::Torque)] = view.torque[local] as f32;
             o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
             o[observation::index(axis, AxisField::NormalizedError)] = (err / bound) as f32;
-            o[observation::index(axis, AxisField::PreviousAction)] = self.command[i] as f32;
+            o[observation::index(axis, AxisField::PreviousAction)] = command[axis] as f32;
             let privileged = self.scenario.privileged;
             if privileged {
                 let carrier = view.relative_rate[local] - view.rate[local];

@@ -2,6 +2,7 @@
 //! performance envelope, rewards and cost, the observation layout, the gyro and amplifier
 //! models and the batched environment. Nothing here knows about controllers.
 
+pub(crate) mod action;
 pub mod env;
 pub mod envelope;
 pub mod observation;

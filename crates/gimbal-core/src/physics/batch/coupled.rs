@@ -2,10 +2,9 @@
 //! line-of-sight rate each gyro measures, the relative rate the bearing rate θ̇ or ψ̇),
 //! plus the [`GimbalStore`] of angles and carrier motion.
 
-use super::{Batch, ChunkView, AXES};
+use super::{Batch, AXES};
 use crate::error::{GimbalError, Result};
-use crate::parallel::DisjointMut;
-use crate::physics::coupled::store::{CoupledChunk, CoupledInputs, GimbalStore, BODY_AXES};
+use crate::physics::coupled::store::{GimbalStore, BODY_AXES};
 use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::friction::Stribeck;
@@ -83,113 +82,6 @@ impl Batch {
             self.torque[i] = 0.0;
             self.relative_rate[i] = rate[axis];
             self.mode[i] = mode[axis] as i8;
-        }
-    }
-
-    /// The coupled counterpart of the decoupled kernel in `step_then`: the same chunks,
-    /// the same clocks and the same `after` pass per chunk.
-    pub(super) fn step_coupled(
-        &mut self,
-        voltage: &[f64],
-        active: Option<&[bool]>,
-        after: impl Fn(ChunkView<'_>) + Sync,
-    ) {
-        let friction = self.friction();
-        let Some(g) = self.gimbal.as_mut() else {
-            return;
-        };
-        // The angles are stepped in place; everything else the store holds is read-only.
-        let mut angle = std::mem::take(g.angle_mut());
-        let g: &GimbalStore = g;
-        let inputs = CoupledInputs {
-            dt: self.dt,
-            limit: self.voltage_limit.unwrap_or(f64::INFINITY),
-            coefficients: &self.coefficients,
-            inertia_scale: &self.scales[ParamScale::InvInertia as usize],
-            friction,
-            voltage,
-            active,
-        };
-        let dt = self.dt;
-        let chunk_envs = self.parallelism.chunk_len(self.num_envs);
-        let chunk = AXES * chunk_envs;
-        let run = |c: usize,
-                   rate: &mut [f64],
-                   torque: &mut [f64],
-                   relative_rate: &mut [f64],
-                   mode: &mut [i8],
-                   angle: &mut [f64],
-                   steps: &mut [u64],
-                   time: &mut [f64]| {
-            let env0 = c * chunk_envs;
-            g.step_chunk(
-                env0,
-                CoupledChunk {
-                    rate,
-                    torque,
-                    relative_rate,
-                    mode,
-                    angle,
-                    steps,
-                },
-                &inputs,
-            );
-            for (e, (k, t)) in steps.iter_mut().zip(time.iter_mut()).enumerate() {
-                if active.is_none_or(|m| m[env0 + e]) {
-                    *k += 1;
-                    *t = *k as f64 * dt;
-                }
-            }
-            after(ChunkView {
-                env0,
-                rate,
-                torque,
-                relative_rate,
-                angle,
-                time,
-                steps,
-            });
-        };
-        if self.parallelism.threads() == 1 || chunk >= self.rate.len() {
-            run(
-                0,
-                &mut self.rate,
-                &mut self.torque,
-                &mut self.relative_rate,
-                &mut self.mode,
-                &mut angle,
-                &mut self.steps,
-                &mut self.time,
-            );
-        } else {
-            let rate = DisjointMut::new(&mut self.rate);
-            let torque = DisjointMut::new(&mut self.torque);
-            let relative_rate = DisjointMut::new(&mut self.relative_rate);
-            let mode = DisjointMut::new(&mut self.mode);
-            let angle = DisjointMut::new(&mut angle);
-            let steps = DisjointMut::new(&mut self.steps);
-            let time = DisjointMut::new(&mut self.time);
-            let chunks = self.num_envs.div_ceil(chunk_envs);
-            self.parallelism.for_each_chunk(chunks, |c| {
-                let envs = c * chunk_envs..((c + 1) * chunk_envs).min(time.len());
-                let axes = AXES * envs.start..AXES * envs.end;
-                // SAFETY: every chunk index is handed out once, so the ranges are disjoint.
-                unsafe {
-                    run(
-                        c,
-                        rate.range(axes.clone()),
-                        torque.range(axes.clone()),
-                        relative_rate.range(axes.clone()),
-                        mode.range(axes.clone()),
-                        angle.range(axes),
-                        steps.range(envs.clone()),
-                        time.range(envs),
-                    )
-                }
-            });
-        }
-        if let Some(g) = self.gimbal.as_mut() {
-            *g.angle_mut() = angle;
         }
     }
 }

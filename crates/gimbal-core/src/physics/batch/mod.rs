@@ -396,7 +396,33 @@ impl Batch {
     /// [`Batch::step`] for the instances where `active` is true (all if `None`); the others
     /// keep their state and clock, and their voltages are ignored (not even checked).
     pub fn step_active(&mut self, voltage: &[f64], active: Option<&[bool]>) -> Result<()> {
-        self.step_then(voltage, active, |_| {})
+        ensure_len("voltage", voltage, &[self.num_envs, AXES])?;
+        self.check_mask(active)?;
+        match active {
+            None => ensure_finite("voltage", voltage)?,
+            Some(m) => {
+                for (env, u) in voltage.chunks_exact(AXES).enumerate() {
+                    if m[env] {
+                        ensure_finite("voltage", u).map_err(|e| match e {
+                            GimbalError::NonFinite { name, index, value } => {
+                                GimbalError::NonFinite {
+                                    name,
+                                    index: index + env * AXES,
+                                    value,
+                                }
+                            }
+                            other => other,
+                        })?;
+                    }
+                }
+            }
+        }
+        self.step_chunks(|chunk| {
+            let envs = chunk.envs();
+            let u = &voltage[AXES * envs.start..AXES * envs.end];
+            chunk.step(u, active.map(|m| &m[envs]));
+        });
+        Ok(())
     }
 
     fn env_shape_error(&self, name: &str, got: usize) -> GimbalError {

@@ -2,115 +2,96 @@
 //! and state (coefficients, rotors, friction modes), the mutable per-chunk slices and
 //! read-only views of a step, and the dispatch of chunks to the worker pool.
 
+use std::ops::Range;
+
 use super::kernel::StepKernel;
 use super::{Batch, AXES};
-use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::error::{GimbalError, Result};
 use crate::parallel::DisjointMut;
+use crate::physics::coupled::store::{CoupledChunk, CoupledInputs, GimbalStore};
+use crate::physics::params::ParamScale;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::Stribeck;
 use crate::physics::integrator::{AxisModel, AxisState};
 use crate::physics::plant::AxisCoefficients;
 
 impl Batch {
-    /// [`Batch::step_active`], then `after` on each stepped chunk of instances, by the
-    /// worker that stepped it (so the task's post-step pass needs no second dispatch).
-    pub(crate) fn step_then(
-        &mut self,
-        voltage: &[f64],
-        active: Option<&[bool]>,
-        after: impl Fn(ChunkView<'_>) + Sync,
-    ) -> Result<()> {
-        ensure_len("voltage", voltage, &[self.num_envs, AXES])?;
-        self.check_mask(active)?;
-        match active {
-            None => ensure_finite("voltage", voltage)?,
-            Some(m) => {
-                for (env, u) in voltage.chunks_exact(AXES).enumerate() {
-                    if m[env] {
-                        ensure_finite("voltage", u).map_err(|e| match e {
-                            GimbalError::NonFinite { name, index, value } => {
-                                GimbalError::NonFinite {
-                                    name,
-                                    index: index + env * AXES,
-                                    value,
-                                }
-                            }
-                            other => other,
-                        })?;
-                    }
-                }
-            }
-        }
-        if self.gimbal.is_some() {
-            self.step_coupled(voltage, active, after);
-            return Ok(());
-        }
+    /// Steps the batch chunk by chunk: `job` runs once for each chunk of instances, on the
+    /// worker that owns it, and advances it with [`ChunkStep::step`] (a chunk whose job
+    /// does not call it stays as it was). So the task's work before and after the physics
+    /// of a chunk runs in the same dispatch, with that chunk's memory in the worker's cache.
+    /// Which chunks there are depends on the thread count; what a chunk computes does not.
+    pub(crate) fn step_chunks(&mut self, job: impl Fn(ChunkStep<'_>) + Sync) {
         let chunk_envs = self.parallelism.chunk_len(self.num_envs);
-        let chunk = AXES * chunk_envs;
-        let kernel = StepKernel {
-            dt: self.dt,
-            limit: self.voltage_limit.unwrap_or(f64::INFINITY),
-            coefficients: &self.coefficients,
-            friction: self.params.each_ref().map(Stribeck::from),
-            substeps: &self.substeps,
-            stride: self.stride,
-            amplitude: &self.amplitude,
-            omega: &self.omega,
-            phase: &self.phase,
-            half_turn: &self.half_turn,
-            voltage,
-            active,
+        let chunks = self.num_envs.div_ceil(chunk_envs);
+        let friction = self.params.each_ref().map(Stribeck::from);
+        let limit = self.voltage_limit.unwrap_or(f64::INFINITY);
+        let dt = self.dt;
+        // The coupled angles are stepped in place; the rest of the store is read-only.
+        let mut angle = self
+            .gimbal
+            .as_mut()
+            .map(|g| std::mem::take(g.angle_mut()))
+            .unwrap_or_default();
+        let physics = match &self.gimbal {
+            None => Physics::Axes(StepKernel {
+                dt,
+                limit,
+                coefficients: &self.coefficients,
+                friction,
+                substeps: &self.substeps,
+                stride: self.stride,
+                amplitude: &self.amplitude,
+                omega: &self.omega,
+                phase: &self.phase,
+                half_turn: &self.half_turn,
+                voltage: &[],
+                active: None,
+            }),
+            Some(g) => Physics::Gimbal(
+                g,
+                CoupledInputs {
+                    dt,
+                    limit,
+                    coefficients: &self.coefficients,
+                    inertia_scale: &self.scales[ParamScale::InvInertia as usize],
+                    friction,
+                },
+            ),
         };
-        let finish = |env0: usize, state: AxisSlices<'_>| {
-            let AxisSlices {
-                rate,
-                torque,
-                relative_rate,
-                steps,
-                time,
-                ..
-            } = state;
-            for (e, (k, t)) in steps.iter_mut().zip(time.iter_mut()).enumerate() {
-                if active.is_none_or(|m| m[env0 + e]) {
-                    *k += 1;
-                    *t = *k as f64 * kernel.dt;
-                }
-            }
-            after(ChunkView {
-                env0,
-                rate,
-                torque,
-                relative_rate,
-                angle: &[],
-                time,
-                steps,
-            });
-        };
-        let stride = self.stride;
-        let mut state = AxisSlices {
+        let state = AxisSlices {
             rate: &mut self.rate,
             torque: &mut self.torque,
             relative_rate: &mut self.relative_rate,
             mode: &mut self.mode,
             rotor: &mut self.rotor,
+            angle: &mut angle,
             steps: &mut self.steps,
             time: &mut self.time,
         };
         // One chunk gains nothing from the pool and would pay its dispatch latency.
-        if self.parallelism.threads() == 1 || chunk >= state.rate.len() {
-            kernel.run(0, state.reborrow());
-            finish(0, state);
+        if chunks == 1 || self.parallelism.threads() == 1 {
+            job(ChunkStep {
+                env0: 0,
+                physics: &physics,
+                state,
+            });
         } else {
-            let chunks = state.rate.len().div_ceil(chunk);
+            let stride = self.stride;
             let shared = SharedAxisSlices::new(state);
             self.parallelism.for_each_chunk(chunks, |c| {
-                // SAFETY: every chunk index is handed out once, so the ranges are disjoint.
-                let mut chunk_state = unsafe { shared.chunk(c, chunk_envs, stride) };
-                kernel.run(c * chunk, chunk_state.reborrow());
-                finish(c * chunk_envs, chunk_state);
+                job(ChunkStep {
+                    env0: c * chunk_envs,
+                    physics: &physics,
+                    // SAFETY: every chunk index is handed out once, so the ranges are
+                    // disjoint.
+                    state: unsafe { shared.chunk(c, chunk_envs, stride) },
+                });
             });
         }
-        Ok(())
+        if let Some(g) = self.gimbal.as_mut() {
+            *g.angle_mut() = angle;
+        }
     }
 
     /// The whole batch as one chunk.
@@ -188,6 +169,8 @@ pub(super) struct AxisSlices<'a> {
     pub(super) relative_rate: &'a mut [f64],
     pub(super) mode: &'a mut [i8],
     pub(super) rotor: &'a mut [[f64; 2]],
+    /// The coupled gimbals' `[θ, ψ]` (empty for the decoupled axes).
+    pub(super) angle: &'a mut [f64],
     pub(super) steps: &'a mut [u64],
     pub(super) time: &'a mut [f64],
 }
@@ -200,6 +183,7 @@ impl AxisSlices<'_> {
             relative_rate: self.relative_rate,
             mode: self.mode,
             rotor: self.rotor,
+            angle: self.angle,
             steps: self.steps,
             time: self.time,
         }
@@ -213,6 +197,7 @@ pub(super) struct SharedAxisSlices<'a> {
     relative_rate: DisjointMut<'a, f64>,
     mode: DisjointMut<'a, i8>,
     rotor: DisjointMut<'a, [f64; 2]>,
+    angle: DisjointMut<'a, f64>,
     steps: DisjointMut<'a, u64>,
     time: DisjointMut<'a, f64>,
 }
@@ -225,6 +210,7 @@ impl<'a> SharedAxisSlices<'a> {
             relative_rate: DisjointMut::new(s.relative_rate),
             mode: DisjointMut::new(s.mode),
             rotor: DisjointMut::new(s.rotor),
+            angle: DisjointMut::new(s.angle),
             steps: DisjointMut::new(s.steps),
             time: DisjointMut::new(s.time),
         }
@@ -244,7 +230,9 @@ impl<'a> SharedAxisSlices<'a> {
         let envs = c * chunk_envs..((c + 1) * chunk_envs).min(self.time.len());
         let axes = AXES * envs.start..AXES * envs.end;
         let rotors = stride * axes.start..stride * axes.end;
-        // SAFETY: chunks of distinct indices cover disjoint ranges.
+        let angles = if self.angle.len() == 0 { 0..0 } else { axes.clone() };
+        // SAFETY: chunks of distinct indices cover disjoint ranges (all angle ranges are
+        // empty when there are no angles).
         unsafe {
             AxisSlices {
                 rate: self.rate.range(axes.clone()),
@@ -252,10 +240,113 @@ impl<'a> SharedAxisSlices<'a> {
                 relative_rate: self.relative_rate.range(axes.clone()),
                 mode: self.mode.range(axes),
                 rotor: self.rotor.range(rotors),
+                angle: self.angle.range(angles),
                 steps: self.steps.range(envs.clone()),
                 time: self.time.range(envs),
             }
         }
+    }
+}
+
+/// How the instances of a chunk advance: the decoupled axes' kernel (whole-batch inputs,
+/// without voltages: each chunk brings its own) or the coupled gimbals.
+enum Physics<'a> {
+    Axes(StepKernel<'a>),
+    Gimbal(&'a GimbalStore, CoupledInputs<'a>),
+}
+
+/// One chunk of instances of a step, in the hands of the worker that runs it (see
+/// [`Batch::step_chunks`]).
+pub(crate) struct ChunkStep<'a> {
+    env0: usize,
+    physics: &'a Physics<'a>,
+    state: AxisSlices<'a>,
+}
+
+impl<'a> ChunkStep<'a> {
+    /// The chunk's instances.
+    pub(crate) fn envs(&self) -> Range<usize> {
+        self.env0..self.env0 + self.state.time.len()
+    }
+
+    /// Advances the chunk's instances where `active` is true (all if `None`) by one control
+    /// period with `voltage` (V, two per instance, held over the period; finite where
+    /// active), and returns their new state. `voltage` and `active` are the chunk's own:
+    /// entry `e` belongs to instance `envs().start + e`.
+    pub(crate) fn step(self, voltage: &[f64], active: Option<&[bool]>) -> ChunkView<'a> {
+        let Self {
+            env0,
+            physics,
+            mut state,
+        } = self;
+        let n = state.time.len();
+        assert!(
+            voltage.len() == AXES * n && active.is_none_or(|m| m.len() == n),
+            "a chunk's voltages and flags are its own"
+        );
+        let dt = match physics {
+            Physics::Axes(whole) => {
+                let axes = AXES * env0..AXES * (env0 + n);
+                chunk_kernel(whole, axes, voltage, active).run(0, state.reborrow());
+                whole.dt
+            }
+            Physics::Gimbal(g, inputs) => {
+                let chunk = CoupledChunk {
+                    rate: &mut *state.rate,
+                    torque: &mut *state.torque,
+                    relative_rate: &mut *state.relative_rate,
+                    mode: &mut *state.mode,
+                    angle: &mut *state.angle,
+                    steps: &*state.steps,
+                    voltage,
+                    active,
+                };
+                g.step_chunk(env0, chunk, inputs);
+                inputs.dt
+            }
+        };
+        for (e, (k, t)) in state.steps.iter_mut().zip(state.time.iter_mut()).enumerate() {
+            if active.is_none_or(|m| m[e]) {
+                *k += 1;
+                *t = *k as f64 * dt;
+            }
+        }
+        ChunkView {
+            env0,
+            rate: state.rate,
+            torque: state.torque,
+            relative_rate: state.relative_rate,
+            angle: state.angle,
+            time: state.time,
+            steps: state.steps,
+        }
+    }
+}
+
+/// The kernel of the axes `axes` of `whole` (a whole number of instances) with the chunk's
+/// `voltage` and `active` flags: every slice starts at the chunk's first axis, so the
+/// kernel computes exactly what it would on the whole batch.
+fn chunk_kernel<'v>(
+    whole: &StepKernel<'v>,
+    axes: Range<usize>,
+    voltage: &'v [f64],
+    active: Option<&'v [bool]>,
+) -> StepKernel<'v> {
+    let k = whole.stride;
+    let rotors = k * axes.start..k * axes.end;
+    StepKernel {
+        dt: whole.dt,
+        limit: whole.limit,
+        coefficients: &whole.coefficients[axes.clone()],
+        friction: whole.friction,
+        substeps: &whole.substeps[axes],
+        stride: k,
+        amplitude: &whole.amplitude[rotors.clone()],
+        omega: &whole.omega[rotors.clone()],
+        phase: &whole.phase[rotors.clone()],
+        half_turn: &whole.half_turn[rotors],
+        voltage,
+        active,
     }
 }
 

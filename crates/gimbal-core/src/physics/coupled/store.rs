@@ -43,6 +43,10 @@ pub(crate) struct CoupledChunk<'a> {
     pub angle: &'a mut [f64],
     /// Control periods since reset, per instance (before this step).
     pub steps: &'a [u64],
+    /// Voltages, V, two per instance.
+    pub voltage: &'a [f64],
+    /// The instances that step (all if `None`), one flag per instance.
+    pub active: Option<&'a [bool]>,
 }
 
 /// Read-only inputs of one coupled step.
@@ -53,8 +57,6 @@ pub(crate) struct CoupledInputs<'a> {
     /// s_J of each axis (2N).
     pub inertia_scale: &'a [f64],
     pub friction: [Stribeck; 2],
-    pub voltage: &'a [f64],
-    pub active: Option<&'a [bool]>,
 }
 
 impl GimbalStore {
@@ -205,10 +207,12 @@ impl GimbalStore {
             mode,
             angle,
             steps,
+            voltage,
+            active,
         } = chunk;
         for (e, &k) in steps.iter().enumerate() {
             let env = env0 + e;
-            if inputs.active.is_some_and(|a| !a[env]) {
+            if active.is_some_and(|a| !a[e]) {
                 continue;
             }
             let m = self.model(
@@ -232,8 +236,7 @@ impl GimbalStore {
                     FrictionMode::from_i8(mode[b]),
                 ],
             };
-            let u = [2 * env, 2 * env + 1]
-                .map(|i| inputs.voltage[i].clamp(-inputs.limit, inputs.limit));
+            let u = [a, b].map(|i| voltage[i].clamp(-inputs.limit, inputs.limit));
             let t0 = k as f64 * inputs.dt;
             let los = m.advance(&mut s, u, t0, inputs.dt, m.substeps(inputs.dt));
             let y = &s.y;
