@@ -679,16 +679,52 @@ def test_vector_env_bad_input():
         venv.reset()
 
 
-def test_float32_and_float64_actions_agree():
-    outs = []
-    for dtype in (np.float32, np.float64):
-        venv = GimbalVectorEnv(4, "paper-step-dr", **FAST)
+ACTION_LAYOUTS = {
+    "float32": lambda a: a,
+    "float64": lambda a: a.astype(np.float64),
+    "float32, Fortran order": np.asfortranarray,
+    "float64, Fortran order": lambda a: np.asfortranarray(a.astype(np.float64)),
+    "float64, strided": lambda a: np.repeat(a.astype(np.float64), 2, axis=0)[::2],
+}
+
+
+@pytest.mark.parametrize(("scenario", "overrides"), CASES)
+def test_float32_actions_give_the_bits_of_the_same_values_in_float64(scenario, overrides):
+    # 600 instances on 2 threads are several chunks, each widening its own actions; C-ordered
+    # arrays are read in place, the others copied: every layout must give the same bits.
+    n = 600
+    runs = {}
+    for name, layout in ACTION_LAYOUTS.items():
+        venv = make_vec(n, scenario, num_threads=2, **overrides)
         venv.reset(seed=1)
         rng = np.random.default_rng(5)
-        for _ in range(30):
-            obs = venv.step(random_actions(rng, 4).astype(dtype))[0]
-        outs.append(bits(obs))
-    assert outs[0] == outs[1]
+        trace = []
+        for _ in range(60):  # past the first episode end
+            obs, reward, terminated, truncated, _ = venv.step(layout(random_actions(rng, n)))
+            trace.append(bits(obs, reward, terminated, truncated))
+        venv.close()
+        runs[name] = trace
+    for name, trace in runs.items():
+        assert trace == runs["float32"], name
+
+
+def test_a_non_finite_float32_action_raises_and_nothing_advances():
+    n = 600
+    venv = make_vec(n, "paper-step-dr", num_threads=2, action_mode="increment", **FAST)
+    venv.reset(seed=0)
+    actions = np.full((n, 2), 0.3, np.float32)
+    venv.step(actions)
+    before = bits(venv.unwrapped.sim.time, venv.unwrapped.batch.obs, venv.unwrapped.batch.voltage)
+    for row, col, bad in [(0, 1, np.nan), (n - 1, 0, np.inf), (n // 2, 1, -np.inf)]:
+        actions[row, col] = bad
+        with pytest.raises(NonFiniteError, match=f"action: value at flat index {2 * row + col}"):
+            venv.step(actions)
+        actions[row, col] = 0.3
+    after = bits(venv.unwrapped.sim.time, venv.unwrapped.batch.obs, venv.unwrapped.batch.voltage)
+    assert after == before
+    venv.step(actions)
+    assert (venv.unwrapped.sim.time == np.float64(0.002)).all()
+    venv.close()
 
 
 @settings(max_examples=25, deadline=None)

@@ -186,3 +186,66 @@ fn rollouts_of_every_policy_are_bitwise_identical_for_any_threads_and_chunking()
         );
     }
 }
+
+/// Every output of the task (observations, rewards, voltages, end flags) over 120 steps
+/// (two episode ends) with the actions `actions(k)` of each step.
+fn task_outputs<A: Copy + Into<f64> + Sync>(
+    scenario: &Scenario,
+    threads: usize,
+    mode: AutoresetMode,
+    actions: impl Fn(u64) -> Vec<A>,
+) -> Vec<u64> {
+    let n = 700;
+    let p = Parallelism::new(Some(threads)).unwrap();
+    let mut e = EnvBatch::new(scenario.clone(), n, p, mode, 5).unwrap();
+    e.reset(None, None).unwrap();
+    let mut out = Vec::new();
+    for k in 0..120 {
+        let a = actions(k);
+        assert_eq!(a.len(), n * AXES);
+        e.step(&a).unwrap();
+        out.extend(e.obs().iter().map(|x| u64::from(x.to_bits())));
+        out.extend(e.reward().iter().map(|x| x.to_bits()));
+        out.extend(e.voltage().iter().map(|x| x.to_bits()));
+        out.extend(e.ended().iter().map(|&x| u64::from(x)));
+    }
+    out
+}
+
+#[test]
+fn f32_actions_give_the_bits_of_the_same_values_as_f64_for_any_threads() {
+    // 700 instances are three chunks with 2 or 3 threads; each option of the action pass
+    // keeps state across steps (command, PID, amplifier), so a chunk that saw another
+    // chunk's actions, or a value widened differently, would show.
+    let decoupled = "perturbation = 0.5\nepisode_seconds = 0.05\n";
+    let options = [
+        format!("{decoupled}reference = \"sine\""),
+        format!("{decoupled}action_mode = \"increment\"\nincrement_scale = 0.3"),
+        format!(
+            "{decoupled}residual = \"pid\"\nresidual_scale = 0.3\n\
+             amplifier_dead_zone = 0.4\namplifier_slew_rate = 3000.0"
+        ),
+        "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\nelevation = 0.7\n\
+         perturbation = 0.5\nepisode_seconds = 0.05"
+            .to_string(),
+    ];
+    let f32_actions = |k: u64| -> Vec<f32> {
+        (0..700 * AXES as u64)
+            .map(|i| (2.4 * uniform(8, &[k, i]) - 1.2) as f32)
+            .collect()
+    };
+    for text in &options {
+        let s = Scenario::parse(text, &[]).unwrap();
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            let widened = |k| f32_actions(k).into_iter().map(f64::from).collect();
+            let reference = task_outputs(&s, 1, mode, widened);
+            for threads in [1, 2, 3] {
+                let got = task_outputs(&s, threads, mode, f32_actions);
+                assert!(got == reference, "{text}, {mode:?}, {threads} threads");
+            }
+            // The comparison sees the actions' last bits: unrounded f64 actions differ.
+            let unrounded = |k| (0..1400).map(|i| 2.4 * uniform(8, &[k, i]) - 1.2).collect();
+            assert!(task_outputs(&s, 2, mode, unrounded) != reference, "{text}");
+        }
+    }
+}

@@ -172,8 +172,41 @@ fn bad_actions_are_rejected_and_nothing_advances() {
     let before = e.obs().to_vec();
     assert!(e.step(&[0.5, f64::NAN, 0.0, 0.0]).is_err());
     assert!(e.step(&[0.5; 3]).is_err());
+    assert!(e.step(&[0.5f32; 3]).is_err());
     assert_eq!(before, e.obs());
     assert_eq!(e.sim().steps(), &[1, 1]);
+}
+
+#[test]
+fn a_non_finite_f32_action_in_any_chunk_stops_every_instance() {
+    // Increment mode and the amplifier keep state in the action pass, which runs inside the
+    // dispatch: the check must come before any chunk moves.
+    let s = scenario(&[
+        ("action_mode", toml::Value::String("increment".into())),
+        ("amplifier_slew_rate", toml::Value::Float(3000.0)),
+    ]);
+    let n = 700;
+    let mut e = env(s, n, 3, AutoresetMode::NextStep);
+    e.reset(None, None).unwrap();
+    let mut a = vec![0.4f32; 2 * n];
+    e.step(&a).unwrap();
+    let snapshot = |e: &EnvBatch| {
+        (
+            e.obs().to_vec(),
+            e.voltage().to_vec(),
+            e.sim().steps().to_vec(),
+        )
+    };
+    let before = snapshot(&e);
+    for (index, bad) in [(3, f32::NAN), (2 * n - 1, f32::INFINITY)] {
+        a[index] = bad;
+        let err = e.step(&a).unwrap_err().to_string();
+        assert!(err.contains(&format!("index {index}")), "{err}");
+        assert!(before == snapshot(&e), "an instance moved");
+        a[index] = 0.4;
+    }
+    e.step(&a).unwrap();
+    assert_eq!(e.sim().steps(), &vec![2; n][..]);
 }
 
 #[test]

@@ -68,14 +68,19 @@ fn main() {
         let mut e = EnvBatch::new(s, n, par, AutoresetMode::SameStep, 0).unwrap();
         e.reset(None, None).unwrap();
         let a: Vec<f64> = (0..2 * n).map(|i| (i % 5) as f64 * 0.4 - 0.8).collect();
+        let a32: Vec<f32> = a.iter().map(|&x| x as f32).collect();
         e.step(&a).unwrap();
-        // 200 steps cross four episode ends with autoreset.
+        // 200 steps cross four episode ends with autoreset; every other one takes f32.
         let count = allocations_during(|| {
-            for _ in 0..200 {
-                e.step(&a).unwrap();
+            for k in 0..200 {
+                if k % 2 == 0 {
+                    e.step(&a).unwrap();
+                } else {
+                    e.step(&a32).unwrap();
+                }
             }
         });
-        check(count, threads, "EnvBatch::step");
+        check(count, threads, "EnvBatch::step with f64 and f32 actions");
 
         let text = "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\n\
                     elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05\n\

@@ -3,8 +3,9 @@
 //!
 //! The Gymnasium environments and the SB3 VecEnv (`python/gimbal_gym/envs.py`, `sb3.py`)
 //! are thin Python layers over this class: each of their steps is one `EnvBatch.step` call,
-//! which copies the actions into a preallocated buffer, releases the GIL and writes every
-//! output into buffers that numpy sees through the live read-only views below.
+//! which reads the actions in place (or from a preallocated copy when their memory is not
+//! C-ordered), releases the GIL and writes every output into buffers that numpy sees
+//! through the live read-only views below.
 
 use gimbal_core::physics::params::ParamScale;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
@@ -58,7 +59,8 @@ type Float32s = PyArray1<f32>;
 #[pyclass(module = "gimbal_gym._core")]
 pub struct EnvBatch {
     env: CoreEnvBatch,
-    /// Row-major float64 copy of the actions of the current step.
+    /// Row-major float64 copy of the actions of the current step, for arrays whose memory
+    /// cannot be read in place.
     actions: Vec<f64>,
     /// Instances that have never been reset (they cannot step).
     unstarted: Vec<bool>,
@@ -130,50 +132,39 @@ fn per_obs(n: usize, dim: usize) -> Ix2 {
 }
 
 impl EnvBatch {
-    /// Copies `actions` ((num_envs, 2) float64 or float32, any strides) into `self.actions`.
-    fn load_actions(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// Steps with `actions` ((num_envs, 2), float64 or float32): a C-contiguous, aligned
+    /// array is read in place by the core (each worker widens its own chunk's values);
+    /// any other layout is copied into `self.actions` first. The GIL is released for the
+    /// step, so a Python thread that writes the array meanwhile races with it, as with
+    /// numpy's own GIL-free loops.
+    fn step_with<T: Element + Copy + Into<f64> + Sync>(
+        &mut self,
+        actions: &Bound<'_, PyArrayDyn<T>>,
+        expected: &str,
+    ) -> PyResult<()> {
         let shape = [self.env.num_envs(), AXES];
-        let expected = format!("float64 or float32 array of shape {}", shape_str(&shape));
-        let wrong_shape = |got: &[usize]| {
-            shape_error(
+        if actions.shape() != shape {
+            return Err(shape_error(
                 "actions",
-                &expected,
-                &format!("an array of shape {}", shape_str(got)),
-            )
-        };
-        let unreadable = |e: numpy::BorrowError| {
-            PANIC_ERROR.err(format!("actions: the array cannot be read ({e})"))
-        };
-        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
-            if a.shape() != shape {
-                return Err(wrong_shape(a.shape()));
-            }
-            let a = a.try_readonly().map_err(unreadable)?;
-            match a.as_slice() {
-                Ok(s) => self.actions.copy_from_slice(s),
-                Err(_) => self
-                    .actions
-                    .iter_mut()
-                    .zip(a.as_array().iter())
-                    .for_each(|(d, s)| *d = *s),
-            }
-            return Ok(());
+                expected,
+                &format!("an array of shape {}", shape_str(actions.shape())),
+            ));
         }
-        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
-            if a.shape() != shape {
-                return Err(wrong_shape(a.shape()));
+        let a = actions
+            .try_readonly()
+            .map_err(|e| PANIC_ERROR.err(format!("actions: the array cannot be read ({e})")))?;
+        let Self { env, actions, .. } = self;
+        let py = a.py();
+        // `as_slice` also accepts Fortran order, which would swap instances and axes.
+        match a.as_slice() {
+            Ok(s) if a.is_c_contiguous() => detached(py, || env.step(s)),
+            _ => {
+                for (d, s) in actions.iter_mut().zip(a.as_array().iter()) {
+                    *d = (*s).into();
+                }
+                detached(py, || env.step(actions))
             }
-            let a = a.try_readonly().map_err(unreadable)?;
-            self.actions
-                .iter_mut()
-                .zip(a.as_array().iter())
-                .for_each(|(d, s)| *d = f64::from(*s));
-            return Ok(());
         }
-        Err(DTYPE_ERROR.err(format!(
-            "actions: expected {expected}, got {}",
-            describe(actions)
-        )))
     }
 }
 
@@ -256,7 +247,9 @@ impl EnvBatch {
     /// Args:
     ///     actions: float64 or float32 numpy array of shape (num_envs, 2), any strides:
     ///         normalized voltages, clipped to [-1, 1] and scaled by the scenario's u_max.
-    ///         They are copied into a preallocated float64 buffer (no allocation).
+    ///         A C-contiguous array is read in place, any other is copied into a
+    ///         preallocated float64 buffer (no allocation either way); float32 values give
+    ///         the same results as the same values in float64.
     ///
     /// Raises:
     ///     ResetNeededError: an instance has never been reset.
@@ -269,9 +262,18 @@ impl EnvBatch {
                 "step: instance {i} has never been reset; call reset() first"
             )));
         }
-        this.load_actions(actions)?;
-        let Self { env, actions, .. } = &mut *this;
-        detached(slf.py(), || env.step(actions))
+        let shape = [this.env.num_envs(), AXES];
+        let expected = format!("float64 or float32 array of shape {}", shape_str(&shape));
+        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
+            return this.step_with(a, &expected);
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
+            return this.step_with(a, &expected);
+        }
+        Err(DTYPE_ERROR.err(format!(
+            "actions: expected {expected}, got {}",
+            describe(actions)
+        )))
     }
 
     /// Number of instances.

@@ -9,10 +9,10 @@ use super::{Batch, AXES};
 use crate::error::{GimbalError, Result};
 use crate::parallel::DisjointMut;
 use crate::physics::coupled::store::{CoupledChunk, CoupledInputs, GimbalStore};
-use crate::physics::params::ParamScale;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::Stribeck;
 use crate::physics::integrator::{AxisModel, AxisState};
+use crate::physics::params::ParamScale;
 use crate::physics::plant::AxisCoefficients;
 
 impl Batch {
@@ -230,7 +230,11 @@ impl<'a> SharedAxisSlices<'a> {
         let envs = c * chunk_envs..((c + 1) * chunk_envs).min(self.time.len());
         let axes = AXES * envs.start..AXES * envs.end;
         let rotors = stride * axes.start..stride * axes.end;
-        let angles = if self.angle.len() == 0 { 0..0 } else { axes.clone() };
+        let angles = if self.angle.len() == 0 {
+            0..0
+        } else {
+            axes.clone()
+        };
         // SAFETY: chunks of distinct indices cover disjoint ranges (all angle ranges are
         // empty when there are no angles).
         unsafe {
@@ -305,7 +309,12 @@ impl<'a> ChunkStep<'a> {
                 inputs.dt
             }
         };
-        for (e, (k, t)) in state.steps.iter_mut().zip(state.time.iter_mut()).enumerate() {
+        for (e, (k, t)) in state
+            .steps
+            .iter_mut()
+            .zip(state.time.iter_mut())
+            .enumerate()
+        {
             if active.is_none_or(|m| m[e]) {
                 *k += 1;
                 *t = *k as f64 * dt;
