@@ -1,5 +1,5 @@
-//! The step of a contiguous range of axes: gathered into blocks of plain arrays so that
-//! the quiet-period pass runs as SIMD (AVX-512 or AVX2 where the CPU has them), with the
+//! The step of a contiguous range of axes, in blocks of plain arrays whose passes (gather,
+//! rotor turn, quiet period, store) run as SIMD on the path that [`simd`] picks, with the
 //! exact event path for the axes whose period holds a friction event.
 
 use super::storage::AxisSlices;

@@ -7,7 +7,7 @@
 //!
 //! [`Batch`] and its public interface are here; `storage` keeps the arrays consistent
 //! and splits them into the chunks the worker pool steps; `kernel` steps one chunk, in
-//! blocks whose quiet-period pass runs as SIMD.
+//! blocks whose passes run as SIMD.
 
 mod coupled;
 mod kernel;
