@@ -8,10 +8,11 @@
 //! unknown name, makes every [`Batch::new`](crate::Batch::new) fail with an error that
 //! says what this CPU supports; it never runs instructions the CPU does not have.
 //!
-//! Every path gives the same bits: the kernel uses only IEEE-754 additions,
-//! multiplications, divisions, comparisons and selections, no fused multiply-add, and
-//! those are exact to the bit at any vector width. So the choice changes speed, never
-//! results; `tests/simd_paths.rs` forces each path and compares the bits.
+//! Every path gives the same bits: the kernel uses only correctly rounded IEEE-754
+//! arithmetic and conversions, comparisons, selections and integer bit operations, never a
+//! fused multiply-add, and each of those gives the same result at any vector width. So
+//! the choice changes speed, never results; `tests/simd_paths.rs` forces each path and
+//! compares the bits.
 
 use std::fmt;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
@@ -150,7 +151,8 @@ pub fn passes_run() -> [u64; 3] {
 }
 
 /// Adds a worker's pass counts (indexed by `SimdPath as usize`) to [`passes_run`]; called
-/// once per chunk, not per pass, so the counters cost nothing measurable.
+/// once per chunk, not per pass, so the shared counters see a few atomic additions per
+/// chunk.
 pub(crate) fn record(passes: &[u64; 3]) {
     for (total, &n) in PASSES.iter().zip(passes) {
         if n > 0 {
