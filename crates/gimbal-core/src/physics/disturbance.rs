@@ -47,6 +47,14 @@ impl Disturbance<'_> {
             .sum()
     }
 
+    /// Rate of change of the carrier acceleration, d²w/dt² at `t`, rad/s³.
+    #[inline]
+    pub fn jerk(&self, t: f64) -> f64 {
+        self.components()
+            .map(|(a, w, p)| -a * w * w * (w * t + p).sin())
+            .sum()
+    }
+
     /// `(w(t), dw/dt(t))` with one `sin_cos` per component.
     #[inline]
     pub fn rate_and_acceleration(&self, t: f64) -> (f64, f64) {
@@ -95,6 +103,8 @@ mod tests {
         let (t, h) = (0.4, 1e-6);
         let fd = (d.rate(t + h) - d.rate(t - h)) / (2.0 * h);
         assert!((fd - d.acceleration(t)).abs() < 1e-6);
+        let fd = (d.acceleration(t + h) - d.acceleration(t - h)) / (2.0 * h);
+        assert!((fd - d.jerk(t)).abs() < 1e-4, "{fd} {}", d.jerk(t));
         assert_eq!(Disturbance::NONE.rate(1.0), 0.0);
     }
 }

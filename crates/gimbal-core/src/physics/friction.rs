@@ -75,8 +75,18 @@ impl Stribeck {
     /// integrator never sees the discontinuity; the zero crossing of `v` ends the phase.
     #[inline(always)]
     pub fn slip_torque(&self, v: f64, sign: f64) -> f64 {
+        self.slip_torque_and_slope(v, sign).0
+    }
+
+    /// [`Stribeck::slip_torque`] and its derivative with respect to `v`, N·m/(rad/s),
+    /// from one exponential.
+    #[inline(always)]
+    pub fn slip_torque_and_slope(&self, v: f64, sign: f64) -> (f64, f64) {
         let r = v * self.inv_stribeck_velocity;
-        sign * (self.coulomb + (self.stiction - self.coulomb) * exp(-r * r)) + self.viscous * v
+        let stribeck = (self.stiction - self.coulomb) * exp(-r * r);
+        let torque = sign * (self.coulomb + stribeck) + self.viscous * v;
+        let slope = -2.0 * sign * stribeck * r * self.inv_stribeck_velocity + self.viscous;
+        (torque, slope)
     }
 
     /// The mode an axis enters at relative rate `v` when the friction would need to supply
@@ -122,6 +132,23 @@ mod tests {
         let f = paper();
         for v in [1e-6, 0.01, 0.1, 0.2, 0.5, 1.0, 3.0, 50.0] {
             assert_eq!(f.torque(-v), -f.torque(v));
+        }
+    }
+
+    #[test]
+    fn slip_slope_matches_finite_differences() {
+        let f = paper();
+        let h = 1e-7;
+        for sign in [-1.0, 1.0] {
+            for v in [-0.5, -0.1, 0.0, 0.05, 0.2, 0.7, 3.0] {
+                let fd = (f.slip_torque(v + h, sign) - f.slip_torque(v - h, sign)) / (2.0 * h);
+                let (torque, slope) = f.slip_torque_and_slope(v, sign);
+                assert_eq!(torque, f.slip_torque(v, sign));
+                assert!(
+                    (slope - fd).abs() < 1e-6,
+                    "v {v} sign {sign}: {slope} vs {fd}"
+                );
+            }
         }
     }
 

@@ -58,9 +58,46 @@ impl AxisCoefficients {
         accel: f64,
         u: f64,
     ) -> Vector2<f64> {
+        let friction_torque = friction.slip_torque(state.x, sign);
+        self.slip_rhs(state, friction_torque, accel, u)
+    }
+
+    /// [`AxisCoefficients::slip_derivative`] and its directional derivative along
+    /// `tangent` (a rate of change of `state`), with `accel_rate` the rate of change of
+    /// `accel` along the same path: forward differentiation of eq. 1 on a slip branch.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn slip_derivative_along(
+        &self,
+        friction: &Stribeck,
+        sign: f64,
+        state: Vector2<f64>,
+        tangent: Vector2<f64>,
+        accel: f64,
+        accel_rate: f64,
+        u: f64,
+    ) -> (Vector2<f64>, Vector2<f64>) {
+        let (friction_torque, slope) = friction.slip_torque_and_slope(state.x, sign);
+        let (dv, dx2) = (tangent.x, tangent.y);
+        let rate = Vector2::new(
+            self.inv_inertia * (dx2 - slope * dv) + accel_rate,
+            -self.back_emf * dv - self.resistance * dx2,
+        );
+        (self.slip_rhs(state, friction_torque, accel, u), rate)
+    }
+
+    /// Eq. 1 in `(v, x2)` with the friction torque given.
+    #[inline(always)]
+    fn slip_rhs(
+        &self,
+        state: Vector2<f64>,
+        friction_torque: f64,
+        accel: f64,
+        u: f64,
+    ) -> Vector2<f64> {
         let (v, x2) = (state.x, state.y);
         Vector2::new(
-            self.inv_inertia * (x2 - friction.slip_torque(v, sign)) + accel,
+            self.inv_inertia * (x2 - friction_torque) + accel,
             -self.back_emf * v - self.resistance * x2 + self.input_gain * u,
         )
     }

@@ -236,10 +236,11 @@ impl CoupledModel<'_> {
                 let g = |tau: f64| {
                     let (y, trig) = state_after(tau);
                     let motion = self.carrier.motion(t + tau);
-                    direction * self.stick_torques(&y, &trig, &motion)[i] - stiction
+                    let excess = direction * self.stick_torques(&y, &trig, &motion)[i] - stiction;
+                    (excess, f64::NAN)
                 };
                 let g0 = direction * n0[i] - stiction;
-                let tau = find_root(g, 0.0, g0, h, n.abs() - stiction);
+                let tau = find_root(g, f64::NAN, (0.0, g0), (h, n.abs() - stiction));
                 consider(tau, Event::BreakAway(i, direction), state_after(tau).0);
                 continue;
             }
@@ -314,7 +315,7 @@ impl CoupledModel<'_> {
             (hi, y_hi),
             |tau| {
                 let y = state_after(tau).0;
-                (sign * y[2 + i], y)
+                (sign * y[2 + i], f64::NAN, y)
             },
         )
     }

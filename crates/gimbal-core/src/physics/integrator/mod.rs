@@ -15,7 +15,8 @@
 //!   seed is exact to O(h⁴), so the first trial usually meets the tolerance;
 //! * **stick**: v ≡ 0 and eq. 1 reduces to x2' = -c x2 + g u, solved in closed form. The
 //!   phase lasts while the torque that sticking needs, x2 + (J_L/s_J) dw/dt, stays within
-//!   F_s; its exit time is found on the closed form by the Illinois method.
+//!   F_s; its exit time is found on the closed form by Newton's method (the closed form
+//!   gives its slope), seeded with the exact exit time for dw/dt held constant.
 //!
 //! A period without events costs one RK4 step (4 friction evaluations) when slipping and
 //! one exponential when stuck.
@@ -103,6 +104,14 @@ impl PeriodSamples {
         let [a0, am, a1] = self.accel;
         a0 * ((1.0 - x) * (1.0 - 2.0 * x)) + am * (4.0 * x * (1.0 - x)) + a1 * (x * (2.0 * x - 1.0))
     }
+
+    /// The derivative of [`PeriodSamples::at`] with respect to `t`, rad/s³.
+    #[inline(always)]
+    pub fn slope(&self, t: f64) -> f64 {
+        let x = (t - self.t0) / self.h;
+        let [a0, am, a1] = self.accel;
+        (a0 * (4.0 * x - 3.0) + am * (4.0 - 8.0 * x) + a1 * (4.0 * x - 1.0)) / self.h
+    }
 }
 
 impl AxisModel<'_> {
@@ -134,6 +143,15 @@ impl AxisModel<'_> {
         match &self.period {
             Some(p) => p.at(t),
             None => self.disturbance.acceleration(t),
+        }
+    }
+
+    /// The rate of change of [`AxisModel::accel`] at `t`, rad/s³.
+    #[inline(always)]
+    fn accel_slope(&self, t: f64) -> f64 {
+        match &self.period {
+            Some(p) => p.slope(t),
+            None => self.disturbance.jerk(t),
         }
     }
 
@@ -248,11 +266,28 @@ impl AxisModel<'_> {
             s.torque = x2_h;
             return None;
         }
-        // The excess in the break-away direction: <= 0 at the start, > 0 at the end.
+        // The excess in the break-away direction: <= 0 at the start, > 0 at the end; with
+        // its slope, so that the search takes Newton steps.
         let direction = n1.signum();
         let stiction = self.friction.stiction;
-        let g = |tau: f64| direction * excess(tau, torque_at(tau)).0 - stiction;
-        let tau = find_root(g, 0.0, direction * n0 - stiction, h, e1);
+        let g = |tau: f64| {
+            let decay = exp(-c.resistance * tau);
+            let x2 = target + (x2_0 - target) * decay;
+            let n = c.stick_torque(x2, self.accel(t + tau));
+            let slope =
+                -c.resistance * (x2_0 - target) * decay + c.inertia * self.accel_slope(t + tau);
+            (direction * n - stiction, direction * slope)
+        };
+        let g_lo = direction * n0 - stiction;
+        // Seed: the closed form solved for the time at which the torque meets F_s with
+        // dw/dt frozen at its value at the secant estimate of the root, which leaves only
+        // dw/dt's slow drift to Newton's method (NaN where the closed form has no such
+        // time: the search then starts from the secant).
+        let secant = h * g_lo / (g_lo - e1);
+        let accel = self.accel(t + secant);
+        let reach = (direction * stiction - c.inertia * accel - target) / (x2_0 - target);
+        let seed = -reach.ln() / c.resistance;
+        let tau = find_root(g, seed, (0.0, g_lo), (h, e1));
         s.torque = torque_at(tau);
         s.mode = FrictionMode::from_i8(n1.signum() as i8);
         Some(tau)
@@ -353,7 +388,7 @@ impl AxisModel<'_> {
             |tau| {
                 let accel = [self.accel(t + 0.5 * tau), self.accel(t + tau)];
                 let (y, _) = rk4_after_first_stage(c, f, sign, y0, k1, u, tau, accel);
-                (sign * y.x, y)
+                (sign * y.x, f64::NAN, y)
             },
         )
     }
@@ -406,12 +441,17 @@ fn rk4_after_first_stage(
 /// Where a slip step from `v0` (slope `dv0`) to `v1` over `h` may hide a sign change of v
 /// (v dips to zero and back): the extremum of v ≈ v0 + v0' τ + q τ² fitted through the
 /// step's ends, if it lies inside the step on the far side of zero.
+///
+/// A step from v0 = 0 starts at a break-away, where the excess torque, and so dv/dt, is
+/// zero to within the break-away search's tolerance: a dip that the quadratic shows there
+/// is that round-off (taken for a crossing, it would stick the axis again at once, and the
+/// period would chatter between stick and slip until its phases ran out).
 #[inline(always)]
 pub(crate) fn dip_time(sign: f64, v0: f64, dv0: f64, v1: f64, h: f64) -> Option<f64> {
     let q = (v1 - v0 - dv0 * h) / (h * h);
     let tau = if q != 0.0 { -dv0 / (2.0 * q) } else { -1.0 };
     let dip = v0 + dv0 * tau + q * tau * tau;
-    (tau > 0.0 && tau < h && sign * dip < 0.0).then_some(tau)
+    (v0 != 0.0 && tau > 0.0 && tau < h && sign * dip < 0.0).then_some(tau)
 }
 
 /// One whole control period of an axis in which nothing happens: it stays stuck, or it
@@ -529,6 +569,48 @@ mod tests {
                 "{s:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_period_never_ends_stuck_beyond_static_friction() {
+        // Random states and voltages under the paper's carrier: a period may end stuck only
+        // where the torque that sticking needs is within F_s. (A break-away whose slip phase
+        // took round-off in dv/dt for a dip back through zero used to stick again at once,
+        // chatter through the period's phases and end it stuck beyond F_s.)
+        use crate::physics::perturbation::uniform;
+        let d = Disturbance {
+            amplitude: &[1.0],
+            omega: &[3.0],
+            phase: &[-0.5],
+        };
+        let m = model(d);
+        let (mut stuck, mut broke) = (0, 0);
+        for k in 0..20_000u64 {
+            let draw = |what: u64| uniform(3, &[k, what]);
+            let t0 = 1e-3 * (2000.0 * draw(0)).floor();
+            let sign = [-1.0, 0.0, 1.0][(draw(1) * 3.0) as usize];
+            let v = sign * 0.3 * draw(2);
+            let x2 = 0.6 * draw(3) - 0.3;
+            let u = 20.0 * draw(4) - 10.0;
+            let mut s = AxisState {
+                relative_rate: v,
+                torque: x2,
+                mode: FrictionMode::from_i8(sign as i8),
+            };
+            let accel = [t0, t0 + 5e-4, t0 + 1e-3].map(|t| d.acceleration(t));
+            m.advance_period(&mut s, u, t0, 1e-3, Some(accel), 1, None);
+            let n = m.coefficients.stick_torque(s.torque, accel[2]);
+            if s.mode == FrictionMode::Stick {
+                stuck += 1;
+                assert!(
+                    n.abs() <= m.friction.stiction,
+                    "case {k}: stuck at {n}: {s:?}"
+                );
+            } else if sign == 0.0 {
+                broke += 1;
+            }
+        }
+        assert!(stuck > 1000 && broke > 1000, "{stuck} {broke}");
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! The integrator's scalar root finders: the seeds of the zero-crossing search (a
-//! quadratic's root, refined on the cubic Hermite interpolant) and the Illinois method
-//! that times a break-away and refines a crossing (shared by both integrators).
+//! quadratic's root, refined on the cubic Hermite interpolant) and the bracketed searches
+//! that time a break-away and refine a crossing (shared by both integrators): Newton steps
+//! where the caller gives slopes and they stay inside the bracket, the Illinois method
+//! otherwise.
 
 use super::{RATE_TOLERANCE, ROOT_ITERATIONS, TIME_TOLERANCE};
 
@@ -69,9 +71,17 @@ pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
         .reduce(f64::min)
 }
 
-/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)`, by the Illinois method (`g` in
-/// N·m: it stops once |g| is within [`TORQUE_TOLERANCE`]).
-pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_hi: f64) -> f64 {
+/// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)` (`g` in N·m: it stops once |g| is
+/// within [`TORQUE_TOLERANCE`]). `g` returns its value and slope: each next point is the
+/// Newton step from the last one where that lies inside the bracket, else the Illinois
+/// point (with a slope of NaN, the plain Illinois method). The first point is `start`
+/// where it lies inside the bracket.
+pub(crate) fn find_root(
+    g: impl Fn(f64) -> (f64, f64),
+    start: f64,
+    (lo, g_lo): (f64, f64),
+    (hi, g_hi): (f64, f64),
+) -> f64 {
     let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
     let mut side = 0i8;
     #[cfg(feature = "event-stats")]
@@ -81,15 +91,18 @@ pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_h
         tally.add();
         g(x)
     };
+    let mut x = start;
     for _ in 0..ROOT_ITERATIONS {
         if hi - lo <= TIME_TOLERANCE {
             break;
         }
-        let mut x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+        if !(x > lo && x < hi) {
+            x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+        }
         if !(x > lo && x < hi) {
             x = 0.5 * (lo + hi);
         }
-        let g_x = g(x);
+        let (g_x, slope) = g(x);
         if g_x.abs() <= TORQUE_TOLERANCE {
             return x;
         }
@@ -106,13 +119,16 @@ pub(crate) fn find_root(g: impl Fn(f64) -> f64, lo: f64, g_lo: f64, hi: f64, g_h
             }
             side = -1;
         }
+        x -= g_x / slope;
     }
     hi
 }
 
 /// Zero crossing of a relative rate that falls from `f_lo > 0` at `lo` to `f_hi < 0` at
-/// `hi` (`best` is the state at `hi`), by the Illinois method from the seed `tau`.
-/// `trial(tau)` integrates to `tau` and returns the signed rate there and the state.
+/// `hi` (`best` is the state at `hi`), from the seed `tau`. `trial(tau)` integrates to
+/// `tau` and returns the signed rate there, its derivative with respect to `tau` and the
+/// state. Each next trial is the Newton step from the last one where that lies inside the
+/// bracket, else the Illinois point (with a slope of NaN, the plain Illinois method).
 /// Returns the first trial within [`RATE_TOLERANCE`] of zero, else the last trial past
 /// the crossing, so the returned state never has the rate's old sign.
 pub(crate) fn crossing<S>(
@@ -120,7 +136,7 @@ pub(crate) fn crossing<S>(
     (mut lo, mut f_lo): (f64, f64),
     (mut hi, mut f_hi): (f64, f64),
     mut best: (f64, S),
-    mut trial: impl FnMut(f64) -> (f64, S),
+    mut trial: impl FnMut(f64) -> (f64, f64, S),
 ) -> (f64, S) {
     #[cfg(feature = "event-stats")]
     let tally = super::stats::Tally::new(super::stats::Search::Crossing);
@@ -131,10 +147,11 @@ pub(crate) fn crossing<S>(
     };
     let mut side = 0i8;
     for _ in 0..ROOT_ITERATIONS {
-        let (f, y) = trial(tau);
+        let (f, slope, y) = trial(tau);
         if f.abs() <= RATE_TOLERANCE {
             return (tau, y);
         }
+        let newton = tau - f / slope;
         if f < 0.0 {
             (hi, f_hi, best) = (tau, f, (tau, y));
             if side == -1 {
@@ -151,7 +168,9 @@ pub(crate) fn crossing<S>(
         if hi - lo <= TIME_TOLERANCE {
             break;
         }
-        tau = if f_lo > 0.0 {
+        tau = if newton > lo && newton < hi {
+            newton
+        } else if f_lo > 0.0 {
             lo + f_lo * (hi - lo) / (f_lo - f_hi)
         } else {
             0.5 * (lo + hi)
@@ -180,8 +199,25 @@ mod tests {
     }
 
     #[test]
-    fn illinois_converges() {
-        let r = find_root(|x| x * x - 2.0, 0.0, -2.0, 2.0, 2.0);
-        assert!((r - 2f64.sqrt()).abs() < 1e-12);
+    fn illinois_converges_and_newton_steps_converge_faster() {
+        // Counts the evaluations of x² - 2 on [0, 2], with and without its slope.
+        let solve = |slope: bool, start: f64| {
+            let calls = std::cell::Cell::new(0);
+            let g = |x: f64| {
+                calls.set(calls.get() + 1);
+                (x * x - 2.0, if slope { 2.0 * x } else { f64::NAN })
+            };
+            (find_root(g, start, (0.0, -2.0), (2.0, 2.0)), calls.get())
+        };
+        let (illinois, illinois_calls) = solve(false, f64::NAN);
+        let (newton, newton_calls) = solve(true, 1.5);
+        for r in [illinois, newton] {
+            assert!((r - 2f64.sqrt()).abs() < 1e-14, "{r}");
+        }
+        assert!(newton_calls <= 5, "{newton_calls}");
+        assert!(
+            newton_calls < illinois_calls,
+            "{newton_calls} {illinois_calls}"
+        );
     }
 }
