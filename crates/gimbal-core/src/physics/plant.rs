@@ -78,12 +78,24 @@ impl AxisCoefficients {
         u: f64,
     ) -> (Vector2<f64>, Vector2<f64>) {
         let (friction_torque, slope) = friction.slip_torque_and_slope(state.x, sign);
+        let derivative = self.slip_rhs(state, friction_torque, accel, u);
+        (derivative, self.slip_rate(slope, tangent, accel_rate))
+    }
+
+    /// The rate of change of eq. 1's right-hand side along `tangent`, given the friction
+    /// slope dF/dv at the state.
+    #[inline(always)]
+    fn slip_rate(
+        &self,
+        friction_slope: f64,
+        tangent: Vector2<f64>,
+        accel_rate: f64,
+    ) -> Vector2<f64> {
         let (dv, dx2) = (tangent.x, tangent.y);
-        let rate = Vector2::new(
-            self.inv_inertia * (dx2 - slope * dv) + accel_rate,
+        Vector2::new(
+            self.inv_inertia * (dx2 - friction_slope * dv) + accel_rate,
             -self.back_emf * dv - self.resistance * dx2,
-        );
-        (self.slip_rhs(state, friction_torque, accel, u), rate)
+        )
     }
 
     /// Eq. 1 in `(v, x2)` with the friction torque given.

@@ -308,7 +308,7 @@ impl CoupledModel<'_> {
         let motion = self.carrier.motion(t + hi);
         let dv_hi = self.derivative(&y_hi, &AngleTrig::of(&y_hi), signs, u, &motion)[2 + i];
         let seed = hermite_root(v0, dv0, v_hi, dv_hi, hi, start);
-        crossing(
+        let (tau, y, _) = crossing(
             seed.clamp(0.0, hi),
             (0.0, sign * v0),
             (hi, sign * v_hi),
@@ -317,7 +317,8 @@ impl CoupledModel<'_> {
                 let y = state_after(tau).0;
                 (sign * y[2 + i], f64::NAN, y)
             },
-        )
+        );
+        (tau, y)
     }
 
     /// The gyro outputs `[ω_Ey, ω_Ez]` of `state` at time `t`, rad/s.

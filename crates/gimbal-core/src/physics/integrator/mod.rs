@@ -11,8 +11,11 @@
 //!   interpolant of v through the step's ends (values and slopes: one extra friction
 //!   evaluation), found by Newton's method from the quadratic's root. Each trial time is
 //!   checked on an RK4 step re-integrated from the step's start (the trials share their
-//!   first stage) and, where needed, refined by the Illinois variant of regula falsi; the
-//!   seed is exact to O(h⁴), so the first trial usually meets the tolerance;
+//!   first stage), differentiated with respect to its length through its stages, so that
+//!   the next trial is a Newton step on the re-integrated rate itself (the Illinois
+//!   variant of regula falsi where that step leaves the bracket). The search ends at the
+//!   first trial whose remaining Newton correction is linear to within the tolerance;
+//!   the crossing state is that trial's moved along its derivative: about two trials;
 //! * **stick**: v ≡ 0 and eq. 1 reduces to x2' = -c x2 + g u, solved in closed form. The
 //!   phase lasts while the torque that sticking needs, x2 + (J_L/s_J) dw/dt, stays within
 //!   F_s; its exit time is found on the closed form by Newton's method (the closed form
@@ -368,8 +371,9 @@ impl AxisModel<'_> {
         y_hi: Vector2<f64>,
     ) -> (f64, Vector2<f64>) {
         // Seed with the root of the cubic Hermite interpolant of v through both ends (the
-        // slope at `hi` costs one friction evaluation, a re-integration four): it is
-        // exact to O(h⁴) and usually leaves no refinement at all.
+        // slope at `hi` costs one friction evaluation, a re-integration four), found by
+        // Newton's method from the quadratic's root: exact to O(h⁴), typically 1e-3 of the
+        // period from the root of the re-integrated rate.
         let q = (y_hi.x - y0.x - dv0 * hi) / (hi * hi);
         let start = quadratic_root(y0.x, dv0, q, hi).unwrap_or(hi * y0.x / (y0.x - y_hi.x));
         let dv_hi = self
@@ -377,20 +381,32 @@ impl AxisModel<'_> {
             .slip_derivative(&self.friction, sign, y_hi, self.accel(t + hi), u)
             .x;
         let seed = hermite_root(y0.x, dv0, y_hi.x, dv_hi, hi, start);
-        // Every trial step starts at y0: its first RK4 stage is computed once.
+        // Every trial step starts at y0: its first RK4 stage is computed once. The trials
+        // take Newton steps on the re-integrated rate with its exact derivative, and the
+        // search ends at the first trial whose remaining correction is linear to within
+        // the tolerance: about two trials.
         let (c, f) = (&self.coefficients, &self.friction);
         let k1 = c.slip_derivative(f, sign, y0, self.accel(t), u);
-        crossing(
+        // The derivative of the state at `hi` is not that of the re-integrated step there;
+        // only the trials give the latter, so `best` carries no derivative (NaN).
+        let (tau, (y, dy), correction) = crossing(
             seed.clamp(0.0, hi),
             (0.0, sign * y0.x),
             (hi, sign * y_hi.x),
-            (hi, y_hi),
+            (hi, (y_hi, Vector2::repeat(f64::NAN))),
             |tau| {
-                let accel = [self.accel(t + 0.5 * tau), self.accel(t + tau)];
-                let (y, _) = rk4_after_first_stage(c, f, sign, y0, k1, u, tau, accel);
-                (sign * y.x, f64::NAN, y)
+                let (tm, t1) = (t + 0.5 * tau, t + tau);
+                let accel = [self.accel(tm), self.accel(t1)];
+                let accel_slope = [self.accel_slope(tm), self.accel_slope(t1)];
+                let (y, dy) = rk4_and_slope(c, f, sign, y0, k1, u, tau, accel, accel_slope);
+                (sign * y.x, sign * dy.x, (y, dy))
             },
-        )
+        );
+        if correction == 0.0 {
+            (tau, y)
+        } else {
+            (tau + correction, y + dy * correction)
+        }
     }
 
     /// Classical RK4 from `y0` at time `t` over `h` on branch `sign`; also returns dv/dt at
@@ -436,6 +452,36 @@ fn rk4_after_first_stage(
     let k3 = c.slip_derivative(f, sign, y0 + k2 * (0.5 * h), am, u);
     let k4 = c.slip_derivative(f, sign, y0 + k3 * h, a1, u);
     (y0 + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0), k1.x)
+}
+
+/// [`rk4_after_first_stage`] over `h` and the derivative of its result with respect to
+/// `h`, by forward differentiation through the stages (`accel_slope`: the rate of change
+/// of dw/dt at the step's middle and end). The crossing search takes Newton steps on the
+/// integrated rate itself with it; the result is the same as `rk4_after_first_stage`'s to
+/// the bit.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rk4_and_slope(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    sign: f64,
+    y0: Vector2<f64>,
+    k1: Vector2<f64>,
+    u: f64,
+    h: f64,
+    [am, a1]: [f64; 2],
+    [jm, j1]: [f64; 2],
+) -> (Vector2<f64>, Vector2<f64>) {
+    // Stage i is evaluated at y0 + c_i h k_(i-1), whose rate of change with h is
+    // c_i (k_(i-1) + h dk_(i-1)/dh); dw/dt at t + c_i h changes at c_i times its slope.
+    let (k2, dk2) =
+        c.slip_derivative_along(f, sign, y0 + k1 * (0.5 * h), k1 * 0.5, am, 0.5 * jm, u);
+    let d3 = (k2 + dk2 * h) * 0.5;
+    let (k3, dk3) = c.slip_derivative_along(f, sign, y0 + k2 * (0.5 * h), d3, am, 0.5 * jm, u);
+    let (k4, dk4) = c.slip_derivative_along(f, sign, y0 + k3 * h, k3 + dk3 * h, a1, j1, u);
+    let sum = k1 + (k2 + k3) * 2.0 + k4;
+    let dsum = (dk2 + dk3) * 2.0 + dk4;
+    (y0 + sum * (h / 6.0), sum / 6.0 + dsum * (h / 6.0))
 }
 
 /// Where a slip step from `v0` (slope `dv0`) to `v1` over `h` may hide a sign change of v
@@ -611,6 +657,74 @@ mod tests {
             }
         }
         assert!(stuck > 1000 && broke > 1000, "{stuck} {broke}");
+    }
+
+    #[test]
+    fn rk4_slope_is_the_derivative_of_the_step_and_leaves_the_step_as_it_was() {
+        let p = PlantParams::default();
+        let (c, f) = (AxisCoefficients::new(&p, 1.3, 0.7, 1.1), Stribeck::from(&p));
+        let y0 = Vector2::new(0.15, 0.2);
+        let u = 4.0;
+        let k1 = c.slip_derivative(&f, 1.0, y0, 1.5, u);
+        // dw/dt over the step, linear with slope 1000 rad/s³ from 1.5 at its start: the
+        // samples at the middle and end of a step of length h, and their rates of change.
+        let step = |h: f64| {
+            let (am, a1) = (1.5 + 500.0 * h, 1.5 + 1000.0 * h);
+            rk4_after_first_stage(&c, &f, 1.0, y0, k1, u, h, [am, a1]).0
+        };
+        let h = 4e-4;
+        let (am, a1) = (1.5 + 500.0 * h, 1.5 + 1000.0 * h);
+        let (y, dy) = rk4_and_slope(&c, &f, 1.0, y0, k1, u, h, [am, a1], [1000.0; 2]);
+        assert_eq!(y, step(h));
+        let e = 1e-9;
+        let fd = (step(h + e) - step(h - e)) / (2.0 * e);
+        assert!((dy - fd).norm() < 1e-6 * fd.norm(), "{dy} vs {fd}");
+    }
+
+    #[test]
+    fn located_crossings_are_roots_of_the_reintegrated_rate() {
+        // Random slipping states whose period ends past v = 0: the rate that an RK4 step
+        // from the period's start to the located time reaches must be zero to within the
+        // tolerance, and its torque the one the search returned, to within what that
+        // tolerance allows (1e-10 rad/s is ~1e-12 s at these slopes, and x2 moves at
+        // hundreds of N·m/s).
+        use crate::physics::perturbation::uniform;
+        let p = PlantParams::default();
+        let mut found = 0;
+        for k in 0..20_000u64 {
+            let draw = |what: u64| uniform(11, &[k, what]);
+            let c = AxisCoefficients::new(&p, 0.5 + draw(0), 0.5 + draw(1), 0.5 + draw(2));
+            let sign = if draw(3) < 0.5 { -1.0 } else { 1.0 };
+            let a0 = 6.0 * draw(4) - 3.0;
+            let samples = PeriodSamples {
+                t0: 0.25,
+                h: 1e-3,
+                accel: [a0, a0 + 0.01 * draw(5), a0 + 0.02 * draw(6)],
+            };
+            let m = AxisModel {
+                coefficients: c,
+                friction: Stribeck::from(&p),
+                disturbance: Disturbance::NONE,
+                period: Some(samples),
+            };
+            let y0 = Vector2::new(sign * 0.3 * draw(7), 0.8 * draw(8) - 0.4);
+            let u = 20.0 * draw(9) - 10.0;
+            let (y1, dv0) = m.rk4(sign, y0, u, 0.25, 1e-3);
+            if sign * y1.x > 0.0 {
+                continue;
+            }
+            found += 1;
+            let (tau, y) = m.locate_crossing(sign, y0, dv0, u, 0.25, 1e-3, y1);
+            let (check, _) = m.rk4(sign, y0, u, 0.25, tau);
+            assert!(check.x.abs() <= RATE_TOLERANCE, "case {k}: v = {}", check.x);
+            assert!(
+                (check.y - y.y).abs() < 1e-10,
+                "case {k}: {} vs {}",
+                check.y,
+                y.y
+            );
+        }
+        assert!(found > 1000, "{found}");
     }
 
     #[test]

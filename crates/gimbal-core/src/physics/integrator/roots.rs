@@ -26,10 +26,22 @@ pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f6
             + (3.0 * s2 - 2.0 * s) * d1;
         (value, slope)
     };
+    interpolant_root(cubic, v0, h, start)
+}
+
+/// A root in `[0, h]` of an interpolant (`value_and_slope(tau)`) whose value has the sign
+/// of `v0` at 0 and the other sign at `h`, by Newton's method from `start`, kept inside
+/// the sign-change bracket.
+fn interpolant_root(
+    value_and_slope: impl Fn(f64) -> (f64, f64),
+    v0: f64,
+    h: f64,
+    start: f64,
+) -> f64 {
     let (mut lo, mut hi) = (0.0, h);
     let mut tau = start.clamp(0.0, h);
     for _ in 0..8 {
-        let (value, slope) = cubic(tau);
+        let (value, slope) = value_and_slope(tau);
         if value == 0.0 {
             return tau;
         }
@@ -129,15 +141,21 @@ pub(crate) fn find_root(
 /// `tau` and returns the signed rate there, its derivative with respect to `tau` and the
 /// state. Each next trial is the Newton step from the last one where that lies inside the
 /// bracket, else the Illinois point (with a slope of NaN, the plain Illinois method).
-/// Returns the first trial within [`RATE_TOLERANCE`] of zero, else the last trial past
-/// the crossing, so the returned state never has the rate's old sign.
-pub(crate) fn crossing<S>(
+///
+/// Returns `(tau, state, correction)`: the first trial within [`RATE_TOLERANCE`] of zero
+/// (correction 0); or, with slopes, the first trial after the first whose Newton
+/// correction is so small that the trial state moved along its derivative by it is
+/// within the tolerance (its quadratic remainder, estimated with the slope's change
+/// since the previous trial, with a factor 2 to spare); else the last trial past the
+/// crossing, so the returned state never has the rate's old sign. The crossing is at
+/// `tau + correction`.
+pub(crate) fn crossing<S: Copy>(
     mut tau: f64,
     (mut lo, mut f_lo): (f64, f64),
     (mut hi, mut f_hi): (f64, f64),
     mut best: (f64, S),
     mut trial: impl FnMut(f64) -> (f64, f64, S),
-) -> (f64, S) {
+) -> (f64, S, f64) {
     #[cfg(feature = "event-stats")]
     let tally = super::stats::Tally::new(super::stats::Search::Crossing);
     #[cfg(feature = "event-stats")]
@@ -146,12 +164,18 @@ pub(crate) fn crossing<S>(
         trial(tau)
     };
     let mut side = 0i8;
+    // The slope's change from the start to the first trial says little about the
+    // curvature at the root; between two trials near it, it does.
+    let mut previous = (f64::NAN, f64::NAN);
     for _ in 0..ROOT_ITERATIONS {
         let (f, slope, y) = trial(tau);
         if f.abs() <= RATE_TOLERANCE {
-            return (tau, y);
+            return (tau, y, 0.0);
         }
-        let newton = tau - f / slope;
+        let correction = -f / slope;
+        let newton = tau + correction;
+        let curvature = ((slope - previous.1) / (tau - previous.0)).abs();
+        previous = (tau, slope);
         if f < 0.0 {
             (hi, f_hi, best) = (tau, f, (tau, y));
             if side == -1 {
@@ -165,10 +189,16 @@ pub(crate) fn crossing<S>(
             }
             side = 1;
         }
+        let inside = newton > lo && newton < hi;
+        // The remainder of the linear step is about curvature * correction² / 2 (NaN, so
+        // never within the tolerance, at the first trial).
+        if inside && curvature * correction * correction <= RATE_TOLERANCE {
+            return (tau, y, correction);
+        }
         if hi - lo <= TIME_TOLERANCE {
             break;
         }
-        tau = if newton > lo && newton < hi {
+        tau = if inside {
             newton
         } else if f_lo > 0.0 {
             lo + f_lo * (hi - lo) / (f_lo - f_hi)
@@ -176,7 +206,7 @@ pub(crate) fn crossing<S>(
             0.5 * (lo + hi)
         };
     }
-    best
+    (best.0, best.1, 0.0)
 }
 
 #[cfg(test)]
