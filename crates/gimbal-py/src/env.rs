@@ -140,13 +140,11 @@ impl EnvBatch {
     fn step_with<T: Element + Copy + Into<f64> + Sync>(
         &mut self,
         actions: &Bound<'_, PyArrayDyn<T>>,
-        expected: &str,
     ) -> PyResult<()> {
-        let shape = [self.env.num_envs(), AXES];
-        if actions.shape() != shape {
+        if actions.shape() != [self.env.num_envs(), AXES] {
             return Err(shape_error(
                 "actions",
-                expected,
+                &self.expected_actions(),
                 &format!("an array of shape {}", shape_str(actions.shape())),
             ));
         }
@@ -165,6 +163,12 @@ impl EnvBatch {
                 detached(py, || env.step(actions))
             }
         }
+    }
+
+    /// What `step` accepts (built only for an error message: a step allocates nothing).
+    fn expected_actions(&self) -> String {
+        let shape = [self.env.num_envs(), AXES];
+        format!("float64 or float32 array of shape {}", shape_str(&shape))
     }
 }
 
@@ -262,16 +266,15 @@ impl EnvBatch {
                 "step: instance {i} has never been reset; call reset() first"
             )));
         }
-        let shape = [this.env.num_envs(), AXES];
-        let expected = format!("float64 or float32 array of shape {}", shape_str(&shape));
         if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
-            return this.step_with(a, &expected);
+            return this.step_with(a);
         }
         if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
-            return this.step_with(a, &expected);
+            return this.step_with(a);
         }
         Err(DTYPE_ERROR.err(format!(
-            "actions: expected {expected}, got {}",
+            "actions: expected {}, got {}",
+            this.expected_actions(),
             describe(actions)
         )))
     }
