@@ -189,14 +189,18 @@ impl CoupledRun {
         ))
     }
 
-    /// The default integrator on this run; also the friction modes at each period's end.
+    /// The default integrator on this run, as the batch runs it (the carrier sampled at
+    /// each period's start, middle and end and interpolated in between); also the
+    /// friction modes at each period's end.
     pub fn simulate_on(&self, model: &CoupledModel<'_>) -> (Trajectory, Vec<[FrictionMode; 2]>) {
         let mut s: CoupledState = model.state_at(self.angle, [0.0; 2], [0.0; 2], 0.0);
         let substeps = model.substeps(RUN_DT);
         let mut out = Vec::with_capacity(self.voltage.len());
         let mut modes = Vec::with_capacity(self.voltage.len());
         for (k, &u) in self.voltage.iter().enumerate() {
-            model.advance(&mut s, u, k as f64 * RUN_DT, RUN_DT, substeps);
+            let t0 = k as f64 * RUN_DT;
+            let samples = [t0, t0 + 0.5 * RUN_DT, t0 + RUN_DT].map(|t| model.carrier.motion(t));
+            model.advance_period(&mut s, u, t0, RUN_DT, substeps, Some(samples));
             out.push(sample(model, &s.y, (k + 1) as f64 * RUN_DT));
             modes.push(s.mode);
         }

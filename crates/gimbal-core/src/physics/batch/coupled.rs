@@ -18,7 +18,7 @@ impl Batch {
     /// moves by [`Batch::set_carrier`] instead of the per-axis disturbance.
     pub fn set_coupling(&mut self, inertia: Option<GimbalInertia>) -> Result<()> {
         self.gimbal = inertia
-            .map(|i| GimbalStore::new(self.num_envs, i))
+            .map(|i| GimbalStore::new(self.num_envs, i, self.dt))
             .transpose()?;
         self.reset(None)
     }

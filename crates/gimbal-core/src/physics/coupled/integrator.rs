@@ -21,7 +21,9 @@ use crate::physics::integrator::{
 };
 use crate::physics::plant::AxisCoefficients;
 
-use super::{AngleTrig, CarrierMotion, CoupledModel, StateVector, AZIMUTH, ELEVATION};
+use super::{
+    AngleTrig, CarrierMotion, CarrierPeriod, CoupledModel, StateVector, AZIMUTH, ELEVATION,
+};
 
 /// Integration state of one coupled gimbal.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,14 +106,43 @@ impl CoupledModel<'_> {
         h: f64,
         substeps: usize,
     ) -> [f64; 2] {
+        self.advance_period(state, u, t0, h, substeps, None)
+    }
+
+    /// [`CoupledModel::advance`] with the carrier's motion at `t0`, `t0 + h/2` and
+    /// `t0 + h` already known (the batch turns each component through the period instead
+    /// of evaluating sin and cos). With one substep the whole period then interpolates
+    /// the carrier from them ([`CarrierPeriod`]), event phases included.
+    pub fn advance_period(
+        &self,
+        state: &mut CoupledState,
+        u: [f64; 2],
+        t0: f64,
+        h: f64,
+        substeps: usize,
+        samples: Option<[CarrierMotion; 3]>,
+    ) -> [f64; 2] {
+        let period = samples
+            .filter(|_| substeps == 1)
+            .map(|samples| CarrierPeriod { t0, h, samples });
+        let model = CoupledModel { period, ..*self };
         let hs = h / substeps as f64;
         let mut end = None;
         for j in 0..substeps {
-            end = self.advance_interval(state, u, t0 + j as f64 * hs, hs);
+            end = model.advance_interval(state, u, t0 + j as f64 * hs, hs);
         }
         let y = &state.y;
-        let (trig, motion) = end.unwrap_or_else(|| (AngleTrig::of(y), self.carrier.motion(t0 + h)));
+        let (trig, motion) = end.unwrap_or_else(|| (AngleTrig::of(y), model.motion(t0 + h)));
         super::line_of_sight_rates_with(&trig, [y[2], y[3]], motion.rate)
+    }
+
+    /// The carrier's motion at `t`: interpolated within a sampled period, else evaluated.
+    #[inline(always)]
+    fn motion(&self, t: f64) -> CarrierMotion {
+        match &self.period {
+            Some(p) => p.at(t),
+            None => self.carrier.motion(t),
+        }
     }
 
     /// One interval; returns the angles' trig and the carrier motion at its end if its
@@ -161,10 +192,7 @@ impl CoupledModel<'_> {
         } else {
             let (mid, end) = match motion {
                 Some((mid, end)) => (*mid, *end),
-                None => (
-                    self.carrier.motion(t + 0.5 * tau),
-                    self.carrier.motion(t + tau),
-                ),
+                None => (self.motion(t + 0.5 * tau), self.motion(t + tau)),
             };
             let half = 0.5 * tau;
             let stage =
@@ -194,9 +222,16 @@ impl CoupledModel<'_> {
         let signs = s.mode.map(FrictionMode::sign);
         let y0 = s.y;
         let trig0 = AngleTrig::of(&y0);
-        let start = self.carrier.motion(t);
-        let n0 = self.stick_torques(&y0, &trig0, &start);
+        let [start, mid, end] = [t, t + 0.5 * h, t + h].map(|t| self.motion(t));
         let stuck = |i: usize| signs[i] == 0.0;
+        let any_stuck = stuck(0) || stuck(1);
+        // The torques that sticking needs matter only for stuck axes (and, at the end of
+        // the last phase, for the modes of all axes).
+        let n0 = if any_stuck {
+            self.stick_torques(&y0, &trig0, &start)
+        } else {
+            [0.0; 2]
+        };
         // A stuck axis whose needed torque already exceeds F_s breaks away at once.
         if !last {
             for i in (0..2).filter(|&i| stuck(i)) {
@@ -207,10 +242,13 @@ impl CoupledModel<'_> {
             }
         }
         let k1 = self.derivative(&y0, &trig0, signs, u, &start);
-        let (mid, end) = (self.carrier.motion(t + 0.5 * h), self.carrier.motion(t + h));
         let state_after = |tau: f64| self.phase_state(&y0, &trig0, &k1, signs, u, t, tau, None);
         let (y1, trig1) = self.phase_state(&y0, &trig0, &k1, signs, u, t, h, Some((&mid, &end)));
-        let n1 = self.stick_torques(&y1, &trig1, &end);
+        let n1 = if any_stuck || last {
+            self.stick_torques(&y1, &trig1, &end)
+        } else {
+            [0.0; 2]
+        };
         if last {
             s.y = y1;
             for i in (0..2).filter(|&i| !stuck(i)) {
@@ -235,7 +273,7 @@ impl CoupledModel<'_> {
                 let direction = n.signum();
                 let g = |tau: f64| {
                     let (y, trig) = state_after(tau);
-                    let motion = self.carrier.motion(t + tau);
+                    let motion = self.motion(t + tau);
                     let excess = direction * self.stick_torques(&y, &trig, &motion)[i] - stiction;
                     (excess, f64::NAN)
                 };
@@ -271,7 +309,7 @@ impl CoupledModel<'_> {
             Event::BreakAway(i, direction) => s.mode[i] = FrictionMode::from_i8(direction as i8),
             Event::Crossing(i) => {
                 s.y[2 + i] = 0.0;
-                let motion = self.carrier.motion(t + tau);
+                let motion = self.motion(t + tau);
                 let n = self.stick_torques(&s.y, &AngleTrig::of(&s.y), &motion)[i];
                 let next = self.friction[i].mode_at(0.0, n);
                 // Arriving at zero from the `sign` side means the net torque points back,
@@ -305,7 +343,7 @@ impl CoupledModel<'_> {
         let (v0, dv0, v_hi) = (y0[2 + i], k1[2 + i], y_hi[2 + i]);
         let q = (v_hi - v0 - dv0 * hi) / (hi * hi);
         let start = quadratic_root(v0, dv0, q, hi).unwrap_or(hi * v0 / (v0 - v_hi));
-        let motion = self.carrier.motion(t + hi);
+        let motion = self.motion(t + hi);
         let dv_hi = self.derivative(&y_hi, &AngleTrig::of(&y_hi), signs, u, &motion)[2 + i];
         let seed = hermite_root(v0, dv0, v_hi, dv_hi, hi, start);
         let (tau, y, _) = crossing(

@@ -140,6 +140,47 @@ impl Carrier<'_> {
     }
 }
 
+/// The carrier's motion sampled at the start, middle and end of one control period
+/// `[t0, t0 + h]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarrierPeriod {
+    /// Period start, s.
+    pub t0: f64,
+    /// Period length, s.
+    pub h: f64,
+    /// The motion at t0, t0 + h/2 and t0 + h.
+    pub samples: [CarrierMotion; 3],
+}
+
+impl CarrierPeriod {
+    /// Quadratic interpolation of every rate and acceleration at `t` in the period: the
+    /// samples themselves at the three sample times, elsewhere within A (ω h)³ / 100 of
+    /// a component A sin(ω t + φ) (1e-11 A at ω = 10 rad/s, h = 1 ms), and A ω (ω h)³ /
+    /// 100 of its derivative.
+    #[inline(always)]
+    pub fn at(&self, t: f64) -> CarrierMotion {
+        let [m0, mm, m1] = &self.samples;
+        if t == self.t0 {
+            return *m0;
+        } else if t == self.t0 + 0.5 * self.h {
+            return *mm;
+        } else if t == self.t0 + self.h {
+            return *m1;
+        }
+        let x = (t - self.t0) / self.h;
+        let w = [
+            (1.0 - x) * (1.0 - 2.0 * x),
+            4.0 * x * (1.0 - x),
+            x * (2.0 * x - 1.0),
+        ];
+        let blend = |a: f64, b: f64, c: f64| a * w[0] + b * w[1] + c * w[2];
+        CarrierMotion {
+            rate: std::array::from_fn(|k| blend(m0.rate[k], mm.rate[k], m1.rate[k])),
+            accel: std::array::from_fn(|k| blend(m0.accel[k], mm.accel[k], m1.accel[k])),
+        }
+    }
+}
+
 /// Inertial angular rates of both gimbal frames, each in its own frame's axes, rad/s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameRates {
@@ -237,17 +278,39 @@ fn small_sin_cos(d: f64) -> (f64, f64) {
         return d.sin_cos();
     }
     let x = d * d;
-    // Horner forms of the series through d^13 and d^14.
+    // Horner forms of the series through d^13 and d^14, with the factorial ratios as
+    // reciprocals: a division costs several multiplications, and this runs eight times
+    // per RK4 step.
     let mut sin = 1.0;
-    for k in (1..=6).rev() {
-        sin = 1.0 - x / f64::from((2 * k) * (2 * k + 1)) * sin;
+    for r in SIN_RATIOS {
+        sin = 1.0 - x * r * sin;
     }
     let mut cos = 1.0;
-    for k in (1..=7).rev() {
-        cos = 1.0 - x / f64::from((2 * k - 1) * (2 * k)) * cos;
+    for r in COS_RATIOS {
+        cos = 1.0 - x * r * cos;
     }
     (d * sin, cos)
 }
+
+/// 1 / ((2k)(2k + 1)) for k = 6, 5, ..., 1.
+const SIN_RATIOS: [f64; 6] = [
+    1.0 / 156.0,
+    1.0 / 110.0,
+    1.0 / 72.0,
+    1.0 / 42.0,
+    1.0 / 20.0,
+    1.0 / 6.0,
+];
+/// 1 / ((2k - 1)(2k)) for k = 7, 6, ..., 1.
+const COS_RATIOS: [f64; 7] = [
+    1.0 / 182.0,
+    1.0 / 132.0,
+    1.0 / 90.0,
+    1.0 / 56.0,
+    1.0 / 30.0,
+    1.0 / 12.0,
+    1.0 / 2.0,
+];
 
 /// Coupled rigid-body loads on the two bearings at one state.
 #[derive(Debug, Clone, Copy)]
@@ -278,6 +341,9 @@ pub struct CoupledModel<'a> {
     pub friction: [Stribeck; 2],
     /// The carrier's body rates.
     pub carrier: Carrier<'a>,
+    /// The carrier sampled over the current control period, if known: queries inside
+    /// the period then interpolate instead of evaluating sin and cos.
+    pub period: Option<CarrierPeriod>,
 }
 
 impl<'a> CoupledModel<'a> {
@@ -298,6 +364,7 @@ impl<'a> CoupledModel<'a> {
             }),
             friction: params.map(Stribeck::from),
             carrier,
+            period: None,
         }
     }
 
@@ -412,5 +479,27 @@ impl<'a> CoupledModel<'a> {
         let f = frame_rates([y[0], y[1]], [y[2], y[3]], m.rate);
         let [ex, _, ez] = self.inertia.elevation;
         self.inertia.azimuth[2] * f.azimuth[2] - s * ex * f.elevation[0] + c * ez * f.elevation[2]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_sin_cos_matches_the_library_where_it_is_used() {
+        assert_eq!(small_sin_cos(0.0), (0.0, 1.0));
+        for k in -2000..=2000 {
+            let d = 0.25 * f64::from(k) / 2000.0;
+            let (s, c) = small_sin_cos(d);
+            let (s_ref, c_ref) = d.sin_cos();
+            assert!(
+                (s - s_ref).abs() <= 2.0 * f64::EPSILON * s_ref.abs(),
+                "sin {d}"
+            );
+            assert!((c - c_ref).abs() <= 2.0 * f64::EPSILON, "cos {d}");
+        }
+        // Beyond 1/4 it is the library's.
+        assert_eq!(small_sin_cos(0.3), 0.3f64.sin_cos());
     }
 }

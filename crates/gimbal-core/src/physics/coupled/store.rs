@@ -7,7 +7,9 @@ use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::plant::AxisCoefficients;
 
 use super::integrator::CoupledState;
-use super::{line_of_sight_rates, Carrier, CoupledModel, GimbalInertia, StateVector};
+use super::{
+    line_of_sight_rates, Carrier, CarrierMotion, CoupledModel, GimbalInertia, StateVector,
+};
 
 /// Body axes of the carrier (p, q, r).
 pub const BODY_AXES: usize = 3;
@@ -26,6 +28,10 @@ pub struct GimbalStore {
     amplitude: Vec<f64>,
     omega: Vec<f64>,
     phase: Vec<f64>,
+    /// `[sin, cos]` of each component's turn in half a control period, ω dt / 2.
+    half_turn: Vec<[f64; 2]>,
+    /// Control period, s.
+    dt: f64,
 }
 
 /// The batch's per-axis state of a contiguous range of instances, as the coupled step
@@ -60,8 +66,9 @@ pub(crate) struct CoupledInputs<'a> {
 }
 
 impl GimbalStore {
-    /// Storage for `num_envs` gimbals with `inertia`, at θ = ψ = 0, with a still carrier.
-    pub fn new(num_envs: usize, inertia: GimbalInertia) -> Result<Self> {
+    /// Storage for `num_envs` gimbals with `inertia` and control period `dt` (s), at
+    /// θ = ψ = 0, with a still carrier.
+    pub fn new(num_envs: usize, inertia: GimbalInertia, dt: f64) -> Result<Self> {
         inertia.validate()?;
         let filled = |n| crate::physics::batch::filled(n, 0.0);
         Ok(Self {
@@ -72,6 +79,8 @@ impl GimbalStore {
             amplitude: filled(BODY_AXES * num_envs)?,
             omega: filled(BODY_AXES * num_envs)?,
             phase: filled(BODY_AXES * num_envs)?,
+            half_turn: crate::physics::batch::filled(BODY_AXES * num_envs, [0.0, 1.0])?,
+            dt,
         })
     }
 
@@ -117,6 +126,7 @@ impl GimbalStore {
             for v in [&mut self.amplitude, &mut self.omega, &mut self.phase] {
                 *v = crate::physics::batch::filled(n, 0.0)?;
             }
+            self.half_turn = crate::physics::batch::filled(n, [0.0, 1.0])?;
             self.components = k;
         }
         for (axis, comps) in body_rates.iter().enumerate() {
@@ -126,6 +136,8 @@ impl GimbalStore {
                 self.amplitude[base + j] = c.amplitude;
                 self.omega[base + j] = c.omega;
                 self.phase[base + j] = c.phase;
+                let (hs, hc) = (0.5 * c.omega * self.dt).sin_cos();
+                self.half_turn[base + j] = [hs, hc];
             }
         }
         Ok(())
@@ -146,6 +158,30 @@ impl GimbalStore {
         }
     }
 
+    /// The carrier's motion of instance `env` at `t0`, `t0 + dt/2` and `t0 + dt`: one
+    /// sin_cos per component, then two turns by the stored half-period rotation (the
+    /// first sample has the bits of [`Carrier::motion`]).
+    fn period_motion(&self, env: usize, t0: f64) -> [CarrierMotion; 3] {
+        let k = self.components;
+        let mut m = [CarrierMotion::default(); 3];
+        for axis in 0..BODY_AXES {
+            let base = (env * BODY_AXES + axis) * k;
+            for j in base..base + k {
+                let (a, w) = (self.amplitude[j], self.omega[j]);
+                let [hs, hc] = self.half_turn[j];
+                let (mut sn, mut cs) = (w * t0 + self.phase[j]).sin_cos();
+                for (q, sample) in m.iter_mut().enumerate() {
+                    if q > 0 {
+                        (sn, cs) = (sn * hc + cs * hs, cs * hc - sn * hs);
+                    }
+                    sample.rate[axis] += a * sn;
+                    sample.accel[axis] += a * w * cs;
+                }
+            }
+        }
+        m
+    }
+
     fn model<'a>(
         &'a self,
         env: usize,
@@ -160,6 +196,7 @@ impl GimbalStore {
             coefficients: [coefficients[i], coefficients[i + 1]],
             friction,
             carrier: self.carrier(env),
+            period: None,
         }
     }
 
@@ -238,7 +275,15 @@ impl GimbalStore {
             };
             let u = [a, b].map(|i| voltage[i].clamp(-inputs.limit, inputs.limit));
             let t0 = k as f64 * inputs.dt;
-            let los = m.advance(&mut s, u, t0, inputs.dt, m.substeps(inputs.dt));
+            let samples = self.period_motion(env, t0);
+            let los = m.advance_period(
+                &mut s,
+                u,
+                t0,
+                inputs.dt,
+                m.substeps(inputs.dt),
+                Some(samples),
+            );
             let y = &s.y;
             for (axis, i) in [a, b].into_iter().enumerate() {
                 angle[i] = y[axis];
