@@ -11,7 +11,8 @@ const TORQUE_TOLERANCE: f64 = 1e-14;
 
 /// A root in `[0, h]` of the cubic Hermite interpolant with values `v0`, `v1` and slopes
 /// `d0`, `d1` at 0 and `h` (which have opposite signs), by Newton's method from `start`,
-/// kept inside the sign-change bracket.
+/// kept inside the sign-change bracket, until a step is within [`TIME_TOLERANCE`] (at
+/// most 8 steps).
 pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
     let cubic = |tau: f64| {
         let s = tau / h;
@@ -26,22 +27,10 @@ pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f6
             + (3.0 * s2 - 2.0 * s) * d1;
         (value, slope)
     };
-    interpolant_root(cubic, v0, h, start)
-}
-
-/// A root in `[0, h]` of an interpolant (`value_and_slope(tau)`) whose value has the sign
-/// of `v0` at 0 and the other sign at `h`, by Newton's method from `start`, kept inside
-/// the sign-change bracket.
-fn interpolant_root(
-    value_and_slope: impl Fn(f64) -> (f64, f64),
-    v0: f64,
-    h: f64,
-    start: f64,
-) -> f64 {
     let (mut lo, mut hi) = (0.0, h);
     let mut tau = start.clamp(0.0, h);
     for _ in 0..8 {
-        let (value, slope) = value_and_slope(tau);
+        let (value, slope) = cubic(tau);
         if value == 0.0 {
             return tau;
         }
@@ -51,11 +40,17 @@ fn interpolant_root(
             hi = tau;
         }
         let next = tau - value / slope;
-        tau = if next > lo && next < hi {
-            next
+        if next > lo && next < hi {
+            // Newton's method converges quadratically here: a step within the time
+            // tolerance leaves nothing for the next ones to change.
+            let converged = (next - tau).abs() <= TIME_TOLERANCE;
+            tau = next;
+            if converged {
+                break;
+            }
         } else {
-            0.5 * (lo + hi)
-        };
+            tau = 0.5 * (lo + hi);
+        }
         if hi - lo <= TIME_TOLERANCE {
             break;
         }
