@@ -12,6 +12,9 @@ test_simulator.py.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -1234,3 +1237,20 @@ def test_a_panic_in_the_core_becomes_panic_error_and_the_interpreter_survives():
     sim = Simulator(2, num_threads=2)
     sim.step(np.ones((2, 2)))
     assert np.isfinite(sim.rate).all()
+
+
+@pytest.mark.parametrize("value", ["fast", "-1", "20000001"])
+def test_a_bad_spin_setting_is_an_error_at_construction(value: str) -> None:
+    # The variable is read once per process, so each value runs in a fresh one.
+    code = (
+        "import gimbal_gym\n"
+        "try:\n"
+        "    gimbal_gym.Simulator(4, num_threads=1)\n"
+        "except gimbal_gym.OutOfRangeError as e:\n"
+        "    print('OutOfRangeError', e)\n"
+    )
+    env = {**os.environ, "GIMBAL_GYM_SPIN_POLLS": value}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("OutOfRangeError GIMBAL_GYM_SPIN_POLLS"), out.stdout
+    assert repr(value).replace("'", '"') in out.stdout

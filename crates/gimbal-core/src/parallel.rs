@@ -32,10 +32,15 @@ impl Parallelism {
             Some(n) => n,
             None => std::thread::available_parallelism().map_or(1, |n| n.get()),
         };
+        // Checked at every thread count, so a bad setting never goes unnoticed.
+        let spin = gang::spin_polls().map_err(|message| GimbalError::OutOfRange {
+            name: gang::SPIN_ENV_VAR.into(),
+            message,
+        })?;
         if threads == 1 {
             return Ok(Self::sequential());
         }
-        let gang = Gang::new(threads).map_err(|e| GimbalError::ThreadPool {
+        let gang = Gang::new(threads, spin).map_err(|e| GimbalError::ThreadPool {
             threads,
             reason: e.to_string(),
         })?;

@@ -14,17 +14,46 @@ use std::any::Any;
 use std::cell::UnsafeCell;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::{self, JoinHandle, Thread};
 
 /// Polls of the job ticket (each followed by a spin-loop pause, ~50 ns on current x86) an
-/// idle helper makes before it parks: a few tens of microseconds, enough for a caller that
-/// steps in a tight loop, while between Python calls (observations and infos take
-/// ~0.2 ms at 4096 instances) the helper sleeps and leaves its core to others. Spinning
-/// through the whole Python side measured slower on the shared 2-core machine: the
-/// spinning helper takes the core that the Python thread or other processes need
+/// idle helper makes before it parks, unless [`SPIN_ENV_VAR`] says otherwise: a few tens
+/// of microseconds, enough for a caller that steps in a tight loop, while between Python
+/// calls (observations and infos take ~0.1-0.2 ms at 4096 instances, a policy's forward
+/// pass in training far longer) the helper sleeps and leaves its core to the Python
+/// thread, to PyTorch's threads and to other processes. Spinning through the Python side
+/// pays only on an otherwise idle machine: there, 16384 polls made `make_vec` 1.2x faster
+/// with two threads, while on the shared, loaded machine spinning made it slower
 /// (benchmarks/NOTES.md).
-const SPIN_POLLS: u32 = 1024;
+pub const DEFAULT_SPIN_POLLS: u32 = 1024;
+
+/// The environment variable that sets the polls an idle helper makes before it parks
+/// (an integer in 0..=[`MAX_SPIN_POLLS`]; default [`DEFAULT_SPIN_POLLS`]), read once per
+/// process.
+pub const SPIN_ENV_VAR: &str = "GIMBAL_GYM_SPIN_POLLS";
+/// Largest accepted [`SPIN_ENV_VAR`]: about a second of spinning.
+pub const MAX_SPIN_POLLS: u32 = 20_000_000;
+
+/// The polls [`SPIN_ENV_VAR`] asks for, or why it is not a valid setting.
+pub(crate) fn spin_polls() -> Result<u32, String> {
+    static POLLS: OnceLock<Result<u32, String>> = OnceLock::new();
+    POLLS
+        .get_or_init(|| parse_spin_polls(std::env::var(SPIN_ENV_VAR).ok().as_deref()))
+        .clone()
+}
+
+/// [`SPIN_ENV_VAR`]'s value (`None` when unset) as a poll count.
+fn parse_spin_polls(value: Option<&str>) -> Result<u32, String> {
+    let Some(v) = value else {
+        return Ok(DEFAULT_SPIN_POLLS);
+    };
+    v.trim()
+        .parse::<u32>()
+        .ok()
+        .filter(|&n| n <= MAX_SPIN_POLLS)
+        .ok_or_else(|| format!("must be an integer from 0 to {MAX_SPIN_POLLS} (polls), got {v:?}"))
+}
 
 /// The ticket bit of a closed job: no helper may join it any more.
 const CLOSED: u64 = 1 << 31;
@@ -55,6 +84,8 @@ struct Shared {
     shutdown: AtomicBool,
     /// Helpers that have started running.
     started: AtomicUsize,
+    /// Polls an idle helper makes before it parks.
+    spin: u32,
 }
 
 // SAFETY: `job` is written only while no helper reads it (the ticket orders every
@@ -120,10 +151,12 @@ impl std::fmt::Debug for Gang {
 }
 
 impl Gang {
-    /// A gang of `threads >= 2` threads: spawns `threads - 1` helpers named `gimbal-<i>`.
-    pub(super) fn new(threads: usize) -> std::io::Result<Self> {
+    /// A gang of `threads >= 2` threads: spawns `threads - 1` helpers named `gimbal-<i>`,
+    /// each spinning `spin` polls before it parks when idle.
+    pub(super) fn new(threads: usize, spin: u32) -> std::io::Result<Self> {
         let helpers = threads - 1;
         let shared = Arc::new(Shared {
+            spin,
             ticket: AtomicU64::new(CLOSED),
             job: UnsafeCell::new((None, 0)),
             next: (0..threads).map(|_| Padded(AtomicUsize::new(0))).collect(),
@@ -213,7 +246,7 @@ fn helper(s: &Shared, i: usize) {
     s.started.fetch_add(1, Ordering::Release);
     let mut seen = 0;
     loop {
-        let mut ticket = next_job(s, i, seen);
+        let mut ticket = next_job(s, i, seen, s.spin);
         if s.shutdown.load(Ordering::Acquire) {
             return;
         }
@@ -238,10 +271,10 @@ fn helper(s: &Shared, i: usize) {
 }
 
 /// Waits until the ticket's job number differs from `seen` and returns the ticket: spins
-/// for [`SPIN_POLLS`] polls, then parks (announcing it in `sleeping[i]`, so the caller knows to
-/// unpark).
-fn next_job(s: &Shared, i: usize, seen: u64) -> u64 {
-    for _ in 0..SPIN_POLLS {
+/// for `spin` polls ([`spin_polls`]), then parks (announcing it in `sleeping[i]`, so the
+/// caller knows to unpark).
+fn next_job(s: &Shared, i: usize, seen: u64, spin: u32) -> u64 {
+    for _ in 0..spin {
         let t = s.ticket.load(Ordering::Acquire);
         if t >> NUMBER_SHIFT != seen {
             return t;
@@ -281,8 +314,19 @@ mod tests {
     use std::collections::HashSet;
 
     #[test]
+    fn spin_setting_is_a_bounded_integer() {
+        assert_eq!(parse_spin_polls(None), Ok(DEFAULT_SPIN_POLLS));
+        assert_eq!(parse_spin_polls(Some("0")), Ok(0));
+        assert_eq!(parse_spin_polls(Some(" 16384 ")), Ok(16384));
+        for bad in ["", "-1", "1e4", "fast", "20000001"] {
+            let e = parse_spin_polls(Some(bad)).unwrap_err();
+            assert!(e.contains("from 0 to 20000000") && e.contains(bad), "{e}");
+        }
+    }
+
+    #[test]
     fn every_chunk_runs_once_and_helpers_take_part() {
-        let gang = Gang::new(3).unwrap();
+        let gang = Gang::new(3, DEFAULT_SPIN_POLLS).unwrap();
         for chunks in [0, 1, 2, 7, 100] {
             let hits: Vec<AtomicUsize> = (0..chunks).map(|_| AtomicUsize::new(0)).collect();
             gang.run(chunks, &|c| {
@@ -304,7 +348,7 @@ mod tests {
 
     #[test]
     fn parked_helpers_wake_for_the_next_job() {
-        let gang = Gang::new(2).unwrap();
+        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
         for _ in 0..3 {
             thread::sleep(std::time::Duration::from_millis(5));
             let sum = AtomicUsize::new(0);
@@ -317,7 +361,7 @@ mod tests {
 
     #[test]
     fn a_panic_reaches_the_caller_and_the_gang_still_works() {
-        let gang = Gang::new(2).unwrap();
+        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
         let r = catch_unwind(AssertUnwindSafe(|| {
             gang.run(8, &|c| assert!(c != 5, "chunk five"));
         }));
@@ -331,7 +375,7 @@ mod tests {
 
     #[test]
     fn a_nested_job_runs_on_the_calling_thread() {
-        let gang = Gang::new(2).unwrap();
+        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
         let count = AtomicUsize::new(0);
         gang.run(4, &|_| {
             gang.run(3, &|_| {
