@@ -2,9 +2,11 @@
 
     python benchmarks/compare_builds.py old=/tmp/old.so new=python/gimbal_gym/_core.abi3.so
 
-Each build is a copy of ``gimbal_gym/_core.abi3.so``. Every round runs each build in a
-fresh process (loaded in place of ``gimbal_gym._core``, the rest of the package from this
-checkout) at each thread count, in turn, so the builds share the machine's state; the
+Each build is a copy of ``gimbal_gym/_core.abi3.so`` (loaded in place of
+``gimbal_gym._core``, the rest of the package from this checkout), or the ``python``
+directory of another checkout with its extension built in place (the whole package from
+there, for changes on both sides of the binding). Every round runs each build in a fresh
+process at each thread count, in turn, so the builds share the machine's state; the
 figure per build is the median over rounds of ``gym.make_vec`` steps per second
 (``gimbal-gym bench``'s vector-env row and workload), and the ratio is to the first build.
 """
@@ -17,11 +19,14 @@ import subprocess
 import sys
 
 CHILD = """
-import importlib.util, sys
-spec = importlib.util.spec_from_file_location("gimbal_gym._core", sys.argv[1])
-core = importlib.util.module_from_spec(spec)
-sys.modules["gimbal_gym._core"] = core
-spec.loader.exec_module(core)
+import importlib.util, os, sys
+if os.path.isdir(sys.argv[1]):
+    sys.path.insert(0, sys.argv[1])
+else:
+    spec = importlib.util.spec_from_file_location("gimbal_gym._core", sys.argv[1])
+    core = importlib.util.module_from_spec(spec)
+    sys.modules["gimbal_gym._core"] = core
+    spec.loader.exec_module(core)
 from gimbal_gym._bench import throughput
 n, threads, seconds, scenario = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 step = throughput._gimbal_vector(threads, scenario=scenario)(n)
@@ -31,7 +36,12 @@ print(statistics.median(throughput.measure(step, seconds, 3)) * n)
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("builds", nargs="+", metavar="NAME=PATH", help="a name and a _core .so")
+    p.add_argument(
+        "builds",
+        nargs="+",
+        metavar="NAME=PATH",
+        help="a name and a _core .so or a package directory",
+    )
     p.add_argument("--num-envs", type=int, default=4096)
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     p.add_argument("--rounds", type=int, default=5)

@@ -623,6 +623,45 @@ def test_copy_semantics():
         out[0][0, 0] = 1.0
 
 
+STEP_COPY_NAMES = {
+    "obs",
+    "reward",
+    "cost",
+    "terminated",
+    "truncated",
+    "numerical_fault",
+    "normalized_error",
+    "breach",
+    *SCALE_NAMES,
+}
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    num_envs=st.integers(1, 700),
+    threads=st.integers(1, 3),
+    autoreset=st.sampled_from(["next_step", "same_step"]),
+    seed=st.integers(0, 2**32),
+)
+def test_step_copy_returns_new_arrays_of_every_output(num_envs, threads, autoreset, seed):
+    text = (REPO_ENVS / "paper-sine-dr.toml").read_text()
+    batch = gimbal_gym._core.EnvBatch(text, STAGGERED, num_envs, threads, autoreset, seed)
+    batch.reset()
+    rng = np.random.default_rng(seed)
+    kept = []
+    for _ in range(120):  # past two time limits, with breaches ending episodes between
+        out = batch.step_copy(random_actions(rng, num_envs))
+        assert set(out) == STEP_COPY_NAMES
+        for name, a in out.items():
+            live = getattr(batch, name)
+            assert bits(a) == bits(live), name
+            assert a.flags.writeable and a.flags.owndata and not np.shares_memory(a, live)
+        kept.append((out, {name: a.copy() for name, a in out.items()}))
+    for out, snapshot in kept:  # no later step wrote into an earlier step's arrays
+        for name, a in out.items():
+            assert bits(a) == bits(snapshot[name]), name
+
+
 def test_sim_view_reads_the_plant():
     venv = make_vec(5, "paper-step-dr")
     sim = venv.unwrapped.sim

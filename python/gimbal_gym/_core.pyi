@@ -207,6 +207,13 @@ class EnvBatch:
     def step(self, actions: NDArray[np.float64] | NDArray[np.float32]) -> None:
         """One control period with (num_envs, 2) normalized voltages (GIL released)."""
 
+    def step_copy(
+        self, actions: NDArray[np.float64] | NDArray[np.float32]
+    ) -> dict[str, NDArray[Any]]:
+        """``step``, returning new arrays that copy its outputs, by attribute name (``obs``,
+        ``reward``, ``cost``, ``terminated``, ``truncated``, ``numerical_fault``,
+        ``normalized_error``, ``breach``, ``inv_inertia``, ``back_emf``, ``resistance``)."""
+
     @property
     def num_envs(self) -> int:
         """Number of instances."""

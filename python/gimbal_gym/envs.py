@@ -542,13 +542,9 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._obs = batch.obs
         self._final_obs = batch.final_obs
         self._reward = batch.reward
-        self._cost = batch.cost
         self._terminated = batch.terminated
         self._truncated = batch.truncated
         self._ended = batch.ended
-        self._fault = batch.numerical_fault
-        self._normalized_error = batch.normalized_error
-        self._breach = batch.breach
         self._scales = [getattr(batch, name) for name in SCALE_NAMES]
         # Instances that the last step ended and no reset restarted since: NEXT_STEP
         # resets them on the next step, DISABLED refuses to step until they are reset.
@@ -676,7 +672,9 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 f"{np.flatnonzero(self._autoreset).tolist()} ended; restart them with "
                 'reset(options={"reset_mask": terminations | truncations}) before step()'
             )
-        batch.step(as_actions(actions))
+        # The workers copy every output into new arrays as they finish their instances:
+        # the step returns those (or, copy=False, the live views) with nothing left to copy.
+        out = batch.step_copy(as_actions(actions))
         if self._scope is not None:
             _record(self._scope, batch, self._scope_fields)
             if self.render_mode == "human":
@@ -690,7 +688,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 final_obs = np.full(n, None, dtype=object)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = self._final_obs[i].copy()
-                final_info = self._step_info(ended)
+                final_info = _step_info(out, ended)
                 for name, cached, s in zip(
                     SCALE_NAMES, self._episode_scales, self._scales, strict=True
                 ):
@@ -707,44 +705,13 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             without_step_info = self._autoreset.copy()
             np.copyto(self._autoreset, self._ended)
         if not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
-            infos.update(self._step_info(~without_step_info))
-        for name, s in zip(SCALE_NAMES, self._scales, strict=True):
-            infos[name] = s.copy()
+            infos.update(_step_info(out, ~without_step_info))
+        for name in SCALE_NAMES:
+            infos[name] = out[name]
             infos[f"_{name}"] = np.ones(n, dtype=bool)
         if self.copy:
-            return (
-                self._obs.copy(),
-                self._reward.copy(),
-                self._terminated.copy(),
-                self._truncated.copy(),
-                infos,
-            )
+            return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
         return self._obs, self._reward, self._terminated, self._truncated, infos
-
-    def _step_info(self, where: NDArray[np.bool_]) -> dict[str, Any]:
-        """The step keys, with values where ``where`` is True and zeros elsewhere."""
-        if where.all():
-            return {
-                "cost": self._cost.copy(),
-                "_cost": where.copy(),
-                "normalized_error": self._normalized_error.copy(),
-                "_normalized_error": where.copy(),
-                "breach": self._breach.copy(),
-                "_breach": where.copy(),
-                "numerical_fault": self._fault.copy(),
-                "_numerical_fault": where.copy(),
-            }
-        column = where[:, None]
-        return {
-            "cost": np.where(where, self._cost, 0.0),
-            "_cost": where.copy(),
-            "normalized_error": np.where(column, self._normalized_error, 0.0),
-            "_normalized_error": where.copy(),
-            "breach": self._breach & column,
-            "_breach": where.copy(),
-            "numerical_fault": self._fault & where,
-            "_numerical_fault": where.copy(),
-        }
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         """``"rgb_array"``: the scope pictures of the first ``render_instances`` instances
@@ -769,6 +736,21 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
 
     def __repr__(self) -> str:
         return f"GimbalVectorEnv(num_envs={self.num_envs}, autoreset_mode={self.autoreset_mode})"
+
+
+def _step_info(out: dict[str, NDArray[Any]], where: NDArray[np.bool_]) -> dict[str, Any]:
+    """The step keys from ``out`` (a step's new arrays, see ``EnvBatch.step_copy``), with
+    values where ``where`` is True and zeros elsewhere."""
+    info: dict[str, Any] = {}
+    everywhere = where.all()
+    for key in STEP_INFO_KEYS:
+        value = out[key]
+        if not everywhere:
+            mask = where if value.ndim == 1 else where[:, None]
+            value = np.where(mask, value, value.dtype.type(0))
+        info[key] = value
+        info[f"_{key}"] = where.copy()
+    return info
 
 
 def register_envs() -> None:

@@ -4,7 +4,10 @@ use gimbal_core::physics::perturbation::uniform;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::observation::{self, AxisField};
 use gimbal_core::task::scenario::Scenario;
-use gimbal_core::{Parallelism, ParamScale};
+use gimbal_core::{GimbalError, Parallelism, ParamScale};
+
+mod common;
+use common::Buffers;
 
 const PAPER_STEP: &str = r#"
 disturbance_amplitude = 1.0
@@ -124,6 +127,55 @@ fn same_step_autoreset_keeps_final_observation() {
     e.step(&[0.3; 2]).unwrap();
     assert!(!e.ended()[0]);
     assert!(e.reward()[0] != 0.0);
+}
+
+#[test]
+fn step_into_copies_every_output_and_runs_as_step_does() {
+    // Breaches end episodes at scattered steps, so restarts fall inside the chunks (700
+    // instances make three), and the time limit ends every remaining one at step 500.
+    let s = scenario(&[
+        ("perturbation", toml::Value::Float(0.5)),
+        ("terminate_on_breach", toml::Value::Boolean(true)),
+    ]);
+    let n = 700;
+    for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+        for threads in [1, 2, 3] {
+            let mut plain = env(s.clone(), n, threads, mode);
+            let mut copied = env(s.clone(), n, threads, mode);
+            plain.reset(None, None).unwrap();
+            copied.reset(None, None).unwrap();
+            let mut buffers = Buffers::new(n, copied.obs_dim());
+            let mut ends = 0;
+            for k in 0..600 {
+                let a = actions(n, k);
+                plain.step(&a).unwrap();
+                copied.step_into(&a, Some(buffers.copy())).unwrap();
+                if let Err(name) = buffers.equal_outputs(&copied) {
+                    panic!("{mode:?}, {threads} threads, step {k}: the copy of {name} differs");
+                }
+                assert_eq!(
+                    plain.obs(),
+                    copied.obs(),
+                    "step {k}: step_into ran differently"
+                );
+                ends += copied.ended().iter().filter(|&&x| x).count();
+            }
+            assert!(ends > 2 * n, "{mode:?}: only {ends} episode ends");
+        }
+    }
+}
+
+#[test]
+fn step_into_with_a_wrong_length_names_it_and_nothing_advances() {
+    let mut e = env(scenario(&[]), 3, 1, AutoresetMode::NextStep);
+    e.reset(None, None).unwrap();
+    let mut buffers = Buffers::new(3, e.obs_dim());
+    buffers.breach.pop();
+    match e.step_into(&[0.5; 6], Some(buffers.copy())) {
+        Err(GimbalError::Shape { name, .. }) => assert_eq!(name, "breach"),
+        other => panic!("expected a shape error for breach, got {other:?}"),
+    }
+    assert_eq!(e.sim().steps(), &[0, 0, 0]);
 }
 
 #[test]

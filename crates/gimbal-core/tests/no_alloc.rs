@@ -8,6 +8,9 @@ use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism};
 
+mod common;
+use common::Buffers;
+
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -70,17 +73,23 @@ fn main() {
         let a: Vec<f64> = (0..2 * n).map(|i| (i % 5) as f64 * 0.4 - 0.8).collect();
         let a32: Vec<f32> = a.iter().map(|&x| x as f32).collect();
         e.step(&a).unwrap();
-        // 200 steps cross four episode ends with autoreset; every other one takes f32.
+        let mut copy = Buffers::new(n, e.obs_dim());
+        // 200 steps cross four episode ends with autoreset; every other one takes f32, and
+        // every third copies its outputs.
         let count = allocations_during(|| {
             for k in 0..200 {
-                if k % 2 == 0 {
-                    e.step(&a).unwrap();
-                } else {
-                    e.step(&a32).unwrap();
+                match k % 3 {
+                    0 => e.step(&a).unwrap(),
+                    1 => e.step(&a32).unwrap(),
+                    _ => e.step_into(&a32, Some(copy.copy())).unwrap(),
                 }
             }
         });
-        check(count, threads, "EnvBatch::step with f64 and f32 actions");
+        check(
+            count,
+            threads,
+            "EnvBatch::step and step_into with f64 and f32 actions",
+        );
 
         let text = "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\n\
                     elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05\n\

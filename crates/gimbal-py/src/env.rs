@@ -10,6 +10,7 @@
 use gimbal_core::physics::params::ParamScale;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch as CoreEnvBatch};
 use gimbal_core::task::scenario::Scenario;
+use gimbal_core::task::step_copy::StepCopy;
 use gimbal_core::{Batch, Parallelism, AXES};
 use numpy::ndarray::{Ix1, Ix2};
 use numpy::{
@@ -24,6 +25,7 @@ use crate::errors::{
     borrow, borrow_mut, detached, guarded, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
     RESET_NEEDED_ERROR,
 };
+use crate::fresh::FreshOutputs;
 use crate::readout::{plant_readout, ReadsBatch};
 
 /// Upper bound on the bytes one instance needs (simulator, observation and output
@@ -140,6 +142,7 @@ impl EnvBatch {
     fn step_with<T: Element + Copy + Into<f64> + Sync>(
         &mut self,
         actions: &Bound<'_, PyArrayDyn<T>>,
+        copy: Option<StepCopy<'_>>,
     ) -> PyResult<()> {
         if actions.shape() != [self.env.num_envs(), AXES] {
             return Err(shape_error(
@@ -155,14 +158,34 @@ impl EnvBatch {
         let py = a.py();
         // `as_slice` also accepts Fortran order, which would swap instances and axes.
         match a.as_slice() {
-            Ok(s) if a.is_c_contiguous() => detached(py, || env.step(s)),
+            Ok(s) if a.is_c_contiguous() => detached(py, || env.step_into(s, copy)),
             _ => {
                 for (d, s) in actions.iter_mut().zip(a.as_array().iter()) {
                     *d = (*s).into();
                 }
-                detached(py, || env.step(actions))
+                detached(py, || env.step_into(actions, copy))
             }
         }
+    }
+
+    /// A step with `actions` of either float type (see `step_with`).
+    fn step_any(&mut self, actions: &Bound<'_, PyAny>, copy: Option<StepCopy<'_>>) -> PyResult<()> {
+        if let Some(i) = self.unstarted.iter().position(|&u| u) {
+            return Err(RESET_NEEDED_ERROR.err(format!(
+                "step: instance {i} has never been reset; call reset() first"
+            )));
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
+            return self.step_with(a, copy);
+        }
+        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
+            return self.step_with(a, copy);
+        }
+        Err(DTYPE_ERROR.err(format!(
+            "actions: expected {}, got {}",
+            self.expected_actions(),
+            describe(actions)
+        )))
     }
 
     /// What `step` accepts (built only for an error message: a step allocates nothing).
@@ -260,23 +283,26 @@ impl EnvBatch {
     ///     DTypeError, ShapeError. NonFiniteError: a NaN or infinite action (nothing
     ///     advances).
     fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut this = borrow_mut(slf, "EnvBatch.step")?;
-        if let Some(i) = this.unstarted.iter().position(|&u| u) {
-            return Err(RESET_NEEDED_ERROR.err(format!(
-                "step: instance {i} has never been reset; call reset() first"
-            )));
-        }
-        if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
-            return this.step_with(a);
-        }
-        if let Ok(a) = actions.cast::<PyArrayDyn<f32>>() {
-            return this.step_with(a);
-        }
-        Err(DTYPE_ERROR.err(format!(
-            "actions: expected {}, got {}",
-            this.expected_actions(),
-            describe(actions)
-        )))
+        borrow_mut(slf, "EnvBatch.step")?.step_any(actions, None)
+    }
+
+    /// `step`, returning new arrays that hold a copy of this step's outputs: a dict from
+    /// `"obs"`, `"reward"`, `"cost"`, `"terminated"`, `"truncated"`,
+    /// `"numerical_fault"`, `"normalized_error"`, `"breach"`, `"inv_inertia"`,
+    /// `"back_emf"` and `"resistance"` to an array like the attribute of that name. The
+    /// workers write the copies as they finish their instances, so this is faster than
+    /// `step` followed by copying the attributes.
+    ///
+    /// Raises: as `step`.
+    fn step_copy<'py>(
+        slf: &Bound<'py, Self>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let py = slf.py();
+        let mut this = borrow_mut(slf, "EnvBatch.step_copy")?;
+        let fresh = FreshOutputs::new(py, this.env.num_envs(), this.env.obs_dim());
+        this.step_any(actions, Some(fresh.copy()))?;
+        fresh.into_dict(py)
     }
 
     /// Number of instances.

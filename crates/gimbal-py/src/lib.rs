@@ -6,6 +6,7 @@ mod args;
 mod convert;
 mod env;
 mod errors;
+mod fresh;
 mod metrics;
 mod policies;
 mod readout;

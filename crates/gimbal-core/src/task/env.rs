@@ -28,6 +28,8 @@ use crate::task::reference::Reference;
 use crate::task::reward;
 use crate::task::scenario::{Coupling, Residual, Scenario};
 use crate::task::sensor::{Amplifier, FilterState, Gyro};
+use crate::task::step_copy::{Outputs, SharedStepCopy, StepCopy};
+use std::ops::Range;
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -210,8 +212,23 @@ impl EnvBatch {
     /// way), clipped to [-1, 1] and turned into voltages as [`crate::task::action`] says (by
     /// default scaled by `u_max`). A non-finite action is an error and no instance advances.
     pub fn step<A: Copy + Into<f64> + Sync>(&mut self, actions: &[A]) -> Result<()> {
+        self.step_into(actions, None)
+    }
+
+    /// [`EnvBatch::step`], also writing a copy of every output into `copy` (whose slices
+    /// must have the lengths of the batch's buffers). Each worker copies the instances it
+    /// stepped while they are in its cache, so the copies cost little and run in parallel;
+    /// the instances restarted after the dispatch are copied again once they are.
+    pub fn step_into<A: Copy + Into<f64> + Sync>(
+        &mut self,
+        actions: &[A],
+        mut copy: Option<StepCopy<'_>>,
+    ) -> Result<()> {
         let n = self.num_envs();
         ensure_len("action", actions, &[n, AXES])?;
+        if let Some(c) = &copy {
+            c.check(n, self.obs_dim)?;
+        }
         // A read-only pass before anything moves (it vectorizes, see `ensure_finite`): the
         // action pass itself runs inside the dispatch, where an error could no longer stop
         // the chunks already stepped.
@@ -240,6 +257,7 @@ impl EnvBatch {
         let truncated = DisjointMut::new(&mut self.truncated);
         let numerical_fault = DisjointMut::new(&mut self.numerical_fault);
         let ended = DisjointMut::new(&mut self.ended);
+        let shared_copy = copy.as_mut().map(SharedStepCopy::new);
         // Each chunk's actions are turned into voltages, stepped and their outputs written
         // by one worker, in one dispatch.
         self.sim.step_chunks(|chunk| {
@@ -247,7 +265,7 @@ impl EnvBatch {
             let axes = AXES * envs.start..AXES * envs.end;
             // SAFETY: the batch hands each chunk of instances to exactly one worker, so
             // these ranges never overlap between concurrent calls.
-            let (mut act, out) = unsafe {
+            let (mut act, mut out) = unsafe {
                 (
                     action.chunk(envs.clone()),
                     StepOutputs {
@@ -268,9 +286,28 @@ impl EnvBatch {
                     },
                 )
             };
-            pass.run(&actions[axes], &needs_reset[envs], out.obs, &mut act);
+            pass.run(
+                &actions[axes],
+                &needs_reset[envs.clone()],
+                out.obs,
+                &mut act,
+            );
             let view = chunk.step(act.voltage, Some(act.active));
-            finish.run(&view, &act, out);
+            finish.run(&view, &act, &mut out);
+            if let Some(c) = &shared_copy {
+                // SAFETY: as above, this chunk's instances are this worker's alone.
+                unsafe { c.chunk(envs, d) }.fill(Outputs {
+                    obs: out.obs,
+                    reward: out.reward,
+                    cost: out.cost,
+                    terminated: out.terminated,
+                    truncated: out.truncated,
+                    numerical_fault: out.numerical_fault,
+                    normalized_error: out.normalized_error,
+                    breach: out.breach,
+                    param_scale: view.param_scale,
+                });
+            }
         });
         // Episode starts change the simulator's per-instance parameters: one at a time.
         for env in 0..n {
@@ -278,16 +315,42 @@ impl EnvBatch {
                 self.restart(env)?;
             } else if self.ended[env] {
                 match self.autoreset {
-                    AutoresetMode::NextStep => self.needs_reset[env] = true,
+                    AutoresetMode::NextStep => {
+                        self.needs_reset[env] = true;
+                        continue;
+                    }
                     AutoresetMode::SameStep => {
                         let r = env * self.obs_dim..(env + 1) * self.obs_dim;
                         self.final_obs[r.clone()].copy_from_slice(&self.obs[r]);
                         self.begin_episode(env)?;
                     }
                 }
+            } else {
+                continue;
+            }
+            if let Some(c) = copy.as_mut() {
+                c.rows(env..env + 1, self.obs_dim)
+                    .fill(self.outputs(env..env + 1));
             }
         }
         Ok(())
+    }
+
+    /// The outputs of instances `envs`.
+    fn outputs(&self, envs: Range<usize>) -> Outputs<'_> {
+        let axes = AXES * envs.start..AXES * envs.end;
+        let d = self.obs_dim;
+        Outputs {
+            obs: &self.obs[d * envs.start..d * envs.end],
+            reward: &self.reward[envs.clone()],
+            cost: &self.cost[envs.clone()],
+            terminated: &self.terminated[envs.clone()],
+            truncated: &self.truncated[envs.clone()],
+            numerical_fault: &self.numerical_fault[envs],
+            normalized_error: &self.normalized_error[axes.clone()],
+            breach: &self.breach[axes.clone()],
+            param_scale: ParamScale::ALL.map(|w| &self.sim.param_scale(w)[axes.clone()]),
+        }
     }
 
     fn restart(&mut self, env: usize) -> Result<()> {
@@ -571,7 +634,7 @@ impl Finish<'_> {
     /// Fault check, errors, cost, reward, end flags and observation of every instance of
     /// `out` that stepped (the others are restarted afterwards, one by one); `act` is the
     /// chunk's action state after its action pass.
-    fn run(&self, view: &ChunkView<'_>, act: &ActionChunk<'_>, mut out: StepOutputs<'_>) {
+    fn run(&self, view: &ChunkView<'_>, act: &ActionChunk<'_>, out: &mut StepOutputs<'_>) {
         let d = out.obs.len() / out.reward.len().max(1);
         // Instances stepped in lock-step share their clock: evaluate the reference and the
         // envelope once per distinct time, not once per instance.

@@ -10,3 +10,4 @@ pub mod reference;
 pub mod reward;
 pub mod scenario;
 pub mod sensor;
+pub mod step_copy;

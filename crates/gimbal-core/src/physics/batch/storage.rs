@@ -74,6 +74,7 @@ impl Batch {
             job(ChunkStep {
                 env0: 0,
                 physics: &physics,
+                scales: &self.scales,
                 state,
             });
         } else {
@@ -83,6 +84,7 @@ impl Batch {
                 job(ChunkStep {
                     env0: c * chunk_envs,
                     physics: &physics,
+                    scales: &self.scales,
                     // SAFETY: every chunk index is handed out once, so the ranges are
                     // disjoint.
                     state: unsafe { shared.chunk(c, chunk_envs, stride) },
@@ -104,6 +106,7 @@ impl Batch {
             angle: self.gimbal.as_ref().map_or(&[], |g| g.angle()),
             time: &self.time,
             steps: &self.steps,
+            param_scale: self.scales.each_ref().map(Vec::as_slice),
         }
     }
 
@@ -264,6 +267,8 @@ enum Physics<'a> {
 pub(crate) struct ChunkStep<'a> {
     env0: usize,
     physics: &'a Physics<'a>,
+    /// The whole batch's multipliers, indexed by [`ParamScale`].
+    scales: &'a [Vec<f64>; 3],
     state: AxisSlices<'a>,
 }
 
@@ -281,17 +286,18 @@ impl<'a> ChunkStep<'a> {
         let Self {
             env0,
             physics,
+            scales,
             mut state,
         } = self;
         let n = state.time.len();
+        let axes = AXES * env0..AXES * (env0 + n);
         assert!(
             voltage.len() == AXES * n && active.is_none_or(|m| m.len() == n),
             "a chunk's voltages and flags are its own"
         );
         let dt = match physics {
             Physics::Axes(whole) => {
-                let axes = AXES * env0..AXES * (env0 + n);
-                chunk_kernel(whole, axes, voltage, active).run(0, state.reborrow());
+                chunk_kernel(whole, axes.clone(), voltage, active).run(0, state.reborrow());
                 whole.dt
             }
             Physics::Gimbal(g, inputs) => {
@@ -328,6 +334,7 @@ impl<'a> ChunkStep<'a> {
             angle: state.angle,
             time: state.time,
             steps: state.steps,
+            param_scale: scales.each_ref().map(|s| &s[axes.clone()]),
         }
     }
 }
@@ -376,4 +383,6 @@ pub(crate) struct ChunkView<'a> {
     pub time: &'a [f64],
     /// Control periods since reset.
     pub steps: &'a [u64],
+    /// The multipliers s_J, s_E, s_R per axis, indexed by [`ParamScale`].
+    pub param_scale: [&'a [f64]; 3],
 }
