@@ -9,6 +9,9 @@
 //!
 //!     cargo build --release -p gimbal-core --example profile_step
 //!     perf record -g target/release/examples/profile_step [physics|task]
+//!
+//! It prints the rate and a fingerprint of the final bits, so that two builds can be
+//! checked for bitwise equality.
 use gimbal_core::physics::perturbation::uniform;
 use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::scenario::Scenario;
@@ -17,8 +20,43 @@ use gimbal_core::{Batch, Parallelism};
 const NUM_ENVS: usize = 4096;
 const STEPS: usize = 2000;
 
-/// One step of the workload with the given inputs.
-type Step = Box<dyn FnMut(&[f64])>;
+/// The workload's batch.
+enum Workload {
+    Physics(Batch),
+    Task(EnvBatch),
+}
+
+impl Workload {
+    fn step(&mut self, inputs: &[f64]) {
+        match self {
+            Self::Physics(b) => b.step(inputs).unwrap(),
+            Self::Task(e) => e.step(inputs).unwrap(),
+        }
+    }
+
+    /// FNV-1a over the bits of the final state and, for the task, of the observations and
+    /// rewards: equal for two builds only if they computed the same bits.
+    fn fingerprint(&self) -> u64 {
+        let (sim, outputs): (&Batch, Vec<u64>) = match self {
+            Self::Physics(b) => (b, Vec::new()),
+            Self::Task(e) => {
+                let obs = e.obs().iter().map(|x| u64::from(x.to_bits()));
+                (
+                    e.sim(),
+                    obs.chain(e.reward().iter().map(|x| x.to_bits())).collect(),
+                )
+            }
+        };
+        let state = sim.rate().iter().chain(sim.torque()).map(|x| x.to_bits());
+        let mut hash = 0xcbf2_9ce4_8422_2325u64;
+        for word in state.chain(outputs) {
+            for byte in word.to_le_bytes() {
+                hash = (hash ^ u64::from(byte)).wrapping_mul(0x100_0000_01b3);
+            }
+        }
+        hash
+    }
+}
 
 /// 64 pre-drawn input vectors in [-scale, scale], cycled.
 fn inputs(scale: f64) -> Vec<Vec<f64>> {
@@ -33,8 +71,8 @@ fn inputs(scale: f64) -> Vec<Vec<f64>> {
 
 fn main() {
     let n = NUM_ENVS;
-    let workload = std::env::args().nth(1).unwrap_or_else(|| "physics".into());
-    let mut step: Step = match workload.as_str() {
+    let name = std::env::args().nth(1).unwrap_or_else(|| "physics".into());
+    let mut workload = match name.as_str() {
         "physics" => {
             let mut b = Batch::new(n, 1e-3, Parallelism::sequential()).unwrap();
             b.perturb(0.5, 1, &vec![0; n], None).unwrap();
@@ -42,7 +80,7 @@ fn main() {
             b.set_disturbance(&ones, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
                 .unwrap();
             b.set_voltage_limit(Some(10.0)).unwrap();
-            Box::new(move |u| b.step(u).unwrap())
+            Workload::Physics(b)
         }
         "task" => {
             let text = include_str!("../../../envs/paper-step.toml");
@@ -50,19 +88,20 @@ fn main() {
             let p = Parallelism::sequential();
             let mut e = EnvBatch::new(scenario, n, p, AutoresetMode::NextStep, 0).unwrap();
             e.reset(None, None).unwrap();
-            Box::new(move |a| e.step(a).unwrap())
+            Workload::Task(e)
         }
         other => panic!("unknown workload {other:?}: physics or task"),
     };
-    let scale = if workload == "task" { 1.0 } else { 3.0 };
+    let scale = if name == "task" { 1.0 } else { 3.0 };
     let u = inputs(scale);
     let start = std::time::Instant::now();
     for k in 0..STEPS {
-        step(&u[k % u.len()]);
+        workload.step(&u[k % u.len()]);
     }
     let s = start.elapsed().as_secs_f64();
     println!(
-        "{workload}: {:.3} M env steps/s",
-        (STEPS * n) as f64 / s / 1e6
+        "{name}: {:.3} M env steps/s, fingerprint {:016x}",
+        (STEPS * n) as f64 / s / 1e6,
+        workload.fingerprint()
     );
 }

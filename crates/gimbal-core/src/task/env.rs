@@ -697,7 +697,9 @@ impl Finish<'_> {
     /// the rate through the gyro ([`Gyro::measure`]; `gyro` holds the chunk's memory).
     /// `command` holds the agent's commands c of both axes, `integral` ∫e1 dt of both
     /// axes; a step (`accumulate`) adds e1 dt first.
+    // Inlined into the step's loop, where the scenario's options are loop-invariant.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn observe(
         &self,
         view: &ChunkView<'_>,
@@ -709,15 +711,21 @@ impl Finish<'_> {
         gyro: &mut GyroMemory<'_>,
         accumulate: bool,
     ) {
-        let sigma = self.scenario.gyro_noise;
+        let s = self.scenario;
         let e = env - view.env0;
         let step = view.steps[e];
         let (x_d, bound) = (point.x_d, point.bound);
-        for axis in 0..AXES {
+        let mut err = [0.0; AXES];
+        // Fixed-size rows, so that the field indices below need no bounds checks.
+        let (per_axis, _) = o.split_at_mut(AXES * observation::AXIS_FIELDS);
+        for (axis, fields) in per_axis
+            .chunks_exact_mut(observation::AXIS_FIELDS)
+            .enumerate()
+        {
             let (i, local) = (env * AXES + axis, e * AXES + axis);
-            let noise = if sigma > 0.0 {
+            let noise = if s.gyro_noise > 0.0 {
                 let key = [STREAM_NOISE, self.episode[env], step, axis as u64];
-                sigma * standard_normal(self.seeds[env], key)
+                s.gyro_noise * standard_normal(self.seeds[env], key)
             } else {
                 0.0
             };
@@ -726,28 +734,32 @@ impl Finish<'_> {
             let rate = self
                 .gyro
                 .measure(filter, ring, step, view.rate[local], offset);
-            let err = rate - x_d;
-            o[observation::index(axis, AxisField::RateError)] = err as f32;
-            o[observation::index(axis, AxisField::Reference)] = x_d as f32;
-            o[observation::index(axis, AxisField::Rate)] = rate as f32;
-            o[observation::index(axis, AxisField::Torque)] = view.torque[local] as f32;
-            o[observation::index(axis, AxisField::EnvelopeBound)] = bound as f32;
-            o[observation::index(axis, AxisField::NormalizedError)] = (err / bound) as f32;
-            o[observation::index(axis, AxisField::PreviousAction)] = command[axis] as f32;
-            let privileged = self.scenario.privileged;
-            if privileged {
+            err[axis] = rate - x_d;
+            fields[AxisField::RateError as usize] = err[axis] as f32;
+            fields[AxisField::Reference as usize] = x_d as f32;
+            fields[AxisField::Rate as usize] = rate as f32;
+            fields[AxisField::Torque as usize] = view.torque[local] as f32;
+            fields[AxisField::EnvelopeBound as usize] = bound as f32;
+            fields[AxisField::NormalizedError as usize] = (err[axis] / bound) as f32;
+            fields[AxisField::PreviousAction as usize] = command[axis] as f32;
+        }
+        o[observation::TIME] = point.t as f32;
+        if s.privileged {
+            for axis in 0..AXES {
+                let local = e * AXES + axis;
                 let carrier = view.relative_rate[local] - view.rate[local];
                 o[observation::carrier_rate(axis)] = carrier as f32;
             }
-            if self.scenario.integral_error {
+        }
+        if s.integral_error {
+            for axis in 0..AXES {
                 if accumulate {
-                    integral[axis] += err * self.scenario.dt;
+                    integral[axis] += err[axis] * s.dt;
                 }
-                o[observation::integral_error(axis, privileged)] = integral[axis] as f32;
+                o[observation::integral_error(axis, s.privileged)] = integral[axis] as f32;
             }
         }
-        o[observation::TIME] = point.t as f32;
-        if self.scenario.coupling == Coupling::Gimbal {
+        if s.coupling == Coupling::Gimbal {
             o[observation::elevation(o.len())] = view.angle[AXES * e] as f32;
         }
     }
