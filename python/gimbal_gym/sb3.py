@@ -94,11 +94,6 @@ class GimbalSB3VecEnv(VecEnv):
         self._sim = batch.sim
         self._obs = batch.obs
         self._final_obs = batch.final_obs
-        self._reward = batch.reward
-        self._cost = batch.cost
-        self._terminated = batch.terminated
-        self._truncated = batch.truncated
-        self._ended = batch.ended
         self._views = {
             "seed": batch.seeds,
             "episode": batch.episode,
@@ -185,20 +180,20 @@ class GimbalSB3VecEnv(VecEnv):
         actions, self._actions = self._actions, None
         if actions is None:
             raise ResetNeededError("step_wait() needs step_async(actions) first")
-        batch.step(as_actions(actions))
-        time_limit = self._truncated & ~self._terminated
+        out = batch.step_copy(as_actions(actions))
+        time_limit = out["truncated"] & ~out["terminated"]
         infos: list[dict[str, Any]] = [
             {"cost": c, "TimeLimit.truncated": t}
-            for c, t in zip(self._cost.tolist(), time_limit.tolist(), strict=True)
+            for c, t in zip(out["cost"].tolist(), time_limit.tolist(), strict=True)
         ]
-        dones = self._ended.copy()
+        dones = out["terminated"] | out["truncated"]
         done = np.flatnonzero(dones)
         for i in done:
             infos[i]["terminal_observation"] = self._final_obs[i].copy()
         if done.size:
             for i, info in zip(done, self._scale_infos(done), strict=True):
                 self.reset_infos[i] = info
-        return self._obs.copy(), self._reward.astype(np.float32), dones, infos
+        return out["obs"], out["reward"].astype(np.float32), dones, infos
 
     def close(self) -> None:
         """Releases the batch; later calls raise ClosedEnvironmentError. Idempotent."""
