@@ -15,6 +15,11 @@ use gimbal_core::Parallelism;
 const NUM_ENVS: usize = 4096;
 const STEPS: u64 = 1000;
 
+thread_local! {
+    /// The event pass's lane counts of each workload, printed after the histograms.
+    static EVENT_PASS: std::cell::RefCell<Vec<String>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 fn row(label: &str, h: &Histogram) {
     let bins: Vec<String> = h.bins.iter().map(u64::to_string).collect();
     let (n, mean) = (h.searches(), h.mean());
@@ -22,6 +27,12 @@ fn row(label: &str, h: &Histogram) {
 }
 
 fn table(workload: &str, s: &EventStats) {
+    EVENT_PASS.with(|rows| {
+        rows.borrow_mut().push(format!(
+            "| {workload} | {} | {} |",
+            s.event_pass_finished, s.event_pass_fallbacks
+        ))
+    });
     row(&format!("{workload}: crossing trials"), &s.crossing_trials);
     row(
         &format!("{workload}: break-away evaluations"),
@@ -69,8 +80,14 @@ fn main() {
         let s = stats::take();
         all.crossing_trials.add(&s.crossing_trials);
         all.break_away_evaluations.add(&s.break_away_evaluations);
+        all.event_pass_finished += s.event_pass_finished;
+        all.event_pass_fallbacks += s.event_pass_fallbacks;
     }
     table("fidelity runs", &all);
+
+    println!("\n| workload | event-pass lanes finished | handed to the scalar path |");
+    println!("|---|---|---|");
+    EVENT_PASS.with(|rows| rows.borrow().iter().for_each(|r| println!("{r}")));
 
     // FNV-1a over the bits of every axis's final state.
     let sim = env.sim();

@@ -9,6 +9,7 @@ pub mod disturbance;
 pub mod exp;
 pub mod friction;
 pub mod integrator;
+pub mod ln;
 pub mod params;
 pub mod perturbation;
 pub mod plant;

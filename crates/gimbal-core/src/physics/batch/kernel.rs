@@ -6,7 +6,9 @@ use super::storage::AxisSlices;
 use super::AXES;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::{FrictionMode, Stribeck};
-use crate::physics::integrator::{quiet_period, AxisModel, AxisState, PeriodSamples};
+use crate::physics::integrator::{
+    break_away_to_slip, crossing_to_stick, quiet_period, AxisModel, AxisState, PeriodSamples,
+};
 use crate::physics::plant::AxisCoefficients;
 use crate::physics::simd::{self, lane_loop, Selected, SimdPath};
 
@@ -97,6 +99,32 @@ impl BlockInputs {
         }
     }
 
+    /// Copies lane `l` of `from` into lane `m`.
+    #[inline(always)]
+    fn copy_lane(&mut self, m: usize, from: &BlockInputs, l: usize) {
+        self.inv_inertia[m] = from.inv_inertia[l];
+        self.inertia[m] = from.inertia[l];
+        self.back_emf[m] = from.back_emf[l];
+        self.resistance[m] = from.resistance[l];
+        self.input_gain[m] = from.input_gain[l];
+        self.coulomb[m] = from.coulomb[l];
+        self.stiction[m] = from.stiction[l];
+        self.viscous[m] = from.viscous[l];
+        self.stribeck_velocity[m] = from.stribeck_velocity[l];
+        self.inv_stribeck_velocity[m] = from.inv_stribeck_velocity[l];
+        self.t0[m] = from.t0[l];
+        for q in 0..3 {
+            self.accel[q][m] = from.accel[q][l];
+        }
+        self.v[m] = from.v[l];
+        self.x2[m] = from.x2[l];
+        self.sign[m] = from.sign[l];
+        self.u[m] = from.u[l];
+        self.carrier[m] = from.carrier[l];
+        self.moving[m] = from.moving[l];
+        self.resync[m] = from.resync[l];
+    }
+
     /// Lane `l` as the integrator's types.
     #[inline(always)]
     fn lane(&self, l: usize, h: f64) -> (AxisCoefficients, Stribeck, PeriodSamples) {
@@ -135,6 +163,63 @@ struct BlockOutputs {
     exact: [bool; BLOCK],
 }
 
+/// The event shapes that the event pass resolves, one queue each (a lane loop computes
+/// every step of its shape for all its lanes, so the shapes are not mixed).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Shape {
+    /// Slipping past v = 0 by the period's end ([`crossing_to_stick`]).
+    CrossingToStick,
+    /// Stuck at the period's start but not through it ([`break_away_to_slip`]).
+    BreakAwayToSlip,
+}
+
+/// Event lanes of one [`Shape`] gathered from the chunk's blocks until there are [`BLOCK`]
+/// of them, so that the event pass runs on full SIMD registers although only about one
+/// axis in ten holds an event: each lane's inputs, its quiet pass's RK4 step and its axis
+/// in the chunk; and what the pass made of them.
+struct EventBatch {
+    shape: Shape,
+    inputs: BlockInputs,
+    step: [[f64; BLOCK]; 3],
+    /// The lane's axis, counted from the chunk's first axis.
+    axis: [usize; BLOCK],
+    len: usize,
+    /// Whether the pass finished the lane, and its state at the period's end: relative
+    /// rate (rad/s), torque (N·m) and friction branch (-1, 0, 1).
+    finished: [bool; BLOCK],
+    v: [f64; BLOCK],
+    torque: [f64; BLOCK],
+    sign: [f64; BLOCK],
+}
+
+impl EventBatch {
+    fn new(shape: Shape, friction: &[Stribeck; AXES]) -> Self {
+        Self {
+            shape,
+            inputs: BlockInputs::new(friction),
+            step: [[0.0; BLOCK]; 3],
+            axis: [0; BLOCK],
+            len: 0,
+            finished: [false; BLOCK],
+            v: [0.0; BLOCK],
+            torque: [0.0; BLOCK],
+            sign: [0.0; BLOCK],
+        }
+    }
+
+    /// Appends lane `l` of a block (chunk axis `j`, quiet step `step`).
+    #[inline(always)]
+    fn push(&mut self, inputs: &BlockInputs, l: usize, j: usize, step: [f64; 3]) {
+        let m = self.len;
+        self.inputs.copy_lane(m, inputs, l);
+        for (q, x) in step.into_iter().enumerate() {
+            self.step[q][m] = x;
+        }
+        self.axis[m] = j;
+        self.len += 1;
+    }
+}
+
 impl StepKernel<'_> {
     /// Advances the axes `start..start + state.rate.len()`, in blocks of [`BLOCK`].
     pub(super) fn run(&self, start: usize, mut state: AxisSlices<'_>) {
@@ -148,6 +233,8 @@ impl StepKernel<'_> {
             step: [[0.0; BLOCK]; 3],
             exact: [false; BLOCK],
         };
+        let mut events = [Shape::CrossingToStick, Shape::BreakAwayToSlip]
+            .map(|shape| EventBatch::new(shape, &self.friction));
         debug_assert!(start.is_multiple_of(AXES) && BLOCK.is_multiple_of(AXES));
         let selected = simd::selected();
         let mut passes = [0; 3];
@@ -163,8 +250,12 @@ impl StepKernel<'_> {
                 &mut state,
                 &mut inputs,
                 &mut out,
+                &mut events,
             );
             j += n;
+        }
+        for queue in &mut events {
+            self.finish_events(start, selected, &mut passes, &mut state, queue);
         }
         simd::record(&passes);
     }
@@ -174,7 +265,9 @@ impl StepKernel<'_> {
     /// then the axes whose period holds a friction event (or needs stability substeps)
     /// take the exact path. The gather, the rotor turn (one component per axis), the
     /// quiet pass and the store run as SIMD; clocks, coefficients, several components,
-    /// the rotors' re-synchronization and the exact path run per axis.
+    /// the rotors' re-synchronization and the exact path run per axis, except that the
+    /// axes whose event may be the commonest shape are queued for the event pass.
+    #[allow(clippy::too_many_arguments)]
     fn run_block(
         &self,
         block: Block,
@@ -183,6 +276,7 @@ impl StepKernel<'_> {
         state: &mut AxisSlices<'_>,
         inputs: &mut BlockInputs,
         out: &mut BlockOutputs,
+        events: &mut [EventBatch; 2],
     ) {
         let Block { start, j0, n } = block;
         let (i0, k) = (start + j0, self.stride);
@@ -226,33 +320,106 @@ impl StepKernel<'_> {
             if !out.exact[l] {
                 continue;
             }
-            let (j, i) = (j0 + l, i0 + l);
-            let (coefficients, friction, p) = inputs.lane(l, self.dt);
-            let r = i * k..(i + 1) * k;
-            let model = AxisModel {
-                coefficients,
-                friction,
-                disturbance: Disturbance {
-                    amplitude: &self.amplitude[r.clone()],
-                    omega: &self.omega[r.clone()],
-                    phase: &self.phase[r],
-                },
-                period: None,
-            };
-            let mut s = AxisState {
-                relative_rate: inputs.v[l],
-                torque: inputs.x2[l],
-                mode: FrictionMode::from_i8(state.mode[j]),
-            };
+            let j = j0 + l;
             let step = out.step.map(|q| q[l]);
-            let (u, accel) = (inputs.u[l], Some(p.accel));
-            let substeps = self.substeps[i] as usize;
-            model.advance_period(&mut s, u, p.t0, p.h, accel, substeps, Some(step));
-            state.mode[j] = s.mode as i8;
-            state.relative_rate[j] = s.relative_rate;
-            state.torque[j] = s.torque;
-            state.rate[j] = s.relative_rate - inputs.carrier[l];
+            let (sign, v1) = (inputs.sign[l], step[0]);
+            // The shapes the event pass resolves start stuck, or slipping past v = 0 by the
+            // period's end (a dip inside the period is left to the scalar path).
+            let queue = if self.substeps[start + j] > 1 {
+                None
+            } else if sign == 0.0 {
+                Some(&mut events[1])
+            } else if sign * v1 <= 0.0 && v1 != 0.0 {
+                Some(&mut events[0])
+            } else {
+                None
+            };
+            if let Some(queue) = queue {
+                queue.push(inputs, l, j, step);
+                if queue.len == BLOCK {
+                    self.finish_events(start, selected, passes, state, queue);
+                }
+            } else {
+                self.exact_lane(start, state, j, inputs, l, step);
+            }
         }
+    }
+
+    /// The exact (scalar) path of lane `l` of `inputs`, chunk axis `j`, whose quiet pass
+    /// gave the RK4 step `step`.
+    fn exact_lane(
+        &self,
+        start: usize,
+        state: &mut AxisSlices<'_>,
+        j: usize,
+        inputs: &BlockInputs,
+        l: usize,
+        step: [f64; 3],
+    ) {
+        let (i, k) = (start + j, self.stride);
+        let (coefficients, friction, p) = inputs.lane(l, self.dt);
+        let r = i * k..(i + 1) * k;
+        let model = AxisModel {
+            coefficients,
+            friction,
+            disturbance: Disturbance {
+                amplitude: &self.amplitude[r.clone()],
+                omega: &self.omega[r.clone()],
+                phase: &self.phase[r],
+            },
+            period: None,
+        };
+        let mut s = AxisState {
+            relative_rate: inputs.v[l],
+            torque: inputs.x2[l],
+            mode: FrictionMode::from_i8(state.mode[j]),
+        };
+        let (u, accel) = (inputs.u[l], Some(p.accel));
+        let substeps = self.substeps[i] as usize;
+        model.advance_period(&mut s, u, p.t0, p.h, accel, substeps, Some(step));
+        state.mode[j] = s.mode as i8;
+        state.relative_rate[j] = s.relative_rate;
+        state.torque[j] = s.torque;
+        state.rate[j] = s.relative_rate - inputs.carrier[l];
+    }
+
+    /// Runs the event pass over the queued lanes and stores what it finished; the lanes it
+    /// did not finish take the exact path from their period's start. Empties the queue.
+    fn finish_events(
+        &self,
+        start: usize,
+        selected: Selected,
+        passes: &mut [u64; 3],
+        state: &mut AxisSlices<'_>,
+        events: &mut EventBatch,
+    ) {
+        let n = events.len;
+        if n == 0 {
+            return;
+        }
+        passes[event_pass(selected, self.dt, n, events) as usize] += 1;
+        #[cfg(feature = "event-stats")]
+        let mut finished = 0u64;
+        for m in 0..n {
+            let j = events.axis[m];
+            if events.finished[m] {
+                let v = events.v[m];
+                state.mode[j] = events.sign[m] as i8;
+                state.relative_rate[j] = v;
+                state.torque[j] = events.torque[m];
+                state.rate[j] = v - events.inputs.carrier[m];
+                #[cfg(feature = "event-stats")]
+                {
+                    finished += 1;
+                }
+            } else {
+                let step = events.step.map(|q| q[m]);
+                self.exact_lane(start, state, j, &events.inputs, m, step);
+            }
+        }
+        #[cfg(feature = "event-stats")]
+        crate::physics::integrator::stats::record_event_pass(finished, n as u64 - finished);
+        events.len = 0;
     }
 
     /// Gathers the block's per-axis coefficients, state and clamped voltages into
@@ -413,6 +580,60 @@ fn quiet_block(
             }
         }
     )
+}
+
+/// The event pass: [`crossing_to_stick`] or [`break_away_to_slip`], by the queue's shape,
+/// of every queued lane of `events` (lanes past `n` compute on the finite inputs they last
+/// held, or zeros; nobody reads their results).
+fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> SimdPath {
+    let EventBatch {
+        shape,
+        inputs,
+        step,
+        finished,
+        v,
+        torque,
+        sign,
+        ..
+    } = events;
+    match shape {
+        Shape::CrossingToStick => lane_loop!(
+            selected, n, width BLOCK,
+            (
+                b: &BlockInputs = inputs,
+                step: &[[f64; BLOCK]; 3] = step,
+                h: f64 = h,
+                finished: &mut [bool; BLOCK] = finished,
+                v: &mut [f64; BLOCK] = v,
+                torque: &mut [f64; BLOCK] = torque,
+                sign: &mut [f64; BLOCK] = sign,
+            ),
+            |l| {
+                let (c, f, p) = b.lane(l, h);
+                let step = [step[0][l], step[1][l], step[2][l]];
+                let (x, s, u) = (b.x2[l], b.sign[l], b.u[l]);
+                let (done, x2) = crossing_to_stick(&c, &f, &p, b.v[l], x, s, u, step);
+                finished[l] = done;
+                (v[l], torque[l], sign[l]) = (0.0, x2, 0.0);
+            }
+        ),
+        Shape::BreakAwayToSlip => lane_loop!(
+            selected, n, width BLOCK,
+            (
+                b: &BlockInputs = inputs,
+                h: f64 = h,
+                finished: &mut [bool; BLOCK] = finished,
+                v: &mut [f64; BLOCK] = v,
+                torque: &mut [f64; BLOCK] = torque,
+                sign: &mut [f64; BLOCK] = sign,
+            ),
+            |l| {
+                let (c, f, p) = b.lane(l, h);
+                (finished[l], v[l], torque[l], sign[l]) =
+                    break_away_to_slip(&c, &f, &p, b.x2[l], b.u[l]);
+            }
+        ),
+    }
 }
 
 /// Stores the quiet results of the moving lanes that need nothing more (`local`: the

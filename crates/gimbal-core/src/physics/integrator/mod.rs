@@ -29,10 +29,13 @@ use nalgebra::Vector2;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::exp::exp;
 use crate::physics::friction::{FrictionMode, Stribeck};
+use crate::physics::ln::ln;
 use crate::physics::plant::AxisCoefficients;
 pub(crate) use roots::{crossing, find_root, hermite_root, quadratic_root};
+pub use shapes::{break_away_to_slip, crossing_to_stick};
 
 mod roots;
+mod shapes;
 #[cfg(feature = "event-stats")]
 pub mod stats;
 
@@ -114,6 +117,41 @@ impl PeriodSamples {
         let x = (t - self.t0) / self.h;
         let [a0, am, a1] = self.accel;
         (a0 * (4.0 * x - 3.0) + am * (4.0 - 8.0 * x) + a1 * (4.0 * x - 1.0)) / self.h
+    }
+}
+
+/// dw/dt of the carrier and its rate of change, wherever a phase needs them: the crossing
+/// search and the stick phase are written once for the scalar path (an [`AxisModel`],
+/// which interpolates within a sampled period or evaluates the disturbance) and for the
+/// lane loops (the [`PeriodSamples`] alone).
+pub(crate) trait CarrierAcceleration {
+    /// dw/dt at episode time `t`, rad/s².
+    fn accel(&self, t: f64) -> f64;
+    /// Its rate of change at `t`, rad/s³.
+    fn accel_slope(&self, t: f64) -> f64;
+}
+
+impl CarrierAcceleration for PeriodSamples {
+    #[inline(always)]
+    fn accel(&self, t: f64) -> f64 {
+        self.at(t)
+    }
+
+    #[inline(always)]
+    fn accel_slope(&self, t: f64) -> f64 {
+        self.slope(t)
+    }
+}
+
+impl CarrierAcceleration for AxisModel<'_> {
+    #[inline(always)]
+    fn accel(&self, t: f64) -> f64 {
+        AxisModel::accel(self, t)
+    }
+
+    #[inline(always)]
+    fn accel_slope(&self, t: f64) -> f64 {
+        AxisModel::accel_slope(self, t)
     }
 }
 
@@ -252,7 +290,7 @@ impl AxisModel<'_> {
         let c = &self.coefficients;
         let target = c.stuck_torque_equilibrium(u);
         let x2_0 = s.torque;
-        let torque_at = |tau: f64| target + (x2_0 - target) * exp(-c.resistance * tau);
+        let torque_at = |tau: f64| stuck_torque(c, u, x2_0, tau);
         let excess = |tau: f64, x2: f64| {
             let n = c.stick_torque(x2, self.accel(t + tau));
             (n, n.abs() - self.friction.stiction)
@@ -271,25 +309,16 @@ impl AxisModel<'_> {
         }
         // The excess in the break-away direction: <= 0 at the start, > 0 at the end; with
         // its slope, so that the search takes Newton steps.
-        let direction = n1.signum();
-        let stiction = self.friction.stiction;
-        let g = |tau: f64| {
-            let decay = exp(-c.resistance * tau);
-            let x2 = target + (x2_0 - target) * decay;
-            let n = c.stick_torque(x2, self.accel(t + tau));
-            let slope =
-                -c.resistance * (x2_0 - target) * decay + c.inertia * self.accel_slope(t + tau);
-            (direction * n - stiction, direction * slope)
+        let phase = BreakAway {
+            target,
+            x2_0,
+            t,
+            direction: n1.signum(),
+            stiction: self.friction.stiction,
         };
-        let g_lo = direction * n0 - stiction;
-        // Seed: the closed form solved for the time at which the torque meets F_s with
-        // dw/dt frozen at its value at the secant estimate of the root, which leaves only
-        // dw/dt's slow drift to Newton's method (NaN where the closed form has no such
-        // time: the search then starts from the secant).
-        let secant = h * g_lo / (g_lo - e1);
-        let accel = self.accel(t + secant);
-        let reach = (direction * stiction - c.inertia * accel - target) / (x2_0 - target);
-        let seed = -reach.ln() / c.resistance;
+        let g = |tau: f64| phase.excess(c, self, tau);
+        let g_lo = phase.direction * n0 - phase.stiction;
+        let seed = phase.seed(c, self, h, g_lo, e1);
         let tau = find_root(g, seed, (0.0, g_lo), (h, e1));
         s.torque = torque_at(tau);
         s.mode = FrictionMode::from_i8(n1.signum() as i8);
@@ -346,14 +375,7 @@ impl AxisModel<'_> {
         let n = self
             .coefficients
             .stick_torque(s.torque, self.accel(t + tau));
-        let next = self.friction.mode_at(0.0, n);
-        // Arriving at v = 0 from the `sign` side means the net torque points back, so a
-        // break-away in the same direction is only round-off: stick instead.
-        s.mode = if next.sign() == sign {
-            FrictionMode::Stick
-        } else {
-            next
-        };
+        s.mode = arrival(&self.friction, sign, n);
         Some(tau)
     }
 
@@ -370,43 +392,24 @@ impl AxisModel<'_> {
         hi: f64,
         y_hi: Vector2<f64>,
     ) -> (f64, Vector2<f64>) {
-        // Seed with the root of the cubic Hermite interpolant of v through both ends (the
-        // slope at `hi` costs one friction evaluation, a re-integration four), found by
-        // Newton's method from the quadratic's root: exact to O(h⁴), typically 1e-3 of the
-        // period from the root of the re-integrated rate.
-        let q = (y_hi.x - y0.x - dv0 * hi) / (hi * hi);
-        let start = quadratic_root(y0.x, dv0, q, hi).unwrap_or(hi * y0.x / (y0.x - y_hi.x));
-        let dv_hi = self
-            .coefficients
-            .slip_derivative(&self.friction, sign, y_hi, self.accel(t + hi), u)
-            .x;
-        let seed = hermite_root(y0.x, dv0, y_hi.x, dv_hi, hi, start);
+        let (c, f) = (&self.coefficients, &self.friction);
+        let [v0, d0, v1, d1, hi, start] = crossing_seed(c, f, self, sign, y0, dv0, u, t, hi, y_hi);
+        let seed = roots::clamp(hermite_root(v0, d0, v1, d1, hi, start), 0.0, hi);
         // Every trial step starts at y0: its first RK4 stage is computed once. The trials
         // take Newton steps on the re-integrated rate with its exact derivative, and the
         // search ends at the first trial whose remaining correction is linear to within
         // the tolerance: about two trials.
-        let (c, f) = (&self.coefficients, &self.friction);
         let k1 = c.slip_derivative(f, sign, y0, self.accel(t), u);
         // The derivative of the state at `hi` is not that of the re-integrated step there;
         // only the trials give the latter, so `best` carries no derivative (NaN).
-        let (tau, (y, dy), correction) = crossing(
-            seed.clamp(0.0, hi),
+        let (tau, y, correction) = crossing(
+            seed,
             (0.0, sign * y0.x),
             (hi, sign * y_hi.x),
             (hi, (y_hi, Vector2::repeat(f64::NAN))),
-            |tau| {
-                let (tm, t1) = (t + 0.5 * tau, t + tau);
-                let accel = [self.accel(tm), self.accel(t1)];
-                let accel_slope = [self.accel_slope(tm), self.accel_slope(t1)];
-                let (y, dy) = rk4_and_slope(c, f, sign, y0, k1, u, tau, accel, accel_slope);
-                (sign * y.x, sign * dy.x, (y, dy))
-            },
+            |tau| crossing_trial(c, f, self, sign, y0, k1, u, t, tau),
         );
-        if correction == 0.0 {
-            (tau, y)
-        } else {
-            (tau + correction, y + dy * correction)
-        }
+        landing(tau, y, correction)
     }
 
     /// Classical RK4 from `y0` at time `t` over `h` on branch `sign`; also returns dv/dt at
@@ -416,6 +419,151 @@ impl AxisModel<'_> {
         let accel = [self.accel(t), self.accel(t + 0.5 * h), self.accel(t + h)];
         rk4_step(&self.coefficients, &self.friction, sign, y0, u, h, accel)
     }
+}
+
+/// What seeds a zero-crossing search in `(0, hi]` of a slip step from `y0` (dv/dt `dv0`)
+/// at time `t` to `y_hi`: the cubic Hermite interpolant of v through both ends (the slope
+/// at `hi` costs one friction evaluation, a re-integration four), as the arguments of
+/// [`hermite_root`] (or its unrolled twin), whose start is the quadratic's root. Its root
+/// is exact to O(h⁴), typically 1e-3 of the period from the root of the re-integrated
+/// rate.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn crossing_seed(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    carrier: &impl CarrierAcceleration,
+    sign: f64,
+    y0: Vector2<f64>,
+    dv0: f64,
+    u: f64,
+    t: f64,
+    hi: f64,
+    y_hi: Vector2<f64>,
+) -> [f64; 6] {
+    let q = (y_hi.x - y0.x - dv0 * hi) / (hi * hi);
+    let root = roots::smallest_quadratic_root(y0.x, dv0, q, hi);
+    let start = if root.is_nan() {
+        hi * y0.x / (y0.x - y_hi.x)
+    } else {
+        root
+    };
+    let dv_hi = c.slip_derivative(f, sign, y_hi, carrier.accel(t + hi), u).x;
+    [y0.x, dv0, y_hi.x, dv_hi, hi, start]
+}
+
+/// One trial of the zero-crossing search: the slip step from `y0` at `t` (first stage
+/// `k1`) re-integrated over `tau`, as the signed rate, its derivative with respect to
+/// `tau`, and the state with its derivative.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn crossing_trial(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    carrier: &impl CarrierAcceleration,
+    sign: f64,
+    y0: Vector2<f64>,
+    k1: Vector2<f64>,
+    u: f64,
+    t: f64,
+    tau: f64,
+) -> (f64, f64, (Vector2<f64>, Vector2<f64>)) {
+    let (tm, t1) = (t + 0.5 * tau, t + tau);
+    let accel = [carrier.accel(tm), carrier.accel(t1)];
+    let accel_slope = [carrier.accel_slope(tm), carrier.accel_slope(t1)];
+    let (y, dy) = rk4_and_slope(c, f, sign, y0, k1, u, tau, accel, accel_slope);
+    (sign * y.x, sign * dy.x, (y, dy))
+}
+
+/// The crossing's time and state from the accepted trial at `tau` (state and derivative
+/// `y`) and its remaining Newton `correction`, s.
+#[inline(always)]
+fn landing(
+    tau: f64,
+    (y, dy): (Vector2<f64>, Vector2<f64>),
+    correction: f64,
+) -> (f64, Vector2<f64>) {
+    if correction == 0.0 {
+        (tau, y)
+    } else {
+        (tau + correction, y + dy * correction)
+    }
+}
+
+/// The mode an axis slipping on branch `sign` enters when v reaches zero, with `n` the
+/// torque that sticking needs there: arriving from the `sign` side means the net torque
+/// points back, so a break-away in the same direction is only round-off: it sticks.
+#[inline(always)]
+fn arrival(f: &Stribeck, sign: f64, n: f64) -> FrictionMode {
+    let next = f.mode_at(0.0, n);
+    if next.sign() == sign {
+        FrictionMode::Stick
+    } else {
+        next
+    }
+}
+
+/// A stick phase from time `t` (torque `x2_0`, N·m) whose torque sticking needs leaves the
+/// static friction band in `direction` (±1) before its end: the break-away search's
+/// function and seed.
+#[derive(Clone, Copy)]
+struct BreakAway {
+    /// The stuck torque's equilibrium under the period's voltage, N·m.
+    target: f64,
+    x2_0: f64,
+    t: f64,
+    direction: f64,
+    /// F_s, N·m.
+    stiction: f64,
+}
+
+impl BreakAway {
+    /// The excess of the torque sticking needs over F_s in the break-away direction `tau`
+    /// s into the phase (the closed form of the stuck torque), N·m, and its slope, N·m/s.
+    #[inline(always)]
+    fn excess(
+        &self,
+        c: &AxisCoefficients,
+        carrier: &impl CarrierAcceleration,
+        tau: f64,
+    ) -> (f64, f64) {
+        let (target, x2_0, t) = (self.target, self.x2_0, self.t);
+        let decay = exp(-c.resistance * tau);
+        let x2 = target + (x2_0 - target) * decay;
+        let n = c.stick_torque(x2, carrier.accel(t + tau));
+        let slope =
+            -c.resistance * (x2_0 - target) * decay + c.inertia * carrier.accel_slope(t + tau);
+        (self.direction * n - self.stiction, self.direction * slope)
+    }
+
+    /// The search's first point for a phase of `h` s whose excess runs from `g_lo` <= 0 to
+    /// `g_hi` > 0: the closed form solved for the time at which the torque meets F_s with
+    /// dw/dt frozen at its value at the secant estimate of the root, which leaves only
+    /// dw/dt's slow drift to Newton's method (NaN where the closed form has no such time:
+    /// the search then starts from the secant).
+    #[inline(always)]
+    fn seed(
+        &self,
+        c: &AxisCoefficients,
+        carrier: &impl CarrierAcceleration,
+        h: f64,
+        g_lo: f64,
+        g_hi: f64,
+    ) -> f64 {
+        let (target, x2_0) = (self.target, self.x2_0);
+        let secant = h * g_lo / (g_lo - g_hi);
+        let accel = carrier.accel(self.t + secant);
+        let reach = (self.direction * self.stiction - c.inertia * accel - target) / (x2_0 - target);
+        -ln(reach) / c.resistance
+    }
+}
+
+/// The stuck axis's torque `tau` s after it held `x2_0` under constant `u`: the closed
+/// form of x2' = -c x2 + g u, N·m.
+#[inline(always)]
+fn stuck_torque(c: &AxisCoefficients, u: f64, x2_0: f64, tau: f64) -> f64 {
+    let target = c.stuck_torque_equilibrium(u);
+    target + (x2_0 - target) * exp(-c.resistance * tau)
 }
 
 /// Classical RK4 over `h` on slip branch `sign` from `y0 = (v, x2)` under voltage `u`, with
@@ -522,8 +670,7 @@ pub fn quiet_period(
     let h = samples.h;
     let [a0, _, a1] = samples.accel;
     // Stuck: the closed form, if the torque sticking needs stays within F_s at both ends.
-    let target = c.stuck_torque_equilibrium(u);
-    let x2_stuck = target + (x2 - target) * exp(-c.resistance * h);
+    let x2_stuck = stuck_torque(c, u, x2, h);
     let holds = |n: f64| n.abs() - f.stiction <= 0.0;
     let stays_stuck = holds(c.stick_torque(x2, a0)) && holds(c.stick_torque(x2_stuck, a1));
     // Slipping: one RK4 step, if v keeps its sign.

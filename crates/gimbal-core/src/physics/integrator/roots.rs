@@ -12,9 +12,86 @@ const TORQUE_TOLERANCE: f64 = 1e-14;
 /// A root in `[0, h]` of the cubic Hermite interpolant with values `v0`, `v1` and slopes
 /// `d0`, `d1` at 0 and `h` (which have opposite signs), by Newton's method from `start`,
 /// kept inside the sign-change bracket, until a step is within [`TIME_TOLERANCE`] (at
-/// most 8 steps).
+/// most [`HERMITE_STEPS`] steps).
 pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
-    let cubic = |tau: f64| {
+    let mut search = HermiteSearch::new(v0, d0, v1, d1, h, start);
+    for _ in 0..HERMITE_STEPS {
+        if search.step() {
+            break;
+        }
+    }
+    search.tau
+}
+
+/// [`hermite_root`] as straight-line code for a lane loop: all [`HERMITE_STEPS`] steps are
+/// taken, each kept only while the search has not ended, so the result has the same bits.
+#[inline(always)]
+pub(crate) fn hermite_root_unrolled(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> f64 {
+    let mut search = HermiteSearch::new(v0, d0, v1, d1, h, start);
+    let mut ended = false;
+    // Written out, not looped: the lane loop vectorizes only a body without inner loops.
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.masked_step(&mut ended);
+    search.tau
+}
+
+/// `x.clamp(lo, hi)` (NaN stays NaN) without its check that `lo <= hi`, whose panic would
+/// stop a lane loop from vectorizing; the callers' `lo` is 0 and `hi` a step length.
+#[inline(always)]
+pub(crate) fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x < lo { lo } else { x };
+    if x > hi {
+        hi
+    } else {
+        x
+    }
+}
+
+/// Newton steps of [`hermite_root`] and its unrolled twin, at most.
+const HERMITE_STEPS: usize = 8;
+
+/// The state of [`hermite_root`]'s search: the cubic, the sign-change bracket and the
+/// current point, all in s from the interval's start.
+#[derive(Clone, Copy)]
+struct HermiteSearch {
+    v0: f64,
+    d0: f64,
+    v1: f64,
+    d1: f64,
+    h: f64,
+    lo: f64,
+    hi: f64,
+    tau: f64,
+}
+
+impl HermiteSearch {
+    #[inline(always)]
+    fn new(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f64) -> Self {
+        let tau = clamp(start, 0.0, h);
+        Self {
+            v0,
+            d0,
+            v1,
+            d1,
+            h,
+            lo: 0.0,
+            hi: h,
+            tau,
+        }
+    }
+
+    /// The cubic's value and slope at `tau`.
+    #[inline(always)]
+    fn cubic(&self, tau: f64) -> (f64, f64) {
+        let Self {
+            v0, d0, v1, d1, h, ..
+        } = *self;
         let s = tau / h;
         let (s2, s3) = (s * s, s * s * s);
         let value = (2.0 * s3 - 3.0 * s2 + 1.0) * v0
@@ -26,56 +103,69 @@ pub(crate) fn hermite_root(v0: f64, d0: f64, v1: f64, d1: f64, h: f64, start: f6
             + (6.0 * s - 6.0 * s2) * v1 / h
             + (3.0 * s2 - 2.0 * s) * d1;
         (value, slope)
-    };
-    let (mut lo, mut hi) = (0.0, h);
-    let mut tau = start.clamp(0.0, h);
-    for _ in 0..8 {
-        let (value, slope) = cubic(tau);
+    }
+
+    /// One Newton step (a bisection where it would leave the bracket); whether the search
+    /// has ended: an exact zero (`tau` stays), a converged step or a collapsed bracket.
+    #[inline(always)]
+    fn step(&mut self) -> bool {
+        let tau = self.tau;
+        let (value, slope) = self.cubic(tau);
         if value == 0.0 {
-            return tau;
+            return true;
         }
-        if (value > 0.0) == (v0 > 0.0) {
-            lo = tau;
+        if (value > 0.0) == (self.v0 > 0.0) {
+            self.lo = tau;
         } else {
-            hi = tau;
+            self.hi = tau;
         }
         let next = tau - value / slope;
-        if next > lo && next < hi {
-            // Newton's method converges quadratically here: a step within the time
-            // tolerance leaves nothing for the next ones to change.
-            let converged = (next - tau).abs() <= TIME_TOLERANCE;
-            tau = next;
-            if converged {
-                break;
-            }
-        } else {
-            tau = 0.5 * (lo + hi);
-        }
-        if hi - lo <= TIME_TOLERANCE {
-            break;
-        }
+        let (lo, hi) = (self.lo, self.hi);
+        let inside = next > lo && next < hi;
+        // Newton's method converges quadratically here: a step within the time tolerance
+        // leaves nothing for the next ones to change.
+        let converged = inside && (next - tau).abs() <= TIME_TOLERANCE;
+        self.tau = if inside { next } else { 0.5 * (lo + hi) };
+        converged || hi - lo <= TIME_TOLERANCE
     }
-    tau
+
+    /// [`HermiteSearch::step`] kept only while the search has not `ended`, as selects.
+    #[inline(always)]
+    fn masked_step(&mut self, ended: &mut bool) {
+        let mut next = *self;
+        let end = next.step();
+        *self = if *ended { *self } else { next };
+        *ended |= end;
+    }
 }
 
 /// Smallest root in `(0, hi]` of v0 + d τ + q τ².
 pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
-    let roots = if q.abs() < 1e-300 {
+    let root = smallest_quadratic_root(v0, d, q, hi);
+    (!root.is_nan()).then_some(root)
+}
+
+/// [`quadratic_root`] without branches, NaN where there is none: a lane loop can run it.
+#[inline(always)]
+pub(crate) fn smallest_quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> f64 {
+    let linear = q.abs() < 1e-300;
+    // A negative discriminant makes both roots NaN, which the filter below drops.
+    let sq = (d * d - 4.0 * q * v0).sqrt();
+    // Numerically stable pair.
+    let r = -0.5 * (d + d.signum() * sq);
+    let roots = if linear {
         [-v0 / d, f64::NAN]
     } else {
-        let disc = d * d - 4.0 * q * v0;
-        if disc < 0.0 {
-            return None;
-        }
-        let sq = disc.sqrt();
-        // Numerically stable pair.
-        let r = -0.5 * (d + d.signum() * sq);
         [r / q, v0 / r]
     };
-    roots
-        .into_iter()
-        .filter(|r| r.is_finite() && *r > 0.0 && *r <= hi)
-        .reduce(f64::min)
+    let admissible = |r: f64| r.is_finite() && r > 0.0 && r <= hi;
+    let [a, b] = roots;
+    match (admissible(a), admissible(b)) {
+        (true, true) => a.min(b),
+        (true, false) => a,
+        (false, true) => b,
+        (false, false) => f64::NAN,
+    }
 }
 
 /// Root of `g` in `[lo, hi]` with `g(lo) <= 0 < g(hi)` (`g` in N·m: it stops once |g| is
@@ -86,11 +176,9 @@ pub(crate) fn quadratic_root(v0: f64, d: f64, q: f64, hi: f64) -> Option<f64> {
 pub(crate) fn find_root(
     g: impl Fn(f64) -> (f64, f64),
     start: f64,
-    (lo, g_lo): (f64, f64),
-    (hi, g_hi): (f64, f64),
+    lo: (f64, f64),
+    hi: (f64, f64),
 ) -> f64 {
-    let (mut lo, mut g_lo, mut hi, mut g_hi) = (lo, g_lo, hi, g_hi);
-    let mut side = 0i8;
     #[cfg(feature = "event-stats")]
     let tally = super::stats::Tally::new(super::stats::Search::BreakAway);
     #[cfg(feature = "event-stats")]
@@ -98,37 +186,89 @@ pub(crate) fn find_root(
         tally.add();
         g(x)
     };
-    let mut x = start;
+    let mut search = RootSearch::new(start, lo, hi);
     for _ in 0..ROOT_ITERATIONS {
-        if hi - lo <= TIME_TOLERANCE {
+        let Some(x) = search.next_point() else {
             break;
+        };
+        let (g_x, slope) = g(x);
+        if search.take(g_x, slope) {
+            return x;
         }
+    }
+    search.hi
+}
+
+/// The bracket and next point of [`find_root`]'s search.
+#[derive(Clone, Copy)]
+pub(crate) struct RootSearch {
+    lo: f64,
+    g_lo: f64,
+    /// The bracket's upper end: the search's result where the bracket collapses.
+    pub(crate) hi: f64,
+    g_hi: f64,
+    /// Which side the last point fell on (1: above the root), for the Illinois halving.
+    side: i8,
+    /// The next point (before it is checked against the bracket).
+    pub(crate) x: f64,
+}
+
+impl RootSearch {
+    #[inline(always)]
+    pub(crate) fn new(start: f64, (lo, g_lo): (f64, f64), (hi, g_hi): (f64, f64)) -> Self {
+        Self {
+            lo,
+            g_lo,
+            hi,
+            g_hi,
+            side: 0,
+            x: start,
+        }
+    }
+
+    /// The next point to evaluate: the Newton point where it lies inside the bracket, else
+    /// the Illinois point, else the midpoint; `None` once the bracket has collapsed.
+    #[inline(always)]
+    pub(crate) fn next_point(&mut self) -> Option<f64> {
+        let (lo, hi) = (self.lo, self.hi);
+        if hi - lo <= TIME_TOLERANCE {
+            return None;
+        }
+        let mut x = self.x;
         if !(x > lo && x < hi) {
-            x = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+            x = lo - self.g_lo * (hi - lo) / (self.g_hi - self.g_lo);
         }
         if !(x > lo && x < hi) {
             x = 0.5 * (lo + hi);
         }
-        let (g_x, slope) = g(x);
+        self.x = x;
+        Some(x)
+    }
+
+    /// Takes `g` and its slope at the point [`RootSearch::next_point`] gave into the
+    /// bracket; whether that point is the root (within [`TORQUE_TOLERANCE`]).
+    #[inline(always)]
+    pub(crate) fn take(&mut self, g_x: f64, slope: f64) -> bool {
+        let x = self.x;
         if g_x.abs() <= TORQUE_TOLERANCE {
-            return x;
+            return true;
         }
         if g_x > 0.0 {
-            (hi, g_hi) = (x, g_x);
-            if side == 1 {
-                g_lo *= 0.5;
+            (self.hi, self.g_hi) = (x, g_x);
+            if self.side == 1 {
+                self.g_lo *= 0.5;
             }
-            side = 1;
+            self.side = 1;
         } else {
-            (lo, g_lo) = (x, g_x);
-            if side == -1 {
-                g_hi *= 0.5;
+            (self.lo, self.g_lo) = (x, g_x);
+            if self.side == -1 {
+                self.g_hi *= 0.5;
             }
-            side = -1;
+            self.side = -1;
         }
-        x -= g_x / slope;
+        self.x = x - g_x / slope;
+        false
     }
-    hi
 }
 
 /// Zero crossing of a relative rate that falls from `f_lo > 0` at `lo` to `f_hi < 0` at
@@ -146,9 +286,9 @@ pub(crate) fn find_root(
 /// `tau + correction`.
 pub(crate) fn crossing<S: Copy>(
     mut tau: f64,
-    (mut lo, mut f_lo): (f64, f64),
-    (mut hi, mut f_hi): (f64, f64),
-    mut best: (f64, S),
+    lo: (f64, f64),
+    hi: (f64, f64),
+    best: (f64, S),
     mut trial: impl FnMut(f64) -> (f64, f64, S),
 ) -> (f64, S, f64) {
     #[cfg(feature = "event-stats")]
@@ -158,50 +298,113 @@ pub(crate) fn crossing<S: Copy>(
         tally.add();
         trial(tau)
     };
-    let mut side = 0i8;
-    // The slope's change from the start to the first trial says little about the
-    // curvature at the root; between two trials near it, it does.
-    let mut previous = (f64::NAN, f64::NAN);
+    let mut search = CrossingSearch::new(lo, hi, best);
     for _ in 0..ROOT_ITERATIONS {
         let (f, slope, y) = trial(tau);
+        let verdict = search.judge(tau, f, slope, y);
+        if verdict.found {
+            return (tau, y, verdict.correction);
+        }
+        if verdict.collapsed {
+            break;
+        }
+        tau = verdict.next;
+    }
+    (search.best.0, search.best.1, 0.0)
+}
+
+/// The bracket of [`crossing`]'s search and what it remembers between trials.
+#[derive(Clone, Copy)]
+pub(crate) struct CrossingSearch<S> {
+    lo: f64,
+    f_lo: f64,
+    hi: f64,
+    f_hi: f64,
+    /// The last trial past the crossing (s, state).
+    pub(crate) best: (f64, S),
+    /// Which side the last trial fell on (-1: past the crossing), for the Illinois halving.
+    side: i8,
+    /// The previous trial's time and slope.
+    previous: (f64, f64),
+}
+
+/// What one trial of [`crossing`] decides.
+#[derive(Clone, Copy)]
+pub(crate) struct Verdict {
+    /// The trial is accepted: the crossing is at its time plus `correction`.
+    pub(crate) found: bool,
+    /// s; 0 where the trial itself is within the tolerance.
+    pub(crate) correction: f64,
+    /// The bracket is within the time tolerance: the search ends on `best`.
+    pub(crate) collapsed: bool,
+    /// The next trial's time, s.
+    pub(crate) next: f64,
+}
+
+impl<S: Copy> CrossingSearch<S> {
+    #[inline(always)]
+    pub(crate) fn new((lo, f_lo): (f64, f64), (hi, f_hi): (f64, f64), best: (f64, S)) -> Self {
+        Self {
+            lo,
+            f_lo,
+            hi,
+            f_hi,
+            best,
+            side: 0,
+            // The slope's change from the start to the first trial says little about the
+            // curvature at the root; between two trials near it, it does.
+            previous: (f64::NAN, f64::NAN),
+        }
+    }
+
+    /// Takes the trial at `tau` (signed rate `f`, its derivative `slope`, state `y`) into
+    /// the bracket and decides.
+    #[inline(always)]
+    pub(crate) fn judge(&mut self, tau: f64, f: f64, slope: f64, y: S) -> Verdict {
         if f.abs() <= RATE_TOLERANCE {
-            return (tau, y, 0.0);
+            return Verdict {
+                found: true,
+                correction: 0.0,
+                collapsed: false,
+                next: tau,
+            };
         }
         let correction = -f / slope;
         let newton = tau + correction;
-        let curvature = ((slope - previous.1) / (tau - previous.0)).abs();
-        previous = (tau, slope);
+        let curvature = ((slope - self.previous.1) / (tau - self.previous.0)).abs();
+        self.previous = (tau, slope);
         if f < 0.0 {
-            (hi, f_hi, best) = (tau, f, (tau, y));
-            if side == -1 {
-                f_lo *= 0.5;
+            (self.hi, self.f_hi, self.best) = (tau, f, (tau, y));
+            if self.side == -1 {
+                self.f_lo *= 0.5;
             }
-            side = -1;
+            self.side = -1;
         } else {
-            (lo, f_lo) = (tau, f);
-            if side == 1 {
-                f_hi *= 0.5;
+            (self.lo, self.f_lo) = (tau, f);
+            if self.side == 1 {
+                self.f_hi *= 0.5;
             }
-            side = 1;
+            self.side = 1;
         }
+        let (lo, f_lo, hi, f_hi) = (self.lo, self.f_lo, self.hi, self.f_hi);
         let inside = newton > lo && newton < hi;
         // The remainder of the linear step is about curvature * correction² / 2 (NaN, so
         // never within the tolerance, at the first trial).
-        if inside && curvature * correction * correction <= RATE_TOLERANCE {
-            return (tau, y, correction);
-        }
-        if hi - lo <= TIME_TOLERANCE {
-            break;
-        }
-        tau = if inside {
+        let found = inside && curvature * correction * correction <= RATE_TOLERANCE;
+        let next = if inside {
             newton
         } else if f_lo > 0.0 {
             lo + f_lo * (hi - lo) / (f_lo - f_hi)
         } else {
             0.5 * (lo + hi)
         };
+        Verdict {
+            found,
+            correction,
+            collapsed: !found && hi - lo <= TIME_TOLERANCE,
+            next,
+        }
     }
-    (best.0, best.1, 0.0)
 }
 
 #[cfg(test)]

@@ -51,6 +51,12 @@ pub struct EventStats {
     /// Closed-form evaluations of the stick torque per break-away search (the two ends of
     /// the stick phase, which decide whether there is a break-away, not counted).
     pub break_away_evaluations: Histogram,
+    /// Event lanes that the batch kernel's event pass finished (their searches are in
+    /// neither histogram).
+    pub event_pass_finished: u64,
+    /// Event lanes that the event pass handed back to the scalar path (their searches on
+    /// that path are in the histograms).
+    pub event_pass_fallbacks: u64,
 }
 
 thread_local! {
@@ -60,6 +66,15 @@ thread_local! {
 /// This thread's counts since the last call; resets them.
 pub fn take() -> EventStats {
     STATS.with(|s| std::mem::take(&mut *s.borrow_mut()))
+}
+
+/// Adds one event pass's lanes: `finished` by it, `fallbacks` redone on the scalar path.
+pub(crate) fn record_event_pass(finished: u64, fallbacks: u64) {
+    STATS.with(|s| {
+        let mut s = s.borrow_mut();
+        s.event_pass_finished += finished;
+        s.event_pass_fallbacks += fallbacks;
+    });
 }
 
 /// Which histogram a [`Tally`] adds to.
