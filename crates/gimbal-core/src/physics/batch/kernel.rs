@@ -1,13 +1,14 @@
 //! The step of a contiguous range of axes, in blocks of plain arrays whose passes (gather,
-//! rotor turn, quiet period, store) run as SIMD on the path that [`simd`] picks, with the
-//! exact event path for the axes whose period holds a friction event.
+//! rotor turn, quiet period, store) run as SIMD on the path that [`simd`] picks; the axes
+//! whose period holds a friction event of a common shape are gathered across blocks into
+//! the event pass, which runs as SIMD too, and the rest take the scalar exact path.
 
 use super::storage::AxisSlices;
 use super::AXES;
 use crate::physics::disturbance::Disturbance;
 use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::integrator::{
-    break_away_to_slip, crossing_to_stick, quiet_period, AxisModel, AxisState, PeriodSamples,
+    break_away_period, crossing_period, quiet_period, AxisModel, AxisState, PeriodSamples,
 };
 use crate::physics::plant::AxisCoefficients;
 use crate::physics::simd::{self, lane_loop, Selected, SimdPath};
@@ -167,10 +168,10 @@ struct BlockOutputs {
 /// every step of its shape for all its lanes, so the shapes are not mixed).
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Shape {
-    /// Slipping past v = 0 by the period's end ([`crossing_to_stick`]).
-    CrossingToStick,
-    /// Stuck at the period's start but not through it ([`break_away_to_slip`]).
-    BreakAwayToSlip,
+    /// Slipping past v = 0 by the period's end ([`crossing_period`]).
+    Crossing,
+    /// Stuck at the period's start but not through it ([`break_away_period`]).
+    BreakAway,
 }
 
 /// Event lanes of one [`Shape`] gathered from the chunk's blocks until there are [`BLOCK`]
@@ -233,8 +234,8 @@ impl StepKernel<'_> {
             step: [[0.0; BLOCK]; 3],
             exact: [false; BLOCK],
         };
-        let mut events = [Shape::CrossingToStick, Shape::BreakAwayToSlip]
-            .map(|shape| EventBatch::new(shape, &self.friction));
+        let mut events =
+            [Shape::Crossing, Shape::BreakAway].map(|shape| EventBatch::new(shape, &self.friction));
         debug_assert!(start.is_multiple_of(AXES) && BLOCK.is_multiple_of(AXES));
         let selected = simd::selected();
         let mut passes = [0; 3];
@@ -266,7 +267,7 @@ impl StepKernel<'_> {
     /// take the exact path. The gather, the rotor turn (one component per axis), the
     /// quiet pass and the store run as SIMD; clocks, coefficients, several components,
     /// the rotors' re-synchronization and the exact path run per axis, except that the
-    /// axes whose event may be the commonest shape are queued for the event pass.
+    /// axes whose event may take one of the common shapes are queued for the event pass.
     #[allow(clippy::too_many_arguments)]
     fn run_block(
         &self,
@@ -582,7 +583,7 @@ fn quiet_block(
     )
 }
 
-/// The event pass: [`crossing_to_stick`] or [`break_away_to_slip`], by the queue's shape,
+/// The event pass: [`crossing_period`] or [`break_away_period`], by the queue's shape,
 /// of every queued lane of `events` (lanes past `n` compute on the finite inputs they last
 /// held, or zeros; nobody reads their results).
 fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> SimdPath {
@@ -597,7 +598,7 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
         ..
     } = events;
     match shape {
-        Shape::CrossingToStick => lane_loop!(
+        Shape::Crossing => lane_loop!(
             selected, n, width BLOCK,
             (
                 b: &BlockInputs = inputs,
@@ -612,12 +613,11 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
                 let (c, f, p) = b.lane(l, h);
                 let step = [step[0][l], step[1][l], step[2][l]];
                 let (x, s, u) = (b.x2[l], b.sign[l], b.u[l]);
-                let (done, x2) = crossing_to_stick(&c, &f, &p, b.v[l], x, s, u, step);
-                finished[l] = done;
-                (v[l], torque[l], sign[l]) = (0.0, x2, 0.0);
+                (finished[l], v[l], torque[l], sign[l]) =
+                    crossing_period(&c, &f, &p, b.v[l], x, s, u, step);
             }
         ),
-        Shape::BreakAwayToSlip => lane_loop!(
+        Shape::BreakAway => lane_loop!(
             selected, n, width BLOCK,
             (
                 b: &BlockInputs = inputs,
@@ -630,7 +630,7 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
             |l| {
                 let (c, f, p) = b.lane(l, h);
                 (finished[l], v[l], torque[l], sign[l]) =
-                    break_away_to_slip(&c, &f, &p, b.x2[l], b.u[l]);
+                    break_away_period(&c, &f, &p, b.x2[l], b.u[l]);
             }
         ),
     }

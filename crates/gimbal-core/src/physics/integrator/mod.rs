@@ -32,7 +32,7 @@ use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::ln::ln;
 use crate::physics::plant::AxisCoefficients;
 pub(crate) use roots::{crossing, find_root, hermite_root, quadratic_root};
-pub use shapes::{break_away_to_slip, crossing_to_stick};
+pub use shapes::{break_away_period, crossing_period};
 
 mod roots;
 mod shapes;

@@ -1,11 +1,12 @@
 //! The commonest friction-event periods as straight-line code, for lane loops over the
 //! axes whose period holds an event: a slip phase whose RK4 step ends past v = 0, the
-//! crossing located, and the axis stuck from there to the period's end
-//! ([`crossing_to_stick`]); and a stick phase whose torque leaves the static friction band
+//! crossing located, and from there the axis stuck to the period's end, or stuck until a
+//! break-away and then slipping, or slipping the other way at once
+//! ([`crossing_period`]); and a stick phase whose torque leaves the static friction band
 //! before the period's end, the break-away located, and the axis slipping from there to
-//! the period's end ([`break_away_to_slip`]).
+//! the period's end ([`break_away_period`]).
 //!
-//! It is [`AxisModel::advance_period`](super::AxisModel::advance_period) on that shape
+//! Each is [`AxisModel::advance_period`](super::AxisModel::advance_period) on its shapes
 //! with every branch turned into arithmetic and every search run for a fixed number of
 //! steps, each kept only while the scalar search would still be running; built from the
 //! same helpers, it computes the same operations on the same values, so an axis it
@@ -20,22 +21,23 @@ use super::{
     arrival, crossing_seed, crossing_trial, landing, rk4_step, stuck_torque, BreakAway,
     CarrierAcceleration, PeriodSamples,
 };
-use crate::physics::friction::{FrictionMode, Stribeck};
+use crate::physics::friction::Stribeck;
 use crate::physics::plant::AxisCoefficients;
 
 /// Slip period from `(v, x2)` on branch `sign` (±1) under voltage `u`, whose whole-period
 /// RK4 step `step` (`[v, x2]` at the end, dv/dt at the start, as
 /// [`quiet_period`](super::quiet_period) gives it) ends on the far side of v = 0: the
-/// crossing is located with two trials of the scalar search and the axis is held stuck
-/// from there to the period's end.
+/// crossing is located with two trials of the scalar search; from there the axis either
+/// sticks to the period's end, or sticks and breaks away ([`stick_phase`]), or slips the
+/// other way at once, and then slips to the period's end ([`slip_tail`]).
 ///
-/// Returns whether the period took exactly that shape within the two trials, and the
-/// torque at the period's end, N·m (v is then 0 and the axis stuck). Where it did not
-/// (a crossing exactly at the step's end, a search that needs more trials or collapses,
-/// a break-away at or after the crossing), the torque means nothing.
+/// Returns whether the period took one of those shapes within the fixed sequence, and
+/// the state at the period's end: `(v, x2)`, rad/s and N·m, and the friction branch
+/// (-1, 0, 1). Where it did not (a crossing exactly at the step's end, a search that
+/// needs more steps or collapses, a second crossing), the state means nothing.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn crossing_to_stick(
+pub fn crossing_period(
     c: &AxisCoefficients,
     f: &Stribeck,
     p: &PeriodSamples,
@@ -44,7 +46,7 @@ pub fn crossing_to_stick(
     sign: f64,
     u: f64,
     [v1, x2_1, dv0]: [f64; 3],
-) -> (bool, f64) {
+) -> (bool, f64, f64, f64) {
     let h = p.h;
     // advance_interval's phase start, t0 plus the time elapsed (0) before it.
     let t = p.t0 + 0.0;
@@ -77,50 +79,97 @@ pub fn crossing_to_stick(
     search.trial(&slip);
     let CrossingLockstep { found, landed, .. } = search;
     let (tc, yc) = landed;
-    let stuck = arrival(f, sign, c.stick_torque(yc.y, p.accel(t + tc))) == FrictionMode::Stick;
-    // The stick phase from the crossing to the period's end, in closed form: it must hold
-    // at both ends (no break-away), as the scalar stick phase checks.
+    let next = arrival(f, sign, c.stick_torque(yc.y, p.accel(t + tc))).sign();
     let elapsed = 0.0 + tc;
-    let remaining = h - elapsed;
-    let ts = p.t0 + elapsed;
-    let x2_end = stuck_torque(c, u, yc.y, remaining);
-    let excess = |x2: f64, t: f64| c.stick_torque(x2, p.accel(t)).abs() - f.stiction;
-    // As the scalar phase tests them (NaN neither breaks away at the start nor holds).
-    let breaks_at_start = excess(yc.y, ts + 0.0) > 0.0;
-    let holds = !breaks_at_start && excess(x2_end, ts + remaining) <= 0.0;
-    let over = remaining <= 0.0;
-    let x2_out = if over { yc.y } else { x2_end };
-    (shape & found & stuck & (over | holds), x2_out)
+    let over = h - elapsed <= 0.0;
+    // Stuck from the crossing (to the end, or to a break-away), or slipping the other way
+    // at once: one slip tail either way.
+    let stuck = stick_phase(c, f, p, elapsed, yc.y, u);
+    let sticks = next == 0.0;
+    let (tail_start, tail_sign, tail_x2) = if sticks {
+        (stuck.elapsed, stuck.sign, stuck.torque)
+    } else {
+        (elapsed, next, yc.y)
+    };
+    let tail = slip_tail(c, f, p, tail_start, tail_sign, tail_x2, u);
+    let rest = if sticks {
+        stuck.ok & (stuck.holds | tail.0)
+    } else {
+        tail.0
+    };
+    let out = if over {
+        (0.0, yc.y, next)
+    } else if sticks & stuck.holds {
+        (0.0, stuck.x2_end, 0.0)
+    } else {
+        (tail.1, tail.2, tail_sign)
+    };
+    (shape & found & (over | rest), out.0, out.1, out.2)
 }
 
 /// Stick period with torque `x2` under voltage `u` whose quiet pass found that it does not
-/// stay stuck: the break-away is located with two evaluations of the scalar search and the
-/// axis slips from there to the period's end in one RK4 step.
+/// stay stuck: the break-away is located with two evaluations of the scalar search
+/// ([`stick_phase`]) and the axis slips from there to the period's end ([`slip_tail`]).
 ///
 /// Returns whether the period took exactly that shape within the two evaluations, and the
-/// state at the period's end: `(v, x2)`, rad/s and N·m, and the slip branch's sign. Where
-/// it did not (a break-away at the period's start, a search that needs more evaluations,
-/// a slip step that ends past v = 0 again), the state means nothing.
-#[allow(clippy::too_many_arguments)]
+/// state at the period's end: `(v, x2)`, rad/s and N·m, and the friction branch. Where it
+/// did not (a break-away at the period's start, a search that needs more evaluations, a
+/// slip step that ends past v = 0 again), the state means nothing.
 #[inline(always)]
-pub fn break_away_to_slip(
+pub fn break_away_period(
     c: &AxisCoefficients,
     f: &Stribeck,
     p: &PeriodSamples,
     x2: f64,
     u: f64,
 ) -> (bool, f64, f64, f64) {
-    let h = p.h;
-    let t = p.t0 + 0.0;
+    let stuck = stick_phase(c, f, p, 0.0, x2, u);
+    let (ok, v, x2_tail) = slip_tail(c, f, p, stuck.elapsed, stuck.sign, stuck.torque, u);
+    let finished = stuck.ok & (stuck.holds | ok);
+    if stuck.holds {
+        (finished, 0.0, stuck.x2_end, 0.0)
+    } else {
+        (finished, v, x2_tail, stuck.sign)
+    }
+}
+
+/// What [`stick_phase`] found.
+struct StickPhase {
+    /// No break-away at the phase's start, and the break-away search (if any) ended.
+    ok: bool,
+    /// Stuck to the period's end, with this torque, N·m.
+    holds: bool,
+    x2_end: f64,
+    /// Else the break-away: its time into the period (s), branch and torque (N·m).
+    elapsed: f64,
+    sign: f64,
+    torque: f64,
+}
+
+/// The scalar stick phase from `elapsed` s into the period with torque `x2`: stuck to the
+/// end if the torque sticking needs stays within F_s at both ends, else the break-away
+/// located with two evaluations of the scalar search.
+#[inline(always)]
+fn stick_phase(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    p: &PeriodSamples,
+    elapsed: f64,
+    x2: f64,
+    u: f64,
+) -> StickPhase {
+    let t = p.t0 + elapsed;
+    let h = p.h - elapsed;
     let excess = |x2: f64, t: f64| {
         let n = c.stick_torque(x2, p.accel(t));
         (n, n.abs() - f.stiction)
     };
     let (n0, e0) = excess(x2, t + 0.0);
-    let (n1, e1) = excess(stuck_torque(c, u, x2, h), t + h);
-    // Stuck at the start, not at the end, as the scalar phase tests them (NaN is neither).
-    let (breaks_at_start, holds) = (e0 > 0.0, e1 <= 0.0);
-    let shape = !breaks_at_start & !holds;
+    let x2_end = stuck_torque(c, u, x2, h);
+    let (n1, e1) = excess(x2_end, t + h);
+    // As the scalar phase tests them (NaN neither breaks away at the start nor holds).
+    let breaks_at_start = e0 > 0.0;
+    let holds = e1 <= 0.0;
     let phase = BreakAway {
         target: c.stuck_torque_equilibrium(u),
         x2_0: x2,
@@ -130,7 +179,7 @@ pub fn break_away_to_slip(
     };
     let g_lo = phase.direction * n0 - phase.stiction;
     let seed = phase.seed(c, p, h, g_lo, e1);
-    let mut search = Lockstep {
+    let mut search = BreakAwayLockstep {
         search: RootSearch::new(seed, (0.0, g_lo), (h, e1)),
         ended: false,
         root: h,
@@ -139,25 +188,44 @@ pub fn break_away_to_slip(
     search.evaluate(&phase, c, p);
     search.evaluate(&phase, c, p);
     let tau = search.root;
-    let torque = stuck_torque(c, u, x2, tau);
-    let sign = n1.signum();
-    // The slip phase from the break-away to the period's end: one RK4 step that must keep
-    // v's sign (a slip step from v = 0 hides no dip, see `dip_time`).
-    let elapsed = 0.0 + tau;
-    let remaining = h - elapsed;
+    StickPhase {
+        ok: !breaks_at_start & (holds | search.ended),
+        holds,
+        x2_end,
+        elapsed: elapsed + tau,
+        sign: n1.signum(),
+        torque: stuck_torque(c, u, x2, tau),
+    }
+}
+
+/// The scalar slip phase from v = 0 with torque `x2` on branch `sign`, `elapsed` s into
+/// the period, to its end: one RK4 step, which must keep v's sign (a step from v = 0 hides
+/// no dip, see `dip_time`). Returns whether it did, and `(v, x2)` at the period's end.
+#[inline(always)]
+fn slip_tail(
+    c: &AxisCoefficients,
+    f: &Stribeck,
+    p: &PeriodSamples,
+    elapsed: f64,
+    sign: f64,
+    x2: f64,
+    u: f64,
+) -> (bool, f64, f64) {
+    let remaining = p.h - elapsed;
     let ts = p.t0 + elapsed;
     let accel = [
         p.accel(ts),
         p.accel(ts + 0.5 * remaining),
         p.accel(ts + remaining),
     ];
-    let (y1, _) = rk4_step(c, f, sign, Vector2::new(0.0, torque), u, remaining, accel);
-    let over = remaining <= 0.0;
-    // As the scalar slip phase tests for a crossing (NaN is none).
-    let crosses = sign * y1.x <= 0.0;
-    let slips = !crosses;
-    let (v_out, x2_out) = if over { (0.0, torque) } else { (y1.x, y1.y) };
-    (shape & search.ended & (over | slips), v_out, x2_out, sign)
+    let (y1, _) = rk4_step(c, f, sign, Vector2::new(0.0, x2), u, remaining, accel);
+    if remaining <= 0.0 {
+        (true, 0.0, x2)
+    } else {
+        // As the scalar slip phase tests for a crossing (NaN is none).
+        let crosses = sign * y1.x <= 0.0;
+        (!crosses, y1.x, y1.y)
+    }
 }
 
 /// The zero-crossing search of [`crossing`](super::crossing), one trial at a time for a
@@ -203,14 +271,14 @@ impl CrossingLockstep {
 
 /// The break-away search of [`find_root`](super::find_root), one evaluation at a time for
 /// a lane loop: an evaluation after the search has ended changes nothing.
-struct Lockstep {
+struct BreakAwayLockstep {
     search: RootSearch,
     ended: bool,
     /// The break-away's time into the phase, s, once the search has ended.
     root: f64,
 }
 
-impl Lockstep {
+impl BreakAwayLockstep {
     /// One evaluation of the excess of `phase`.
     #[inline(always)]
     fn evaluate(&mut self, phase: &BreakAway, c: &AxisCoefficients, p: &PeriodSamples) {
@@ -232,6 +300,7 @@ impl Lockstep {
 mod tests {
     use super::*;
     use crate::physics::disturbance::Disturbance;
+    use crate::physics::friction::FrictionMode;
     use crate::physics::integrator::{quiet_period, AxisModel, AxisState};
     use crate::physics::params::PlantParams;
     use crate::physics::perturbation::uniform;
@@ -240,8 +309,8 @@ mod tests {
     fn finished_periods_have_the_scalar_paths_bits() {
         // Random slipping states, multipliers, voltages and carrier accelerations whose
         // period's RK4 step ends past v = 0: wherever the straight-line shape finishes, the
-        // scalar path must end the period stuck with the same torque, to the bit; and both
-        // finished and handed-back periods must occur.
+        // scalar path must end the period with the same state and branch, to the bit; and
+        // both finished and handed-back periods must occur.
         let p = PlantParams::default();
         let friction = Stribeck::from(&p);
         let (mut finished, mut handed_back) = (0, 0);
@@ -274,11 +343,12 @@ mod tests {
                 mode: FrictionMode::from_i8(sign as i8),
             };
             m.advance_period(&mut s, u, 0.25, 1e-3, Some(accel), 1, Some(step));
-            let (done, torque) = crossing_to_stick(&c, &friction, &samples, v, x2, sign, u, step);
+            let (done, rate, torque, mode) =
+                crossing_period(&c, &friction, &samples, v, x2, sign, u, step);
             if done {
                 finished += 1;
-                assert_eq!(s.mode, FrictionMode::Stick, "case {k}");
-                assert_eq!(s.relative_rate.to_bits(), 0.0f64.to_bits(), "case {k}");
+                assert_eq!(s.mode.sign(), mode, "case {k}");
+                assert_eq!(s.relative_rate.to_bits(), rate.to_bits(), "case {k}");
                 assert_eq!(s.torque.to_bits(), torque.to_bits(), "case {k}");
             } else {
                 handed_back += 1;
@@ -330,7 +400,7 @@ mod tests {
                 mode: FrictionMode::Stick,
             };
             m.advance_period(&mut s, u, 0.25, 1e-3, Some(accel), 1, None);
-            let (done, v, torque, sign) = break_away_to_slip(&c, &friction, &samples, x2, u);
+            let (done, v, torque, sign) = break_away_period(&c, &friction, &samples, x2, u);
             if done {
                 finished += 1;
                 assert_eq!(s.mode.sign(), sign, "case {k}");
