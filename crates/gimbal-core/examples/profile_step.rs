@@ -23,7 +23,7 @@ const STEPS: usize = 2000;
 /// The workload's batch.
 enum Workload {
     Physics(Batch),
-    Task(EnvBatch),
+    Task(Box<EnvBatch>),
 }
 
 impl Workload {
@@ -88,7 +88,7 @@ fn main() {
             let p = Parallelism::sequential();
             let mut e = EnvBatch::new(scenario, n, p, AutoresetMode::NextStep, 0).unwrap();
             e.reset(None, None).unwrap();
-            Workload::Task(e)
+            Workload::Task(Box::new(e))
         }
         other => panic!("unknown workload {other:?}: physics or task"),
     };

@@ -3,6 +3,8 @@
 //! whose period holds a friction event of a common shape are gathered across blocks into
 //! the event pass, which runs as SIMD too, and the rest take the scalar exact path.
 
+use std::cell::RefCell;
+
 use super::storage::AxisSlices;
 use super::AXES;
 use crate::physics::disturbance::Disturbance;
@@ -221,21 +223,60 @@ impl EventBatch {
     }
 }
 
+/// A worker thread's block and event arrays (~50 KiB), kept from one step to the next:
+/// building them in every chunk call cost more than a small batch's whole step. Lanes past
+/// a block's or a queue's end compute on whatever finite inputs they last held (zeros at
+/// first, then earlier lanes'); their results are never read.
+struct Scratch {
+    /// The friction that `inputs` was built with (it holds it per lane).
+    friction: [Stribeck; AXES],
+    inputs: BlockInputs,
+    out: BlockOutputs,
+    events: [EventBatch; 2],
+}
+
+impl Scratch {
+    fn new(friction: &[Stribeck; AXES]) -> Self {
+        Self {
+            friction: *friction,
+            inputs: BlockInputs::new(friction),
+            out: BlockOutputs {
+                v: [0.0; BLOCK],
+                x2: [0.0; BLOCK],
+                quiet: [false; BLOCK],
+                step: [[0.0; BLOCK]; 3],
+                exact: [false; BLOCK],
+            },
+            events: [Shape::Crossing, Shape::BreakAway]
+                .map(|shape| EventBatch::new(shape, friction)),
+        }
+    }
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Option<Scratch>> = const { RefCell::new(None) };
+}
+
 impl StepKernel<'_> {
     /// Advances the axes `start..start + state.rate.len()`, in blocks of [`BLOCK`].
     pub(super) fn run(&self, start: usize, mut state: AxisSlices<'_>) {
-        // Lanes past a block's end compute on whatever finite inputs they last held (zeros
-        // at first); their results are never read.
-        let mut inputs = BlockInputs::new(&self.friction);
-        let mut out = BlockOutputs {
-            v: [0.0; BLOCK],
-            x2: [0.0; BLOCK],
-            quiet: [false; BLOCK],
-            step: [[0.0; BLOCK]; 3],
-            exact: [false; BLOCK],
-        };
-        let mut events =
-            [Shape::Crossing, Shape::BreakAway].map(|shape| EventBatch::new(shape, &self.friction));
+        SCRATCH.with_borrow_mut(|slot| {
+            if slot.as_ref().is_none_or(|s| s.friction != self.friction) {
+                *slot = Some(Scratch::new(&self.friction));
+            }
+            if let Some(scratch) = slot {
+                self.run_with(start, &mut state, scratch);
+            }
+        });
+    }
+
+    fn run_with(&self, start: usize, state: &mut AxisSlices<'_>, scratch: &mut Scratch) {
+        let Scratch {
+            inputs,
+            out,
+            events,
+            ..
+        } = scratch;
         debug_assert!(start.is_multiple_of(AXES) && BLOCK.is_multiple_of(AXES));
         let selected = simd::selected();
         let mut passes = [0; 3];
@@ -244,19 +285,11 @@ impl StepKernel<'_> {
         while j < len {
             let n = BLOCK.min(len - j);
             let block = Block { start, j0: j, n };
-            self.run_block(
-                block,
-                selected,
-                &mut passes,
-                &mut state,
-                &mut inputs,
-                &mut out,
-                &mut events,
-            );
+            self.run_block(block, selected, &mut passes, state, inputs, out, events);
             j += n;
         }
-        for queue in &mut events {
-            self.finish_events(start, selected, &mut passes, &mut state, queue);
+        for queue in events {
+            self.finish_events(start, selected, &mut passes, state, queue);
         }
         simd::record(&passes);
     }
