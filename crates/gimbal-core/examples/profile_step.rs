@@ -22,7 +22,7 @@ const STEPS: usize = 2000;
 
 /// The workload's batch.
 enum Workload {
-    Physics(Batch),
+    Physics(Box<Batch>),
     Task(Box<EnvBatch>),
 }
 
@@ -80,7 +80,7 @@ fn main() {
             b.set_disturbance(&ones, &vec![3.0; 2 * n], &vec![-0.5; 2 * n], 1)
                 .unwrap();
             b.set_voltage_limit(Some(10.0)).unwrap();
-            Workload::Physics(b)
+            Workload::Physics(Box::new(b))
         }
         "task" => {
             let text = include_str!("../../../envs/paper-step.toml");
