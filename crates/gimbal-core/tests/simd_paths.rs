@@ -59,7 +59,8 @@ fn raw_batch() -> Vec<u64> {
 }
 
 /// The paper-step task (the bench's workload): 400 instances, uniformly random
-/// normalized actions, 300 steps; observation, reward and flag bits. 1 thread.
+/// normalized actions, 300 steps; observation, reward, cost, normalized error and flag
+/// bits. 1 thread.
 fn task() -> Vec<u64> {
     let text = include_str!("../../../envs/paper-step.toml");
     let scenario = Scenario::parse(text, &[]).unwrap();
@@ -74,8 +75,13 @@ fn task() -> Vec<u64> {
             .collect();
         e.step(&a).unwrap();
         out.extend(e.obs().iter().map(|x| x.to_bits() as u64));
-        out.extend(e.reward().iter().map(|r| r.to_bits()));
-        out.extend(e.ended().iter().map(|&d| d as u64));
+        let floats = e
+            .reward()
+            .iter()
+            .chain(e.cost())
+            .chain(e.normalized_error());
+        out.extend(floats.map(|r| r.to_bits()));
+        out.extend(e.ended().iter().chain(e.breach()).map(|&d| d as u64));
     }
     out
 }

@@ -16,16 +16,16 @@
 use crate::control::pid::PidParams;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::parallel::{DisjointMut, Parallelism};
-use crate::physics::batch::{filled, Batch, ChunkView, AXES};
+use crate::physics::batch::{filled, Batch, AXES};
 use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
 use crate::physics::perturbation::{self, uniform};
-use crate::task::action::{ActionChunk, ActionPass, ActionState};
+use crate::task::action::{ActionPass, ActionState};
 use crate::task::envelope::Envelope;
-use crate::task::observation::{self, AxisField};
+use crate::task::finish::{Finish, GyroMemory, StepOutputs, TaskPoint};
+use crate::task::observation;
 use crate::task::reference::Reference;
-use crate::task::reward;
 use crate::task::scenario::{Coupling, Residual, Scenario};
 use crate::task::sensor::{Amplifier, FilterState, Gyro};
 use crate::task::step_copy::{Outputs, SharedStepCopy, StepCopy};
@@ -76,7 +76,7 @@ pub fn contain_faults(batch: &mut Batch, faults: &mut [bool]) -> Result<usize> {
 // Stream tags of the counter-based draws.
 const STREAM_SCALES: u64 = 0;
 const STREAM_DISTURBANCE: u64 = 1;
-const STREAM_NOISE: u64 = 2;
+pub(super) const STREAM_NOISE: u64 = 2;
 const STREAM_CARRIER: u64 = 3;
 const STREAM_POSE: u64 = 4;
 const STREAM_GYRO_BIAS: u64 = 5;
@@ -434,7 +434,7 @@ impl EnvBatch {
             ring: &mut self.gyro_ring,
         };
         let command = &self.action.command[env * AXES..(env + 1) * AXES];
-        finish.observe(&view, env, &point, o, command, integral, &mut gyro, false);
+        finish.observe(&view, env, &point, o, command, integral, &mut gyro);
     }
 
     /// Number of instances.
@@ -535,40 +535,6 @@ impl EnvBatch {
     }
 }
 
-/// Reference and envelope at one episode time.
-struct TaskPoint {
-    t: f64,
-    x_d: f64,
-    bound: f64,
-}
-
-impl TaskPoint {
-    fn at(reference: &Reference, envelope: &Envelope, t: f64) -> Self {
-        Self {
-            t,
-            x_d: reference.rate(t),
-            bound: envelope.bound(t),
-        }
-    }
-
-    /// Normalized errors and breach flags from the two axes' true rates; returns
-    /// `(ν, e1)` per axis.
-    fn errors(
-        &self,
-        rate: &[f64],
-        normalized_error: &mut [f64],
-        breach: &mut [bool],
-    ) -> ([f64; 2], [f64; 2]) {
-        let e = [rate[0] - self.x_d, rate[1] - self.x_d];
-        let nu = e.map(|e| e / self.bound);
-        normalized_error.copy_from_slice(&nu);
-        for axis in 0..AXES {
-            breach[axis] = reward::breached(nu[axis]);
-        }
-        (nu, e)
-    }
-}
-
 /// The `Finish` of an `EnvBatch`, built from borrows of its fields (not by a method on
 /// it), so that its output buffers can be borrowed mutably beside it.
 macro_rules! finish {
@@ -587,195 +553,10 @@ macro_rules! finish {
 }
 use finish;
 
-/// What the post-step pass reads: the task and the simulator after the physics step.
-struct Finish<'a> {
-    scenario: &'a Scenario,
-    envelope: &'a Envelope,
-    reference: &'a Reference,
-    episode_steps: u64,
-    seeds: &'a [u64],
-    episode: &'a [u64],
-    gyro: &'a Gyro,
-    gyro_bias: &'a [f64],
-}
-
-/// The per-instance outputs of one chunk of instances.
-struct StepOutputs<'a> {
-    obs: &'a mut [f32],
-    gyro: GyroMemory<'a>,
-    normalized_error: &'a mut [f64],
-    integral: &'a mut [f64],
-    breach: &'a mut [bool],
-    reward: &'a mut [f64],
-    cost: &'a mut [f64],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    numerical_fault: &'a mut [bool],
-    ended: &'a mut [bool],
-}
-
-/// The gyro filter states and delay slots of a range of instances.
-struct GyroMemory<'a> {
-    filter: &'a mut [FilterState],
-    ring: &'a mut [f64],
-}
-
-impl GyroMemory<'_> {
-    /// Those of local axis `local` (`slots` ring entries per axis).
-    fn axis(&mut self, local: usize, slots: usize) -> (&mut FilterState, &mut [f64]) {
-        (
-            &mut self.filter[local],
-            &mut self.ring[local * slots..(local + 1) * slots],
-        )
-    }
-}
-
-impl Finish<'_> {
-    /// Fault check, errors, cost, reward, end flags and observation of every instance of
-    /// `out` that stepped (the others are restarted afterwards, one by one); `act` is the
-    /// chunk's action state after its action pass.
-    fn run(&self, view: &ChunkView<'_>, act: &ActionChunk<'_>, out: &mut StepOutputs<'_>) {
-        let d = out.obs.len() / out.reward.len().max(1);
-        // Instances stepped in lock-step share their clock: evaluate the reference and the
-        // envelope once per distinct time, not once per instance.
-        let mut point = TaskPoint::at(self.reference, self.envelope, view.time[0]);
-        for e in 0..out.reward.len() {
-            let env = view.env0 + e;
-            out.ended[e] = false;
-            if !act.active[e] {
-                continue;
-            }
-            let t = view.time[e];
-            if t != point.t {
-                point = TaskPoint::at(self.reference, self.envelope, t);
-            }
-            let local = e * AXES..(e + 1) * AXES;
-            let rate = &view.rate[local.clone()];
-            let torque = &view.torque[local.clone()];
-            let fault =
-                (0..AXES).any(|a| !(rate[a].abs() < STATE_BOUND && torque[a].abs() < STATE_BOUND));
-            out.numerical_fault[e] = fault;
-            let (nu, err) = point.errors(
-                rate,
-                &mut out.normalized_error[local.clone()],
-                &mut out.breach[local.clone()],
-            );
-            let breaches = out.breach[local].iter().filter(|&&b| b).count() as u8;
-            out.cost[e] = f64::from(breaches);
-            let s = self.scenario;
-            out.reward[e] = if fault {
-                0.0
-            } else {
-                let a = &act.applied[e * AXES..(e + 1) * AXES];
-                reward::reward(
-                    s.reward,
-                    nu,
-                    err,
-                    s.reference_amplitude,
-                    [a[0], a[1]],
-                    s.effort_penalty,
-                )
-            };
-            out.terminated[e] = s.terminate_on_breach && breaches > 0 && !fault;
-            out.truncated[e] = fault || view.steps[e] >= self.episode_steps;
-            out.ended[e] = out.terminated[e] || out.truncated[e];
-            let integral = &mut out.integral[e * AXES..(e + 1) * AXES];
-            self.observe(
-                view,
-                env,
-                &point,
-                &mut out.obs[e * d..(e + 1) * d],
-                &act.command[e * AXES..(e + 1) * AXES],
-                integral,
-                &mut out.gyro,
-                true,
-            );
-        }
-    }
-
-    /// What a real controller measures, per the layout of [`crate::task::observation`]:
-    /// the rate through the gyro ([`Gyro::measure`]; `gyro` holds the chunk's memory).
-    /// `command` holds the agent's commands c of both axes, `integral` ∫e1 dt of both
-    /// axes; a step (`accumulate`) adds e1 dt first.
-    // Inlined into the step's loop, where the scenario's options are loop-invariant.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn observe(
-        &self,
-        view: &ChunkView<'_>,
-        env: usize,
-        point: &TaskPoint,
-        o: &mut [f32],
-        command: &[f64],
-        integral: &mut [f64],
-        gyro: &mut GyroMemory<'_>,
-        accumulate: bool,
-    ) {
-        let s = self.scenario;
-        let e = env - view.env0;
-        let step = view.steps[e];
-        let (x_d, bound) = (point.x_d, point.bound);
-        let mut err = [0.0; AXES];
-        // Fixed-size rows, so that the field indices below need no bounds checks.
-        let (per_axis, _) = o.split_at_mut(AXES * observation::AXIS_FIELDS);
-        for (axis, fields) in per_axis
-            .chunks_exact_mut(observation::AXIS_FIELDS)
-            .enumerate()
-        {
-            let (i, local) = (env * AXES + axis, e * AXES + axis);
-            let noise = if s.gyro_noise > 0.0 {
-                let key = [STREAM_NOISE, self.episode[env], step, axis as u64];
-                s.gyro_noise * standard_normal(self.seeds[env], key)
-            } else {
-                0.0
-            };
-            let (filter, ring) = gyro.axis(local, self.gyro.slots());
-            let offset = self.gyro_bias[i] + noise;
-            let rate = self
-                .gyro
-                .measure(filter, ring, step, view.rate[local], offset);
-            err[axis] = rate - x_d;
-            fields[AxisField::RateError as usize] = err[axis] as f32;
-            fields[AxisField::Reference as usize] = x_d as f32;
-            fields[AxisField::Rate as usize] = rate as f32;
-            fields[AxisField::Torque as usize] = view.torque[local] as f32;
-            fields[AxisField::EnvelopeBound as usize] = bound as f32;
-            fields[AxisField::NormalizedError as usize] = (err[axis] / bound) as f32;
-            fields[AxisField::PreviousAction as usize] = command[axis] as f32;
-        }
-        o[observation::TIME] = point.t as f32;
-        if s.privileged {
-            for axis in 0..AXES {
-                let local = e * AXES + axis;
-                let carrier = view.relative_rate[local] - view.rate[local];
-                o[observation::carrier_rate(axis)] = carrier as f32;
-            }
-        }
-        if s.integral_error {
-            for axis in 0..AXES {
-                if accumulate {
-                    integral[axis] += err[axis] * s.dt;
-                }
-                o[observation::integral_error(axis, s.privileged)] = integral[axis] as f32;
-            }
-        }
-        if s.coupling == Coupling::Gimbal {
-            o[observation::elevation(o.len())] = view.angle[AXES * e] as f32;
-        }
-    }
-}
-
 fn shape(name: &str, n: usize, got: usize) -> GimbalError {
     GimbalError::Shape {
         name: name.into(),
         expected: format!("({n},) = {n} values"),
         got: format!("{got} values"),
     }
-}
-
-/// A standard normal draw keyed like [`uniform`] (Box-Muller).
-fn standard_normal(seed: u64, key: [u64; 4]) -> f64 {
-    let u1 = uniform(seed, &[key[0], key[1], key[2], key[3], 0]);
-    let u2 = uniform(seed, &[key[0], key[1], key[2], key[3], 1]);
-    (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }

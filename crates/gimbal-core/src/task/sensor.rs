@@ -163,6 +163,12 @@ impl Gyro {
         }
     }
 
+    /// Whether [`Gyro::measure`] is `rate + offset` at every step, with no memory: no
+    /// filter, quantization or delay.
+    pub fn is_passthrough(&self) -> bool {
+        self.filter.is_none() && self.quantum == 0.0 && self.delay == 0
+    }
+
     /// The measurement after control period `step` (0 at reset) of an axis whose true
     /// rate is `rate`, with `offset` (bias plus noise) added before quantization.
     /// `state` is the axis's filter memory and `ring` its [`Gyro::slots`] delay slots; at
@@ -365,6 +371,34 @@ mod tests {
         // Without delay the measurement is the (offset) rate itself, bit for bit.
         let mut empty = [];
         assert_eq!(ideal().measure(&mut s, &mut empty, 5, 0.3, 0.1), 0.3 + 0.1);
+    }
+
+    #[test]
+    fn only_a_gyro_without_memory_or_rounding_is_a_passthrough() {
+        let mut s = FilterState::default();
+        for step in [0, 1, 7] {
+            for (rate, offset) in [(0.3, 0.1), (-0.0, 0.0), (1e5, -2.5e-3)] {
+                let y = ideal().measure(&mut s, &mut [], step, rate, offset);
+                assert_eq!(y.to_bits(), (rate + offset).to_bits());
+            }
+        }
+        assert!(ideal().is_passthrough());
+        for g in [
+            Gyro {
+                delay: 1,
+                ..ideal()
+            },
+            Gyro {
+                quantum: 1e-3,
+                ..ideal()
+            },
+            Gyro {
+                filter: Some(GyroFilter::new(300.0, 0.7, T)),
+                ..ideal()
+            },
+        ] {
+            assert!(!g.is_passthrough(), "{g:?}");
+        }
     }
 
     #[test]
