@@ -355,7 +355,8 @@ impl StepKernel<'_> {
                 continue;
             }
             let j = j0 + l;
-            let step = out.step.map(|q| q[l]);
+            // By reference: `map` on the array itself would copy all of its lanes.
+            let step = out.step.each_ref().map(|q| q[l]);
             let (sign, v1) = (inputs.sign[l], step[0]);
             // The shapes the event pass resolves start stuck, or slipping past v = 0 by the
             // period's end (a dip inside the period is left to the scalar path).
@@ -447,7 +448,7 @@ impl StepKernel<'_> {
                     finished += 1;
                 }
             } else {
-                let step = events.step.map(|q| q[m]);
+                let step = events.step.each_ref().map(|q| q[m]);
                 self.exact_lane(start, state, j, &events.inputs, m, step);
             }
         }
