@@ -147,6 +147,22 @@ impl ActionPass<'_> {
         let s = self.scenario;
         let u_max = s.u_max;
         let inv_u_max = 1.0 / u_max;
+        let plain = s.action_mode == ActionMode::Absolute
+            && self.residual_pid.is_none()
+            && self.amplifier.is_none();
+        if plain && !(self.next_step && needs_reset.iter().any(|&r| r)) {
+            // The common case, every instance stepping an absolute command with nothing
+            // between it and the motor: the loop below without its branches, which
+            // vectorizes (the same operations, so the same bits).
+            state.active.fill(true);
+            let lanes = state.command.iter_mut().zip(&mut *state.applied);
+            for ((&a, (c, applied)), voltage) in actions.iter().zip(lanes).zip(&mut *state.voltage)
+            {
+                let a = a.into().clamp(-1.0, 1.0);
+                (*c, *applied, *voltage) = (a, a, a * u_max);
+            }
+            return;
+        }
         for (i, &a) in actions.iter().enumerate() {
             let e = i / AXES;
             // Next-step autoreset: the step after an episode's end only restarts it.
