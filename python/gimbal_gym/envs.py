@@ -549,6 +549,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         # Instances that the last step ended and no reset restarted since: NEXT_STEP
         # resets them on the next step, DISABLED refuses to step until they are reset.
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        # Copied for every info mask that is True everywhere (faster than np.ones).
+        self._everyone = np.ones(self.num_envs, dtype=bool)
         # SAME_STEP: the multipliers of each instance's running episode (the batch already
         # holds the next episode's when an episode ends).
         self._episode_scales = [s.copy() for s in self._scales]
@@ -666,7 +668,8 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         batch = self._live()
         if not self._started:
             raise ResetNeededError("step() needs reset() first")
-        if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
+        restarting = bool(self._autoreset.any())
+        if self.autoreset_mode == AutoresetMode.DISABLED and restarting:
             raise ResetNeededError(
                 "autoreset_mode=DISABLED: instances "
                 f"{np.flatnonzero(self._autoreset).tolist()} ended; restart them with "
@@ -679,16 +682,17 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             _record(self._scope, batch, self._scope_fields)
             if self.render_mode == "human":
                 self.render()
-        n = self.num_envs
         infos: dict[str, Any] = {}
+        # The instances that report no step keys (None: none of them).
+        without_step_info: NDArray[np.bool_] | None = None
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            ended = self._ended.copy()
-            without_step_info = ended
-            if ended.any():
-                final_obs = np.full(n, None, dtype=object)
+            if self._ended.any():
+                ended = self._ended.copy()
+                without_step_info = ended
+                final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = self._final_obs[i].copy()
-                final_info = _step_info(out, ended)
+                final_info = _step_info(out, ended, self._everyone)
                 for name, cached, s in zip(
                     SCALE_NAMES, self._episode_scales, self._scales, strict=True
                 ):
@@ -702,13 +706,16 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         else:
             # NEXT_STEP: instances restarted by this step report their reset info only.
             # DISABLED: every instance stepped (none was ended).
-            without_step_info = self._autoreset.copy()
+            if restarting:
+                without_step_info = self._autoreset.copy()
             np.copyto(self._autoreset, self._ended)
-        if not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
-            infos.update(_step_info(out, ~without_step_info))
+        if without_step_info is None:
+            infos.update(_step_info(out, None, self._everyone))
+        elif not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
+            infos.update(_step_info(out, ~without_step_info, self._everyone))
         for name in SCALE_NAMES:
             infos[name] = out[name]
-            infos[f"_{name}"] = np.ones(n, dtype=bool)
+            infos[f"_{name}"] = self._everyone.copy()
         if self.copy:
             return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
         return self._obs, self._reward, self._terminated, self._truncated, infos
@@ -738,18 +745,24 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         return f"GimbalVectorEnv(num_envs={self.num_envs}, autoreset_mode={self.autoreset_mode})"
 
 
-def _step_info(out: dict[str, NDArray[Any]], where: NDArray[np.bool_]) -> dict[str, Any]:
+def _step_info(
+    out: dict[str, NDArray[Any]],
+    where: NDArray[np.bool_] | None,
+    everyone: NDArray[np.bool_],
+) -> dict[str, Any]:
     """The step keys from ``out`` (a step's new arrays, see ``EnvBatch.step_copy``), with
-    values where ``where`` is True and zeros elsewhere."""
+    values where ``where`` is True and zeros elsewhere; ``where`` None: every instance
+    (``everyone``, all True, is copied for the masks)."""
     info: dict[str, Any] = {}
-    everywhere = where.all()
+    if where is not None and where.all():
+        where = None
     for key in STEP_INFO_KEYS:
         value = out[key]
-        if not everywhere:
+        if where is not None:
             mask = where if value.ndim == 1 else where[:, None]
             value = np.where(mask, value, value.dtype.type(0))
         info[key] = value
-        info[f"_{key}"] = where.copy()
+        info[f"_{key}"] = (everyone if where is None else where).copy()
     return info
 
 
