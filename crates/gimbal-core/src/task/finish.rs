@@ -125,8 +125,9 @@ struct Tile {
     fault: [bool; TILE_AXES],
     /// Rate error of the measurement, rad/s.
     measured_error: [f64; TILE_AXES],
-    /// The observation's per-axis fields, indexed by [`AxisField`].
-    fields: [[f32; TILE_AXES]; observation::AXIS_FIELDS],
+    /// The observation's per-axis fields of each lane, indexed by [`AxisField`]: two
+    /// lanes side by side are the first fields of their instance's row.
+    fields: [[f32; observation::AXIS_FIELDS]; TILE_AXES],
 }
 
 impl Tile {
@@ -140,7 +141,7 @@ impl Tile {
         breach: [false; TILE_AXES],
         fault: [false; TILE_AXES],
         measured_error: [0.0; TILE_AXES],
-        fields: [[0.0; TILE_AXES]; observation::AXIS_FIELDS],
+        fields: [[0.0; observation::AXIS_FIELDS]; TILE_AXES],
     };
 }
 
@@ -266,10 +267,7 @@ impl Finish<'_> {
                 let noise = if noisy { tile.noise[l] } else { 0.0 };
                 let measured = if passthrough { rate[l] + (bias[l] + noise) } else { tile.measured[l] };
                 tile.measured_error[l] = measured - x_d;
-                let fields = axis_fields(x_d, bound, measured, torque[l], command[l]);
-                for (column, value) in tile.fields.iter_mut().zip(fields) {
-                    column[l] = value;
-                }
+                tile.fields[l] = axis_fields(x_d, bound, measured, torque[l], command[l]);
             }
         );
         let d = out.obs.len() / out.reward.len();
@@ -305,14 +303,8 @@ impl Finish<'_> {
             out.truncated[e] = fault || view.steps[e] >= self.episode_steps;
             out.ended[e] = out.terminated[e] || out.truncated[e];
             let row = &mut out.obs[e * d..(e + 1) * d];
-            for (axis, fields) in row[..AXES * observation::AXIS_FIELDS]
-                .chunks_exact_mut(observation::AXIS_FIELDS)
-                .enumerate()
-            {
-                for (field, column) in fields.iter_mut().zip(&tile.fields) {
-                    *field = column[lane + axis];
-                }
-            }
+            row[..AXES * observation::AXIS_FIELDS]
+                .copy_from_slice(tile.fields[lane..lane + AXES].as_flattened());
             row[observation::TIME] = view.time[e] as f32;
             let integral = &mut out.integral[local..local + AXES];
             self.write_extras(view, e, row, pair(&tile.measured_error), integral, true);
