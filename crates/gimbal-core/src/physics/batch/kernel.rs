@@ -315,14 +315,33 @@ impl StepKernel<'_> {
         let Block { start, j0, n } = block;
         let (i0, k) = (start + j0, self.stride);
         let mut resync = false;
-        for e in 0..n / AXES {
-            let steps = state.steps[j0 / AXES + e];
-            let moving = self.active.is_none_or(|m| m[i0 / AXES + e]);
-            let t0 = steps as f64 * self.dt;
-            let r = moving && (steps + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
-            resync |= r;
-            for l in AXES * e..AXES * (e + 1) {
-                (inputs.moving[l], inputs.t0[l], inputs.resync[l]) = (moving, t0, r);
+        let block_steps = &state.steps[j0 / AXES..(j0 + n) / AXES];
+        let first = block_steps.first().copied().unwrap_or(0);
+        let all_move = self.active.is_none_or(|m| {
+            let moving = &m[i0 / AXES..(i0 + n) / AXES];
+            moving.iter().fold(true, |all, &a| all & a)
+        });
+        if all_move
+            && block_steps
+                .iter()
+                .fold(true, |same, &s| same & (s == first))
+        {
+            // Every instance moves, on one clock (lock-step episodes): the loop below,
+            // with its values computed once.
+            let t0 = first as f64 * self.dt;
+            resync = (first + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
+            inputs.moving[..n].fill(true);
+            inputs.t0[..n].fill(t0);
+            inputs.resync[..n].fill(resync);
+        } else {
+            for (e, &steps) in block_steps.iter().enumerate() {
+                let moving = self.active.is_none_or(|m| m[i0 / AXES + e]);
+                let t0 = steps as f64 * self.dt;
+                let r = moving && (steps + 1).is_multiple_of(ROTOR_RESYNC_STEPS);
+                resync |= r;
+                for l in AXES * e..AXES * (e + 1) {
+                    (inputs.moving[l], inputs.t0[l], inputs.resync[l]) = (moving, t0, r);
+                }
             }
         }
         let axes = i0..i0 + n;

@@ -14,6 +14,7 @@ use crate::physics::friction::Stribeck;
 use crate::physics::integrator::{AxisModel, AxisState};
 use crate::physics::params::ParamScale;
 use crate::physics::plant::AxisCoefficients;
+use crate::physics::simd::{self, lane_loop};
 
 impl Batch {
     /// Steps the batch chunk by chunk: `job` runs once for each chunk of instances, on the
@@ -315,17 +316,7 @@ impl<'a> ChunkStep<'a> {
                 inputs.dt
             }
         };
-        for (e, (k, t)) in state
-            .steps
-            .iter_mut()
-            .zip(state.time.iter_mut())
-            .enumerate()
-        {
-            if active.is_none_or(|m| m[e]) {
-                *k += 1;
-                *t = *k as f64 * dt;
-            }
-        }
+        advance_clocks(state.steps, state.time, active, dt);
         ChunkView {
             env0,
             rate: state.rate,
@@ -337,6 +328,41 @@ impl<'a> ChunkStep<'a> {
             param_scale: scales.each_ref().map(|s| &s[axes.clone()]),
         }
     }
+}
+
+/// Adds one period of `dt` (s) to the clocks of the instances that moved (`active`, or
+/// all): their step counts, and their times, as the count times `dt`.
+fn advance_clocks(steps: &mut [u64], time: &mut [f64], active: Option<&[bool]>, dt: f64) {
+    let n = steps.len();
+    let selected = simd::selected();
+    match active {
+        None => lane_loop!(
+            selected, n, width n,
+            (n: usize = n, dt: f64 = dt, steps: &mut [u64] = steps, time: &mut [f64] = time),
+            setup { let (steps, time) = (&mut steps[..n], &mut time[..n]); },
+            |e| {
+                steps[e] += 1;
+                time[e] = steps[e] as f64 * dt;
+            }
+        ),
+        Some(moved) => lane_loop!(
+            selected, n, width n,
+            (
+                n: usize = n,
+                dt: f64 = dt,
+                moved: &[bool] = moved,
+                steps: &mut [u64] = steps,
+                time: &mut [f64] = time,
+            ),
+            setup { let (moved, steps, time) = (&moved[..n], &mut steps[..n], &mut time[..n]); },
+            |e| {
+                // Unconditional stores (the old values where it did not move) vectorize.
+                let k = steps[e] + u64::from(moved[e]);
+                steps[e] = k;
+                time[e] = if moved[e] { k as f64 * dt } else { time[e] };
+            }
+        ),
+    };
 }
 
 /// The kernel of the axes `axes` of `whole` (a whole number of instances) with the chunk's
