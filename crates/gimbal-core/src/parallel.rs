@@ -1,6 +1,7 @@
 //! Explicit parallelism: an owned worker gang of a chosen size, or the sequential path.
 
 mod gang;
+mod spin;
 
 use std::marker::PhantomData;
 use std::ops::Range;
@@ -33,14 +34,14 @@ impl Parallelism {
             None => std::thread::available_parallelism().map_or(1, |n| n.get()),
         };
         // Checked at every thread count, so a bad setting never goes unnoticed.
-        let spin = gang::spin_polls().map_err(|message| GimbalError::OutOfRange {
-            name: gang::SPIN_ENV_VAR.into(),
+        let wait = spin::wait_setting().map_err(|message| GimbalError::OutOfRange {
+            name: spin::SPIN_ENV_VAR.into(),
             message,
         })?;
         if threads == 1 {
             return Ok(Self::sequential());
         }
-        let gang = Gang::new(threads, spin).map_err(|e| GimbalError::ThreadPool {
+        let gang = Gang::new(threads, wait).map_err(|e| GimbalError::ThreadPool {
             threads,
             reason: e.to_string(),
         })?;

@@ -14,46 +14,11 @@ use std::any::Any;
 use std::cell::UnsafeCell;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
+use std::time::{Duration, Instant};
 
-/// Polls of the job ticket (each followed by a spin-loop pause, ~50 ns on current x86) an
-/// idle helper makes before it parks, unless [`SPIN_ENV_VAR`] says otherwise: a few tens
-/// of microseconds, enough for a caller that steps in a tight loop, while between Python
-/// calls (observations and infos take ~0.1-0.2 ms at 4096 instances, a policy's forward
-/// pass in training far longer) the helper sleeps and leaves its core to the Python
-/// thread, to PyTorch's threads and to other processes. Spinning through the Python side
-/// pays only on an otherwise idle machine: there, 16384 polls made `make_vec` 1.2x faster
-/// with two threads, while on the shared, loaded machine spinning made it slower
-/// (benchmarks/NOTES.md).
-pub const DEFAULT_SPIN_POLLS: u32 = 1024;
-
-/// The environment variable that sets the polls an idle helper makes before it parks
-/// (an integer in 0..=[`MAX_SPIN_POLLS`]; default [`DEFAULT_SPIN_POLLS`]), read once per
-/// process.
-pub const SPIN_ENV_VAR: &str = "GIMBAL_GYM_SPIN_POLLS";
-/// Largest accepted [`SPIN_ENV_VAR`]: about a second of spinning.
-pub const MAX_SPIN_POLLS: u32 = 20_000_000;
-
-/// The polls [`SPIN_ENV_VAR`] asks for, or why it is not a valid setting.
-pub(crate) fn spin_polls() -> Result<u32, String> {
-    static POLLS: OnceLock<Result<u32, String>> = OnceLock::new();
-    POLLS
-        .get_or_init(|| parse_spin_polls(std::env::var(SPIN_ENV_VAR).ok().as_deref()))
-        .clone()
-}
-
-/// [`SPIN_ENV_VAR`]'s value (`None` when unset) as a poll count.
-fn parse_spin_polls(value: Option<&str>) -> Result<u32, String> {
-    let Some(v) = value else {
-        return Ok(DEFAULT_SPIN_POLLS);
-    };
-    v.trim()
-        .parse::<u32>()
-        .ok()
-        .filter(|&n| n <= MAX_SPIN_POLLS)
-        .ok_or_else(|| format!("must be an integer from 0 to {MAX_SPIN_POLLS} (polls), got {v:?}"))
-}
+use super::spin::{cpu, GapMeter, Wait};
 
 /// The ticket bit of a closed job: no helper may join it any more.
 const CLOSED: u64 = 1 << 31;
@@ -84,8 +49,11 @@ struct Shared {
     shutdown: AtomicBool,
     /// Helpers that have started running.
     started: AtomicUsize,
-    /// Polls an idle helper makes before it parks.
-    spin: u32,
+    /// How an idle helper waits before it parks.
+    wait: Wait,
+    /// Under [`Wait::Adaptive`]: how long an idle helper spins (ns), set by the caller
+    /// at the start of each job from the gap before it.
+    spin_ns: AtomicU64,
 }
 
 // SAFETY: `job` is written only while no helper reads it (the ticket orders every
@@ -140,6 +108,8 @@ pub(super) struct Gang {
     helpers: Vec<(Thread, JoinHandle<()>)>,
     /// Set while a job runs: a nested or concurrent call runs sequentially instead.
     busy: AtomicBool,
+    /// The gaps between jobs, under [`Wait::Adaptive`].
+    meter: Option<GapMeter>,
 }
 
 impl std::fmt::Debug for Gang {
@@ -152,11 +122,12 @@ impl std::fmt::Debug for Gang {
 
 impl Gang {
     /// A gang of `threads >= 2` threads: spawns `threads - 1` helpers named `gimbal-<i>`,
-    /// each spinning `spin` polls before it parks when idle.
-    pub(super) fn new(threads: usize, spin: u32) -> std::io::Result<Self> {
+    /// each waiting as `wait` says before it parks when idle.
+    pub(super) fn new(threads: usize, wait: Wait) -> std::io::Result<Self> {
         let helpers = threads - 1;
         let shared = Arc::new(Shared {
-            spin,
+            wait,
+            spin_ns: AtomicU64::new(0),
             ticket: AtomicU64::new(CLOSED),
             job: UnsafeCell::new((None, 0)),
             next: (0..threads).map(|_| Padded(AtomicUsize::new(0))).collect(),
@@ -169,6 +140,7 @@ impl Gang {
             shared,
             helpers: Vec::with_capacity(helpers),
             busy: AtomicBool::new(false),
+            meter: None,
         };
         for i in 0..helpers {
             let shared = Arc::clone(&gang.shared);
@@ -176,6 +148,10 @@ impl Gang {
                 .name(format!("gimbal-{}", i + 1))
                 .spawn(move || helper(&shared, i))?;
             gang.helpers.push((handle.thread().clone(), handle));
+        }
+        if wait == Wait::Adaptive {
+            let clocks = gang.helpers.iter().map(|(_, h)| cpu::Clock::of(h));
+            gang.meter = Some(GapMeter::new(clocks.collect()));
         }
         // A helper's start allocates (thread-local set-up); that must not fall into the
         // first steps, which allocate nothing.
@@ -196,6 +172,11 @@ impl Gang {
             return (0..chunks).for_each(f);
         }
         let s = &*self.shared;
+        if let Some(meter) = &self.meter {
+            let budget = meter.job_starts().as_nanos();
+            s.spin_ns
+                .store(budget.try_into().unwrap_or(u64::MAX), Ordering::Relaxed);
+        }
         // SAFETY: the last job is closed with no helper inside, so nobody reads the slot
         // now, and this call does not return before that holds again: the erased lifetime
         // never outlives `f`.
@@ -220,6 +201,9 @@ impl Gang {
         // SAFETY: the job is closed and no helper is inside.
         unsafe { *s.job.get() = (None, 0) };
         let panic = s.panic.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(meter) = &self.meter {
+            meter.job_ends();
+        }
         self.busy.store(false, Ordering::Release);
         if let Some(payload) = panic {
             resume_unwind(payload);
@@ -246,7 +230,7 @@ fn helper(s: &Shared, i: usize) {
     s.started.fetch_add(1, Ordering::Release);
     let mut seen = 0;
     loop {
-        let mut ticket = next_job(s, i, seen, s.spin);
+        let mut ticket = next_job(s, i, seen);
         if s.shutdown.load(Ordering::Acquire) {
             return;
         }
@@ -271,15 +255,35 @@ fn helper(s: &Shared, i: usize) {
 }
 
 /// Waits until the ticket's job number differs from `seen` and returns the ticket: spins
-/// for `spin` polls ([`spin_polls`]), then parks (announcing it in `sleeping[i]`, so the
-/// caller knows to unpark).
-fn next_job(s: &Shared, i: usize, seen: u64, spin: u32) -> u64 {
-    for _ in 0..spin {
-        let t = s.ticket.load(Ordering::Acquire);
-        if t >> NUMBER_SHIFT != seen {
-            return t;
+/// as `s.wait` says, then parks (announcing it in `sleeping[i]`, so the caller knows to
+/// unpark).
+fn next_job(s: &Shared, i: usize, seen: u64) -> u64 {
+    let poll = |polls: u32| {
+        for _ in 0..polls {
+            let t = s.ticket.load(Ordering::Acquire);
+            if t >> NUMBER_SHIFT != seen {
+                return Some(t);
+            }
+            std::hint::spin_loop();
         }
-        std::hint::spin_loop();
+        None
+    };
+    match s.wait {
+        Wait::Polls(n) => {
+            if let Some(t) = poll(n) {
+                return t;
+            }
+        }
+        Wait::Adaptive => {
+            let budget = Duration::from_nanos(s.spin_ns.load(Ordering::Relaxed));
+            let start = Instant::now();
+            // The clock is read once per 64 polls (a few microseconds).
+            while start.elapsed() < budget {
+                if let Some(t) = poll(64) {
+                    return t;
+                }
+            }
+        }
     }
     loop {
         // SeqCst on both sides: either the caller sees `sleeping` and unparks, or this
@@ -314,19 +318,8 @@ mod tests {
     use std::collections::HashSet;
 
     #[test]
-    fn spin_setting_is_a_bounded_integer() {
-        assert_eq!(parse_spin_polls(None), Ok(DEFAULT_SPIN_POLLS));
-        assert_eq!(parse_spin_polls(Some("0")), Ok(0));
-        assert_eq!(parse_spin_polls(Some(" 16384 ")), Ok(16384));
-        for bad in ["", "-1", "1e4", "fast", "20000001"] {
-            let e = parse_spin_polls(Some(bad)).unwrap_err();
-            assert!(e.contains("from 0 to 20000000") && e.contains(bad), "{e}");
-        }
-    }
-
-    #[test]
     fn every_chunk_runs_once_and_helpers_take_part() {
-        let gang = Gang::new(3, DEFAULT_SPIN_POLLS).unwrap();
+        let gang = Gang::new(3, Wait::Adaptive).unwrap();
         for chunks in [0, 1, 2, 7, 100] {
             let hits: Vec<AtomicUsize> = (0..chunks).map(|_| AtomicUsize::new(0)).collect();
             gang.run(chunks, &|c| {
@@ -348,20 +341,23 @@ mod tests {
 
     #[test]
     fn parked_helpers_wake_for_the_next_job() {
-        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
-        for _ in 0..3 {
-            thread::sleep(std::time::Duration::from_millis(5));
-            let sum = AtomicUsize::new(0);
-            gang.run(10, &|c| {
-                sum.fetch_add(c, Ordering::Relaxed);
-            });
-            assert_eq!(sum.into_inner(), 45);
+        for wait in [Wait::Adaptive, Wait::Polls(0), Wait::Polls(1024)] {
+            let gang = Gang::new(2, wait).unwrap();
+            // Gaps shorter and longer than what the adaptive wait spins through.
+            for pause_us in [0, 300, 5000, 300, 5000] {
+                thread::sleep(Duration::from_micros(pause_us));
+                let sum = AtomicUsize::new(0);
+                gang.run(10, &|c| {
+                    sum.fetch_add(c, Ordering::Relaxed);
+                });
+                assert_eq!(sum.into_inner(), 45, "{wait:?}");
+            }
         }
     }
 
     #[test]
     fn a_panic_reaches_the_caller_and_the_gang_still_works() {
-        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
+        let gang = Gang::new(2, Wait::Polls(1024)).unwrap();
         let r = catch_unwind(AssertUnwindSafe(|| {
             gang.run(8, &|c| assert!(c != 5, "chunk five"));
         }));
@@ -375,7 +371,7 @@ mod tests {
 
     #[test]
     fn a_nested_job_runs_on_the_calling_thread() {
-        let gang = Gang::new(2, DEFAULT_SPIN_POLLS).unwrap();
+        let gang = Gang::new(2, Wait::Polls(1024)).unwrap();
         let count = AtomicUsize::new(0);
         gang.run(4, &|_| {
             gang.run(3, &|_| {
