@@ -6,7 +6,8 @@ never holds a number typed in by hand.
 
 A generated block sits between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``;
 ``benchmark`` comes from ``docs/benchmark/results.csv`` (written by ``gimbal-gym benchmark``),
-``throughput`` from ``docs/bench/results.csv`` (written by ``gimbal-gym bench``).
+``throughput`` from ``docs/bench/side_by_side.csv`` and ``docs/bench/results.csv``
+(written by ``gimbal-gym bench``).
 """
 
 from __future__ import annotations
@@ -20,12 +21,21 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_gym._bench.throughput import (
+    CARTPOLE_SINGLE,
+    CARTPOLE_VECTOR,
+    COUPLED,
+    ENVPOOL,
+    SINGLE,
+    VECTOR,
+)
 from gimbal_gym.cli.benchmark import REFERENCE_LABELS, interval_estimates
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 BENCHMARK_CSV = ROOT / "docs" / "benchmark" / "results.csv"
 BENCH_CSV = ROOT / "docs" / "bench" / "results.csv"
+SIDE_BY_SIDE_CSV = ROOT / "docs" / "bench" / "side_by_side.csv"
 
 
 def benchmark_table(path: Path = BENCHMARK_CSV) -> str:
@@ -71,77 +81,100 @@ def _si(x: float) -> str:
     return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.0f} k"
 
 
-def throughput_table(path: Path = BENCH_CSV) -> str:
+def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CSV) -> str:
     """The throughput targets at 4096 instances and 2 threads, each with its figure from the
-    committed ``gimbal-gym bench`` run and whether it is met."""
+    committed ``gimbal-gym bench`` run and whether it is met. A ratio of two configurations
+    is the median over the side-by-side rounds of the ratio within each round; the Rust
+    kernel (criterion, outside the rounds) comes from the main table."""
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        rounds = list(csv.DictReader(f))
 
-    def rate(prefix: str, threads: int | None, n: int = 4096) -> float:
+    def rates(name: str, threads: int | None, n: int = 4096) -> dict[int, float]:
         want = "" if threads is None else str(threads)
-        for r in rows:
-            name, r_threads, r_n = r["implementation"], r["threads"], int(r["num_envs"])
-            if name.startswith(prefix) and r_threads == want and r_n == n:
-                return float(r["steps_per_s"])
-        raise SystemExit(f"{path}: no row {prefix!r}, threads {want or '-'}, num_envs {n}")
+        got = {
+            int(r["round"]): float(r["steps_per_s"])
+            for r in rounds
+            if (r["implementation"], r["threads"], int(r["num_envs"])) == (name, want, n)
+        }
+        if not got:
+            raise SystemExit(f"{path}: no rounds of {name!r}, threads {want or '-'}, {n}")
+        return got
 
-    vec = "gimbal_gym vector env (make_vec)"
-    v1, v2 = rate(vec, 1), rate(vec, 2)
-    cartpole = rate("Gymnasium CartPole vector env", None)
-    pool1, pool2 = rate("EnvPool CartPole-v1", 1), rate("EnvPool CartPole-v1", 2)
-    kernel = rate("Rust kernel: EnvBatch::step", 2)
-    single, single_cartpole = (
-        rate("gimbal_gym single env", None, 1),
-        rate("Gymnasium CartPole-v1", None, 1),
-    )
-    coupled = rate("gimbal_gym vector env, coupled gimbal", 2)
+    def median(x: dict[int, float]) -> float:
+        return float(np.median(list(x.values())))
 
-    def row(target: str, measured: str, ratio: float, goal: float) -> str:
-        return f"| {target} | {measured} | {'met' if ratio >= goal else 'not met'} |"
+    def shown(ratio: float, percent: bool) -> str:
+        if percent:
+            return f"{100 * ratio:.0f} %"
+        return f"{ratio:.2f}x" if ratio < 10 else f"{ratio:.1f}x"
 
+    def row(target: str, ratio: float, measured: str, goal: float, percent: bool) -> str:
+        verdict = "met" if ratio >= goal else "not met"
+        return f"| {target} | {shown(ratio, percent)} ({measured}) | {verdict} |"
+
+    def versus(
+        target: str,
+        a: dict[int, float],
+        b: dict[int, float],
+        goal: float,
+        percent: bool = False,
+        note: str = "",
+    ) -> str:
+        """The row for a/b: the median over the rounds of the ratio within each."""
+        ratios = [a[k] / b[k] for k in sorted(a.keys() & b.keys())]
+        spread = f"{shown(min(ratios), percent)} to {shown(max(ratios), percent)}"
+        measured = f"{_si(median(a))} vs {_si(median(b))} steps/s; rounds {spread}{note}"
+        return row(target, float(np.median(ratios)), measured, goal, percent)
+
+    with open(kernel_path, newline="") as f:
+        kernel = next(
+            float(r["steps_per_s"])
+            for r in csv.DictReader(f)
+            if r["implementation"].startswith("Rust kernel: EnvBatch::step")
+            and (r["threads"], r["num_envs"]) == ("2", "4096")
+        )
+    v1, v2 = rates(VECTOR, 1), rates(VECTOR, 2)
+    pool1 = float(np.median([v2[k] / p for k, p in rates(ENVPOOL, 1).items() if k in v2]))
     lines = [
-        "| target (4096 instances, 2 threads, `gym.make_vec`) | measured | |",
+        f"| target (4096 instances, 2 threads, `gym.make_vec`; {len(v2)} side-by-side "
+        "rounds) | measured | |",
         "|---|---|---|",
-        row(
-            ">= 1.0x Gymnasium's numpy CartPole vector env",
-            f"{_si(v2)} vs {_si(cartpole)} steps/s = {v2 / cartpole:.2f}x",
-            v2 / cartpole,
-            1.0,
+        versus(
+            ">= 1.0x Gymnasium's numpy CartPole vector env", v2, rates(CARTPOLE_VECTOR, None), 1.0
         ),
-        row(
+        versus(
             ">= 30x EnvPool CartPole-v1 (sync, 2 threads)",
-            f"{_si(v2)} vs {_si(pool2)} = {v2 / pool2:.1f}x (vs EnvPool on 1 thread: "
-            f"{v2 / pool1:.1f}x)",
-            v2 / pool2,
+            v2,
+            rates(ENVPOOL, 2),
             30.0,
+            note=f"; vs EnvPool on 1 thread: {pool1:.1f}x",
         ),
-        row(
-            ">= 1.8x two-thread scaling",
-            f"{_si(v2)} / {_si(v1)} = {v2 / v1:.2f}x",
-            v2 / v1,
-            1.8,
-        ),
+        versus(">= 1.8x two-thread scaling", v2, v1, 1.8),
         row(
             "Python API >= 85 % of the Rust kernel (`EnvBatch::step`, criterion)",
-            f"{_si(v2)} vs {_si(kernel)} = {100 * v2 / kernel:.0f} %",
-            v2 / kernel,
+            median(v2) / kernel,
+            f"{_si(median(v2))} vs {_si(kernel)} steps/s",
             0.85,
+            percent=True,
         ),
-        row(
+        versus(
             "single env (`gym.make`) >= 1.0x CartPole-v1 (`gym.make`)",
-            f"{_si(single)} vs {_si(single_cartpole)} = {single / single_cartpole:.2f}x",
-            single / single_cartpole,
+            rates(SINGLE, None, 1),
+            rates(CARTPOLE_SINGLE, None, 1),
             1.0,
         ),
-        row(
+        versus(
             "coupled gimbal (`coupled-step-dr`) >= 50 % of the decoupled rate",
-            f"{_si(coupled)} vs {_si(v2)} = {100 * coupled / v2:.0f} %",
-            coupled / v2,
+            rates(COUPLED, 2),
+            v2,
             0.5,
+            percent=True,
         ),
-        "| no allocation per step | `crates/gimbal-core/tests/no_alloc.rs`: 0 in 200 steps, "
-        "1-3 threads (asserted by `make test`) | met |",
     ]
+    lines.append(
+        "| no allocation per step | `crates/gimbal-core/tests/no_alloc.rs`: 0 in 200 steps, "
+        "1-3 threads (asserted by `make test`) | met |"
+    )
     return "\n".join(lines)
 
 

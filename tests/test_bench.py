@@ -41,6 +41,21 @@ def test_bench_quick_writes_every_selected_row(tmp_path):
     table = (out / "results.md").read_text()
     assert "Machine:" in table and "| gimbal_gym vector env (make_vec) | 2 |" in table
     assert (out / "throughput.png").stat().st_size > 10_000
+    # The targets' configurations among the selected rows, once per round, in turn.
+    with open(out / "side_by_side.csv") as f:
+        paired = list(csv.DictReader(f))
+    configs = [
+        ("gimbal_gym vector env (make_vec)", "1", "4096"),
+        ("gimbal_gym vector env (make_vec)", "2", "4096"),
+        ("Gymnasium CartPole vector env (numpy)", "", "4096"),
+        ("gimbal_gym single env (gym.make)", "", "1"),
+        ("Gymnasium CartPole-v1 (gym.make)", "", "1"),
+    ]
+    assert [(r["implementation"], r["threads"], r["num_envs"], r["round"]) for r in paired] == [
+        (*c, str(k)) for k in (1, 2) for c in configs
+    ]
+    assert all(0 < float(r["steps_per_s"]) < float("inf") for r in paired)
+    assert "Side by side" in table and "| Gymnasium CartPole-v1 (gym.make) | - | 1 |" in table
 
 
 def test_numpy_baseline_is_the_same_plant():

@@ -3,8 +3,11 @@
 One step = one instance, both axes, one 1 ms control period (for CartPole: one instance,
 one 20 ms step). Every configuration steps pre-generated random actions (64 batches,
 cycled) for a fixed wall time per repeat, after a warm-up; the figure is the median of the
-repeats. All rows are measured in the same run, one after another, so they share the
-machine's state; the table says which machine it was.
+repeats. All rows are measured in the same run, one after another; the table says which
+machine it was. On a shared host the machine's speed drifts between rows measured minutes
+apart, so the configurations that the throughput targets compare (:data:`SIDE_BY_SIDE`) are
+measured once more, all alive at once, in turn for several rounds: the ratios of one round
+share one moment of the machine.
 
 Rows (the peers of docs/design.md section 6):
 
@@ -44,6 +47,23 @@ THREADS = (1, 2)
 ACTION_BATCHES = 64
 SCENARIO = "paper-step"
 COUPLED_SCENARIO = "coupled-step-dr"
+VECTOR = "gimbal_gym vector env (make_vec)"
+COUPLED = f"gimbal_gym vector env, coupled gimbal ({COUPLED_SCENARIO})"
+SINGLE = "gimbal_gym single env (gym.make)"
+CARTPOLE_VECTOR = "Gymnasium CartPole vector env (numpy)"
+CARTPOLE_SINGLE = "Gymnasium CartPole-v1 (gym.make)"
+ENVPOOL = "EnvPool CartPole-v1 (sync)"
+#: The configurations (row name, threads, num_envs) that the throughput targets compare.
+SIDE_BY_SIDE = (
+    (VECTOR, 1, 4096),
+    (VECTOR, 2, 4096),
+    (COUPLED, 2, 4096),
+    (CARTPOLE_VECTOR, None, 4096),
+    (ENVPOOL, 1, 4096),
+    (ENVPOOL, 2, 4096),
+    (SINGLE, None, 1),
+    (CARTPOLE_SINGLE, None, 1),
+)
 
 
 @dataclass(frozen=True)
@@ -194,31 +214,24 @@ def rows() -> list[Row]:
     """Every configuration, in table order."""
     out = []
     for t in THREADS:
-        out.append(Row("gimbal_gym vector env (make_vec)", t, NUM_ENVS, _gimbal_vector(t)))
+        out.append(Row(VECTOR, t, NUM_ENVS, _gimbal_vector(t)))
     for t in THREADS:
-        out.append(
-            Row(
-                f"gimbal_gym vector env, coupled gimbal ({COUPLED_SCENARIO})",
-                t,
-                NUM_ENVS,
-                _gimbal_vector(t, scenario=COUPLED_SCENARIO),
-            )
-        )
+        out.append(Row(COUPLED, t, NUM_ENVS, _gimbal_vector(t, scenario=COUPLED_SCENARIO)))
     for t in THREADS:
         out.append(
             Row("gimbal_gym vector env + PPC in Rust", t, NUM_ENVS, _gimbal_vector(t, "ppc"))
         )
-    out.append(Row("gimbal_gym single env (gym.make)", None, (1,), _gimbal_single))
+    out.append(Row(SINGLE, None, (1,), _gimbal_single))
     for t in THREADS:
         out.append(
             Row("gimbal_gym SB3 GimbalSB3VecEnv", t, NUM_ENVS, _sb3(t), ("stable_baselines3",))
         )
     out.append(Row("numpy RK4 1 ms", None, NUM_ENVS, _numpy_rk4))
-    out.append(Row("Gymnasium CartPole vector env (numpy)", None, NUM_ENVS, _cartpole_vector))
+    out.append(Row(CARTPOLE_VECTOR, None, NUM_ENVS, _cartpole_vector))
     out.append(Row("Gymnasium SyncVectorEnv CartPole", None, NUM_ENVS, _cartpole_sync))
-    out.append(Row("Gymnasium CartPole-v1 (gym.make)", None, (1,), _cartpole_single))
+    out.append(Row(CARTPOLE_SINGLE, None, (1,), _cartpole_single))
     for t in THREADS:
-        out.append(Row("EnvPool CartPole-v1 (sync)", t, NUM_ENVS, _envpool(t), ("envpool",)))
+        out.append(Row(ENVPOOL, t, NUM_ENVS, _envpool(t), ("envpool",)))
     return out
 
 
@@ -242,6 +255,59 @@ def measure(step: Callable[[int], object], seconds: float, repeats: int) -> list
                 break
         rates.append(calls / elapsed)
     return rates
+
+
+def side_by_side(
+    rows: list[Row],
+    rounds: int,
+    seconds: float,
+    progress: Callable[[str], None],
+) -> list[dict[str, Any]]:
+    """The :data:`SIDE_BY_SIDE` configurations among ``rows``, all made first, then each
+    measured for one window of ``seconds`` in turn, ``rounds`` times over: one result per
+    configuration and round."""
+    configs = []
+    for name, threads, n in SIDE_BY_SIDE:
+        for row in rows:
+            if (row.name, row.threads) == (name, threads) and n in row.num_envs:
+                configs.append((name, threads, n, row.make(n)))
+    out = []
+    for k in range(rounds if configs else 0):
+        progress(f"side by side, round {k + 1} of {rounds}")
+        for name, threads, n, step in configs:
+            [rate] = measure(step, seconds, 1)
+            out.append(
+                {
+                    "implementation": name,
+                    "threads": "" if threads is None else threads,
+                    "num_envs": n,
+                    "round": k + 1,
+                    "steps_per_s": rate * n,
+                }
+            )
+    return out
+
+
+def side_by_side_markdown(results: list[dict[str, Any]]) -> str:
+    """Each side-by-side configuration's median, min and max over the rounds."""
+    rounds = max(int(r["round"]) for r in results)
+    lines = [
+        f"Side by side: the targets' configurations, all alive at once, measured in turn "
+        f"for {rounds} rounds (steps/s over the rounds).",
+        "",
+        "| implementation | threads | num_envs | median | min | max |",
+        "|---|---|---|---|---|---|",
+    ]
+    keys = dict.fromkeys((r["implementation"], r["threads"], r["num_envs"]) for r in results)
+    for name, threads, n in keys:
+        rates = [
+            float(r["steps_per_s"])
+            for r in results
+            if (r["implementation"], r["threads"], r["num_envs"]) == (name, threads, n)
+        ]
+        cells = [_si(statistics.median(rates)), _si(min(rates)), _si(max(rates))]
+        lines.append(f"| {name} | {threads or '-'} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def checkout() -> Path | None:
@@ -323,9 +389,17 @@ def selected(only: Iterable[str] | None = None) -> list[Row]:
     return [r for r in rows() if keep is None or any(s in r.name for s in keep)]
 
 
-def count(kernel: bool, only: Iterable[str] | None = None) -> int:
+def count(kernel: bool, only: Iterable[str] | None = None, quick: bool = False) -> int:
     """How many times :func:`run` calls ``progress``."""
-    return sum(len(r.num_envs) for r in selected(only)) + int(kernel)
+    rows = selected(only)
+    wanted = {(name, threads) for name, threads, _ in SIDE_BY_SIDE}
+    rounds = _rounds(quick) if any((r.name, r.threads) in wanted for r in rows) else 0
+    return sum(len(r.num_envs) for r in rows) + rounds + int(kernel)
+
+
+def _rounds(quick: bool) -> int:
+    """Rounds of the side-by-side measurement."""
+    return 2 if quick else 7
 
 
 def run(
@@ -335,7 +409,8 @@ def run(
     only: Iterable[str] | None = None,
     progress: Callable[[str], None] = print,
 ) -> Path:
-    """Measures every row into ``out`` (results.csv, results.md, throughput.png).
+    """Measures every row into ``out`` (results.csv, results.md, throughput.png), and the
+    side-by-side rounds (side_by_side.csv, also in results.md).
 
     ``only``: substrings of row names to keep (all rows if None); ``progress`` is called
     with a label before each configuration.
@@ -345,7 +420,8 @@ def run(
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     seconds, repeats = (0.02, 2) if quick else (0.3, 5)
     results = []
-    for row in selected(only):
+    rows = selected(only)
+    for row in rows:
         for n in row.num_envs:
             label = f"{row.name}" + (f", {row.threads} threads" if row.threads else "")
             progress(f"{label}, num_envs {n}")
@@ -353,6 +429,7 @@ def run(
             rates = [r * n for r in measure(step, seconds, repeats)]
             results.append(_result(row.name, row.threads, n, rates))
             del step
+    paired = side_by_side(rows, _rounds(quick), seconds, progress)
     if kernel:
         results += kernel_rows(quick, progress, out / "criterion.log")
     with open(out / "results.csv", "w", newline="") as f:
@@ -364,7 +441,14 @@ def run(
     if load is not None:
         end = os.getloadavg()[0]
         busy += f". Load average (1 min) {load:.1f} at the start, {end:.1f} at the end"
-    (out / "results.md").write_text(markdown(results, busy, quick))
+    table = markdown(results, busy, quick)
+    if paired:
+        with open(out / "side_by_side.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(paired[0]))
+            writer.writeheader()
+            writer.writerows(paired)
+        table += "\n" + side_by_side_markdown(paired)
+    (out / "results.md").write_text(table)
     plot(results, out / "throughput.png", header)
     return out / "results.md"
 

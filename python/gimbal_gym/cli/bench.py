@@ -57,7 +57,7 @@ def bench(args: argparse.Namespace) -> int:
     else:
         from tqdm import tqdm
 
-        with tqdm(total=throughput.count(kernel, args.only), unit="config") as bar:
+        with tqdm(total=throughput.count(kernel, args.only, args.quick), unit="config") as bar:
 
             def progress(label: str) -> None:
                 if bar.n or bar.desc:
