@@ -4,9 +4,11 @@
 //! Waking a parked helper is slow (on the 2-core VM of benchmarks/NOTES.md it cost most of
 //! a step's second thread), while a helper that spins holds a core that the caller's side
 //! may need between steps. So by default a helper spins through a gap only when the last
-//! gap was short and, as far as the process's CPU clocks tell, nothing but the calling
-//! thread ran in it: a stepping loop with numpy actions. A policy that runs threads of its
-//! own between steps (PyTorch's intra-op threads), or a long gap, makes the helpers park.
+//! gap was short, nothing but the calling thread ran in it, and the calling thread had its
+//! core through the job before it, as far as the CPU clocks tell: a stepping loop with
+//! numpy actions on cores it does not share. A policy that runs threads of its own between
+//! steps (PyTorch's intra-op threads), other processes competing for the cores, or a long
+//! gap make the helpers park.
 
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
@@ -59,18 +61,40 @@ fn parse_wait(value: Option<&str>) -> Result<Wait, String> {
         .ok_or_else(|| format!("must be an integer from 0 to {MAX_SPIN_POLLS} (polls), got {v:?}"))
 }
 
-/// How long an idle helper spins for the next job, given the last gap between jobs and
-/// the CPU time that threads outside the gang spent in it (`None`: unknown).
-fn spin_budget(gap: Duration, others: Option<Duration>) -> Duration {
+/// Under [`Wait::Adaptive`], the least share of a job's wall time that the calling thread
+/// must have run on a CPU for the helpers to spin through the next gap: below it, other
+/// processes (or a host that takes the VM's cores) compete for the cores, and a spinning
+/// helper would take time they need.
+const CALLER_SHARE: f64 = 0.9;
+
+/// What the caller saw of the last job and the gap after it (`None`: a clock could not be
+/// read).
+#[derive(Clone, Copy, Debug)]
+struct Seen {
+    /// The gap between the last job's end and this job's start.
+    gap: Duration,
+    /// The CPU time that threads outside the gang spent in the gap.
+    others: Option<Duration>,
+    /// The last job's wall time and the calling thread's CPU time in it.
+    job: Option<(Duration, Duration)>,
+}
+
+/// How long an idle helper spins for the next job: through the gap (twice its last
+/// length) when the last gap was short and nothing else ran in it, and the caller had its
+/// core through the last job; else [`SHORT_SPIN`].
+fn spin_budget(seen: Seen) -> Duration {
+    let Seen { gap, others, job } = seen;
     let quiet = others.is_some_and(|o| o.as_secs_f64() <= OTHERS_SHARE * gap.as_secs_f64());
-    if quiet && gap <= SPIN_THROUGH {
+    let own_core =
+        job.is_some_and(|(wall, cpu)| cpu.as_secs_f64() >= CALLER_SHARE * wall.as_secs_f64());
+    if quiet && own_core && gap <= SPIN_THROUGH {
         (2 * gap).max(SHORT_SPIN)
     } else {
         SHORT_SPIN
     }
 }
 
-/// Clock readings at the end of a job.
+/// Clock readings at a job's start or end.
 #[derive(Clone, Copy)]
 struct Reading {
     wall: Instant,
@@ -78,12 +102,19 @@ struct Reading {
     cpu: Option<[Duration; 3]>,
 }
 
-/// What the caller measures of the gaps between its jobs, under [`Wait::Adaptive`].
+/// The readings of the last job.
+#[derive(Clone, Copy, Default)]
+struct Marks {
+    start: Option<Reading>,
+    end: Option<Reading>,
+}
+
+/// What the caller measures of its jobs and the gaps between them, under
+/// [`Wait::Adaptive`].
 pub(super) struct GapMeter {
     /// The helpers' CPU clocks (`None`: not all of them can be read).
     helpers: Option<Vec<cpu::Clock>>,
-    /// The readings at the last job's end (`None` before the first job).
-    last: Mutex<Option<Reading>>,
+    marks: Mutex<Marks>,
 }
 
 impl GapMeter {
@@ -91,7 +122,7 @@ impl GapMeter {
     pub(super) fn new(helpers: Option<Vec<cpu::Clock>>) -> Self {
         Self {
             helpers,
-            last: Mutex::new(None),
+            marks: Mutex::new(Marks::default()),
         }
     }
 
@@ -113,29 +144,46 @@ impl GapMeter {
         }
     }
 
-    /// At a job's start: how long an idle helper should spin after it, from the gap since
-    /// the last job's end.
+    /// At a job's start: how long an idle helper should spin after it, from the last job
+    /// and the gap since its end.
     pub(super) fn job_starts(&self) -> Duration {
-        let Some(last) = *self.last.lock().unwrap_or_else(|e| e.into_inner()) else {
+        let now = self.read();
+        let mut marks = self.marks.lock().unwrap_or_else(|e| e.into_inner());
+        let last = std::mem::replace(
+            &mut *marks,
+            Marks {
+                start: Some(now),
+                end: None,
+            },
+        );
+        let (Some(start), Some(end)) = (last.start, last.end) else {
             return SHORT_SPIN;
         };
-        let now = self.read();
-        let gap = now.wall - last.wall;
-        // Other threads' CPU: the process's, less the caller's and the helpers'.
-        let others = match (last.cpu, now.cpu) {
+        // Other threads' CPU in the gap: the process's, less the caller's and the helpers'.
+        let others = match (end.cpu, now.cpu) {
             (Some([p0, c0, h0]), Some([p1, c1, h1])) => {
                 let own = c1.saturating_sub(c0) + h1.saturating_sub(h0);
                 Some(p1.saturating_sub(p0).saturating_sub(own))
             }
             _ => None,
         };
-        spin_budget(gap, others)
+        let job = match (start.cpu, end.cpu) {
+            (Some([_, c0, _]), Some([_, c1, _])) => {
+                Some((end.wall - start.wall, c1.saturating_sub(c0)))
+            }
+            _ => None,
+        };
+        spin_budget(Seen {
+            gap: now.wall - end.wall,
+            others,
+            job,
+        })
     }
 
     /// At a job's end.
     pub(super) fn job_ends(&self) {
         let now = self.read();
-        *self.last.lock().unwrap_or_else(|e| e.into_inner()) = Some(now);
+        self.marks.lock().unwrap_or_else(|e| e.into_inner()).end = Some(now);
     }
 }
 
@@ -212,16 +260,21 @@ mod tests {
     #[test]
     fn helpers_spin_through_short_quiet_gaps_only() {
         let us = Duration::from_micros;
+        let job = Some((us(700), us(690)));
+        let budget = |gap, others, job| spin_budget(Seen { gap, others, job });
         let quiet = Some(Duration::ZERO);
-        assert_eq!(spin_budget(us(0), quiet), SHORT_SPIN);
-        assert_eq!(spin_budget(us(200), quiet), us(400));
-        assert_eq!(spin_budget(us(200), Some(us(50))), us(400));
-        assert_eq!(spin_budget(SPIN_THROUGH, quiet), 2 * SPIN_THROUGH);
-        // Long gaps, gaps where other threads ran, and gaps nobody could measure.
-        assert_eq!(spin_budget(SPIN_THROUGH + us(1), quiet), SHORT_SPIN);
-        assert_eq!(spin_budget(Duration::from_secs(3600), quiet), SHORT_SPIN);
-        assert_eq!(spin_budget(us(200), Some(us(51))), SHORT_SPIN);
-        assert_eq!(spin_budget(us(200), None), SHORT_SPIN);
+        assert_eq!(budget(us(0), quiet, job), SHORT_SPIN);
+        assert_eq!(budget(us(200), quiet, job), us(400));
+        assert_eq!(budget(us(200), Some(us(50)), job), us(400));
+        assert_eq!(budget(SPIN_THROUGH, quiet, job), 2 * SPIN_THROUGH);
+        // Long gaps, gaps where other threads ran, jobs where the caller lost its core,
+        // and whatever nobody could measure.
+        assert_eq!(budget(SPIN_THROUGH + us(1), quiet, job), SHORT_SPIN);
+        assert_eq!(budget(Duration::from_secs(3600), quiet, job), SHORT_SPIN);
+        assert_eq!(budget(us(200), Some(us(51)), job), SHORT_SPIN);
+        assert_eq!(budget(us(200), quiet, Some((us(700), us(600)))), SHORT_SPIN);
+        assert_eq!(budget(us(200), None, job), SHORT_SPIN);
+        assert_eq!(budget(us(200), quiet, None), SHORT_SPIN);
     }
 
     #[cfg(target_os = "linux")]
