@@ -112,6 +112,10 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
         verdict = "met" if ratio >= goal else "not met"
         return f"| {target} | {shown(ratio, percent)} ({measured}) | {verdict} |"
 
+    def per_round(a: dict[int, float], b: dict[int, float]) -> list[float]:
+        """a/b within each round that both have."""
+        return [a[k] / b[k] for k in sorted(a.keys() & b.keys())]
+
     def versus(
         target: str,
         a: dict[int, float],
@@ -121,7 +125,7 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
         note: str = "",
     ) -> str:
         """The row for a/b: the median over the rounds of the ratio within each."""
-        ratios = [a[k] / b[k] for k in sorted(a.keys() & b.keys())]
+        ratios = per_round(a, b)
         spread = f"{shown(min(ratios), percent)} to {shown(max(ratios), percent)}"
         measured = f"{_si(median(a))} vs {_si(median(b))} steps/s; rounds {spread}{note}"
         return row(target, float(np.median(ratios)), measured, goal, percent)
@@ -134,7 +138,7 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
             and (r["threads"], r["num_envs"]) == ("2", "4096")
         )
     v1, v2 = rates(VECTOR, 1), rates(VECTOR, 2)
-    pool1 = float(np.median([v2[k] / p for k, p in rates(ENVPOOL, 1).items() if k in v2]))
+    pool1 = float(np.median(per_round(v2, rates(ENVPOOL, 1))))
     lines = [
         f"| target (4096 instances, 2 threads, `gym.make_vec`; {len(v2)} side-by-side "
         "rounds) | measured | |",

@@ -266,11 +266,7 @@ def side_by_side(
     """The :data:`SIDE_BY_SIDE` configurations among ``rows``, all made first, then each
     measured for one window of ``seconds`` in turn, ``rounds`` times over: one result per
     configuration and round."""
-    configs = []
-    for name, threads, n in SIDE_BY_SIDE:
-        for row in rows:
-            if (row.name, row.threads) == (name, threads) and n in row.num_envs:
-                configs.append((name, threads, n, row.make(n)))
+    configs = [(row.name, row.threads, n, row.make(n)) for row, n in _paired(rows)]
     out = []
     for k in range(rounds if configs else 0):
         progress(f"side by side, round {k + 1} of {rounds}")
@@ -286,6 +282,16 @@ def side_by_side(
                 }
             )
     return out
+
+
+def _paired(rows: list[Row]) -> list[tuple[Row, int]]:
+    """The :data:`SIDE_BY_SIDE` configurations among ``rows``: each row with its size."""
+    return [
+        (row, n)
+        for name, threads, n in SIDE_BY_SIDE
+        for row in rows
+        if (row.name, row.threads) == (name, threads) and n in row.num_envs
+    ]
 
 
 def side_by_side_markdown(results: list[dict[str, Any]]) -> str:
@@ -392,8 +398,7 @@ def selected(only: Iterable[str] | None = None) -> list[Row]:
 def count(kernel: bool, only: Iterable[str] | None = None, quick: bool = False) -> int:
     """How many times :func:`run` calls ``progress``."""
     rows = selected(only)
-    wanted = {(name, threads) for name, threads, _ in SIDE_BY_SIDE}
-    rounds = _rounds(quick) if any((r.name, r.threads) in wanted for r in rows) else 0
+    rounds = _rounds(quick) if _paired(rows) else 0
     return sum(len(r.num_envs) for r in rows) + rounds + int(kernel)
 
 
