@@ -610,6 +610,12 @@ def test_copy_semantics():
     assert bits(venv.batch.obs) != bits(obs1)
     assert not np.shares_memory(obs1, venv.batch.obs)
     assert bits(snapshot) != bits(venv.batch.obs)
+    # Every info array is the caller's own: writing one changes no other, now or later.
+    _, _, _, _, infos = venv.step(np.full((3, 2), 0.5))
+    _, _, _, _, later = venv.step(np.full((3, 2), 0.5))
+    arrays = [a for info in (infos, later) for a in info.values()]
+    assert all(a.flags.writeable for a in arrays)
+    assert not any(np.shares_memory(a, b) for i, a in enumerate(arrays) for b in arrays[:i])
     live = GimbalVectorEnv(3, "paper-step", copy=False, **FAST)
     obs, _ = live.reset(seed=0)
     out = live.step(np.full((3, 2), 0.5))
@@ -656,6 +662,7 @@ def test_step_copy_returns_new_arrays_of_every_output(num_envs, threads, autores
             live = getattr(batch, name)
             assert bits(a) == bits(live), name
             assert a.flags.writeable and a.flags.owndata and not np.shares_memory(a, live)
+        assert batch.num_ended == np.count_nonzero(batch.ended)
         kept.append((out, {name: a.copy() for name, a in out.items()}))
     for out, snapshot in kept:  # no later step wrote into an earlier step's arrays
         for name, a in out.items():

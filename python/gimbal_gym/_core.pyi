@@ -282,6 +282,10 @@ class EnvBatch:
         """(num_envs,) ended in the last step."""
 
     @property
+    def num_ended(self) -> int:
+        """How many instances ended in the last step (the True entries of ``ended``)."""
+
+    @property
     def numerical_fault(self) -> NDArray[np.bool_]:
         """(num_envs,) state left physical bounds in the last step."""
 

@@ -18,7 +18,7 @@ semantics.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -549,8 +549,11 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         # Instances that the last step ended and no reset restarted since: NEXT_STEP
         # resets them on the next step, DISABLED refuses to step until they are reset.
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        # Copied for every info mask that is True everywhere (faster than np.ones).
-        self._everyone = np.ones(self.num_envs, dtype=bool)
+        # Whether any entry of _autoreset is True (kept, since a scan costs more).
+        self._restarting = False
+        # Copied once per step for the info masks that are True everywhere: one row per
+        # mask, every step key's and every multiplier's (faster than a copy each).
+        self._everyone = np.ones((len(STEP_INFO_KEYS) + len(SCALE_NAMES), self.num_envs), bool)
         # SAME_STEP: the multipliers of each instance's running episode (the batch already
         # holds the next episode's when an episode ends).
         self._episode_scales = [s.copy() for s in self._scales]
@@ -616,6 +619,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             self._scope.clear(None if mask is None else mask[: len(self._scope.count)])
         if mask is None:
             self._autoreset[:] = False
+            self._restarting = False
             for cached, s in zip(self._episode_scales, self._scales, strict=True):
                 cached[:] = s
             infos = {}
@@ -624,6 +628,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 infos[f"_{name}"] = np.ones(n, dtype=bool)
         else:
             self._autoreset[mask] = False
+            self._restarting = bool(self._autoreset.any())
             for cached, s in zip(self._episode_scales, self._scales, strict=True):
                 cached[mask] = s[mask]
             infos = {}
@@ -668,7 +673,7 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         batch = self._live()
         if not self._started:
             raise ResetNeededError("step() needs reset() first")
-        restarting = bool(self._autoreset.any())
+        restarting = self._restarting
         if self.autoreset_mode == AutoresetMode.DISABLED and restarting:
             raise ResetNeededError(
                 "autoreset_mode=DISABLED: instances "
@@ -683,16 +688,18 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             if self.render_mode == "human":
                 self.render()
         infos: dict[str, Any] = {}
+        everyone = iter(self._everyone.copy())
+        any_ended = batch.num_ended > 0
         # The instances that report no step keys (None: none of them).
         without_step_info: NDArray[np.bool_] | None = None
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            if self._ended.any():
+            if any_ended:
                 ended = self._ended.copy()
                 without_step_info = ended
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = self._final_obs[i].copy()
-                final_info = _step_info(out, ended, self._everyone)
+                final_info = _step_info(out, ended, everyone)
                 for name, cached, s in zip(
                     SCALE_NAMES, self._episode_scales, self._scales, strict=True
                 ):
@@ -708,14 +715,16 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             # DISABLED: every instance stepped (none was ended).
             if restarting:
                 without_step_info = self._autoreset.copy()
-            np.copyto(self._autoreset, self._ended)
+            if restarting or any_ended:  # (else both are False everywhere)
+                np.copyto(self._autoreset, self._ended)
+            self._restarting = any_ended
         if without_step_info is None:
-            infos.update(_step_info(out, None, self._everyone))
+            infos.update(_step_info(out, None, everyone))
         elif not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
-            infos.update(_step_info(out, ~without_step_info, self._everyone))
+            infos.update(_step_info(out, ~without_step_info, everyone))
         for name in SCALE_NAMES:
             infos[name] = out[name]
-            infos[f"_{name}"] = self._everyone.copy()
+            infos[f"_{name}"] = next(everyone)
         if self.copy:
             return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
         return self._obs, self._reward, self._terminated, self._truncated, infos
@@ -748,11 +757,11 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
 def _step_info(
     out: dict[str, NDArray[Any]],
     where: NDArray[np.bool_] | None,
-    everyone: NDArray[np.bool_],
+    everyone: Iterator[NDArray[np.bool_]],
 ) -> dict[str, Any]:
     """The step keys from ``out`` (a step's new arrays, see ``EnvBatch.step_copy``), with
     values where ``where`` is True and zeros elsewhere; ``where`` None: every instance
-    (``everyone``, all True, is copied for the masks)."""
+    (the masks are then taken from ``everyone``, new all-True arrays)."""
     info: dict[str, Any] = {}
     if where is not None and where.all():
         where = None
@@ -762,7 +771,7 @@ def _step_info(
             mask = where if value.ndim == 1 else where[:, None]
             value = np.where(mask, value, value.dtype.type(0))
         info[key] = value
-        info[f"_{key}"] = (everyone if where is None else where).copy()
+        info[f"_{key}"] = next(everyone) if where is None else where.copy()
     return info
 
 

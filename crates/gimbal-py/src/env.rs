@@ -435,6 +435,12 @@ impl EnvBatch {
         view(slf, per_env, CoreEnvBatch::ended)
     }
 
+    /// How many instances' episodes ended in the last step: the True entries of `ended`.
+    #[getter]
+    fn num_ended(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "EnvBatch.num_ended")?.env.num_ended())
+    }
+
     /// The state left physical bounds or became non-finite in the last step, (num_envs,).
     #[getter]
     fn numerical_fault<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {

@@ -509,6 +509,10 @@ impl EnvBatch {
     pub fn ended(&self) -> &[bool] {
         &self.ended
     }
+    /// How many instances' episodes ended this step (the true entries of [`Self::ended`]).
+    pub fn num_ended(&self) -> usize {
+        self.ended.iter().filter(|&&e| e).count()
+    }
     /// The state left physical bounds or turned non-finite this step.
     pub fn numerical_fault(&self) -> &[bool] {
         &self.numerical_fault

@@ -172,6 +172,15 @@ fn axis_fields(
     f
 }
 
+/// The per-instance outputs of [`Finish::ends`].
+struct Ends {
+    cost: f64,
+    fault: bool,
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+}
+
 impl Finish<'_> {
     /// Fault check, errors, cost, reward, end flags and observation of every instance of
     /// `out` that stepped (the others are restarted afterwards, one by one); `act` is the
@@ -210,28 +219,41 @@ impl Finish<'_> {
         let s = self.scenario;
         let passthrough = self.gyro.is_passthrough();
         let noisy = s.gyro_noise > 0.0;
-        for (j, e) in envs.clone().enumerate() {
-            if !act.active[e] {
-                continue;
+        let all_active = act.active[envs.clone()].iter().all(|&a| a);
+        let times = &view.time[envs.clone()];
+        let ideal = passthrough && !noisy;
+        if ideal && all_active && times.iter().all(|&t| t == times[0]) {
+            // Lock-step instances with an ideal gyro: every lane has the same reference
+            // and envelope.
+            if times[0] != point.t {
+                *point = TaskPoint::at(self.reference, self.envelope, times[0]);
             }
-            let t = view.time[e];
-            if t != point.t {
-                *point = TaskPoint::at(self.reference, self.envelope, t);
-            }
-            for axis in 0..AXES {
-                let (l, local) = (AXES * j + axis, AXES * e + axis);
-                tile.x_d[l] = point.x_d;
-                tile.bound[l] = point.bound;
-                if !noisy && passthrough {
+            tile.x_d[..AXES * times.len()].fill(point.x_d);
+            tile.bound[..AXES * times.len()].fill(point.bound);
+        } else {
+            for (j, e) in envs.clone().enumerate() {
+                if !act.active[e] {
                     continue;
                 }
-                let noise = self.noise(view.env0 + e, view.steps[e], axis);
-                tile.noise[l] = noise;
-                if !passthrough {
-                    let offset = self.gyro_bias[AXES * view.env0 + local] + noise;
-                    let (filter, ring) = out.gyro.axis(local, self.gyro.slots());
-                    let (step, rate) = (view.steps[e], view.rate[local]);
-                    tile.measured[l] = self.gyro.measure(filter, ring, step, rate, offset);
+                let t = view.time[e];
+                if t != point.t {
+                    *point = TaskPoint::at(self.reference, self.envelope, t);
+                }
+                for axis in 0..AXES {
+                    let (l, local) = (AXES * j + axis, AXES * e + axis);
+                    tile.x_d[l] = point.x_d;
+                    tile.bound[l] = point.bound;
+                    if ideal {
+                        continue;
+                    }
+                    let noise = self.noise(view.env0 + e, view.steps[e], axis);
+                    tile.noise[l] = noise;
+                    if !passthrough {
+                        let offset = self.gyro_bias[AXES * view.env0 + local] + noise;
+                        let (filter, ring) = out.gyro.axis(local, self.gyro.slots());
+                        let (step, rate) = (view.steps[e], view.rate[local]);
+                        tile.measured[l] = self.gyro.measure(filter, ring, step, rate, offset);
+                    }
                 }
             }
         }
@@ -270,44 +292,103 @@ impl Finish<'_> {
                 tile.fields[l] = axis_fields(x_d, bound, measured, torque[l], command[l]);
             }
         );
-        let d = out.obs.len() / out.reward.len();
-        for (j, e) in envs.enumerate() {
-            out.ended[e] = false;
-            if !act.active[e] {
+        if all_active {
+            self.combine::<true>(view, act, out, envs, tile);
+        } else {
+            self.combine::<false>(view, act, out, envs, tile);
+        }
+    }
+
+    /// The per-instance outputs of the tile's instances `envs` from its lanes: cost,
+    /// reward and end flags from the two axes, and the rows. `ALL`: every instance of
+    /// `envs` stepped, so no pass tests `act.active` and the per-axis outputs are copied
+    /// whole. The flags and the rows have a pass each: one pass writing all of them keeps
+    /// more slices live than there are registers.
+    #[inline(always)]
+    fn combine<const ALL: bool>(
+        &self,
+        view: &ChunkView<'_>,
+        act: &ActionChunk<'_>,
+        out: &mut StepOutputs<'_>,
+        envs: Range<usize>,
+        tile: &Tile,
+    ) {
+        let m = envs.len();
+        let axes = AXES * envs.start..AXES * envs.end;
+        let active = &act.active[envs.clone()];
+        let stepped = |j: usize| ALL || active[j];
+        let lanes = AXES * m;
+        let (nu, breach) = (&tile.nu[..lanes], &tile.breach[..lanes]);
+        let applied = &act.applied[axes.clone()];
+        if ALL {
+            out.normalized_error[axes.clone()].copy_from_slice(nu);
+            out.breach[axes.clone()].copy_from_slice(breach);
+        }
+        let steps = &view.steps[envs.clone()];
+        let cost = &mut out.cost[envs.clone()];
+        let numerical_fault = &mut out.numerical_fault[envs.clone()];
+        let reward = &mut out.reward[envs.clone()];
+        let terminated = &mut out.terminated[envs.clone()];
+        let truncated = &mut out.truncated[envs.clone()];
+        let ended = &mut out.ended[envs.clone()];
+        for j in 0..m {
+            ended[j] = false;
+            if !stepped(j) {
                 continue;
             }
-            let (lane, local) = (AXES * j, AXES * e);
-            let pair = |x: &[f64]| [x[lane], x[lane + 1]];
-            let nu = pair(&tile.nu);
-            let breaches = u8::from(tile.breach[lane]) + u8::from(tile.breach[lane + 1]);
-            let fault = tile.fault[lane] || tile.fault[lane + 1];
-            out.normalized_error[local..local + AXES].copy_from_slice(&nu);
-            out.breach[local..local + AXES].copy_from_slice(&tile.breach[lane..lane + AXES]);
-            out.numerical_fault[e] = fault;
-            out.cost[e] = f64::from(breaches);
-            out.reward[e] = if fault {
-                0.0
-            } else {
-                let a = [act.applied[local], act.applied[local + 1]];
-                let error = pair(&tile.error);
-                reward::reward(
-                    s.reward,
-                    nu,
-                    error,
-                    s.reference_amplitude,
-                    a,
-                    s.effort_penalty,
-                )
-            };
-            out.terminated[e] = s.terminate_on_breach && breaches > 0 && !fault;
-            out.truncated[e] = fault || view.steps[e] >= self.episode_steps;
-            out.ended[e] = out.terminated[e] || out.truncated[e];
-            let row = &mut out.obs[e * d..(e + 1) * d];
+            let lane = AXES * j;
+            if !ALL {
+                let local = axes.start + lane..axes.start + lane + AXES;
+                out.normalized_error[local.clone()].copy_from_slice(&nu[lane..lane + AXES]);
+                out.breach[local].copy_from_slice(&breach[lane..lane + AXES]);
+            }
+            let o = self.ends(tile, applied, lane, steps[j]);
+            (cost[j], numerical_fault[j], reward[j]) = (o.cost, o.fault, o.reward);
+            (terminated[j], truncated[j]) = (o.terminated, o.truncated);
+            ended[j] = o.terminated || o.truncated;
+        }
+        let d = out.obs.len() / out.reward.len();
+        let rows = out.obs[d * envs.start..d * envs.end].chunks_exact_mut(d);
+        for (j, row) in rows.enumerate().filter(|&(j, _)| stepped(j)) {
+            let (lane, e) = (AXES * j, envs.start + j);
             row[..AXES * observation::AXIS_FIELDS]
                 .copy_from_slice(tile.fields[lane..lane + AXES].as_flattened());
             row[observation::TIME] = view.time[e] as f32;
+            let local = AXES * e;
             let integral = &mut out.integral[local..local + AXES];
-            self.write_extras(view, e, row, pair(&tile.measured_error), integral, true);
+            let measured_error = [tile.measured_error[lane], tile.measured_error[lane + 1]];
+            self.write_extras(view, e, row, measured_error, integral, true);
+        }
+    }
+
+    /// The outputs of the instance whose axes are the tile's lanes `lane` and `lane + 1`,
+    /// with the clipped actions `applied` (the tile's, two per instance) and `steps`
+    /// control periods since its reset.
+    #[inline(always)]
+    fn ends(&self, tile: &Tile, applied: &[f64], lane: usize, steps: u64) -> Ends {
+        let s = self.scenario;
+        let pair = |x: &[f64]| [x[lane], x[lane + 1]];
+        let breaches = u8::from(tile.breach[lane]) + u8::from(tile.breach[lane + 1]);
+        let fault = tile.fault[lane] || tile.fault[lane + 1];
+        let reward = if fault {
+            0.0
+        } else {
+            let (nu, error, a) = (pair(&tile.nu), pair(&tile.error), pair(applied));
+            reward::reward(
+                s.reward,
+                nu,
+                error,
+                s.reference_amplitude,
+                a,
+                s.effort_penalty,
+            )
+        };
+        Ends {
+            cost: f64::from(breaches),
+            fault,
+            reward,
+            terminated: s.terminate_on_breach && breaches > 0 && !fault,
+            truncated: fault || steps >= self.episode_steps,
         }
     }
 
