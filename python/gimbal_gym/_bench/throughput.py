@@ -173,7 +173,9 @@ def _envpool(threads: int) -> Callable[[int], Callable[[int], object]]:
 
         import envpool
 
-        with warnings.catch_warnings():  # envpool's own float64 -> float32 Box bounds
+        # EnvPool's own float64 -> float32 Box bounds warn when its spaces are first built,
+        # at the first reset (they are cached after).
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             env = envpool.make(
                 "CartPole-v1",
@@ -183,7 +185,7 @@ def _envpool(threads: int) -> Callable[[int], Callable[[int], object]]:
                 num_threads=threads,
                 seed=0,
             )
-        env.reset()
+            env.reset()
         actions = _discrete_actions(n)
         return lambda k: env.step(actions[k % ACTION_BATCHES])
 
