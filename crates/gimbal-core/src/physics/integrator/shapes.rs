@@ -27,7 +27,7 @@ use crate::physics::plant::AxisCoefficients;
 /// Slip period from `(v, x2)` on branch `sign` (±1) under voltage `u`, whose whole-period
 /// RK4 step `step` (`[v, x2]` at the end, dv/dt at the start, as
 /// [`quiet_period`](super::quiet_period) gives it) ends on the far side of v = 0: the
-/// crossing is located with two trials of the scalar search; from there the axis either
+/// crossing is located with three trials of the scalar search; from there the axis either
 /// sticks to the period's end, or sticks and breaks away ([`stick_phase`]), or slips the
 /// other way at once, and then slips to the period's end ([`slip_tail`]).
 ///
@@ -74,7 +74,9 @@ pub fn crossing_period(
         u,
         t,
     };
-    // Two trials: what about 90 % of the scalar searches take.
+    // Three trials: with them the pass finishes ~99 % of its lanes under random actions,
+    // with two ~92 %; an axis handed back costs the scalar path several times a trial.
+    search.trial(&slip);
     search.trial(&slip);
     search.trial(&slip);
     let CrossingLockstep { found, landed, .. } = search;
