@@ -1210,7 +1210,8 @@ def test_two_threads_on_the_vector_envs_and_the_policies():
     check_refusals(hammer(lambda: pid(obs), attempts=60))
     pid(obs)  # still usable
 
-    env = mk_env()
+    # An episode longer than the two threads' 6000 attempts, so that none ends it.
+    env = mk_env(episode_seconds=60.0)
     env.reset(seed=0)
     # The single env is tiny: its guard, not the Rust borrow, must refuse the overlap.
     results = hammer(lambda: env.step(np.zeros(2)), attempts=3000)
