@@ -15,7 +15,14 @@ from gimbal_gym.cli.main import main
 
 def test_bench_quick_writes_every_selected_row(tmp_path):
     out = tmp_path / "bench"
-    only = ["make_vec", "single env", "numpy RK4", "CartPole vector", "CartPole-v1 (gym.make)"]
+    only = [
+        "make_vec",
+        "EnvBatch.step",
+        "single env",
+        "numpy RK4",
+        "CartPole vector",
+        "CartPole-v1 (gym.make)",
+    ]
     args = ["bench", "--quick", "--no-kernel", "--no-progress", "--out", str(out)]
     for name in only:
         args += ["--only", name]
@@ -25,16 +32,18 @@ def test_bench_quick_writes_every_selected_row(tmp_path):
     names = {r["implementation"] for r in rows}
     assert names == {
         "gimbal_gym vector env (make_vec)",
+        "gimbal_gym EnvBatch.step (the kernel: one binding call, no copies)",
         "gimbal_gym single env (gym.make)",
         "numpy RK4 1 ms",
         "Gymnasium CartPole vector env (numpy)",
         "Gymnasium CartPole-v1 (gym.make)",
     }
-    vector = [r for r in rows if r["implementation"].startswith("gimbal_gym vector")]
     # Every size at 1 and 2 threads, each a positive finite median within its repeats.
-    assert sorted((int(r["threads"]), int(r["num_envs"])) for r in vector) == sorted(
-        (t, n) for t in (1, 2) for n in (1, 16, 256, 4096, 16384)
-    )
+    for prefix in ("gimbal_gym vector", "gimbal_gym EnvBatch"):
+        threaded = [r for r in rows if r["implementation"].startswith(prefix)]
+        assert sorted((int(r["threads"]), int(r["num_envs"])) for r in threaded) == sorted(
+            (t, n) for t in (1, 2) for n in (1, 16, 256, 4096, 16384)
+        )
     for r in rows:
         rate, low, high = float(r["steps_per_s"]), float(r["min"]), float(r["max"])
         assert 0 < low <= rate <= high < float("inf")
@@ -47,6 +56,7 @@ def test_bench_quick_writes_every_selected_row(tmp_path):
     configs = [
         ("gimbal_gym vector env (make_vec)", "1", "4096"),
         ("gimbal_gym vector env (make_vec)", "2", "4096"),
+        ("gimbal_gym EnvBatch.step (the kernel: one binding call, no copies)", "2", "4096"),
         ("Gymnasium CartPole vector env (numpy)", "", "4096"),
         ("gimbal_gym single env (gym.make)", "", "1"),
         ("Gymnasium CartPole-v1 (gym.make)", "", "1"),

@@ -12,6 +12,7 @@ share one moment of the machine.
 Rows (the peers of docs/design.md section 6):
 
 * gimbal_gym vector env, ``gym.make_vec(..., vectorization_mode="vector_entry_point")``;
+* the same env's ``EnvBatch`` stepped directly (the kernel through one binding call);
 * the same with PPC computed in Rust on each step's observation;
 * the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalSB3VecEnv``;
 * :mod:`gimbal_gym._bench.numpy_gimbal`: the same dynamics in numpy with plain RK4 at 1 ms;
@@ -48,6 +49,7 @@ ACTION_BATCHES = 64
 SCENARIO = "paper-step"
 COUPLED_SCENARIO = "coupled-step-dr"
 VECTOR = "gimbal_gym vector env (make_vec)"
+KERNEL_CALL = "gimbal_gym EnvBatch.step (the kernel: one binding call, no copies)"
 COUPLED = f"gimbal_gym vector env, coupled gimbal ({COUPLED_SCENARIO})"
 SINGLE = "gimbal_gym single env (gym.make)"
 CARTPOLE_VECTOR = "Gymnasium CartPole vector env (numpy)"
@@ -57,6 +59,7 @@ ENVPOOL = "EnvPool CartPole-v1 (sync)"
 SIDE_BY_SIDE = (
     (VECTOR, 1, 4096),
     (VECTOR, 2, 4096),
+    (KERNEL_CALL, 2, 4096),
     (COUPLED, 2, 4096),
     (CARTPOLE_VECTOR, None, 4096),
     (ENVPOOL, 1, 4096),
@@ -79,23 +82,29 @@ class Row:
     """The optional modules the row imports."""
 
 
+def _make_vec(n: int, threads: int, scenario: str) -> tuple[Any, np.ndarray]:
+    """A reset ``make_vec`` env of ``scenario`` and its first observation."""
+    import gymnasium as gym
+
+    import gimbal_gym  # noqa: F401  (registers the environment)
+
+    env = gym.make_vec(
+        "gimbal_gym/Gimbal-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        scenario=scenario,
+        num_threads=threads,
+    )
+    return env, env.reset(seed=0)[0]
+
+
 def _gimbal_vector(
     threads: int, policy: str | None = None, scenario: str = SCENARIO
 ) -> Callable[[int], Callable[[int], object]]:
     def make(n: int) -> Callable[[int], object]:
-        import gymnasium as gym
-
-        import gimbal_gym  # noqa: F401  (registers the environment)
         from gimbal_gym.policies import PPC
 
-        env = gym.make_vec(
-            "gimbal_gym/Gimbal-v0",
-            num_envs=n,
-            vectorization_mode="vector_entry_point",
-            scenario=scenario,
-            num_threads=threads,
-        )
-        obs, _ = env.reset(seed=0)
+        env, obs = _make_vec(n, threads, scenario)
         if policy == "ppc":
             ppc = PPC(n)
             state = {"obs": obs}
@@ -106,6 +115,20 @@ def _gimbal_vector(
             return step
         actions = _actions(n, (2,), np.float32)
         return lambda k: env.step(actions[k % ACTION_BATCHES])
+
+    return make
+
+
+def _kernel_call(threads: int) -> Callable[[int], Callable[[int], object]]:
+    """The make_vec env's own ``EnvBatch`` stepped directly: the Rust step and one binding
+    call (~1 µs), with no copies and no Gymnasium: the kernel's rate inside the rounds, so
+    that the Python API's share of it shares one moment of the machine."""
+
+    def make(n: int) -> Callable[[int], object]:
+        env, _ = _make_vec(n, threads, SCENARIO)
+        batch = env.unwrapped._batch
+        actions = _actions(n, (2,), np.float32)
+        return lambda k: batch.step(actions[k % ACTION_BATCHES])
 
     return make
 
@@ -217,6 +240,8 @@ def rows() -> list[Row]:
     out = []
     for t in THREADS:
         out.append(Row(VECTOR, t, NUM_ENVS, _gimbal_vector(t)))
+    for t in THREADS:
+        out.append(Row(KERNEL_CALL, t, NUM_ENVS, _kernel_call(t)))
     for t in THREADS:
         out.append(Row(COUPLED, t, NUM_ENVS, _gimbal_vector(t, scenario=COUPLED_SCENARIO)))
     for t in THREADS:
