@@ -17,7 +17,8 @@ use gimbal_core::{Batch, Parallelism, PlantParams, AXES};
 #[test]
 fn every_axis_gets_the_scalar_paths_bits_on_every_simd_path() {
     // 1024 instances: a step holds about 200 event axes, so the pass runs on full blocks
-    // as well as on a last, partly filled one.
+    // as well as on a last, partly filled one; on two threads the batch is four chunks,
+    // and each ends with a partly filled queue of each shape, often of only a few lanes.
     let (n, steps, dt) = (1024, 200u64, 1e-3);
     let p = PlantParams::default();
     let model = AxisModel {
@@ -34,10 +35,14 @@ fn every_axis_gets_the_scalar_paths_bits_on_every_simd_path() {
         sign * 3.0 * draw(1)
     };
     let mut paths = 0;
-    for path in SimdPath::ALL.into_iter().filter(|p| p.supported()) {
+    let runs = SimdPath::ALL
+        .into_iter()
+        .filter(|p| p.supported())
+        .flat_map(|path| [(path, 1), (path, 2)]);
+    for (path, threads) in runs {
         simd::force(Some(path)).unwrap();
         paths += 1;
-        let mut b = Batch::new(n, dt, Parallelism::sequential()).unwrap();
+        let mut b = Batch::new(n, dt, Parallelism::new(Some(threads)).unwrap()).unwrap();
         let mut reference: Vec<AxisState> = (0..n * AXES)
             .map(|_| model.state_at(0.0, 0.0, 0.0))
             .collect();
@@ -52,7 +57,7 @@ fn every_axis_gets_the_scalar_paths_bits_on_every_simd_path() {
                 if before != FrictionMode::Stick && r.mode == FrictionMode::Stick {
                     stuck_after_slip += 1;
                 }
-                let what = format!("{path}, step {s}, axis {i}");
+                let what = format!("{path}, {threads} threads, step {s}, axis {i}");
                 assert_eq!(
                     b.relative_rate()[i].to_bits(),
                     r.relative_rate.to_bits(),

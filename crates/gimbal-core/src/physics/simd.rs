@@ -23,10 +23,14 @@ use crate::error::{GimbalError, Result};
 /// The environment variable that picks a path (`avx512`, `avx2`, `scalar` or `auto`).
 pub const ENV_VAR: &str = "GIMBAL_GYM_SIMD";
 
-/// Below this many lanes a pass runs lane by lane whatever the path: the SIMD passes
-/// compute every lane of a block, so a nearly empty block (small batches) is cheaper
-/// scalar.
+/// Below this many lanes a pass runs lane by lane whatever the path (unless it names its
+/// own minimum): the SIMD passes compute every lane of a block, so a nearly empty block
+/// (small batches) is cheaper scalar.
 pub(crate) const MIN_LANES: usize = 16;
+
+/// Doubles in the widest vector register of any path (AVX-512): a SIMD loop whose width
+/// is a multiple of it runs whole registers on every path.
+pub(crate) const VECTOR_LANES: usize = 8;
 
 /// How the kernel's vectorized passes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -167,10 +171,10 @@ pub(crate) fn record(passes: &[u64; 3]) {
 pub(crate) struct Selected(SimdPath);
 
 impl Selected {
-    /// The path for a pass over `lanes` lanes: [`SimdPath::Scalar`] below [`MIN_LANES`].
+    /// The path for a pass over `lanes` lanes: [`SimdPath::Scalar`] below `min`.
     #[inline(always)]
-    pub(crate) fn for_lanes(self, lanes: usize) -> SimdPath {
-        if lanes < MIN_LANES {
+    pub(crate) fn for_lanes(self, lanes: usize, min: usize) -> SimdPath {
+        if lanes < min {
             SimdPath::Scalar
         } else {
             self.0
@@ -239,7 +243,8 @@ fn ensure_supported(path: SimdPath, how: &str) -> Result<()> {
 /// runs `0..width`: a constant such as the block size, so that no remainder loop is
 /// needed (lanes in `n..width` must then be harmless to compute: finite padding whose
 /// results nobody reads), or an expression of the arguments. Lane by lane, and for blocks
-/// of fewer than [`MIN_LANES`] lanes, it runs `0..n`.
+/// of fewer than [`MIN_LANES`] lanes (or `min`, given as `width W, min M,`), it runs
+/// `0..n`.
 macro_rules! lane_loop {
     (
         $selected:expr, $n:expr, width $width:expr,
@@ -247,7 +252,8 @@ macro_rules! lane_loop {
         |$l:ident| $body:block
     ) => {
         $crate::physics::simd::lane_loop!(
-            $selected, $n, width $width, ($($arg: $ty = $val),*), setup {}, |$l| $body
+            $selected, $n, width $width, min $crate::physics::simd::MIN_LANES,
+            ($($arg: $ty = $val),*), setup {}, |$l| $body
         )
     };
     (
@@ -255,8 +261,20 @@ macro_rules! lane_loop {
         ($($arg:ident: $ty:ty = $val:expr),* $(,)?),
         setup { $($setup:tt)* },
         |$l:ident| $body:block
+    ) => {
+        $crate::physics::simd::lane_loop!(
+            $selected, $n, width $width, min $crate::physics::simd::MIN_LANES,
+            ($($arg: $ty = $val),*), setup { $($setup)* }, |$l| $body
+        )
+    };
+    (
+        $selected:expr, $n:expr, width $width:expr, min $min:expr,
+        ($($arg:ident: $ty:ty = $val:expr),* $(,)?),
+        setup { $($setup:tt)* },
+        |$l:ident| $body:block
     ) => {{
-        #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+        // An argument that only the SIMD paths' width uses goes unused lane by lane.
+        #[allow(clippy::too_many_arguments, clippy::needless_range_loop, unused_variables)]
         #[inline(always)]
         fn scalar(lanes: usize, $($arg: $ty),*) {
             $($setup)*
@@ -277,7 +295,7 @@ macro_rules! lane_loop {
             for $l in 0..$width $body
         }
         let lanes: usize = $n;
-        let path = $crate::physics::simd::Selected::for_lanes($selected, lanes);
+        let path = $crate::physics::simd::Selected::for_lanes($selected, lanes, $min);
         let ($($arg,)*) = ($($val,)*);
         match path {
             // SAFETY: a `Selected` holds only paths this CPU supports.
@@ -323,8 +341,9 @@ mod tests {
     #[test]
     fn small_blocks_run_lane_by_lane() {
         let s = Selected(detected());
-        assert_eq!(s.for_lanes(MIN_LANES - 1), SimdPath::Scalar);
-        assert_eq!(s.for_lanes(MIN_LANES), detected());
+        assert_eq!(s.for_lanes(MIN_LANES - 1, MIN_LANES), SimdPath::Scalar);
+        assert_eq!(s.for_lanes(MIN_LANES, MIN_LANES), detected());
+        assert_eq!(s.for_lanes(1, 1), detected());
     }
 
     #[test]

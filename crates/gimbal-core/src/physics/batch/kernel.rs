@@ -13,7 +13,7 @@ use crate::physics::integrator::{
     break_away_period, crossing_period, quiet_period, AxisModel, AxisState, PeriodSamples,
 };
 use crate::physics::plant::AxisCoefficients;
-use crate::physics::simd::{self, lane_loop, Selected, SimdPath};
+use crate::physics::simd::{self, lane_loop, Selected, SimdPath, VECTOR_LANES};
 
 /// Rotors are re-synchronized with sin_cos every this many steps, so rounding in the
 /// rotations never accumulates over long runs.
@@ -637,8 +637,14 @@ fn quiet_block(
 }
 
 /// The event pass: [`crossing_period`] or [`break_away_period`], by the queue's shape,
-/// of every queued lane of `events` (lanes past `n` compute on the finite inputs they last
-/// held, or zeros; nobody reads their results).
+/// of every queued lane of `events` (lanes past `n`, up to a whole vector register,
+/// compute on the finite inputs they last held, or zeros; nobody reads their results).
+///
+/// A chunk ends with a partly filled queue of each shape, so small chunks (many threads,
+/// or a mid-sized batch) flush mostly partial queues. The SIMD paths therefore run only
+/// the registers that hold queued lanes, and do so for any number of lanes: a lane of
+/// these shapes costs several times more lane by lane than in a register shared with
+/// seven others.
 fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> SimdPath {
     let EventBatch {
         shape,
@@ -650,10 +656,12 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
         sign,
         ..
     } = events;
+    let width = n.next_multiple_of(VECTOR_LANES);
     match shape {
         Shape::Crossing => lane_loop!(
-            selected, n, width BLOCK,
+            selected, n, width width, min 1,
             (
+                width: usize = width,
                 b: &BlockInputs = inputs,
                 step: &[[f64; BLOCK]; 3] = step,
                 h: f64 = h,
@@ -662,6 +670,10 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
                 torque: &mut [f64; BLOCK] = torque,
                 sign: &mut [f64; BLOCK] = sign,
             ),
+            setup {
+                // width <= BLOCK, known to the compiler, drops the arrays' bounds checks.
+                let width = width.min(BLOCK);
+            },
             |l| {
                 let (c, f, p) = b.lane(l, h);
                 let step = [step[0][l], step[1][l], step[2][l]];
@@ -671,8 +683,9 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
             }
         ),
         Shape::BreakAway => lane_loop!(
-            selected, n, width BLOCK,
+            selected, n, width width, min 1,
             (
+                width: usize = width,
                 b: &BlockInputs = inputs,
                 h: f64 = h,
                 finished: &mut [bool; BLOCK] = finished,
@@ -680,6 +693,10 @@ fn event_pass(selected: Selected, h: f64, n: usize, events: &mut EventBatch) -> 
                 torque: &mut [f64; BLOCK] = torque,
                 sign: &mut [f64; BLOCK] = sign,
             ),
+            setup {
+                // width <= BLOCK, known to the compiler, drops the arrays' bounds checks.
+                let width = width.min(BLOCK);
+            },
             |l| {
                 let (c, f, p) = b.lane(l, h);
                 (finished[l], v[l], torque[l], sign[l]) =
