@@ -1004,6 +1004,25 @@ def test_lifecycle_errors():
                 call(obj)
 
 
+def test_a_batch_steps_only_once_every_instance_was_reset():
+    from gimbal_gym.envs import load_scenario
+
+    batch = gimbal_gym._core.EnvBatch(load_scenario("paper-step"), None, num_envs=5)
+    actions = np.zeros((5, 2))
+    with pytest.raises(ResetNeededError, match="instance 0 has never been reset"):
+        batch.step(actions)
+    batch.reset(mask=np.array([True, True, False, True, False]))
+    with pytest.raises(ResetNeededError, match="instance 2 has never been reset"):
+        batch.step_copy(actions)
+    batch.reset(mask=np.array([False, False, True, False, False]))
+    with pytest.raises(ResetNeededError, match="instance 4 has never been reset"):
+        batch.step(actions)
+    # Reset again, the started ones stay started.
+    batch.reset(mask=np.array([True, False, False, False, True]))
+    batch.step(actions)
+    assert batch.sim.time.min() > 0
+
+
 # --- scenario files -------------------------------------------------------------------------
 
 PAPER_STEP = (gimbal_gym.envs.SCENARIO_DIRS[0] / "paper-step.toml").read_text()

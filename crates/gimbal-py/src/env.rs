@@ -66,6 +66,8 @@ pub struct EnvBatch {
     actions: Vec<f64>,
     /// Instances that have never been reset (they cannot step).
     unstarted: Vec<bool>,
+    /// The first of them, kept by `reset` so that a step need not search.
+    first_unstarted: Option<usize>,
 }
 
 /// A TOML value as the matching Python object.
@@ -170,7 +172,7 @@ impl EnvBatch {
 
     /// A step with `actions` of either float type (see `step_with`).
     fn step_any(&mut self, actions: &Bound<'_, PyAny>, copy: Option<StepCopy<'_>>) -> PyResult<()> {
-        if let Some(i) = self.unstarted.iter().position(|&u| u) {
+        if let Some(i) = self.first_unstarted {
             return Err(RESET_NEEDED_ERROR.err(format!(
                 "step: instance {i} has never been reset; call reset() first"
             )));
@@ -222,6 +224,7 @@ impl EnvBatch {
             env,
             actions: vec![0.0; AXES * n],
             unstarted: vec![true; n],
+            first_unstarted: Some(0),
         })
     }
 
@@ -257,7 +260,12 @@ impl EnvBatch {
         let n = this.env.num_envs();
         let seeds = convert::seeds(seeds, n)?;
         let mask = convert::mask(mask, n)?;
-        let Self { env, unstarted, .. } = &mut *this;
+        let Self {
+            env,
+            unstarted,
+            first_unstarted,
+            ..
+        } = &mut *this;
         detached(slf.py(), || env.reset(seeds.as_deref(), mask.as_deref()))?;
         match &mask {
             None => unstarted.fill(false),
@@ -266,6 +274,7 @@ impl EnvBatch {
                 .zip(m)
                 .for_each(|(u, &reset)| *u &= !reset),
         }
+        *first_unstarted = unstarted.iter().position(|&u| u);
         Ok(())
     }
 

@@ -310,10 +310,12 @@ impl EnvBatch {
             }
         });
         // Episode starts change the simulator's per-instance parameters: one at a time.
-        for env in 0..n {
+        let mut from = 0;
+        while let Some(env) = next_to_settle(&self.action.active, &self.ended, from) {
+            from = env + 1;
             if !self.action.active[env] {
                 self.restart(env)?;
-            } else if self.ended[env] {
+            } else {
                 match self.autoreset {
                     AutoresetMode::NextStep => {
                         self.needs_reset[env] = true;
@@ -325,8 +327,6 @@ impl EnvBatch {
                         self.begin_episode(env)?;
                     }
                 }
-            } else {
-                continue;
             }
             if let Some(c) = copy.as_mut() {
                 c.rows(env..env + 1, self.obs_dim)
@@ -562,5 +562,54 @@ fn shape(name: &str, n: usize, got: usize) -> GimbalError {
         name: name.into(),
         expected: format!("({n},) = {n} values"),
         got: format!("{got} values"),
+    }
+}
+
+/// The first instance from `from` on that sat this step out (`active` false: it restarts)
+/// or ended in it: what the calling thread settles after the dispatch, while the helpers
+/// wait. A step ends or restarts about one instance in a thousand, so the search reads
+/// eight flags per word (a `bool` is one byte, 0 or 1) rather than one per iteration.
+fn next_to_settle(active: &[bool], ended: &[bool], from: usize) -> Option<usize> {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let word = |flags: &[bool; 8]| u64::from_le_bytes(flags.map(u8::from));
+    let mut i = from;
+    while let (Some(a), Some(e)) = (
+        active.get(i..).and_then(<[bool]>::first_chunk::<8>),
+        ended.get(i..).and_then(<[bool]>::first_chunk::<8>),
+    ) {
+        let flagged = (word(a) ^ ONES) | word(e);
+        if flagged != 0 {
+            // Little-endian: instance i + k is byte k.
+            return Some(i + flagged.trailing_zeros() as usize / 8);
+        }
+        i += 8;
+    }
+    (i..active.len().min(ended.len())).find(|&j| !active[j] || ended[j])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_to_settle;
+
+    #[test]
+    fn next_to_settle_finds_every_flagged_instance_in_order() {
+        // Lengths around the word size, flags at the edges of words and in the tail.
+        for n in [0, 1, 7, 8, 9, 16, 23, 64, 67] {
+            for seed in 0..40u64 {
+                let bit =
+                    |k: usize, salt: u64| (seed * 7 + salt * 13 + k as u64 * 5).is_multiple_of(11);
+                let active: Vec<bool> = (0..n).map(|k| !bit(k, 1)).collect();
+                let ended: Vec<bool> = (0..n).map(|k| bit(k, 2)).collect();
+                let expected: Vec<usize> = (0..n).filter(|&k| !active[k] || ended[k]).collect();
+                let mut found = Vec::new();
+                let mut from = 0;
+                while let Some(k) = next_to_settle(&active, &ended, from) {
+                    found.push(k);
+                    from = k + 1;
+                }
+                assert_eq!(found, expected, "n {n}, seed {seed}");
+            }
+        }
+        assert_eq!(next_to_settle(&[true; 8], &[false; 8], 9), None);
     }
 }
