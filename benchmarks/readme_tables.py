@@ -26,6 +26,7 @@ from gimbal_gym._bench.throughput import (
     CARTPOLE_VECTOR,
     COUPLED,
     ENVPOOL,
+    KERNEL_CALL,
     SINGLE,
     VECTOR,
 )
@@ -84,8 +85,9 @@ def _si(x: float) -> str:
 def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CSV) -> str:
     """The throughput targets at 4096 instances and 2 threads, each with its figure from the
     committed ``gimbal-gym bench`` run and whether it is met. A ratio of two configurations
-    is the median over the side-by-side rounds of the ratio within each round; the Rust
-    kernel (criterion, outside the rounds) comes from the main table."""
+    is the median over the side-by-side rounds of the ratio within each round. The Python
+    API is compared with the kernel in the rounds (the env's own ``EnvBatch.step``); the
+    criterion figure, measured apart, is quoted beside it."""
     with open(path, newline="") as f:
         rounds = list(csv.DictReader(f))
 
@@ -154,12 +156,14 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
             note=f"; vs EnvPool on 1 thread: {pool1:.1f}x",
         ),
         versus(">= 1.8x two-thread scaling", v2, v1, 1.8),
-        row(
-            "Python API >= 85 % of the Rust kernel (`EnvBatch::step`, criterion)",
-            median(v2) / kernel,
-            f"{_si(median(v2))} vs {_si(kernel)} steps/s",
+        versus(
+            "Python API >= 85 % of the Rust kernel (`EnvBatch.step`, no copies)",
+            v2,
+            rates(KERNEL_CALL, 2),
             0.85,
             percent=True,
+            note=f"; vs criterion's `EnvBatch::step`, outside the rounds: "
+            f"{100 * median(v2) / kernel:.0f} %",
         ),
         versus(
             "single env (`gym.make`) >= 1.0x CartPole-v1 (`gym.make`)",
