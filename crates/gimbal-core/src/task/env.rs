@@ -567,8 +567,8 @@ fn shape(name: &str, n: usize, got: usize) -> GimbalError {
 
 /// The first instance from `from` on that sat this step out (`active` false: it restarts)
 /// or ended in it: what the calling thread settles after the dispatch, while the helpers
-/// wait. A step ends or restarts about one instance in a thousand, so the search reads
-/// eight flags per word (a `bool` is one byte, 0 or 1) rather than one per iteration.
+/// wait. A step ends or restarts few instances (about num_envs / episode_steps), so the
+/// search reads eight flags per word (a `bool` is one byte, 0 or 1), not one at a time.
 fn next_to_settle(active: &[bool], ended: &[bool], from: usize) -> Option<usize> {
     const ONES: u64 = 0x0101_0101_0101_0101;
     let word = |flags: &[bool; 8]| u64::from_le_bytes(flags.map(u8::from));
