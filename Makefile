@@ -1,15 +1,17 @@
 # gimbal-gym developer entry points. Needs Rust (cargo) and Python 3.11 (python3 -m venv).
 #
-#   make demo   set up .venv, build the release extension, run python -m gimbal_gym.tools.demo
+#   make demo   set up .venv with the demo's packages only (requirements-demo.txt: no torch),
+#               build the release extension, run python -m gimbal_gym.tools.demo
 #               (throughput) and gimbal-gym reproduce (the paper's experiments, out/reproduce)
-#   make test   set up, then Rust fmt/clippy/tests, ruff, the stub check, mypy and pytest
-#   make dev    set up and (re)build the extension only
+#   make test   set up with every tool (requirements-dev.txt), then Rust fmt/clippy/tests,
+#               ruff, the stub check, mypy and pytest
+#   make dev    set up the demo's packages and (re)build the extension only
 #   make bench  set up, then gimbal-gym bench --out out/bench (throughput vs the peers, ~6 min)
 #   make clean  remove .venv and the built extension (cargo clean removes target/)
 #
 # Set-up is incremental: .venv is created once and reused, packages are reinstalled only
-# when requirements-dev.txt changes, the extension is rebuilt only when Rust sources,
-# manifests or pyproject.toml change.
+# when requirements-demo.txt or requirements-dev.txt changes, the extension is rebuilt
+# only when Rust sources, manifests or pyproject.toml change.
 
 SHELL := bash
 .SHELLFLAGS := -euo pipefail -c
@@ -17,6 +19,7 @@ SHELL := bash
 
 VENV ?= .venv
 PYTHON := $(VENV)/bin/python
+DEMO_PACKAGES := $(VENV)/.installed-demo-requirements
 PACKAGES := $(VENV)/.installed-requirements
 EXTENSION := $(VENV)/.built-extension
 RUST_INPUTS := Cargo.toml Cargo.lock pyproject.toml \
@@ -33,14 +36,19 @@ export PYO3_ENVIRONMENT_SIGNATURE := $(shell python3 -c 'import struct, sys; \
 
 .PHONY: test demo dev bench clean
 
-$(PACKAGES): requirements-dev.txt
+# The demo's few packages (requirements-demo.txt), then everything the checks need on top.
+$(DEMO_PACKAGES): requirements-demo.txt
 	@test -x "$(PYTHON)" || python3 -m venv "$(VENV)"
+	"$(PYTHON)" -m pip install --quiet --disable-pip-version-check -r requirements-demo.txt
+	@touch "$@"
+
+$(PACKAGES): $(DEMO_PACKAGES) requirements-dev.txt
 	"$(PYTHON)" -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	@touch "$@"
 
 # The extension is an abi3 module (_core.abi3.so); Python would import a version-tagged
 # _core.cpython-*.so left by an older build in its place, so that goes first.
-$(EXTENSION): $(PACKAGES) $(RUST_INPUTS)
+$(EXTENSION): $(DEMO_PACKAGES) $(RUST_INPUTS)
 	rm -f python/gimbal_gym/_core.cpython-*.so
 	VIRTUAL_ENV="$(abspath $(VENV))" PATH="$(abspath $(VENV))/bin:$$PATH" \
 		maturin develop --release --quiet
@@ -53,10 +61,10 @@ demo: $(EXTENSION)
 	"$(VENV)/bin/gimbal-gym" reproduce --out out/reproduce
 	@echo "The paper reproduced: $(abspath out/reproduce)/report.md (committed copy: docs/reproduce/report.md)"
 
-bench: $(EXTENSION)
+bench: $(PACKAGES) $(EXTENSION)
 	"$(VENV)/bin/gimbal-gym" bench --out out/bench
 
-test: $(EXTENSION)
+test: $(PACKAGES) $(EXTENSION)
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	cargo test --release --workspace
