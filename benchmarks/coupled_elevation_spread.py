@@ -1,6 +1,6 @@
 """How far the elevation of the sweep's instances strays from the grid value: the carrier
 turns the gimbal against the vehicle's motion, so θ is not the start angle throughout.
-Run from the repository root: python docs/coupled/elevation-sweep/elevation_spread.py"""
+Run from the repository root: python benchmarks/coupled_elevation_spread.py"""
 
 import gymnasium as gym
 import numpy as np
