@@ -1,9 +1,9 @@
 //! How long an idle helper spins for the next job before it parks: the setting, and the
 //! adaptive rule that watches the gaps between jobs.
 //!
-//! Waking a parked helper is slow (on the 2-core VM of benchmarks/NOTES.md it cost most of
-//! a step's second thread), while a helper that spins holds a core that the caller's side
-//! may need between steps. So by default a helper spins through a gap only when the last
+//! Waking a parked helper is slow (on the 2-core VM of docs/performance.md, section 3.5, it
+//! costs most of a step's second thread), while a helper that spins holds a core that the
+//! caller's side may need between steps. So by default a helper spins through a gap only when the last
 //! gap was short, nothing but the calling thread ran in it, and the calling thread had its
 //! core through the job before it, as far as the CPU clocks tell: a stepping loop with
 //! numpy actions on cores it does not share. A policy that runs threads of its own between

@@ -768,7 +768,7 @@ mod tests {
     fn a_period_never_ends_stuck_beyond_static_friction() {
         // Random states and voltages under the paper's carrier: a period may end stuck only
         // where the torque that sticking needs is within F_s. (A break-away whose slip phase
-        // took round-off in dv/dt for a dip back through zero used to stick again at once,
+        // took round-off in dv/dt for a dip back through zero would stick again at once,
         // chatter through the period's phases and end it stuck beyond F_s.)
         use crate::physics::perturbation::uniform;
         let d = Disturbance {
