@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_gym.cli._common import pyplot
+from gimbal_gym.figures import pyplot
 from gimbal_gym.policies import ADRC, PID, PIDFF, rollout
 
 SCENARIO = "paper-sine-dr"

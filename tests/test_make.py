@@ -48,7 +48,7 @@ def test_demo_installs_only_the_demo_packages(target, tmp_path):
 def test_test_installs_every_tool(tmp_path):
     commands = dry_run("test", tmp_path)
     assert "-r requirements-demo.txt" in commands and "-r requirements-dev.txt" in commands
-    assert HEAVY <= set(pins("requirements-dev.txt"))
+    assert set(pins("requirements-dev.txt")) >= HEAVY
     # The dev file pins each demo package once, through its include.
     demo = pins("requirements-demo.txt")
     assert {k: pins("requirements-dev.txt")[k] for k in demo} == demo

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import GimbalError
-from gimbal_gym.cli._common import pyplot
+from gimbal_gym.figures import pyplot
 
 NUM_ENVS = (1, 16, 256, 4096, 16384)
 THREADS = (1, 2)

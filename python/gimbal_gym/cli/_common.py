@@ -1,5 +1,6 @@
 """What the subcommands share: argument types, the check for optional packages, the
-progress bar, the matplotlib set-up and the Ray runner."""
+progress bar and the Ray runner (matplotlib's set-up is the library's,
+:func:`gimbal_gym.figures.pyplot`)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.figures import pyplot as pyplot
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
@@ -84,17 +86,6 @@ def progress_bar(show: bool) -> Callable[..., Any] | None:
     from tqdm import tqdm
 
     return tqdm
-
-
-def pyplot() -> Any:
-    """``matplotlib.pyplot`` on the Agg backend: the commands write PNG files and never open
-    a window (they run on headless machines and Ray workers)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def run_on_ray(
