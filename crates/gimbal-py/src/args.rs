@@ -10,7 +10,7 @@
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
-use crate::convert::describe;
+use crate::describe::describe;
 use crate::errors::{DTYPE_ERROR, OUT_OF_RANGE_ERROR};
 
 fn is_bool(obj: &Bound<'_, PyAny>) -> bool {

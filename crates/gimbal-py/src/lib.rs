@@ -4,6 +4,7 @@
 
 mod args;
 mod convert;
+mod describe;
 mod env;
 mod errors;
 mod fresh;

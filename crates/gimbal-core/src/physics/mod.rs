@@ -3,6 +3,7 @@
 //! the choice of SIMD path its kernel runs on.
 //! Nothing here knows about tasks or controllers.
 
+mod allocation;
 pub mod batch;
 pub mod coupled;
 pub mod disturbance;

@@ -13,8 +13,8 @@ mod coupled;
 mod kernel;
 mod storage;
 
-pub(crate) use storage::filled;
-use storage::too_many;
+pub(crate) use crate::physics::allocation::filled;
+use crate::physics::allocation::too_many;
 pub(crate) use storage::ChunkView;
 
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};

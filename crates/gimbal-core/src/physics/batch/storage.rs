@@ -6,7 +6,6 @@ use std::ops::Range;
 
 use super::kernel::StepKernel;
 use super::{Batch, AXES};
-use crate::error::{GimbalError, Result};
 use crate::parallel::DisjointMut;
 use crate::physics::coupled::store::{CoupledChunk, CoupledInputs, GimbalStore};
 use crate::physics::disturbance::Disturbance;
@@ -147,21 +146,6 @@ impl Batch {
         let [sj, se, sr] = [0, 1, 2].map(|w| self.scales[w][i]);
         self.coefficients[i] = AxisCoefficients::new(&self.params[i % AXES], sj, se, sr);
         self.substeps[i] = self.model(i).substeps(self.dt) as u32;
-    }
-}
-
-/// A vector of `n` copies of `value`, or an error (not an abort) if memory runs out.
-pub(crate) fn filled<T: Clone>(n: usize, value: T) -> Result<Vec<T>> {
-    let mut v = Vec::new();
-    v.try_reserve_exact(n).map_err(|_| too_many(n))?;
-    v.resize(n, value);
-    Ok(v)
-}
-
-pub(super) fn too_many(n: usize) -> GimbalError {
-    GimbalError::OutOfRange {
-        name: "num_envs".into(),
-        message: format!("cannot allocate storage for {n} instances"),
     }
 }
 

@@ -2,6 +2,7 @@
 //! gimbal angles and the carrier's three body rates), and the step of a chunk of them.
 
 use crate::error::{ensure_finite, GimbalError, Result};
+use crate::physics::allocation::filled;
 use crate::physics::disturbance::{Disturbance, Sinusoid};
 use crate::physics::friction::{FrictionMode, Stribeck};
 use crate::physics::plant::AxisCoefficients;
@@ -70,16 +71,16 @@ impl GimbalStore {
     /// θ = ψ = 0, with a still carrier.
     pub fn new(num_envs: usize, inertia: GimbalInertia, dt: f64) -> Result<Self> {
         inertia.validate()?;
-        let filled = |n| crate::physics::batch::filled(n, 0.0);
+        let zeros = |n| filled(n, 0.0);
         Ok(Self {
             inertia,
-            angle: filled(2 * num_envs)?,
-            initial_angle: filled(2 * num_envs)?,
+            angle: zeros(2 * num_envs)?,
+            initial_angle: zeros(2 * num_envs)?,
             components: 1,
-            amplitude: filled(BODY_AXES * num_envs)?,
-            omega: filled(BODY_AXES * num_envs)?,
-            phase: filled(BODY_AXES * num_envs)?,
-            half_turn: crate::physics::batch::filled(BODY_AXES * num_envs, [0.0, 1.0])?,
+            amplitude: zeros(BODY_AXES * num_envs)?,
+            omega: zeros(BODY_AXES * num_envs)?,
+            phase: zeros(BODY_AXES * num_envs)?,
+            half_turn: filled(BODY_AXES * num_envs, [0.0, 1.0])?,
             dt,
         })
     }
@@ -124,9 +125,9 @@ impl GimbalStore {
         if k != self.components {
             let n = self.amplitude.len() / self.components * k;
             for v in [&mut self.amplitude, &mut self.omega, &mut self.phase] {
-                *v = crate::physics::batch::filled(n, 0.0)?;
+                *v = filled(n, 0.0)?;
             }
-            self.half_turn = crate::physics::batch::filled(n, [0.0, 1.0])?;
+            self.half_turn = filled(n, [0.0, 1.0])?;
             self.components = k;
         }
         for (axis, comps) in body_rates.iter().enumerate() {
