@@ -12,6 +12,7 @@ __all__ = [
     "PID_FF_PARAM_NAMES",
     "PID_PARAM_NAMES",
     "PPC_PARAM_NAMES",
+    "TRANSIENT_SECONDS",
     "AdrcPolicy",
     "ClosedEnvironmentError",
     "ConcurrentUseError",
@@ -54,6 +55,8 @@ ADRC_PARAM_NAMES: tuple[str, ...]
 PID_FF_PARAM_NAMES: tuple[str, ...]
 #: Length of an observation without privileged fields.
 OBS_BASE_DIM: int
+#: The transient, s: the late envelope metrics count the samples at t >= this.
+TRANSIENT_SECONDS: float
 #: Names of the perturbed coefficients' multipliers (s_J, s_E, s_R), in order.
 PARAM_SCALE_NAMES: tuple[str, ...]
 
@@ -585,7 +588,8 @@ def disturbance_isolation(
 def envelope_breaches(
     error: ArrayLike, dt: float, *, kappa1: float, theta1: float, h_inf1: float, delta1: float
 ) -> dict[str, float]:
-    """Breach count, rate, first time and max normalized error of a (T,) rate error."""
+    """Breach count, rate, first time, max normalized error and the late (t >=
+    TRANSIENT_SECONDS) breach rate and max normalized error of a (T,) rate error."""
 
 def control_effort(voltage: ArrayLike) -> dict[str, float]:
     """RMS and peak voltage of a (T,) series."""

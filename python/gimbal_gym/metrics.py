@@ -8,8 +8,12 @@ The steady-state error is max |e| over the final window (default 1 s) as % of th
 Disturbance isolation at the disturbance frequency w_d uses a single-frequency DFT over a
 whole number of disturbance periods ending at the last sample: DIR = 20 log10(|X(w_d)| /
 |W(w_d)|) dB and isolation % = 100 (1 - |X(w_d)| / |W(w_d)|), with X the rate x1 or the
-rate error x1 - x_d. Envelope breaches count samples with |e| >= delta1 h1(t); effort is
-the RMS and peak voltage (V).
+rate error x1 - x_d. Envelope breaches count samples with |e| / (delta1 h1(t)) >= 1 (the
+environments' rule and the rollout's ``breach`` signal); the late breach rate and the late
+max |e|/bound count only the samples at t >= :data:`TRANSIENT_SECONDS` and are NaN for a
+run with no such sample (not measured, never "no breach"). Effort is the RMS and peak
+voltage (V). These are the one definition of every figure that ``evaluate``, ``sweep``,
+``reproduce`` and its feasibility map print.
 
 :func:`run_metrics` takes time-major arrays, (T,) for one run or (T, *batch) for many (the
 (T, N, 2) arrays of a :class:`gimbal_gym.policies.Rollout`), and returns a dict of floats
@@ -69,6 +73,8 @@ METRIC_NAMES = (
     "breach_rate",
     "first_breach_time",
     "max_normalized_error",
+    "late_breach_rate",
+    "late_max_normalized_error",
     "rms_voltage",
     "peak_voltage",
     "isolation_pct",
@@ -77,8 +83,10 @@ METRIC_NAMES = (
     "disturbance_amplitude",
 )
 
-#: Start-up time that :func:`rollout_metrics` keeps out of the isolation window, s.
-TRANSIENT_SECONDS = 0.5
+#: The transient, s (the core's ``TRANSIENT_SECONDS``): the late breach rate and late
+#: max |e|/bound count the samples at t >= this, and :func:`rollout_metrics` keeps it out of
+#: the isolation window.
+TRANSIENT_SECONDS: float = _core.TRANSIENT_SECONDS
 
 
 def run_metrics(
@@ -147,7 +155,9 @@ def isolation_periods_for(duration: float, omega: float) -> int:
 
 
 def rollout_metrics(run: Rollout, **spec: Any) -> dict[str, NDArray[Any]]:
-    """:func:`run_metrics` of every (instance, axis) of ``run``, arrays (num_envs, 2).
+    """:func:`run_metrics` of every (instance, axis) of ``run``, arrays (num_envs, 2): every
+    figure of the ``evaluate``, ``sweep`` and ``reproduce`` tables (the keys of
+    :data:`METRIC_NAMES`, ``late_breach_rate`` included).
 
     The specification is the scenario's: its envelope and reference amplitude, step
     metrics for a step reference, isolation at its disturbance frequency (if fixed) over

@@ -34,6 +34,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add("OBS_BASE_DIM", BASE_DIM)?;
     m.add(
+        "TRANSIENT_SECONDS",
+        gimbal_core::eval::metrics::TRANSIENT_SECONDS,
+    )?;
+    m.add(
         "PARAM_SCALE_NAMES",
         PyTuple::new(m.py(), ParamScale::ALL.map(ParamScale::name))?,
     )?;

@@ -134,6 +134,11 @@ fn run_row(m: &RunMetrics) -> Vec<(&'static str, f64)> {
         ("breach_rate", m.envelope.breach_rate),
         ("first_breach_time", or_nan(m.envelope.first_breach_time)),
         ("max_normalized_error", m.envelope.max_normalized_error),
+        ("late_breach_rate", m.envelope.late_breach_rate),
+        (
+            "late_max_normalized_error",
+            m.envelope.late_max_normalized_error,
+        ),
         ("rms_voltage", m.effort.rms),
         ("peak_voltage", m.effort.peak),
         ("isolation_pct", or_nan(iso.map(|i| i.isolation_pct))),
@@ -187,9 +192,11 @@ fn periods(value: i64) -> PyResult<usize> {
 ///     (rad²/s), itae (rad·s), rmse, max_abs_error (rad/s), steady_state_error (% of
 ///     amplitude), overshoot (%), settling_time, rise_time, peak_time (s), peak (rad/s),
 ///     breaches (count), breach_rate (fraction), first_breach_time (s),
-///     max_normalized_error, rms_voltage, peak_voltage (V), isolation_pct (%), dir_db
+///     max_normalized_error, late_breach_rate (fraction of the samples at t >=
+///     TRANSIENT_SECONDS), late_max_normalized_error, rms_voltage, peak_voltage (V), isolation_pct (%), dir_db
 ///     (dB), response_amplitude, disturbance_amplitude (rad/s). NaN where a value does
-///     not exist (no step, unsettled, never breached, no isolation).
+///     not exist (no step, unsettled, never breached, no isolation, no sample after the
+///     transient).
 ///
 /// Raises:
 ///     ShapeError, NonFiniteError, OutOfRangeError, DTypeError.
@@ -352,7 +359,9 @@ pub fn disturbance_isolation<'py>(
 
 /// Breaches of the envelope |e| < delta1 h1(t) by the rate error `error` (T,) sampled
 /// every `dt` s from t = 0: a dict of breaches (count), breach_rate (fraction),
-/// first_breach_time (s, NaN if none), max_normalized_error.
+/// first_breach_time (s, NaN if none), max_normalized_error, late_breach_rate and
+/// late_max_normalized_error (over the samples at t >= TRANSIENT_SECONDS; NaN if there
+/// is none).
 #[pyfunction]
 #[pyo3(signature = (error, dt, *, kappa1, theta1, h_inf1, delta1))]
 pub fn envelope_breaches<'py>(
@@ -372,6 +381,8 @@ pub fn envelope_breaches<'py>(
     dict.set_item("breach_rate", s.breach_rate)?;
     dict.set_item("first_breach_time", or_nan(s.first_breach_time))?;
     dict.set_item("max_normalized_error", s.max_normalized_error)?;
+    dict.set_item("late_breach_rate", s.late_breach_rate)?;
+    dict.set_item("late_max_normalized_error", s.late_max_normalized_error)?;
     Ok(dict)
 }
 

@@ -33,13 +33,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from gimbal_gym import __version__
 from gimbal_gym.cli._common import pyplot
-from gimbal_gym.cli.reproduce import TRANSIENT, control_period_analysis
+from gimbal_gym.cli.reproduce import control_period_analysis
 from gimbal_gym.envs import load_scenario
-from gimbal_gym.policies import ReferencePolicy, Rollout, rollout
+from gimbal_gym.metrics import rollout_metrics
+from gimbal_gym.policies import ReferencePolicy, rollout
 from gimbal_gym.tuning import SEARCHES, search
 
 #: Control periods of the map, s.
@@ -77,13 +77,6 @@ def boundary(dt: float) -> float:
     return control_period_analysis(0.03, dt)["needed_bound"]
 
 
-def late_breach_rate(run: Rollout) -> NDArray[np.float64]:
-    """Fraction of samples at t >= 0.5 s outside the envelope, per (instance, axis)."""
-    late = run.time >= TRANSIENT
-    breach = run.signals["breach"]
-    return (breach & late[:, :, None]).sum(axis=0) / late.sum(axis=0)[:, None]
-
-
 def _cell_name(dt: float, width: float) -> str:
     return f"dt{dt * 1e3:g}ms-width{width * 100:g}pct.json"
 
@@ -102,14 +95,18 @@ def _check(
         num_envs=settings.check_envs if randomized else 1,
         seed=settings.seed,
         num_threads=threads,
-        fields=("voltage", "breach"),
+        fields=("reference", "rate", "voltage"),
         **overrides,
     )
-    rate = late_breach_rate(run)
+    # The late breach rate of gimbal_gym.metrics (NaN if an episode ends by 0.5 s); the
+    # RMS voltage over every sample of every (instance, axis), from each run's RMS (all
+    # runs have the same length).
+    m = rollout_metrics(run)
+    rate = m["late_breach_rate"]
     return {
         "late_breach_rate": float(rate.mean()),
         "late_breach_rate_worst": float(rate.max()),
-        "rms_voltage": float(np.sqrt(np.mean(np.square(run.signals["voltage"])))),
+        "rms_voltage": float(np.sqrt(np.mean(np.square(m["rms_voltage"])))),
     }
 
 

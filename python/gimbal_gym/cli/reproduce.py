@@ -48,12 +48,9 @@ from numpy.typing import NDArray
 
 from gimbal_gym import Simulator, __version__, _core
 from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, pyplot, require
+from gimbal_gym.metrics import TRANSIENT_SECONDS as TRANSIENT
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, POLICIES, PPC, ReferencePolicy, Rollout, rollout
-
-#: Time after which an error counts as steady: the envelope has decayed to within
-#: csch(kappa1 0.5 + theta1) of its steady half-width (0.012 rad/s for the paper's).
-TRANSIENT = 0.5
 
 #: Metrics in the tables: (key, heading, unit, format, which way is worse).
 COLUMNS: tuple[tuple[str, str, str, str, str], ...] = (
@@ -64,9 +61,15 @@ COLUMNS: tuple[tuple[str, str, str, str, str], ...] = (
     ("itae", "ITAE", "rad·s", ".3g", "max"),
     ("isolation_pct", "isolation", "%", ".4g", "min"),
     ("breach_rate", "breach rate", "fraction of samples", ".3g", "max"),
-    ("late_breach_rate", "breach rate after 0.5 s", "fraction of samples", ".3g", "max"),
+    ("late_breach_rate", f"breach rate after {TRANSIENT:g} s", "fraction of samples", ".3g", "max"),
     ("max_normalized_error", "max abs(e)/bound", "-", ".3g", "max"),
-    ("late_max_normalized_error", "max abs(e)/bound after 0.5 s", "-", ".3g", "max"),
+    (
+        "late_max_normalized_error",
+        f"max abs(e)/bound after {TRANSIENT:g} s",
+        "-",
+        ".3g",
+        "max",
+    ),
     ("rms_voltage", "RMS voltage", "V", ".3g", "max"),
     ("peak_voltage", "peak voltage", "V", ".3g", "max"),
 )
@@ -164,15 +167,6 @@ def make_policy(label: str, dt: float) -> ReferencePolicy:
     raise ValueError(f"unknown policy {label!r}")
 
 
-def late_max_normalized_error(run: Rollout) -> NDArray[np.float64]:
-    """Largest |e1| / (delta1 h1(t)) over t >= TRANSIENT, per (instance, axis)."""
-    late = run.time >= TRANSIENT
-    if not late.any():
-        return np.full((run.num_envs, 2), np.nan)
-    ratio = np.abs(run.signals["rate_error"]) / run.bound()[:, :, None]
-    return np.where(late[:, :, None], ratio, 0.0).max(axis=0)
-
-
 def first_instance_detail(run: Rollout) -> dict[str, float]:
     """Of instance 0, pitch axis: the largest |e1|/bound over [0.5, 1.5) s and from 1.5 s
     on, the first breach at t >= 0.5 s, and the first sign change at t >= 0.5 s of the
@@ -196,15 +190,6 @@ def first_instance_detail(run: Rollout) -> dict[str, float]:
     }
 
 
-def late_breach_rate(run: Rollout) -> NDArray[np.float64]:
-    """Fraction of samples with t >= TRANSIENT outside the envelope, per (instance, axis)."""
-    late = run.time >= TRANSIENT
-    if not late.any():
-        return np.full((run.num_envs, 2), np.nan)
-    breach = run.signals["breach"]
-    return (breach & late[:, :, None]).sum(axis=0) / late.sum(axis=0)[:, None]
-
-
 def evaluate(exp: Experiment, policy_name: str, seed: int, num_threads: int | None) -> Result:
     """Run one policy on one experiment and reduce it to metrics and bands."""
     started = time.perf_counter()
@@ -216,12 +201,10 @@ def evaluate(exp: Experiment, policy_name: str, seed: int, num_threads: int | No
         num_envs=exp.num_envs,
         seed=seed,
         num_threads=num_threads,
-        fields=("rate_error", "reference", "rate", "voltage", "carrier_rate", "breach"),
+        fields=("rate_error", "reference", "rate", "voltage", "carrier_rate"),
         **exp.overrides,
     )
     m = rollout_metrics(run)
-    m["late_breach_rate"] = late_breach_rate(run)
-    m["late_max_normalized_error"] = late_max_normalized_error(run)
     summary = {key: summarize(m[key], worst) for key, _, _, _, worst in COLUMNS}
     e1 = run.signals["rate_error"].reshape(run.steps, -1)
     band = np.percentile(e1, [5.0, 50.0, 95.0], axis=1)

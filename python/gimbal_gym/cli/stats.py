@@ -1,12 +1,13 @@
 """Summary statistics of per-instance metrics for ``gimbal-gym evaluate`` and ``sweep``.
 
-A metric of a run is one value per (instance, axis): :func:`gimbal_gym.metrics.rollout_metrics`
-plus the breach rate after the transient. The two axes of an instance are independent
-plant draws facing the same reference and disturbance, exactly like two instances, so the
-samples of a summary are the N x 2 (instance, axis) values. :func:`describe` gives their
-count, mean, standard deviation, worst case and a 95 % confidence interval of the mean
-(normal approximation: mean +- 1.96 s / sqrt(n)), ignoring NaN (a value that does not exist:
-never settled, never breached, no isolation window), whose share it reports.
+A metric of a run is one value per (instance, axis), as
+:func:`gimbal_gym.metrics.rollout_metrics` computes it (the one definition, in the core).
+The two axes of an instance are independent plant draws facing the same reference and
+disturbance, exactly like two instances, so the samples of a summary are the N x 2
+(instance, axis) values. :func:`describe` gives their count, mean, standard deviation,
+worst case and a 95 % confidence interval of the mean (normal approximation: mean +- 1.96
+s / sqrt(n)), ignoring NaN (a value that does not exist: never settled, never breached, no
+isolation window, no sample after the transient), whose share it reports.
 """
 
 from __future__ import annotations
@@ -18,13 +19,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym.metrics import rollout_metrics
+from gimbal_gym.metrics import TRANSIENT_SECONDS, rollout_metrics
 from gimbal_gym.policies import Rollout
 
 __all__ = ["METRICS", "TRANSIENT_SECONDS", "Metric", "describe", "instance_metrics"]
-
-#: Samples before this time (s) are the transient; the late breach rate excludes them.
-TRANSIENT_SECONDS = 0.5
 #: z quantile of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 
@@ -61,7 +59,13 @@ METRICS: tuple[Metric, ...] = (
     Metric("isolation_pct", "isolation", "%", ".4g", "min"),
     Metric("dir_db", "DIR", "dB", ".4g", "max"),
     Metric("breach_rate", "breach rate", "fraction of samples", ".3g", "max"),
-    Metric("late_breach_rate", "breach rate after 0.5 s", "fraction of samples", ".3g", "max"),
+    Metric(
+        "late_breach_rate",
+        f"breach rate after {TRANSIENT_SECONDS:g} s",
+        "fraction of samples",
+        ".3g",
+        "max",
+    ),
     Metric("first_breach_time", "first breach", "s", ".4g", "min", "never breach", True),
     Metric("max_normalized_error", "max abs(e)/bound", "-", ".4g", "max"),
     Metric("rms_voltage", "RMS voltage", "V", ".4g", "max"),
@@ -72,18 +76,10 @@ METRICS: tuple[Metric, ...] = (
 def instance_metrics(run: Rollout) -> dict[str, NDArray[np.float64]]:
     """Every metric of :data:`METRICS` per (instance, axis) of ``run``, (N, 2) arrays.
 
-    The scenario's specification applies (see :func:`rollout_metrics`); the late breach
-    rate is the fraction of samples at t >= 0.5 s with abs(e1) >= delta1 h1(t) (NaN in a
-    run no longer than 0.5 s).
+    The scenario's specification applies (see :func:`rollout_metrics`, which gives every
+    one of them).
     """
     m = rollout_metrics(run)
-    late = run.time >= TRANSIENT_SECONDS
-    if late.any():
-        outside = np.abs(run.signals["rate_error"]) >= run.bound()[:, :, np.newaxis]
-        late_count = late.sum(axis=0)[:, np.newaxis]
-        m["late_breach_rate"] = (outside & late[:, :, np.newaxis]).sum(axis=0) / late_count
-    else:
-        m["late_breach_rate"] = np.full((run.num_envs, 2), np.nan)
     return {metric.key: np.asarray(m[metric.key], dtype=np.float64) for metric in METRICS}
 
 

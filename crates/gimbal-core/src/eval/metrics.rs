@@ -15,9 +15,15 @@
 //! Disturbance isolation is the single-frequency DFT of the response and of the carrier
 //! rate over the same final window of a whole number of disturbance periods; see
 //! [`disturbance_isolation`].
+//!
+//! The envelope metrics after the transient (the late breach rate and the late
+//! max |e|/bound) count the samples at t_k >= [`TRANSIENT_SECONDS`]. A run with no such
+//! sample has no late window: its late metrics are NaN, which means "not measured" (a
+//! run no longer than the transient), never "no breach".
 
 use crate::error::{ensure_finite, GimbalError, Result};
 use crate::task::envelope::Envelope;
+use crate::task::reward;
 
 /// Threshold of the settling band of [`step_info`]: python-control's default
 /// `SettlingTimeThreshold`, ±2 % of the final value.
@@ -26,6 +32,13 @@ pub const SETTLING_THRESHOLD: f64 = 0.02;
 /// Rise-time limits of [`step_info`]: python-control's default `RiseTimeLimits`, 10 % and
 /// 90 % of the final value.
 pub const RISE_TIME_LIMITS: (f64, f64) = (0.1, 0.9);
+
+/// The transient, s: samples at t_k >= this are "late" ([`EnvelopeStats::late_breach_rate`],
+/// [`EnvelopeStats::late_max_normalized_error`]), and the isolation window of the reports
+/// holds the whole disturbance periods after it. At 0.5 s the paper's envelope
+/// (κ1 = 10 /s, θ1 = 0.1) has decayed to within csch(5.1) = 0.012 of its steady
+/// half-width.
+pub const TRANSIENT_SECONDS: f64 = 0.5;
 
 /// Integrals and norms of the rate error e = x1 - x_d over the whole run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,6 +86,12 @@ pub struct EnvelopeStats {
     pub first_breach_time: Option<f64>,
     /// Largest |e_k| / (δ1 h1(t_k)) (< 1 exactly when no sample breaches).
     pub max_normalized_error: f64,
+    /// Fraction of the samples at t_k >= [`TRANSIENT_SECONDS`] that breach, in [0, 1];
+    /// NaN if the run has no such sample (not measured).
+    pub late_breach_rate: f64,
+    /// Largest |e_k| / (δ1 h1(t_k)) over the samples at t_k >= [`TRANSIENT_SECONDS`]; NaN
+    /// if the run has no such sample.
+    pub late_max_normalized_error: f64,
 }
 
 /// Size of the control signal.
@@ -519,25 +538,48 @@ struct EnvelopeAccumulator {
     breaches: usize,
     first: Option<f64>,
     max_normalized: f64,
+    late_samples: usize,
+    late_breaches: usize,
+    late_max_normalized: f64,
 }
 
 impl EnvelopeAccumulator {
+    /// Adds the sample at `t`. A breach is `reward::breached` of the normalized error,
+    /// the rule of the environments and of the rollout's `breach` signal.
     #[inline]
     fn add(&mut self, e: f64, t: f64, envelope: &Envelope) {
-        let r = envelope.normalized(e, t).abs();
+        let nu = envelope.normalized(e, t);
+        let r = nu.abs();
+        let breached = reward::breached(nu);
         self.max_normalized = self.max_normalized.max(r);
-        if r >= 1.0 {
+        if breached {
             self.breaches += 1;
             self.first.get_or_insert(t);
+        }
+        if t >= TRANSIENT_SECONDS {
+            self.late_samples += 1;
+            self.late_breaches += usize::from(breached);
+            self.late_max_normalized = self.late_max_normalized.max(r);
         }
     }
 
     fn finish(&self, n: usize) -> EnvelopeStats {
+        let late = self.late_samples > 0;
         EnvelopeStats {
             breaches: self.breaches,
             breach_rate: self.breaches as f64 / n as f64,
             first_breach_time: self.first,
             max_normalized_error: self.max_normalized,
+            late_breach_rate: if late {
+                self.late_breaches as f64 / self.late_samples as f64
+            } else {
+                f64::NAN
+            },
+            late_max_normalized_error: if late {
+                self.late_max_normalized
+            } else {
+                f64::NAN
+            },
         }
     }
 }
@@ -759,8 +801,33 @@ mod tests {
         assert!((s.breach_rate - 0.002).abs() < 1e-15);
         assert!((s.first_breach_time.unwrap() - 0.6).abs() < 1e-12);
         assert!((s.max_normalized_error - 2.0).abs() < 1e-12);
+        // After the transient: samples 500..1000, of which 600 and 800 breach.
+        assert_eq!(s.late_breach_rate, 2.0 / 500.0);
+        assert!((s.late_max_normalized_error - 2.0).abs() < 1e-12);
         let s = envelope_breaches(&[0.0; 10], DT, &env).unwrap();
         assert_eq!((s.breaches, s.first_breach_time), (0, None));
+        // Ten samples end at 9 ms: no late window, so not measured (NaN), not 0.
+        assert!(s.late_breach_rate.is_nan() && s.late_max_normalized_error.is_nan());
+    }
+
+    #[test]
+    fn late_window_starts_at_the_transient() {
+        let env = Envelope {
+            kappa: 10.0,
+            theta: 0.1,
+            h_inf: 0.03,
+            delta: 1.0,
+        };
+        // Breach everywhere: a breach at t = 0.5 s exactly counts as late, one before
+        // it does not, and the late rate divides by the late samples only.
+        let mut e: Vec<f64> = (0..600).map(|k| 0.5 * env.bound(k as f64 * DT)).collect();
+        e[499] = 10.0;
+        e[500] = 10.0;
+        let s = envelope_breaches(&e, DT, &env).unwrap();
+        assert_eq!(s.breaches, 2);
+        assert_eq!(s.late_breach_rate, 1.0 / 100.0);
+        // The same rule as the environments' breach flag.
+        assert!(reward::breached(env.normalized(e[500], 0.5)));
     }
 
     #[test]

@@ -1,0 +1,132 @@
+"""The committed tables recompute from the one definition of each metric.
+
+A sample of the figures under docs/ is recomputed from fresh rollouts with the settings
+that their files record, through the code of the command that wrote them (which reads
+every metric from gimbal_gym.metrics, i.e. the core's eval/metrics.rs), and compared as
+written: docs/reproduce/metrics.csv (``gimbal-gym reproduce --out docs/reproduce``,
+1000 instances, seed 0, 6 significant digits), rows of the feasibility map
+(docs/reproduce/feasibility/feasibility.csv, PPC with the gains the row records) and the
+docs/evaluate tables (metrics.csv, 9 digits, with the command and gains of evaluate.json).
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from gimbal_gym.cli import feasibility, reproduce
+from gimbal_gym.cli.comparison import parse_policy, run_metrics_of
+from gimbal_gym.cli.stats import METRICS, describe
+from gimbal_gym.metrics import TRANSIENT_SECONDS, rollout_metrics
+from gimbal_gym.policies import PPC, rollout
+from gimbal_gym.tuning import SEARCHES
+
+DOCS = ROOT / "docs"
+
+
+def _rows(path, *key):
+    with open(path, newline="", encoding="utf-8") as f:
+        return {tuple(r[k] for k in key): r for r in csv.DictReader(f)}
+
+
+@pytest.mark.parametrize(
+    ("experiment", "policy"),
+    [
+        ("fig5-paper", "PPC"),
+        ("fig5-paper", "PID"),
+        ("fig5-paper-0.1ms", "PPC"),
+        ("fig5-paper-0.1ms", "PPC hand-designed"),
+        ("fig5-paper-0.1ms", "PID"),
+        ("fig6", "PID"),
+    ],
+)
+def test_reproduce_tables_recompute(experiment, policy):
+    row = _rows(DOCS / "reproduce" / "metrics.csv", "experiment", "policy")[(experiment, policy)]
+    exp = {e.name: e for e in reproduce.experiments(1000, 64, None)}[experiment]
+    assert str(exp.num_envs) == row["instances"]
+    result = reproduce.evaluate(exp, policy, seed=0, num_threads=None)
+    got = {
+        f"{key}_{w}": f"{result.summary[key][w]:.6g}"
+        for key, *_ in reproduce.COLUMNS
+        for w in ("mean", "worst")
+    }
+    assert got == {k: row[k] for k in got}
+
+
+# Tables (or rows) that a rerun of their own recorded settings no longer gives: the
+# simulator's bits changed after they were generated (the same figures come from the code
+# before and after the metrics moved into the core). Regenerating one turns its case into
+# an XPASS, which fails (strict): then remove the entry.
+STALE_FEASIBILITY = {"paper-step", "paper-step-dr", "paper-sine-dr"}
+STALE_EVALUATE = {"paper-step-dr"}
+
+
+@pytest.mark.parametrize("task", ["paper-step", "paper-step-dr", "paper-sine", "paper-sine-dr"])
+def test_feasibility_rows_recompute(task, request):
+    if task in STALE_FEASIBILITY:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="committed row is stale"))
+    dt, width = 0.001, 0.4
+    rows = _rows(
+        DOCS / "reproduce" / "feasibility" / "feasibility.csv", "dt_s", "width_rad_s", "task"
+    )
+    row = next(r for (d, w, t), r in rows.items() if (float(d), float(w), t) == (dt, width, task))
+    settings = feasibility.Settings()
+    overrides = {
+        "dt": dt,
+        "h_inf1": width,
+        "delta1": 1.0,
+        "episode_seconds": settings.episode_seconds,
+    }
+    policy = SEARCHES["ppc"].hand_designed()
+    policy.set_params(**{k: float(row[k]) for k in SEARCHES["ppc"].bounds})
+    got = feasibility._check(policy, task, overrides, settings, None)
+    assert repr(got["late_breach_rate"]) == row["late_breach_rate"]
+    assert repr(got["late_breach_rate_worst"]) == row["late_breach_rate_worst"]
+    # The RMS over all samples, from each run's RMS: the same to rounding.
+    assert got["rms_voltage"] == pytest.approx(float(row["rms_voltage"]), rel=1e-14)
+
+
+@pytest.mark.parametrize("scenario", ["paper-step-dr"])
+def test_evaluate_tables_recompute(scenario, request):
+    if scenario in STALE_EVALUATE:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="committed table is stale"))
+    folder = DOCS / "evaluate" / scenario
+    record = json.loads((folder / "evaluate.json").read_text())
+    rows = _rows(folder / "metrics.csv", "policy", "metric")
+    assert f"--num-envs {record['num_envs']}" in record["command"]
+    spec = parse_policy("pid")
+    spec.params = next(p["params"] for p in record["policies"] if p["policy"] == "pid")
+    values, _ = run_metrics_of(
+        spec,
+        scenario,
+        record["overrides"],
+        seed=record["seed"],
+        num_envs=record["num_envs"],
+        episodes=record["episodes"],
+    )
+    for m in METRICS:
+        s = describe(values[m.key], m.worst)
+        row = rows[(spec.label, m.key)]
+        for c in ("mean", "std", "worst", "ci95_low", "ci95_high", "nan_fraction"):
+            assert f"{s[c]:.9g}" == row[c], (m.key, c)
+
+
+def test_late_breach_rate_is_the_breach_signal_after_the_transient():
+    run = rollout(PPC(), "paper-step-dr", num_envs=8, seed=3, episode_seconds=1.2)
+    m = rollout_metrics(run)
+    late = run.time >= TRANSIENT_SECONDS
+    breach = run.signals["breach"] & late[:, :, None]
+    expect = breach.sum(axis=0) / late.sum(axis=0)[:, None]
+    assert np.array_equal(m["late_breach_rate"], expect)
+    assert m["late_breach_rate"].max() > 0  # PPC breaches on this task: not a 0 == 0 check
+    nu = np.abs(run.signals["normalized_error"])
+    assert np.array_equal(m["late_max_normalized_error"], np.where(late[:, :, None], nu, 0).max(0))
+
+
+def test_no_late_window_is_nan_not_zero():
+    run = rollout(PPC(), "paper-step", num_envs=1, episode_seconds=TRANSIENT_SECONDS)
+    m = rollout_metrics(run)
+    assert run.time.max() < TRANSIENT_SECONDS and m["breach_rate"].max() > 0
+    assert np.isnan(m["late_breach_rate"]).all() and np.isnan(m["late_max_normalized_error"]).all()
