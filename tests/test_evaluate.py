@@ -158,7 +158,7 @@ def bad(argv, tmp_path, capsys):
 def test_bad_policies_fail_before_any_work(tmp_path, capsys):
     base = ["--scenario", "paper-step-dr", "--num-envs", "2"]
     err = bad([*base, "--policy", "lqr"], tmp_path, capsys)
-    assert "expected ppc, pid, adrc, pid-ff or sb3:PATH" in err
+    assert "expected ppc, pid, adrc, pid-ff, sb3:PATH" in err and "python:MODULE:NAME" in err
     err = bad([*base, "--policy", "ppc", "--policy", "ppc"], tmp_path, capsys)
     assert "more than once" in err
     err = bad([*base, "--policy", f"sb3:{tmp_path / 'missing'}"], tmp_path, capsys)

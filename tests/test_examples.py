@@ -1,4 +1,5 @@
-"""The three examples of the README, run at tiny sizes, each on the previous one's output."""
+"""The examples of the README, run at tiny sizes (the train-compare-sweep path each on the
+previous one's output)."""
 
 import subprocess
 import sys
@@ -52,3 +53,11 @@ def test_train_then_compare_then_sweep(tmp_path):
     )
     assert printed.count("breach rate after 0.5 s") == 3 * 4 * 3
     assert (tmp_path / "sweep" / "results.parquet").is_file()
+
+
+def test_my_controller_matches_the_builtin_pid(tmp_path):
+    out = tmp_path / "byo"
+    printed = example("my_controller.py", "--num-envs", 3, "--out", out)
+    assert "identical to the built-in PID: True" in printed
+    table = (out / "metrics.md").read_text()
+    assert "| PID | PythonPID |" in table and (out / "rate_error.png").is_file()

@@ -15,10 +15,11 @@ trained. It acts deterministically (``predict(deterministic=True)``) on observat
 normalized by the frozen VecNormalize statistics, with torch limited to one thread while
 it acts, so its actions do not depend on the machine's core count.
 
-:func:`python_rollout` steps a :class:`gimbal_gym.EnvBatch` with one policy call per
-control period for the whole batch and records the same signals, sampled the same way, as
-the Rust rollout; fed PPC it reproduces :func:`gimbal_gym.policies.rollout` bit for bit
-(tested), so a learned agent and the reference policies are compared on the same plants.
+:func:`python_rollout` (:func:`gimbal_gym.policies.python_rollout`, re-exported here)
+steps a :class:`gimbal_gym.EnvBatch` with one policy call per control period for the whole
+batch and records the same signals, sampled the same way, as the Rust rollout; fed PPC it
+reproduces :func:`gimbal_gym.policies.rollout` bit for bit (tested), so a learned agent
+and the reference policies are compared on the same plants.
 """
 
 from __future__ import annotations
@@ -26,20 +27,17 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 import os
 import pickle
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from gimbal_gym._core import GimbalError, ShapeError
-from gimbal_gym.envs import new_env_batch
-from gimbal_gym.policies import Rollout
+from gimbal_gym._core import GimbalError
+from gimbal_gym.policies import python_rollout
 
 __all__ = ["Agent", "AgentError", "load_agent", "python_rollout"]
 
@@ -290,100 +288,3 @@ def load_agent(path: str | os.PathLike[str] | AgentFiles) -> Agent:
     """
     files = path if isinstance(path, AgentFiles) else read_agent_files(path)
     return Agent(files)
-
-
-def python_rollout(
-    policy: Callable[[NDArray[np.float32]], ArrayLike],
-    scenario: str | os.PathLike[str] = "paper-step",
-    *,
-    seeds: ArrayLike,
-    num_threads: int | None = None,
-    label: str = "policy",
-    episode_return: NDArray[np.float64] | None = None,
-    **overrides: Any,
-) -> Rollout:
-    """One episode of ``policy`` on ``len(seeds)`` instances of ``scenario`` (instance i
-    seeded ``seeds[i]``), one batched ``policy(obs)`` call per control period, recording
-    rate error, reference, rate, voltage and carrier rate like
-    :func:`gimbal_gym.policies.rollout` (time-major (T, N, 2), rad/s and V).
-
-    ``policy`` maps float32 observations (N, obs_dim) to normalized actions (N, 2); they
-    are applied as the environments do (by default clipped to [-1, 1] and times u_max;
-    the recorded voltage is what was applied, residual PID included).
-    A PID given here is reset where the observation's time is 0 (its own rule).
-    ``episode_return``, if given ((N,) float64), receives each instance's return: the sum
-    of the environment's rewards over the episode.
-
-    Raises:
-        UnknownNameError, ScenarioError: a bad scenario, key or value.
-        ShapeError, NonFiniteError: the policy returned actions of the wrong shape or NaN.
-    """
-    seed_array = np.asarray(seeds, dtype=np.uint64).reshape(-1)
-    n = int(seed_array.size)
-    batch = new_env_batch(
-        scenario, overrides, num_envs=n, num_threads=num_threads, autoreset="same_step", seed=0
-    )
-    s = batch.scenario
-    steps, dt, u_max = batch.episode_steps, batch.dt, float(s["u_max"])
-    rate = np.empty((steps, n, 2))
-    voltage = np.empty((steps, n, 2))
-    carrier = np.empty((steps, n, 2))
-    time = np.empty((steps, n))
-    ended = np.empty((steps, n), dtype=bool)
-    sim, obs = batch.sim, batch.obs
-    batch.reset(seeds=seed_array)
-    if episode_return is not None:
-        if episode_return.shape != (n,):
-            raise ShapeError(f"episode_return: expected shape ({n},), got {episode_return.shape}")
-        episode_return[:] = 0.0
-    for k in range(steps):
-        time[k] = sim.time
-        rate[k] = sim.rate
-        np.subtract(sim.relative_rate, sim.rate, out=carrier[k])
-        batch.step(np.asarray(policy(obs), dtype=np.float64))
-        voltage[k] = batch.voltage
-        if episode_return is not None:
-            episode_return += batch.reward
-        ended[k] = batch.ended
-    reference = _reference(s, time)
-    return Rollout(
-        scenario=os.fspath(scenario),
-        overrides=dict(overrides),
-        policy=label,
-        params={},
-        dt=dt,
-        steps=steps,
-        num_envs=n,
-        seed=int(seed_array[0]) if n else 0,
-        signals={
-            "rate_error": rate - reference,
-            "reference": reference,
-            "rate": rate,
-            "voltage": voltage,
-            "carrier_rate": carrier,
-        },
-        time=time,
-        ended=ended,
-        envelope={k: float(s[k]) for k in ("kappa1", "theta1", "h_inf1", "delta1")},
-        reference_kind=str(s["reference"]),
-        reference_amplitude=float(s["reference_amplitude"]),
-        disturbance_omega=_fixed(s["disturbance_omega"]),
-        u_max=u_max,
-    )
-
-
-def _reference(s: Mapping[str, Any], time: NDArray[np.float64]) -> NDArray[np.float64]:
-    """x_d at every sample, (T, N, 2), as ``reference.rs`` computes it."""
-    amplitude = float(s["reference_amplitude"])
-    if s["reference"] == "step":
-        x_d = np.full(time.shape, amplitude)
-    else:
-        x_d = amplitude * np.sin(
-            2.0 * math.pi * float(s["reference_frequency"]) * time + float(s["reference_phase"])
-        )
-    return np.repeat(x_d[:, :, np.newaxis], 2, axis=2)
-
-
-def _fixed(value: Any) -> float | None:
-    """A scenario value that is one number, or None when drawn from a range."""
-    return float(value) if isinstance(value, int | float) else None

@@ -16,6 +16,18 @@ closed-loop rollouts.
     run = rollout(PPC(), "paper-step-dr", num_envs=1000, seed=0)
     run.rate_error.shape              # (5000, 1000, 2): (time, instance, axis), rad/s
 
+    run = rollout(my_controller, "paper-step-dr", num_envs=1000)   # your own controller
+
+Your own controller is any callable on batched observations, ``f(obs) -> actions`` with
+``obs`` (N, obs_dim) float32 and actions (N, 2) normalized voltages (u / u_max, clipped to
+[-1, 1] as the environments do), or an object with such a ``__call__`` and optionally
+``reset(mask)`` (bool (N,): clear the state of those instances; called with all True
+before the first sample and with the instances that restarted after each step where an
+episode ended). :func:`rollout` runs it from Python (:func:`python_rollout`) on the same
+instances, seeds and samples as a reference policy in Rust, so the two are compared on the
+same plants (docs/commands.md, "Your own controller"). An object's ``scenario_overrides``
+mapping, if it has one, applies like a reference policy's (e.g. ``{"privileged": True}``).
+
 The policies are implemented in Rust (``gimbal_gym._core.PpcPolicy``, ``PidPolicy``,
 ``AdrcPolicy``, ``PidFfPolicy``) and see only what an agent sees: the observation of
 ``gimbal_gym`` environments (layout in ``gimbal-core``'s ``observation.rs``: per axis a,
@@ -42,10 +54,11 @@ observations of the wrong shape (a policy built for N environments given M != N)
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -54,8 +67,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gimbal_gym import _core
-from gimbal_gym._core import DTypeError, ShapeError
-from gimbal_gym.envs import load_scenario
+from gimbal_gym._core import DTypeError, NonFiniteError, OutOfRangeError, ShapeError
+from gimbal_gym.envs import load_scenario, new_env_batch
 
 __all__ = [
     "ADRC",
@@ -68,9 +81,13 @@ __all__ = [
     "POLICIES",
     "PPC",
     "PPC_PARAM_NAMES",
+    "PYTHON_ROLLOUT_FIELDS",
     "ReferencePolicy",
     "Rollout",
+    "check_actions",
     "default_gains",
+    "policy_name",
+    "python_rollout",
     "rollout",
 ]
 
@@ -466,8 +483,12 @@ class Rollout:
         return e["delta1"] * (1.0 / np.sinh(x) + e["h_inf1"])
 
 
+#: Signals :func:`python_rollout` records (all by default).
+PYTHON_ROLLOUT_FIELDS = ("rate_error", "reference", "rate", "voltage", "carrier_rate", "action")
+
+
 def rollout(
-    policy: ReferencePolicy,
+    policy: ReferencePolicy | Callable[[NDArray[np.float32]], ArrayLike],
     scenario: str | os.PathLike[str] = "paper-step",
     *,
     num_envs: int = 1,
@@ -480,26 +501,68 @@ def rollout(
     **overrides: Any,
 ) -> Rollout:
     """Run ``policy`` in closed loop on ``num_envs`` instances of ``scenario`` for one
-    episode, entirely in Rust (no Python per step), and return every signal.
+    episode and return every signal: a reference policy entirely in Rust (no Python per
+    step), any other callable from Python (:func:`python_rollout`), on the same instances,
+    seeds and samples.
+
+    Sample k is the state at t_k = k dt before action k (sample 0 the reset state at t =
+    0), the voltage the one applied over [t_k, t_k + dt); this is the convention of
+    :func:`gimbal_gym.metrics.rollout_metrics` and of every table.
 
     Args:
         policy: a PPC, PID, ADRC or PIDFF; its parameters are used. PPC adopts the
             scenario's rate envelope and every policy its u_max; the policy's
-            ``scenario_overrides`` (PIDFF: ``privileged=True``) apply unless given.
+            ``scenario_overrides`` (PIDFF: ``privileged=True``) apply unless given. Or
+            your own controller: a callable ``f(obs (N, obs_dim) float32) -> (N, 2)``
+            normalized actions, or an object with ``__call__`` and optionally
+            ``reset(mask)`` (see the module docs).
         scenario: a name in ``envs/`` or a path to a TOML file (as the environments
             take it: :func:`gimbal_gym.envs.load_scenario`).
         num_envs: instances; instance i is seeded ``seed + i``.
         seed: the base seed (>= 0).
         num_threads: physics threads (None: all cores); results do not depend on it.
         params: per-instance parameters, name -> array (num_envs,), replacing the
-            policy's (one gain candidate per instance, as ``benchmarks/tune.py`` uses).
+            policy's (one gain candidate per instance, as ``benchmarks/tune.py`` uses);
+            reference policies only.
         stop_at_first_end: stop when any episode ends early instead of restarting it.
         fields: signals to record (default all): rate_error, reference, rate, torque,
-            voltage, action, carrier_rate, normalized_error, breach.
+            voltage, action, carrier_rate, normalized_error, breach (your own
+            controller: those of :data:`PYTHON_ROLLOUT_FIELDS`).
         seeds: None, or one integer seed per instance (num_envs,), replacing seed + i.
         **overrides: scenario keys, e.g. ``perturbation=0.5``, ``dt=1e-4``,
             ``disturbance_phase={"min": -3.14, "max": 3.14}``.
+
+    Raises:
+        DTypeError: ``policy`` is not callable, or returned actions that are not real
+            numbers. ShapeError: it returned another shape than (N, 2). NonFiniteError: it
+            returned NaN or inf. OutOfRangeError: ``params`` or a field a Python rollout
+            does not record, given with your own controller. UnknownNameError,
+            ScenarioError: a bad scenario, key or value.
     """
+    if not isinstance(policy, _Policy):
+        if params is not None:
+            raise OutOfRangeError(
+                "params: per-instance parameters apply to the reference policies (PPC, PID, "
+                "ADRC, PID-FF) only; give your own controller its parameters itself"
+            )
+        if seeds is None:
+            if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+                raise OutOfRangeError(f"seed: must be an integer >= 0, got {seed!r}")
+            if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral):
+                raise DTypeError(f"num_envs: expected an integer, got {type(num_envs).__name__}")
+            if num_envs < 1:
+                raise OutOfRangeError(f"num_envs: must be >= 1, got {num_envs}")
+            seeds = np.arange(int(seed), int(seed) + int(num_envs), dtype=np.uint64)
+        own = {**getattr(policy, "scenario_overrides", {}), **overrides}
+        return python_rollout(
+            policy,
+            scenario,
+            seeds=seeds,
+            num_threads=num_threads,
+            stop_at_first_end=stop_at_first_end,
+            fields=fields,
+            **own,
+        )
     text = load_scenario(scenario)
     overrides = {**policy.scenario_overrides, **overrides}
     out = _core.rollout(
@@ -544,3 +607,175 @@ def rollout(
         disturbance_omega=out["disturbance_omega"],
         u_max=out["u_max"],
     )
+
+
+def policy_name(policy: Any) -> str:
+    """The name of a policy in tables: a reference policy's class name, a function's
+    ``__name__``, or an object's ``name`` attribute or class name."""
+    if isinstance(policy, _Policy):
+        return type(policy).__name__
+    name = getattr(policy, "__name__", None) or getattr(policy, "name", None)
+    return str(name) if isinstance(name, str) and name else type(policy).__name__
+
+
+def check_actions(policy: Any, actions: Any, n: int, k: int) -> NDArray[np.float64]:
+    """What ``policy`` returned at sample ``k`` as float64 (n, 2) actions, or DTypeError
+    (not real numbers), ShapeError (another shape) or NonFiniteError (NaN, inf), naming
+    the policy, the sample and what was wrong."""
+    who = f"policy {policy_name(policy)!r}"
+    try:
+        array = np.asarray(actions)
+    except Exception as e:  # e.g. a ragged list
+        raise DTypeError(f"{who} returned {type(actions).__name__} at sample {k}: {e}") from e
+    if array.dtype.kind not in "fiu":
+        raise DTypeError(
+            f"{who} returned actions of dtype {array.dtype} at sample {k}; expected real "
+            "numbers (float normalized voltages u / u_max)"
+        )
+    if array.shape != (n, 2):
+        raise ShapeError(
+            f"{who} returned actions of shape {array.shape} at sample {k}; expected ({n}, 2): "
+            "one (pitch, yaw) normalized voltage per instance for observations "
+            f"({n}, obs_dim)"
+        )
+    out = np.asarray(array, dtype=np.float64)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        i, axis = (int(v) for v in np.argwhere(bad)[0])
+        raise NonFiniteError(
+            f"{who} returned {out[i, axis]} at sample {k} (instance {i}, axis {axis}); "
+            "actions must be finite"
+        )
+    return out
+
+
+def python_rollout(
+    policy: Callable[[NDArray[np.float32]], ArrayLike],
+    scenario: str | os.PathLike[str] = "paper-step",
+    *,
+    seeds: ArrayLike,
+    num_threads: int | None = None,
+    label: str | None = None,
+    episode_return: NDArray[np.float64] | None = None,
+    stop_at_first_end: bool = False,
+    fields: Sequence[str] | None = None,
+    **overrides: Any,
+) -> Rollout:
+    """One episode of ``policy`` on ``len(seeds)`` instances of ``scenario`` (instance i
+    seeded ``seeds[i]``), one batched ``policy(obs)`` call per control period, recording
+    the signals of :data:`PYTHON_ROLLOUT_FIELDS` as :func:`rollout` does in Rust
+    (time-major (T, N, 2), rad/s and V; the same samples: fed PPC or PID it reproduces the
+    Rust rollout bit for bit).
+
+    ``policy`` maps float32 observations (N, obs_dim) to normalized actions (N, 2); they
+    are applied as the environments do (clipped to [-1, 1] and times u_max; the recorded
+    voltage is what was applied, residual PID included, and ``action`` what the policy
+    returned). An object's ``reset(mask)``, if it has one, is called with all True before
+    the first sample and with the restarted instances after a step where an episode ended
+    (same-step autoreset: the next observation is the new episode's first); a reference
+    PID also resets on its own where the observation's time is 0. ``episode_return``, if
+    given ((N,) float64), receives each instance's return: the sum of the environment's
+    rewards over the episode. ``label`` names the policy in the result (default
+    :func:`policy_name`).
+
+    Raises:
+        UnknownNameError, ScenarioError: a bad scenario, key or value.
+        DTypeError: ``policy`` is not callable or returned non-numbers. ShapeError: it
+            returned another shape than (N, 2). NonFiniteError: it returned NaN or inf.
+        OutOfRangeError: a field it does not record.
+    """
+    if not callable(policy):
+        raise DTypeError(
+            f"policy: expected a reference policy or a callable f(obs (N, obs_dim)) -> "
+            f"actions (N, 2), got {type(policy).__name__}"
+        )
+    wanted = PYTHON_ROLLOUT_FIELDS if fields is None else tuple(fields)
+    unknown = [f for f in wanted if f not in PYTHON_ROLLOUT_FIELDS]
+    if unknown:
+        raise OutOfRangeError(
+            f"fields: a Python rollout records {list(PYTHON_ROLLOUT_FIELDS)}, not {unknown}"
+        )
+    seed_array = np.asarray(seeds, dtype=np.uint64).reshape(-1)
+    n = int(seed_array.size)
+    batch = new_env_batch(
+        scenario, overrides, num_envs=n, num_threads=num_threads, autoreset="same_step", seed=0
+    )
+    if episode_return is not None and episode_return.shape != (n,):
+        raise ShapeError(f"episode_return: expected shape ({n},), got {episode_return.shape}")
+    s = batch.scenario
+    steps, dt, u_max = batch.episode_steps, batch.dt, float(s["u_max"])
+    rate = np.empty((steps, n, 2))
+    voltage = np.empty((steps, n, 2))
+    carrier = np.empty((steps, n, 2))
+    action = np.empty((steps, n, 2))
+    time = np.empty((steps, n))
+    ended = np.empty((steps, n), dtype=bool)
+    sim, obs = batch.sim, batch.obs
+    reset = getattr(policy, "reset", None)
+    batch.reset(seeds=seed_array)
+    if callable(reset):
+        reset(np.ones(n, dtype=bool))
+    if episode_return is not None:
+        episode_return[:] = 0.0
+    recorded = steps
+    for k in range(steps):
+        time[k] = sim.time
+        rate[k] = sim.rate
+        np.subtract(sim.relative_rate, sim.rate, out=carrier[k])
+        action[k] = check_actions(policy, policy(obs), n, k)
+        batch.step(action[k])
+        voltage[k] = batch.voltage
+        if episode_return is not None:
+            episode_return += batch.reward
+        ended[k] = batch.ended
+        if ended[k].any():
+            if callable(reset):
+                reset(ended[k].copy())
+            if stop_at_first_end:
+                recorded = k + 1
+                break
+    reference = _reference(s, time[:recorded])
+    rate, voltage, carrier, action = (a[:recorded] for a in (rate, voltage, carrier, action))
+    signals = {
+        "rate_error": rate - reference,
+        "reference": reference,
+        "rate": rate,
+        "voltage": voltage,
+        "carrier_rate": carrier,
+        "action": action,
+    }
+    return Rollout(
+        scenario=os.fspath(scenario),
+        overrides=dict(overrides),
+        policy=policy_name(policy) if label is None else label,
+        params=dict(getattr(policy, "params", {}) or {}),
+        dt=dt,
+        steps=recorded,
+        num_envs=n,
+        seed=int(seed_array[0]) if n else 0,
+        signals={k: signals[k] for k in wanted},
+        time=time[:recorded],
+        ended=ended[:recorded],
+        envelope={k: float(s[k]) for k in ("kappa1", "theta1", "h_inf1", "delta1")},
+        reference_kind=str(s["reference"]),
+        reference_amplitude=float(s["reference_amplitude"]),
+        disturbance_omega=_fixed(s["disturbance_omega"]),
+        u_max=u_max,
+    )
+
+
+def _reference(s: Mapping[str, Any], time: NDArray[np.float64]) -> NDArray[np.float64]:
+    """x_d at every sample, (T, N, 2), as ``reference.rs`` computes it."""
+    amplitude = float(s["reference_amplitude"])
+    if s["reference"] == "step":
+        x_d = np.full(time.shape, amplitude)
+    else:
+        x_d = amplitude * np.sin(
+            2.0 * math.pi * float(s["reference_frequency"]) * time + float(s["reference_phase"])
+        )
+    return np.repeat(x_d[:, :, np.newaxis], 2, axis=2)
+
+
+def _fixed(value: Any) -> float | None:
+    """A scenario value that is one number, or None when drawn from a range."""
+    return float(value) if isinstance(value, int | float) else None

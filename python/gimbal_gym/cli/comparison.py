@@ -5,8 +5,11 @@ A policy is named ``ppc``, ``pid``, ``adrc``, ``pid-ff`` (the tuned reference po
 reads the privileged carrier rate, which its rollout turns on), optionally with parameters
 replacing the tuned ones, ``NAME:KEY=VALUE,...`` (e.g. ``pid:secant_limit=6``, PID with the
 coupled gimbal's secant correction), or
-``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``, run batched from
-Python by :func:`gimbal_gym.agents.python_rollout`).
+``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``), or your own
+controller, ``python:MODULE:NAME`` or ``python:PATH/TO/FILE.py:NAME`` (a function on
+batched observations, or a class instantiated with no arguments; see
+:func:`gimbal_gym.policies.rollout`). Agents and your own controllers run batched from
+Python by :func:`gimbal_gym.policies.python_rollout`.
 
 Instances: ``num_envs`` instances per batch, ``episodes`` batches, batch j seeding its
 instance i with ``seed + j num_envs + i``. Every draw of an episode (the plant
@@ -17,9 +20,15 @@ Python rollouts record the same signals the same way (tested bit for bit with PP
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import importlib.util
+import inspect
 import os
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,10 +36,10 @@ from numpy.typing import NDArray
 
 from gimbal_gym._core import GimbalError
 from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
-from gimbal_gym.agents import python_rollout as _python_rollout
 from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.cli.stats import METRICS, instance_metrics
-from gimbal_gym.policies import POLICIES, Rollout, rollout
+from gimbal_gym.envs import new_env_batch
+from gimbal_gym.policies import POLICIES, Rollout, check_actions, python_rollout, rollout
 
 __all__ = [
     "PolicySpec",
@@ -42,6 +51,7 @@ __all__ = [
 ]
 
 _NAMES = ", ".join(POLICIES)
+_FORMS = "sb3:PATH or python:MODULE:NAME (or python:FILE.py:NAME)"
 
 
 @dataclass
@@ -49,12 +59,14 @@ class PolicySpec:
     """A policy as named on the command line.
 
     Attributes:
-        text: the name as given (``ppc``, ``pid``, ``adrc``, ``pid-ff``, ``sb3:PATH``).
-        kind: a name of :data:`gimbal_gym.policies.POLICIES`, or "sb3".
+        text: the name as given (``ppc``, ``pid``, ``adrc``, ``pid-ff``, ``sb3:PATH``,
+            ``python:MODULE:NAME``).
+        kind: a name of :data:`gimbal_gym.policies.POLICIES`, "sb3" or "python".
         label: the column heading (``PPC``, ``PID``, ``ADRC``, ``PID-FF``,
-            ``PPO <agent name>``).
+            ``PPO <agent name>``, the NAME of your own controller).
         identity: what decides its actions, for result metadata: the gains of a
-            reference policy, the SHA-256 of an agent's model and normalization files.
+            reference policy, the SHA-256 of an agent's model and normalization files,
+            the module or file of your own controller with the SHA-256 of its source.
         files: the agent's bytes (sb3 only), so that workers need no file access.
         params: the parameters given after ``NAME:`` (reference policies only).
     """
@@ -66,6 +78,16 @@ class PolicySpec:
     files: AgentFiles | None = None
     params: dict[str, float] = field(default_factory=dict)
     _agent: Agent | None = field(default=None, repr=False, compare=False)
+    _target: Any = field(default=None, repr=False, compare=False)
+
+    def python_policy(self) -> Any:
+        """A fresh controller (python only): the function itself, or a new instance of the
+        class, so that every run starts from the same state."""
+        if self.kind != "python":
+            raise SettingsError(f"{self.text!r} is not a python:MODULE:NAME controller")
+        if self._target is None:
+            self._target = _load_python_target(self.text)[0]
+        return self._target() if inspect.isclass(self._target) else self._target
 
     def agent(self) -> Agent:
         """The loaded agent (sb3 only; loaded once)."""
@@ -78,6 +100,7 @@ class PolicySpec:
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_agent"] = None  # rebuilt from the bytes where it is unpickled
+        state["_target"] = None  # imported again where it is unpickled
         return state
 
 
@@ -123,10 +146,103 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
             "sha256": agent.sha256,
         }
         return spec
+    if lower.startswith("python:"):
+        target, source = _load_python_target(name)
+        label = name.rsplit(":", 1)[1]
+        spec = PolicySpec(name, "python", label, {"kind": "python", **source})
+        spec._target = target
+        return spec
     raise SettingsError(
-        f"--policy {text!r}: expected {_NAMES} or sb3:PATH (a directory written by "
-        "`gimbal-gym train` or a model .zip)"
+        f"--policy {text!r}: expected {_NAMES}, sb3:PATH (a directory written by "
+        "`gimbal-gym train` or a model .zip) or python:MODULE:NAME (your own controller)"
     )
+
+
+def _load_python_target(text: str) -> tuple[Any, dict[str, Any]]:
+    """The function or class named by ``python:MODULE:NAME`` or ``python:FILE.py:NAME``,
+    and where it came from (module or file, name, SHA-256 of the source file).
+
+    Raises:
+        SettingsError: a malformed name, a module or file that cannot be imported, no
+            such attribute, or one that is neither a callable nor a class.
+    """
+    body = text[len("python:") :]
+    where, colon, attr = body.rpartition(":")
+    usage = "python:MODULE:NAME or python:PATH/TO/FILE.py:NAME"
+    if not colon or not where or not attr.isidentifier():
+        raise SettingsError(f"--policy {text!r}: expected {usage}")
+    try:
+        if where.endswith(".py") or os.sep in where or "/" in where:
+            path = Path(where)
+            if not path.is_file():
+                raise SettingsError(f"--policy {text!r}: no such file {where!r}")
+            digest = hashlib.sha256(os.fsencode(path.resolve())).hexdigest()
+            key = f"gimbal_gym_policy_{digest[:16]}"
+            module = sys.modules.get(key)
+            if module is None:
+                loader = importlib.util.spec_from_file_location(key, path)
+                if loader is None or loader.loader is None:
+                    raise SettingsError(f"--policy {text!r}: {where!r} is not a Python file")
+                module = importlib.util.module_from_spec(loader)
+                sys.modules[key] = module
+                try:
+                    loader.loader.exec_module(module)
+                except BaseException:
+                    del sys.modules[key]
+                    raise
+            source: dict[str, Any] = {"file": os.fspath(path)}
+        else:
+            module = importlib.import_module(where)
+            source = {"module": where}
+    except SettingsError:
+        raise
+    except Exception as e:  # ImportError, SyntaxError, or whatever the module raises
+        raise SettingsError(
+            f"--policy {text!r}: cannot import {where!r}: {type(e).__name__}: {e}"
+        ) from e
+    target = getattr(module, attr, None)
+    if target is None or not callable(target):
+        raise SettingsError(f"--policy {text!r}: {where!r} has no function or class {attr!r}")
+    source["name"] = attr
+    file = getattr(module, "__file__", None)
+    if file and os.path.isfile(file):
+        with open(file, "rb") as f:
+            source["sha256"] = hashlib.sha256(f.read()).hexdigest()
+    return target, source
+
+
+def _probe(spec: PolicySpec, scenario: str, overrides: Mapping[str, Any], seed: int) -> None:
+    """Calls a fresh instance of your own controller once on the first observation of
+    the instance seeded ``seed``, so that a controller that cannot be built or returns
+    unusable actions is refused before any work.
+
+    Raises:
+        SettingsError: it cannot be built, raised, or returned actions of the wrong
+            shape, dtype or NaN (the message says which).
+    """
+    try:
+        policy = spec.python_policy()
+    except SettingsError:
+        raise
+    except Exception as e:
+        raise SettingsError(
+            f"--policy {spec.text!r}: {spec.label}() failed: {type(e).__name__}: {e}"
+        ) from e
+    own = {**getattr(policy, "scenario_overrides", {}), **overrides}
+    batch = new_env_batch(scenario, own, num_envs=1, num_threads=1, autoreset="same_step", seed=0)
+    batch.reset(seeds=np.array([seed], dtype=np.uint64))
+    obs = batch.obs.copy()
+    try:
+        reset = getattr(policy, "reset", None)
+        if callable(reset):
+            reset(np.ones(1, dtype=bool))
+        check_actions(policy, policy(obs), 1, 0)
+    except GimbalError as e:
+        raise SettingsError(f"--policy {spec.text!r}: {e}") from e
+    except Exception as e:
+        raise SettingsError(
+            f"--policy {spec.text!r}: calling it on an observation raised {type(e).__name__}: {e}"
+        ) from e
 
 
 def _policy_params(text: str, assignments: str) -> dict[str, float]:
@@ -147,17 +263,24 @@ def _policy_params(text: str, assignments: str) -> dict[str, float]:
 
 
 def parse_policies(
-    texts: Sequence[str], obs_dim: int, scenario: str, verify: bool = False
+    texts: Sequence[str],
+    obs_dim: int,
+    scenario: str,
+    verify: bool = False,
+    overrides: Mapping[str, Any] | None = None,
+    seed: int = 0,
 ) -> list[PolicySpec]:
     """Every ``--policy``, checked against the scenario's observation size (agents
-    verified first with ``verify``, see :func:`parse_policy`).
+    verified first with ``verify``, see :func:`parse_policy`); your own controller is
+    called once on the first observation of the instance seeded ``seed`` of ``scenario``
+    with ``overrides``.
 
     Raises:
         SettingsError: none given, or one given twice. AgentError: a bad or incompatible
             agent.
     """
     if not texts:
-        raise SettingsError(f"give at least one --policy ({_NAMES} or sb3:PATH)")
+        raise SettingsError(f"give at least one --policy ({_NAMES}, {_FORMS})")
     specs = [parse_policy(t, verify) for t in texts]
     labels = [s.label for s in specs]
     for s in specs:
@@ -165,6 +288,8 @@ def parse_policies(
             raise SettingsError(f"--policy {s.text!r}: {s.label} is given more than once")
         if s.kind == "sb3":
             s.agent().check(obs_dim, f"scenario {scenario!r}")
+        if s.kind == "python":
+            _probe(s, scenario, overrides or {}, seed)
     return specs
 
 
@@ -182,14 +307,17 @@ def run_policy(
     num_threads: int | None = None,
 ) -> Rollout:
     """One episode of ``spec`` on the instances seeded ``seeds``."""
-    if spec.kind == "sb3":
-        return _python_rollout(
-            spec.agent(),
+    if spec.kind in ("sb3", "python"):
+        policy = spec.agent() if spec.kind == "sb3" else spec.python_policy()
+        own = {} if spec.kind == "sb3" else dict(getattr(policy, "scenario_overrides", {}))
+        return python_rollout(
+            policy,
             scenario,
             seeds=seeds,
             num_threads=num_threads,
             label=spec.label,
-            **overrides,
+            fields=SIGNALS,
+            **{**own, **overrides},
         )
     policy = POLICIES[spec.kind]()
     policy.set_params(**spec.params)

@@ -104,7 +104,9 @@ def validate(config: EvaluateConfig) -> tuple[list[PolicySpec], dict[str, Any]]:
     if config.seed < 0:
         raise SettingsError(f"--seed must be >= 0, got {config.seed}")
     scenario, obs_dim = check_scenario(config.scenario, config.overrides)
-    specs = parse_policies(config.policies, obs_dim, config.scenario, config.verify)
+    specs = parse_policies(
+        config.policies, obs_dim, config.scenario, config.verify, config.overrides, config.seed
+    )
     check_output_dir(config.out)
     return specs, scenario
 
@@ -338,7 +340,8 @@ def add_evaluate(subparsers: Any) -> None:
     """``gimbal-gym evaluate``: the parser and its handler."""
     p = subparsers.add_parser(
         "evaluate",
-        help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH) on the same perturbed plants",
+        help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH, python:MODULE:NAME) on the "
+        "same perturbed plants",
         description="Run every --policy on the same instances of --scenario (same seeds, "
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "
         "mean, std, worst case, 95 %% CI per metric) and overlay plots into --out.",

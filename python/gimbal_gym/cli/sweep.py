@@ -213,7 +213,9 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         except GimbalError as e:
             raise type(e)(f"--grid point {point}: {e}") from e
         obs_dims.append(obs_dim)
-    specs = parse_policies(config.policies, obs_dims[0], config.scenario)
+    specs = parse_policies(
+        config.policies, obs_dims[0], config.scenario, overrides=config.overrides, seed=config.seed
+    )
     for spec in specs:
         if spec.kind == "sb3":
             for point, obs_dim in zip(points, obs_dims, strict=True):

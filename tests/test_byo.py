@@ -1,0 +1,181 @@
+"""Your own controller as a first-class policy: rollout, rollout_metrics, evaluate, sweep.
+
+The Python twin of the tuned PID (examples/my_controller.py) gives the built-in PID's
+figures bit for bit; a callable that returns unusable actions gets a documented error.
+"""
+
+import csv
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from gimbal_gym import DTypeError, GimbalError, NonFiniteError, ShapeError
+from gimbal_gym.cli.main import main
+from gimbal_gym.metrics import METRIC_NAMES, rollout_metrics
+from gimbal_gym.policies import PID, PPC, rollout
+
+EXAMPLE = ROOT / "examples" / "my_controller.py"
+TWIN = f"python:{EXAMPLE}:PythonPID"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("my_controller", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_python_pid_twin_matches_the_builtin_pid_through_rollout_metrics():
+    twin = _example().PythonPID()
+    assert {"kp", "ki", "kd", "derivative_filter", "u_max"} <= set(PID().params)
+    mine = rollout(twin, "paper-step-dr", num_envs=12, seed=5)
+    ref = rollout(PID(), "paper-step-dr", num_envs=12, seed=5)
+    assert mine.policy == "PythonPID" and mine.steps == ref.steps
+    assert mine.time[0].tolist() == [0.0] * 12  # sample 0 is the reset state at t = 0
+    for key in ("rate", "voltage", "reference", "rate_error", "carrier_rate", "action"):
+        assert np.array_equal(mine.signals[key], ref.signals[key]), key
+    a, b = rollout_metrics(mine), rollout_metrics(ref)
+    assert set(a) == set(METRIC_NAMES) and "late_breach_rate" in a
+    for key in METRIC_NAMES:
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
+    # Not a 0 == 0 check: the PID's figures are nonzero and differ from PPC's.
+    assert a["rmse"].min() > 0
+    assert not np.array_equal(
+        a["itae"], rollout_metrics(rollout(PPC(), "paper-step-dr", num_envs=12, seed=5))["itae"]
+    )
+
+
+def _csv(path):
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_python_pid_twin_matches_the_builtin_pid_through_evaluate(tmp_path):
+    out = tmp_path / "eval"
+    args = ["evaluate", "--scenario", "paper-step-dr", "--policy", "pid", "--policy", TWIN]
+    args += ["--num-envs", "3", "--episodes", "2", "--seed", "7", "--no-plots"]
+    assert main([*args, "--no-progress", "--out", str(out)]) == 0
+    rows = _csv(out / "metrics.csv")
+    by = {
+        p: [{k: v for k, v in r.items() if k != "policy"} for r in rows if r["policy"] == p]
+        for p in ("PID", "PythonPID")
+    }
+    assert by["PID"] and by["PID"] == by["PythonPID"]
+    late = next(r for r in by["PID"] if r["metric"] == "late_breach_rate")
+    assert late["n"] == "12"
+    table = (out / "metrics.md").read_text()
+    assert "| PID | PythonPID |" in table
+    for line in table.splitlines():
+        if line.startswith("| ") and "±" in line:
+            cells = line.split(" | ")
+            assert cells[2] == cells[3], line  # the PID and PythonPID columns
+    record = json.loads((out / "evaluate.json").read_text())
+    mine = record["policies"][1]
+    assert mine["kind"] == "python" and mine["name"] == "PythonPID" and len(mine["sha256"]) == 64
+
+
+def test_own_controller_in_a_sweep_and_the_plots(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "byo_policies.py").write_text(
+        "import numpy as np\n\n"
+        "def hold(obs):\n"
+        "    return np.clip(-3.0 * obs[:, [0, 7]], -1.0, 1.0)\n"
+    )
+    out = tmp_path / "sweep"
+    args = ["sweep", "--scenario", "paper-step", "--policy", "pid"]
+    args += ["--policy", "python:byo_policies:hold", "--grid", "perturbation=0,0.2"]
+    args += ["--num-envs", "2", "--set", "episode_seconds=0.6", "--no-progress", "--no-plots"]
+    assert main([*args, "--out", str(out)]) == 0
+    rows = _csv(out / "results.csv")
+    assert {r["policy"] for r in rows} == {"PID", "hold"}
+    out = tmp_path / "eval"
+    args = ["evaluate", "--scenario", "paper-step", "--policy", "python:byo_policies:hold"]
+    args += ["--policy", "ppc", "--num-envs", "2", "--set", "episode_seconds=0.6"]
+    assert main([*args, "--no-progress", "--out", str(out)]) == 0
+    assert (out / "rate_error.png").stat().st_size > 0 and "| hold | PPC |" in (
+        out / "metrics.md"
+    ).read_text()
+
+
+class _Counting:
+    """A class policy that records its reset masks and counts its calls."""
+
+    def __init__(self):
+        self.resets, self.calls = [], 0
+
+    def reset(self, mask):
+        self.resets.append(np.asarray(mask).copy())
+
+    def __call__(self, obs):
+        self.calls += 1
+        return np.zeros((len(obs), 2), dtype=np.float32)
+
+
+def test_class_policy_reset_and_calls():
+    policy = _Counting()
+    run = rollout(policy, "paper-step", num_envs=3, episode_seconds=0.05)
+    assert policy.calls == run.steps == 50
+    # Before the first sample, and after the last step, where the time limit ends every
+    # episode (as the Rust rollout resets its policies).
+    assert [m.tolist() for m in policy.resets] == [[True] * 3, [True] * 3]
+    assert run.policy == "_Counting" and np.all(run.signals["action"] == 0.0)
+
+
+@pytest.mark.parametrize(
+    ("returned", "error", "words"),
+    [
+        (lambda n: np.zeros((n, 3)), ShapeError, "shape (2, 3)"),
+        (lambda n: np.zeros(2 * n), ShapeError, "expected (2, 2)"),
+        (lambda n: np.full((n, 2), "x"), DTypeError, "dtype <U1"),
+        (lambda n: None, DTypeError, "dtype object"),
+        (lambda n: np.full((n, 2), np.nan), NonFiniteError, "nan at sample 0"),
+        (lambda n: [[0.0, np.inf]] * n, NonFiniteError, "instance 0, axis 1"),
+    ],
+)
+def test_bad_actions_get_documented_errors(returned, error, words):
+    def bad(obs):
+        return returned(len(obs))
+
+    with pytest.raises(error, match="policy 'bad'") as info:
+        rollout(bad, "paper-step", num_envs=2, episode_seconds=0.01)
+    assert isinstance(info.value, GimbalError) and words in str(info.value)
+
+
+def test_not_callable_and_unsupported_options_are_refused():
+    with pytest.raises(DTypeError, match="callable"):
+        rollout(object(), "paper-step")
+    with pytest.raises(GimbalError, match="params"):
+        rollout(lambda obs: obs[:, :2], "paper-step", params={"kp": np.ones(1)})
+    with pytest.raises(GimbalError, match="fields"):
+        rollout(lambda obs: obs[:, :2], "paper-step", fields=["torque"])
+
+
+@pytest.mark.parametrize(
+    ("policy", "words"),
+    [
+        ("python:no_such_module_xyz:f", "cannot import"),
+        ("python:byo_bad:missing", "no function or class 'missing'"),
+        ("python:byo_bad:wrong_shape", "shape (1, 3)"),
+        ("python:byo_bad:Broken", "Broken() failed"),
+        ("python:nofile.py:f", "no such file"),
+        ("python:justone", "expected python:MODULE:NAME"),
+    ],
+)
+def test_cli_refuses_bad_controllers_before_any_work(tmp_path, monkeypatch, capsys, policy, words):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "byo_bad.py").write_text(
+        "import numpy as np\n\n"
+        "def wrong_shape(obs):\n"
+        "    return np.zeros((len(obs), 3))\n\n"
+        "class Broken:\n"
+        "    def __init__(self):\n"
+        "        raise RuntimeError('no')\n"
+    )
+    out = tmp_path / "out"
+    args = ["evaluate", "--scenario", "paper-step", "--policy", "pid", "--policy", policy]
+    assert main([*args, "--num-envs", "2", "--no-plots", "--out", str(out)]) == 2
+    assert words in capsys.readouterr().err
+    assert not (out / "metrics.csv").exists()
