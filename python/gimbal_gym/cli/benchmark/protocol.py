@@ -139,8 +139,9 @@ def evaluate_policy(
     instances are independent), each validation instance: per set, the mean episode
     return J under the task's reward and the primary figures (means over instances and
     axes). The validation figures are under ``"validation"``."""
-    from gimbal_gym.agents import python_rollout
+    from gimbal_gym.agents import SIGNALS
     from gimbal_gym.cli.stats import instance_metrics
+    from gimbal_gym.policies import python_rollout
 
     validation = min(VALIDATION_INSTANCES, eval_instances)
     seeds = np.concatenate(
@@ -148,7 +149,13 @@ def evaluate_policy(
     )
     returns = np.zeros(len(seeds))
     rollout = python_rollout(
-        policy, task, seeds=seeds, num_threads=1, episode_return=returns, **overrides
+        policy,
+        task,
+        seeds=seeds,
+        num_threads=1,
+        episode_return=returns,
+        fields=SIGNALS,
+        **overrides,
     )
     values = instance_metrics(rollout)
 
