@@ -144,6 +144,15 @@ def test_bad_actions_get_documented_errors(returned, error, words):
     assert isinstance(info.value, GimbalError) and words in str(info.value)
 
 
+@pytest.mark.parametrize(
+    ("seeds", "error"), [([0, 1, 2], ShapeError), ([0.5, 1], DTypeError), ([-1, 2], GimbalError)]
+)
+def test_bad_seeds_are_refused_as_for_a_reference_policy(seeds, error):
+    for policy in (PID(), lambda obs: obs[:, :2] * 0.0):
+        with pytest.raises(error, match="seeds"):
+            rollout(policy, "paper-step", num_envs=2, seeds=seeds, episode_seconds=0.01)
+
+
 def test_not_callable_and_unsupported_options_are_refused():
     with pytest.raises(DTypeError, match="callable"):
         rollout(object(), "paper-step")

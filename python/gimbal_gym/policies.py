@@ -553,6 +553,8 @@ def rollout(
             if num_envs < 1:
                 raise OutOfRangeError(f"num_envs: must be >= 1, got {num_envs}")
             seeds = np.arange(int(seed), int(seed) + int(num_envs), dtype=np.uint64)
+        else:
+            seeds = _seed_array(seeds, num_envs)
         own = {**getattr(policy, "scenario_overrides", {}), **overrides}
         return python_rollout(
             policy,
@@ -616,6 +618,20 @@ def policy_name(policy: Any) -> str:
         return type(policy).__name__
     name = getattr(policy, "__name__", None) or getattr(policy, "name", None)
     return str(name) if isinstance(name, str) and name else type(policy).__name__
+
+
+def _seed_array(seeds: ArrayLike, num_envs: int) -> NDArray[np.uint64]:
+    """``seeds`` as uint64 (num_envs,), refused as the Rust rollout refuses them."""
+    array = np.asarray(seeds)
+    what = f"{array.dtype} array of shape {array.shape}"
+    if array.dtype.kind not in "iu" or array.dtype == np.bool_:
+        raise DTypeError(f"seeds: expected integer array of shape ({num_envs},), got {what}")
+    if array.shape != (num_envs,):
+        raise ShapeError(f"seeds: expected integer array of shape ({num_envs},), got {what}")
+    if array.dtype.kind == "i" and (array < 0).any():
+        i = int(np.argmax(array < 0))
+        raise OutOfRangeError(f"seeds: must be >= 0, got {array[i]} at index {i}")
+    return array.astype(np.uint64)
 
 
 def check_actions(policy: Any, actions: Any, n: int, k: int) -> NDArray[np.float64]:
