@@ -67,12 +67,12 @@ bench: $(PACKAGES) $(EXTENSION)
 test: $(PACKAGES) $(EXTENSION)
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
-	cargo test --release --workspace
+	cargo test --profile checks --workspace --exclude gimbal-py
 	"$(VENV)/bin/ruff" check $(PY_DIRS)
 	"$(VENV)/bin/ruff" format --check $(PY_DIRS)
 	"$(PYTHON)" -m mypy.stubtest gimbal_gym._core
 	"$(PYTHON)" -m mypy
-	"$(PYTHON)" -m pytest tests -q
+	"$(PYTHON)" -m pytest tests -q -n 2 --dist loadfile
 
 clean:
 	rm -rf "$(VENV)" python/gimbal_gym/_core.*.so

@@ -34,9 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym import __version__
+from gimbal_gym import Simulator, __version__
 from gimbal_gym.cli._common import pyplot
-from gimbal_gym.cli.reproduce import control_period_analysis
 from gimbal_gym.envs import load_scenario
 from gimbal_gym.metrics import rollout_metrics
 from gimbal_gym.policies import ReferencePolicy, rollout
@@ -70,6 +69,32 @@ class Settings:
     #: instance (their instances are identical).
     check_envs: int = 16
     seed: int = 0
+
+
+def least_gain_factor() -> float:
+    """cosh^2(x*) / x* with x* the root of 2 x tanh x = 1 (see ``PpcParams::default``)."""
+    lo, hi = 0.1, 2.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 2 * mid * math.tanh(mid) < 1 else (lo, mid)
+    x = 0.5 * (lo + hi)
+    return math.cosh(x) ** 2 / x
+
+
+def control_period_analysis(h_steady: float, dt: float) -> dict[str, float]:
+    """The numbers behind PPC's failure at a period ``dt`` (see the report)."""
+    p = Simulator(1).plant_params(0)
+    v = 1.0  # steady relative rate on the step, rad/s: x1 = 1 plus a zero-mean disturbance
+    friction = p["F_c"] + (p["F_s"] - p["F_c"]) * math.exp(-((v / p["v_s"]) ** 2)) + p["B_v"] * v
+    least_gain = least_gain_factor() * friction / h_steady
+    limit = 2.0 * p["J_L"] / dt
+    return {
+        "friction": friction,
+        "least_gain": least_gain,
+        "limit": limit,
+        "needed_bound": least_gain_factor() * friction * dt / (2.0 * p["J_L"]),
+        "J_L": p["J_L"],
+    }
 
 
 def boundary(dt: float) -> float:

@@ -46,8 +46,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym import Simulator, __version__, _core
+from gimbal_gym import __version__, _core
 from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, pyplot, require
+from gimbal_gym.cli.feasibility import control_period_analysis, least_gain_factor, run_map
 from gimbal_gym.metrics import TRANSIENT_SECONDS as TRANSIENT
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, POLICIES, PPC, ReferencePolicy, Rollout, rollout
@@ -332,32 +333,6 @@ def plot(results: Sequence[Result], out: Path) -> list[str]:
         plt.close(fig)
         names.append(name)
     return names
-
-
-def least_gain_factor() -> float:
-    """cosh^2(x*) / x* with x* the root of 2 x tanh x = 1 (see ``PpcParams::default``)."""
-    lo, hi = 0.1, 2.0
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if 2 * mid * math.tanh(mid) < 1 else (lo, mid)
-    x = 0.5 * (lo + hi)
-    return math.cosh(x) ** 2 / x
-
-
-def control_period_analysis(h_steady: float, dt: float) -> dict[str, float]:
-    """The numbers behind PPC's failure at a period ``dt`` (see the report)."""
-    p = Simulator(1).plant_params(0)
-    v = 1.0  # steady relative rate on the step, rad/s: x1 = 1 plus a zero-mean disturbance
-    friction = p["F_c"] + (p["F_s"] - p["F_c"]) * math.exp(-((v / p["v_s"]) ** 2)) + p["B_v"] * v
-    least_gain = least_gain_factor() * friction / h_steady
-    limit = 2.0 * p["J_L"] / dt
-    return {
-        "friction": friction,
-        "least_gain": least_gain,
-        "limit": limit,
-        "needed_bound": least_gain_factor() * friction * dt / (2.0 * p["J_L"]),
-        "J_L": p["J_L"],
-    }
 
 
 def by(results: Sequence[Result], experiment: str, policy: str) -> Result:
@@ -685,8 +660,6 @@ def reproduce(args: argparse.Namespace) -> int:
         require("gimbal-gym reproduce", "reproduce", "matplotlib", instead="--no-plots")
     progress = progress_bar(not args.no_progress)
     if args.feasibility:
-        from gimbal_gym.cli.feasibility import run_map
-
         run_map(args.out, num_threads=args.num_threads, plots=not args.no_plots, progress=progress)
         print(f"report: {args.out / 'feasibility.md'}")
         return 0
