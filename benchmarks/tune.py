@@ -1,9 +1,9 @@
 """Choose the default gains of the reference policies with the same search and budget.
 
     python benchmarks/tune.py [--policy ppc --policy pid --policy adrc --policy pid-ff]
-                              [--candidates 128] [--generations 12] [--robust-draws 8]
-                              [--seed 0] [--check-envs 1000]
-                              [--out python/gimbal_gym/default_gains.toml]
+                              [--task NAME] [--candidates 128] [--generations 12]
+                              [--robust-draws 8] [--seed 0] [--check-envs 1000]
+                              [--out crates/gimbal-core/default_gains.toml]
 
 What it optimizes: the ``paper-step`` task (unit rate step on both axes, carrier
 disturbance sin(3t - 0.5) rad/s, u_max = 10 V, 5 s at the paper's 1 ms period) with the
@@ -26,10 +26,19 @@ the same objective, starting from the core's hand-designed parameters.
 The winners are then checked on ``paper-step-dr`` (50 % perturbation of 1/J_L,
 C_m C_e / L_a and R_a / L_a, redrawn per instance) over ``--check-envs`` instances seeded
 0, 1, ... (held out from the search), and the gains, the search settings and the results
-are written to ``--out``, which ``gimbal_gym.policies`` loads as the defaults. With
-``--policy`` given, only those policies are tuned and the file's other tables are kept
-(the search settings must then match the file's). On two cores each policy takes one to a
-few minutes.
+are written to ``--out``: the core's gains file, compiled into the extension (rebuild it
+for new gains to take effect), which the core's residual PID and ``gimbal_gym.policies``
+read as the defaults. With ``--policy`` given, only those policies are tuned and the
+file's other tables are kept (the search settings must then match the file's). On two
+cores each policy takes one to a few minutes.
+
+``--task NAME`` tunes for one task of ``envs/`` instead, into its own tables
+(``[tasks.NAME.POLICY]``, with ``[tasks.NAME.search]`` and ``[tasks.NAME.results.POLICY]``;
+everything else in the file is kept): the same search and budget on that task, every
+candidate facing the same training instances (the task's draws at perturbation 0 seeded
+``ROBUST_SEED``, and its 50 %-perturbed draws seeded ``ROBUST_SEED + 1, ...``, all in the
+training seed range of :data:`gimbal_gym.seeds.SEED_RANGES`), checked on ``--check-envs``
+instances of the task itself seeded ``--seed``, ``--seed + 1``, ....
 """
 
 from __future__ import annotations
@@ -44,12 +53,22 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from gimbal_gym.envs import scenario_names
 from gimbal_gym.metrics import rollout_metrics
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, ReferencePolicy, rollout
 from gimbal_gym.tuning import PERTURBATION, ROBUST_SEED, SEARCHES, search
 
 SCENARIO = "paper-step"
 CHECK_SCENARIO = "paper-step-dr"
+HEADER = (
+    "# The tuned gains of the reference policies (PPC, PID, ADRC, PID-FF): the core's own\n"
+    "# defaults, compiled into gimbal-core (task::gains) and read by gimbal_gym.policies and\n"
+    "# the residual PID alike. Written by benchmarks/tune.py (do not edit by hand: rerun it).\n"
+    "# Read: the [ppc], [pid], [adrc] and [pid-ff] tables (the defaults) and\n"
+    "# [tasks.NAME.POLICY] (a task's own gains, replacing the defaults name by name). The\n"
+    "# [search] and [results.*] tables record how they were chosen (each names the command\n"
+    "# that wrote it). PPC's rate envelope and u_max keep the core defaults.\n\n"
+)
 
 
 def check(
@@ -58,12 +77,13 @@ def check(
     seed: int,
     seconds: float | None,
     num_threads: int | None,
+    scenario: str = CHECK_SCENARIO,
 ) -> dict[str, float]:
     """Mean and worst ITAE, breach rate and steady-state error on the randomized task."""
     overrides: dict[str, Any] = {} if seconds is None else {"episode_seconds": seconds}
     run = rollout(
         policy,
-        CHECK_SCENARIO,
+        scenario,
         num_envs=num_envs,
         seed=seed,
         num_threads=num_threads,
@@ -96,6 +116,20 @@ def toml_table(name: str, values: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def gains_text(tables: dict[str, Any], prefix: str) -> str:
+    """The search settings, policy tables and results of one level of the gains file
+    (``prefix`` "" or ``tasks.NAME.``), in a fixed order."""
+    parts = []
+    if "search" in tables:
+        parts.append(toml_table(f"{prefix}search", tables["search"]))
+    parts += [toml_table(f"{prefix}{name}", tables[name]) for name in SEARCHES if name in tables]
+    results = tables.get("results", {})
+    parts += [
+        toml_table(f"{prefix}results.{name}", results[name]) for name in SEARCHES if name in results
+    ]
+    return "\n".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -115,8 +149,17 @@ def main(argv: list[str] | None = None) -> int:
         "--seconds", type=float, default=None, help="episode length override (tests)"
     )
     parser.add_argument("--num-threads", type=int, default=None)
+    parser.add_argument(
+        "--task",
+        default=None,
+        help="tune for this task of envs/ (its own [tasks.NAME.*] tables) instead of paper-step",
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_GAINS_PATH)
     args = parser.parse_args(argv)
+    if args.task is not None and args.task not in scenario_names():
+        parser.error(f"--task {args.task!r}: expected one of {scenario_names()}")
+    scenario = SCENARIO if args.task is None else args.task
+    check_scenario = CHECK_SCENARIO if args.task is None else args.task
     if args.candidates < 2 or args.generations < 1 or args.check_envs < 1:
         parser.error("need --candidates >= 2, --generations >= 1, --check-envs >= 1")
     if args.robust_draws < 0:
@@ -124,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     names = list(dict.fromkeys(args.policy or SEARCHES))
     search_table = {
         "method": "cross-entropy search, diagonal Gaussian in log10 coordinates, seeded",
-        "scenario": SCENARIO,
+        "scenario": scenario,
         "objective": "mean over axes and plants of ITAE [rad s] + 1 rad s per breached sample",
         "plants": (
             f"nominal + robust_draws perturbed (perturbation {PERTURBATION:g}, seeds "
@@ -136,23 +179,29 @@ def main(argv: list[str] | None = None) -> int:
         "generations": args.generations,
         "evaluations_per_policy": args.candidates * args.generations,
         "episode_seconds": 5.0 if args.seconds is None else args.seconds,
-        "check_scenario": CHECK_SCENARIO,
+        "check_scenario": check_scenario,
         "check_instances": args.check_envs,
     }
-    kept: dict[str, Any] = {}
-    if set(names) != set(SEARCHES) and args.out.exists():
+    if args.task is not None:
+        search_table["plants"] = (
+            f"the task's draws at perturbation 0 (seed {ROBUST_SEED}) + robust_draws at its "
+            f"perturbation (seeds {ROBUST_SEED + 1}...), the same for every candidate"
+        )
+    whole: dict[str, Any] = {}
+    if args.out.exists():
         text = args.out.read_text(encoding="utf-8")
-        kept = tomllib.loads(text)
-        if kept.get("search") != search_table:
-            parser.error(
-                f"{args.out} was written with other search settings: tune every policy "
-                "(no --policy) or use the same settings"
-            )
-        # Files written before the per-table commands name one command in the header.
-        for line in text.splitlines():
-            if line.startswith("# Command: "):
-                for table in kept.get("results", {}).values():
-                    table.setdefault("command", line.removeprefix("# Command: ").strip())
+        whole = tomllib.loads(text)
+    tasks: dict[str, Any] = dict(whole.get("tasks", {}))
+    kept: dict[str, Any] = {}
+    if args.task is not None:
+        kept = dict(tasks.get(args.task, {}))
+    elif set(names) != set(SEARCHES):
+        kept = {k: v for k, v in whole.items() if k != "tasks"}
+    if set(names) != set(SEARCHES) and kept and kept.get("search") != search_table:
+        parser.error(
+            f"{args.out} was written with other search settings: tune every policy "
+            "(no --policy) or use the same settings"
+        )
 
     def say(line: str) -> None:
         print(line, flush=True)
@@ -168,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = SEARCHES[name]
         found = search(
             spec,
-            scenario=SCENARIO,
+            scenario=scenario,
             candidates=args.candidates,
             generations=args.generations,
             robust_draws=args.robust_draws,
@@ -176,12 +225,20 @@ def main(argv: list[str] | None = None) -> int:
             overrides={} if args.seconds is None else {"episode_seconds": args.seconds},
             num_threads=args.num_threads,
             progress=say,
+            shared_nominal=args.task is not None,
         )
         tuned = spec.hand_designed()
         tuned.set_params(**found["params"])
-        checked = check(tuned, args.check_envs, args.seed, args.seconds, args.num_threads)
+        checked = check(
+            tuned, args.check_envs, args.seed, args.seconds, args.num_threads, check_scenario
+        )
         design = check(
-            spec.hand_designed(), args.check_envs, args.seed, args.seconds, args.num_threads
+            spec.hand_designed(),
+            args.check_envs,
+            args.seed,
+            args.seconds,
+            args.num_threads,
+            check_scenario,
         )
         gains[name] = found.pop("params")
         results[name] = {
@@ -193,26 +250,21 @@ def main(argv: list[str] | None = None) -> int:
             "seconds": round(time.perf_counter() - started, 1),
         }
 
-    text = (
-        "# Default gains of gimbal_gym.policies.PPC, PID, ADRC and PIDFF, written by\n"
-        "# benchmarks/tune.py (do not edit by hand: rerun it). Only the [ppc], [pid], [adrc]\n"
-        "# and [pid-ff] tables are read; the rest records how they were chosen (each\n"
-        "# [results.*] table names the command that wrote it). PPC's rate envelope and\n"
-        "# u_max keep the core defaults (the paper scenarios' envelope, 10 V).\n\n"
-    )
-    text += toml_table("search", search_table)
-    for name in SEARCHES:
-        if name in gains:
-            text += "\n" + toml_table(name, gains[name])
-    for name in SEARCHES:
-        if name in results:
-            text += "\n" + toml_table(f"results.{name}", results[name])
+    own = {"search": search_table, **gains, "results": results}
+    if args.task is None:
+        top = own
+    else:
+        top = {k: v for k, v in whole.items() if k != "tasks"}
+        tasks[args.task] = own
+    text = HEADER + gains_text(top, "")
+    for task in sorted(tasks):
+        text += "\n" + gains_text(tasks[task], f"tasks.{task}.")
     args.out.write_text(text, encoding="utf-8")
 
     say("")
     say(
         f"| policy | J (rad·s) | ITAE (rad·s) | breached samples per axis and plant |"
-        f" {CHECK_SCENARIO}: mean / worst ITAE | mean / worst breach rate |"
+        f" {check_scenario}: mean / worst ITAE | mean / worst breach rate |"
         f" mean / worst steady-state error (%) |"
     )
     say("|---|---|---|---|---|---|---|")

@@ -1,5 +1,6 @@
 """Tests of the Gymnasium environments (gimbal_gym.envs) through their public API."""
 
+import tomllib
 import math
 from pathlib import Path
 
@@ -125,10 +126,10 @@ def test_every_scenario_is_shipped_in_the_package():
 @pytest.mark.parametrize("name", scenario_names())
 def test_each_scenario_builds_and_reports_its_values(name):
     env = GimbalEnv(name)
-    text_value = {"paper-step": 0.0, "paper-sine": 0.0}.get(name, 0.5)
-    assert env.scenario["perturbation"] == text_value
+    text = tomllib.loads((REPO_ENVS / f"{name}.toml").read_text())
+    assert env.scenario["perturbation"] == text["perturbation"]
     assert env.scenario["reference"] == ("sine" if "sine" in name else "step")
-    assert env.episode_steps == 5000
+    assert env.episode_steps == round(5.0 / text.get("dt", 1e-3))
     # The coupled model's observation ends with the elevation angle.
     assert env.observation_space.shape == (16 if env.scenario["coupling"] == "gimbal" else 15,)
 

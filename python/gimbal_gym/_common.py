@@ -1,5 +1,4 @@
-"""What the Python environments (``envs`` and ``sb3``) share: a new batch (a residual PID
-with the tuned gains), the checks of
+"""What the Python environments (``envs`` and ``sb3``) share: a new batch, the checks of
 seeds and actions, and the guard of their ``reset``/``step``.
 
 One caller at a time: the Rust calls release the GIL, so a second Python thread could
@@ -14,8 +13,7 @@ from __future__ import annotations
 
 import functools
 import threading
-import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numpy as np
@@ -52,27 +50,6 @@ def exclusive(method: F) -> F:
     return guarded  # type: ignore[return-value]
 
 
-def with_residual_gains(text: str, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``overrides`` plus ``residual_pid`` = the tuned PID gains (``default_gains.toml``)
-    when the scenario (TOML ``text`` with ``overrides``) has ``residual = "pid"`` and sets
-    no ``residual_pid`` of its own, so a residual agent starts from the tuned PID."""
-    merged = dict(overrides)
-    if "residual_pid" in merged or merged.get("residual", "") not in ("pid", ""):
-        return merged
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return merged  # the core reports it
-    if merged.get("residual", table.get("residual")) == "pid" and "residual_pid" not in table:
-        from gimbal_gym.policies import PID_PARAM_NAMES, default_gains
-
-        gains = default_gains()["pid"]
-        merged["residual_pid"] = {
-            k: v for k, v in gains.items() if k in PID_PARAM_NAMES and k != "u_max"
-        }
-    return merged
-
-
 def new_batch(
     scenario_toml: str,
     overrides: dict[str, Any],
@@ -85,7 +62,7 @@ def new_batch(
     seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
     return EnvBatch(
         scenario_toml,
-        with_residual_gains(scenario_toml, overrides),
+        overrides,
         num_envs=num_envs,
         num_threads=num_threads,
         autoreset=autoreset,

@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "ADRC_PARAM_NAMES",
+    "DEFAULT_GAINS_TOML",
     "OBS_BASE_DIM",
     "PARAM_SCALE_NAMES",
     "PID_FF_PARAM_NAMES",
@@ -54,6 +55,8 @@ ADRC_PARAM_NAMES: tuple[str, ...]
 PID_FF_PARAM_NAMES: tuple[str, ...]
 #: Length of an observation without privileged fields.
 OBS_BASE_DIM: int
+#: The text of the gains file (crates/gimbal-core/default_gains.toml) compiled into the core.
+DEFAULT_GAINS_TOML: str
 #: Names of the perturbed coefficients' multipliers (s_J, s_E, s_R), in order.
 PARAM_SCALE_NAMES: tuple[str, ...]
 
@@ -304,6 +307,10 @@ class EnvBatch:
     @property
     def seeds(self) -> NDArray[np.uint64]:
         """(num_envs,) current seeds."""
+
+    @property
+    def reference_draws(self) -> NDArray[np.float64]:
+        """(num_envs, 2) reference frequency (Hz) and phase (rad) of the current episode."""
 
     @property
     def inv_inertia(self) -> NDArray[np.float64]:

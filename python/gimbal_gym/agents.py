@@ -332,6 +332,7 @@ def python_rollout(
     ended = np.empty((steps, n), dtype=bool)
     sim, obs = batch.sim, batch.obs
     batch.reset(seeds=seed_array)
+    draws = np.array(batch.reference_draws)  # each instance's frequency and phase
     if episode_return is not None:
         if episode_return.shape != (n,):
             raise ShapeError(f"episode_return: expected shape ({n},), got {episode_return.shape}")
@@ -345,7 +346,7 @@ def python_rollout(
         if episode_return is not None:
             episode_return += batch.reward
         ended[k] = batch.ended
-    reference = _reference(s, time)
+    reference = _reference(s, time, draws)
     return Rollout(
         scenario=os.fspath(scenario),
         overrides=dict(overrides),
@@ -372,15 +373,16 @@ def python_rollout(
     )
 
 
-def _reference(s: Mapping[str, Any], time: NDArray[np.float64]) -> NDArray[np.float64]:
-    """x_d at every sample, (T, N, 2), as ``reference.rs`` computes it."""
+def _reference(
+    s: Mapping[str, Any], time: NDArray[np.float64], draws: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """x_d at every sample, (T, N, 2), as ``reference.rs`` computes it, with each
+    instance's frequency and phase ``draws`` (N, 2)."""
     amplitude = float(s["reference_amplitude"])
     if s["reference"] == "step":
         x_d = np.full(time.shape, amplitude)
     else:
-        x_d = amplitude * np.sin(
-            2.0 * math.pi * float(s["reference_frequency"]) * time + float(s["reference_phase"])
-        )
+        x_d = amplitude * np.sin(2.0 * math.pi * draws[:, 0] * time + draws[:, 1])
     return np.repeat(x_d[:, :, np.newaxis], 2, axis=2)
 
 

@@ -35,7 +35,6 @@ from gimbal_gym._common import (
     exclusive,
     new_batch,
     seed_value,
-    with_residual_gains,
 )
 from gimbal_gym._core import (
     PARAM_SCALE_NAMES,
@@ -122,12 +121,11 @@ def new_env_batch(
     autoreset: str,
     seed: int,
 ) -> EnvBatch:
-    """An ``EnvBatch`` of ``scenario`` (a name or path) with ``overrides``; a residual PID
-    gets the tuned gains (:func:`gimbal_gym._common.with_residual_gains`)."""
-    text = load_scenario(scenario)
+    """An ``EnvBatch`` of ``scenario`` (a name or path) with ``overrides`` (a residual PID
+    has the core's tuned gains unless the scenario sets ``residual_pid``)."""
     return EnvBatch(
-        text,
-        with_residual_gains(text, overrides),
+        load_scenario(scenario),
+        dict(overrides),
         num_envs=num_envs,
         num_threads=num_threads,
         autoreset=autoreset,

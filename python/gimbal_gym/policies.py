@@ -4,6 +4,7 @@ closed-loop rollouts.
     from gimbal_gym.policies import PPC, PID, rollout
 
     ppc = PPC()                       # tuned default gains (default_gains.toml)
+    pid = PID(task="sine-random")      # the gains tuned for that task, where it has its own
     ppc.params                        # {"k1": ..., "k2": ..., "kappa1": ..., ...}
     action = ppc(obs)                 # obs (obs_dim,) -> (2,), or (N, obs_dim) -> (N, 2)
 
@@ -26,7 +27,8 @@ They return normalized actions u / u_max in [-1, 1] as float64 arrays, exactly w
 rollout applies, so feeding a policy the observations of an environment reproduces
 :func:`rollout` bit for bit.
 
-Default gains come from ``default_gains.toml`` beside this file, written by
+Default gains come from the core's gains file (``crates/gimbal-core/default_gains.toml``,
+compiled into the extension; ``task=NAME`` selects a task's own table), written by
 ``benchmarks/tune.py`` (a seeded search with the same budget and cost for every policy,
 :mod:`gimbal_gym.tuning`). Keyword arguments replace single parameters. PPC's rate envelope (kappa1,
 theta1, h_inf1, delta1) defaults to the paper scenarios' (10 /s, 0.1, 0.03 rad/s, 1);
@@ -71,7 +73,9 @@ __all__ = [
     "ReferencePolicy",
     "Rollout",
     "default_gains",
+    "gain_tasks",
     "rollout",
+    "task_of",
 ]
 
 #: The section 2 parameter names of PPC, in order (from the core).
@@ -83,36 +87,75 @@ ADRC_PARAM_NAMES: tuple[str, ...] = _core.ADRC_PARAM_NAMES
 #: The parameter names of PID-FF, in order (from the core).
 PID_FF_PARAM_NAMES: tuple[str, ...] = _core.PID_FF_PARAM_NAMES
 
-#: The tuned default gains, written by ``benchmarks/tune.py``.
-DEFAULT_GAINS_PATH = Path(__file__).with_name("default_gains.toml")
+#: The gains file in a source tree (what ``benchmarks/tune.py`` writes). The core compiles
+#: it in (``gimbal_gym._core.DEFAULT_GAINS_TOML``), so a change takes effect once the
+#: extension is rebuilt; an installed package reads only the compiled-in text.
+DEFAULT_GAINS_PATH = Path(__file__).parents[2] / "crates" / "gimbal-core" / "default_gains.toml"
 
 _OBS_DIM = _core.OBS_BASE_DIM
 
 
-def default_gains(path: str | os.PathLike[str] = DEFAULT_GAINS_PATH) -> dict[str, dict[str, float]]:
-    """The ``[ppc]``, ``[pid]``, ``[adrc]`` and ``[pid-ff]`` tables of a gains file (by
-    default the shipped one).
+def default_gains(
+    path: str | os.PathLike[str] | None = None, task: str | None = None
+) -> dict[str, dict[str, float]]:
+    """The ``[ppc]``, ``[pid]``, ``[adrc]`` and ``[pid-ff]`` tables of a gains file: by
+    default the core's own (the text compiled into ``gimbal_gym._core``), else the file at
+    ``path``. With ``task``, a ``[tasks.TASK.POLICY]`` table replaces the default's
+    parameters name by name (docs/design.md section 2).
 
-    Only parameters the file names are returned; the others keep the core's defaults.
-    Without the file (a source tree before ``benchmarks/tune.py`` first ran), or without a
-    policy's table, its table is empty: the core's hand-designed defaults apply.
+    Only parameters the file names are returned; the others keep the core's hand-designed
+    defaults. A missing file, or a policy without a table, gives an empty table.
+
+    Raises:
+        UnknownNameError: a table names a parameter the policy does not have.
+        ScenarioError: a ``tasks`` entry that is not a table.
     """
-    try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)
-    except FileNotFoundError:
-        table = {}
+    if path is None:
+        table = tomllib.loads(_core.DEFAULT_GAINS_TOML)
+    else:
+        try:
+            with open(path, "rb") as f:
+                table = tomllib.load(f)
+        except FileNotFoundError:
+            table = {}
+    source = "default_gains.toml" if path is None else str(path)
+    tasks = table.get("tasks", {})
+    if not isinstance(tasks, dict) or not all(isinstance(v, dict) for v in tasks.values()):
+        raise _core.ScenarioError(f"{source}: [tasks] must hold one table per task")
+    own = tasks.get(task, {}) if task is not None else {}
     gains: dict[str, dict[str, float]] = {}
     for policy, cls in POLICIES.items():
         names = cls.param_names
-        section = table.get(policy, {})
-        unknown = sorted(set(section) - set(names))
-        if unknown:
-            raise _core.UnknownNameError(
-                f"{path}: [{policy}] has unknown parameters {unknown}; valid: {list(names)}"
-            )
-        gains[policy] = {k: float(v) for k, v in section.items()}
+        gains[policy] = {}
+        for where, section in (
+            (f"[{policy}]", table.get(policy, {})),
+            (f"[tasks.{task}.{policy}]", own.get(policy, {})),
+        ):
+            unknown = sorted(set(section) - set(names))
+            if unknown:
+                raise _core.UnknownNameError(
+                    f"{source}: {where} has unknown parameters {unknown}; valid: {list(names)}"
+                )
+            gains[policy].update({k: float(v) for k, v in section.items()})
     return gains
+
+
+def task_of(scenario: str | os.PathLike[str]) -> str | None:
+    """The task name that selects gains for ``scenario``: its name when it is one of
+    ``envs/`` (given by name), else None (a path gets the default gains)."""
+    from gimbal_gym.envs import scenario_names
+
+    return scenario if isinstance(scenario, str) and scenario in scenario_names() else None
+
+
+def gain_tasks(path: str | os.PathLike[str] | None = None) -> list[str]:
+    """The tasks with gains of their own in the gains file (default: the core's)."""
+    if path is None:
+        table = tomllib.loads(_core.DEFAULT_GAINS_TOML)
+    else:
+        with open(path, "rb") as f:
+            table = tomllib.load(f)
+    return sorted(table.get("tasks", {}))
 
 
 def _as_batch(obs: ArrayLike) -> tuple[NDArray[Any], bool]:
@@ -149,8 +192,15 @@ class _Policy:
     #: Scenario overrides that :func:`rollout` adds unless given (what the law reads).
     scenario_overrides: ClassVar[Mapping[str, Any]] = {}
 
-    def __init__(self, num_envs: int | None, obs_dim: int | None, params: Mapping[str, float]):
-        defaults = default_gains().get(self.name, {})
+    def __init__(
+        self,
+        num_envs: int | None,
+        obs_dim: int | None,
+        params: Mapping[str, float],
+        task: str | None = None,
+    ):
+        defaults = default_gains(task=task).get(self.name, {})
+        self.task = task
         self._params = {**defaults, **{k: _real(k, v) for k, v in params.items()}}
         # Build a one-environment policy now, so bad parameters fail here.
         probe = self._make(1, self._min_obs_dim if obs_dim is None else obs_dim, self._params)
@@ -252,6 +302,8 @@ class PPC(_Policy):
         num_envs: environments per call; None (default) fixes it at the first call, a
             single observation (obs_dim,) counting as one.
         obs_dim: entries per observation (>= 15); None takes it from the first call.
+        task: a task name whose own gains (``[tasks.TASK.ppc]`` of the gains file) replace
+            the default tuned ones; None (default): the default ``[ppc]`` table.
         **params: section 2 names (k1, k2 in N·m and V; kappa in 1/s; theta, delta
             dimensionless; h_inf1 in rad/s, h_inf2 in N·m; u_max in V) replacing the
             tuned defaults.
@@ -261,8 +313,15 @@ class PPC(_Policy):
     label = "PPC"
     param_names = PPC_PARAM_NAMES
 
-    def __init__(self, num_envs: int | None = None, *, obs_dim: int | None = None, **params: float):
-        super().__init__(num_envs, obs_dim, params)
+    def __init__(
+        self,
+        num_envs: int | None = None,
+        *,
+        obs_dim: int | None = None,
+        task: str | None = None,
+        **params: float,
+    ):
+        super().__init__(num_envs, obs_dim, params, task)
 
     def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
         return _core.PpcPolicy(num_envs, obs_dim, dict(params))
@@ -288,11 +347,12 @@ class _Stateful(_Policy):
         dt: float = 1e-3,
         obs_dim: int | None = None,
         detect_episode_starts: bool = True,
+        task: str | None = None,
         **params: float,
     ):
         self._dt = _real("dt", dt)
         self.detect_episode_starts = detect_episode_starts
-        super().__init__(num_envs, obs_dim, params)
+        super().__init__(num_envs, obs_dim, params, task)
 
     def _make(self, num_envs: int, obs_dim: int, params: Mapping[str, float]) -> Any:
         return self._core_class(num_envs, obs_dim, self._dt, dict(params))
@@ -340,6 +400,8 @@ class PID(_Stateful):
         dt: control period, s (the environment's, default 1e-3).
         obs_dim: entries per observation; None takes it from the first call.
         detect_episode_starts: reset on observations whose time is 0 (see above).
+        task: a task name whose own gains (``[tasks.TASK.pid]``) replace the default
+            tuned ones; None (default): the default ``[pid]`` table.
         **params: kp (V per rad/s), ki (V per rad), kd (V·s per rad/s),
             derivative_filter (tau, s), u_max (V), replacing the tuned defaults, and
             secant_limit (default 0: off): the coupled gimbal's secant correction of yaw,
@@ -375,7 +437,7 @@ class ADRC(_Stateful):
     :class:`PID`.
 
     Args:
-        num_envs, dt, obs_dim, detect_episode_starts: as for :class:`PID`.
+        num_envs, dt, obs_dim, detect_episode_starts, task: as for :class:`PID`.
         **params: omega_o (observer bandwidth, rad/s), omega_c (controller bandwidth,
             rad/s), b0 (input gain, rad/s^3 per V; the nominal b is about 31 502), u_max
             (V), each finite and > 0, replacing the tuned defaults.
@@ -404,7 +466,7 @@ class PIDFF(_Stateful):
     :class:`gimbal_gym.ShapeError`. State resets as for :class:`PID`.
 
     Args:
-        num_envs, dt, obs_dim, detect_episode_starts: as for :class:`PID`.
+        num_envs, dt, obs_dim, detect_episode_starts, task: as for :class:`PID`.
         **params: the PID's, friction_smoothing (rad/s, > 0) and friction_anticipation
             (s, >= 0), replacing the tuned defaults.
     """

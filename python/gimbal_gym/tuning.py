@@ -125,10 +125,21 @@ def objective(
     seed: int,
     overrides: Mapping[str, Any],
     num_threads: int | None,
+    shared_nominal: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """(J, ITAE, breaches) per candidate, each averaged over both axes and all plants."""
+    """(J, ITAE, breaches) per candidate, each averaged over both axes and all plants.
+
+    ``shared_nominal``: the nominal plant of every candidate is one instance seeded
+    ``ROBUST_SEED`` at perturbation 0, for a task whose draws (reference and disturbance
+    timing) would otherwise differ between candidates seeded ``seed + i``."""
     fields = ("reference", "rate", "voltage", "breach")
     candidates = len(next(iter(params.values())))
+    nominal_seeds: dict[str, Any] = {}
+    if shared_nominal:
+        nominal_seeds = {
+            "seeds": np.full(candidates, ROBUST_SEED, np.uint64),
+            "perturbation": 0.0,
+        }
     nominal = rollout(
         design,
         scenario,
@@ -137,7 +148,7 @@ def objective(
         num_threads=num_threads,
         params=params,
         fields=fields,
-        **overrides,
+        **{**overrides, **nominal_seeds},
     )
     m = rollout_metrics(nominal, disturbance_omega=None)
     itae = [m["itae"].mean(axis=1)]
@@ -176,6 +187,7 @@ def search(
     overrides: Mapping[str, Any] | None = None,
     num_threads: int | None = None,
     progress: Callable[[str], None] | None = None,
+    shared_nominal: bool = False,
 ) -> dict[str, Any]:
     """The cross-entropy search of the module docs; returns the best candidate's
     ``params`` (the searched ones), its ``objective``, ``itae`` and ``breaches``, the same
@@ -211,6 +223,7 @@ def search(
             seed=seed,
             overrides=overrides or {},
             num_threads=num_threads,
+            shared_nominal=shared_nominal,
         )
         history_x.append(x)
         history_j.append(j)

@@ -295,7 +295,10 @@ fn shipped_scenarios_parse() {
             "paper-sine",
             "paper-sine-dr",
             "paper-step",
-            "paper-step-dr"
+            "paper-step-dr",
+            "sine-random",
+            "step-fast",
+            "step-random"
         ]
     );
 }

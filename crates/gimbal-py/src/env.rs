@@ -480,6 +480,13 @@ impl EnvBatch {
         view(slf, per_env, CoreEnvBatch::seeds)
     }
 
+    /// The reference frequency (Hz) and phase (rad) of each instance's current episode,
+    /// (num_envs, 2) float64 (the scenario's where they are fixed).
+    #[getter]
+    fn reference_draws<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, CoreEnvBatch::reference_draws)
+    }
+
     /// s_J of the current episode per (env, axis), (num_envs, 2) float64.
     #[getter]
     fn inv_inertia<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {

@@ -17,6 +17,7 @@ use gimbal_core::control::pid::PID_PARAM_NAMES;
 use gimbal_core::control::pid_ff::PID_FF_PARAM_NAMES;
 use gimbal_core::control::ppc::PPC_PARAM_NAMES;
 use gimbal_core::physics::params::ParamScale;
+use gimbal_core::task::gains::DEFAULT_GAINS_TOML;
 use gimbal_core::task::observation::BASE_DIM;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -33,6 +34,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         PyTuple::new(m.py(), PID_FF_PARAM_NAMES)?,
     )?;
     m.add("OBS_BASE_DIM", BASE_DIM)?;
+    m.add("DEFAULT_GAINS_TOML", DEFAULT_GAINS_TOML)?;
     m.add(
         "PARAM_SCALE_NAMES",
         PyTuple::new(m.py(), ParamScale::ALL.map(ParamScale::name))?,

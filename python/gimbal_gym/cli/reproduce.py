@@ -518,7 +518,7 @@ def report(
         "the 1 rad/s amplitude; kappa1 = 10 /s, theta1 = 0.1).",
         f"* **PID** on the rate error with filtered derivative and anti-windup: {pid_gains}.",
         "* Both sets of gains come from `benchmarks/tune.py` (recorded in "
-        "`python/gimbal_gym/default_gains.toml`): the same seeded cross-entropy search with "
+        "`crates/gimbal-core/default_gains.toml`): the same seeded cross-entropy search with "
         f"the same number of candidate evaluations ({search.get('evaluations_per_policy')} "
         f"each) on `paper-step`, its nominal plant and {search.get('robust_draws')} fixed "
         "perturbed plants (50 % perturbation), minimizing ITAE plus 1 rad·s per breached "

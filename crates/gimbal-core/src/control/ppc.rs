@@ -36,7 +36,7 @@
 //! nominal plant documented on [`PpcParams::default`], which also explains why no gains
 //! let this law hold the paper-step 3 % envelope at a 1 ms control period. The Python
 //! package's `PPC()` starts from tuned gains instead (`benchmarks/tune.py` writes them
-//! to `python/gimbal_gym/default_gains.toml`); these are the fallback.
+//! to `crates/gimbal-core/default_gains.toml`); these are the fallback.
 
 use crate::control::policy::{check_batch_shape, check_io, ActionValue};
 use crate::error::{GimbalError, Result};

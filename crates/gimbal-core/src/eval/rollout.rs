@@ -393,7 +393,7 @@ pub fn rollout(
     let (dt, obs_dim) = (scenario.dt, env.obs_dim());
     let mut policies = Policies::new(controller, &scenario, num_envs, obs_dim)?;
     let mut trace = Trace::allocate(&options.fields, steps, num_envs, dt)?;
-    let (envelope, reference) = (env.envelope(), env.reference());
+    let envelope = env.envelope();
     let mut action = vec![0.0f64; num_envs * AXES];
     env.reset(options.seeds.as_deref(), None)?;
     let mut recorded = steps;
@@ -402,7 +402,7 @@ pub fn rollout(
         for e in 0..num_envs {
             let t = env.sim().time()[e];
             trace.time[row + e] = t;
-            let (x_d, bound) = (reference.rate(t), envelope.bound(t));
+            let (x_d, bound) = (env.reference_of(e).rate(t), envelope.bound(t));
             for axis in 0..AXES {
                 let i = e * AXES + axis;
                 let s = row * AXES + i;

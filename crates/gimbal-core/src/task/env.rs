@@ -80,6 +80,7 @@ pub(super) const STREAM_NOISE: u64 = 2;
 const STREAM_CARRIER: u64 = 3;
 const STREAM_POSE: u64 = 4;
 const STREAM_GYRO_BIAS: u64 = 5;
+const STREAM_REFERENCE: u64 = 6;
 
 /// A batch of task environments.
 #[derive(Debug)]
@@ -88,6 +89,9 @@ pub struct EnvBatch {
     sim: Batch,
     envelope: Envelope,
     reference: Reference,
+    /// This episode's reference frequency (Hz) and phase (rad) per instance, two values
+    /// each (the scenario's when fixed).
+    reference_draws: Vec<f64>,
     episode_steps: u64,
     obs_dim: usize,
     autoreset: AutoresetMode,
@@ -148,6 +152,7 @@ impl EnvBatch {
         Ok(Self {
             envelope: scenario.envelope(),
             reference: scenario.rate_reference(),
+            reference_draws: vec![0.0; 2 * num_envs],
             episode_steps: scenario.episode_steps(),
             scenario,
             sim,
@@ -388,6 +393,11 @@ impl EnvBatch {
             let angle = [s.elevation.at(pose(0)), s.azimuth.at(pose(1))];
             self.sim.set_initial_angle(env, angle)?;
         }
+        // One reference per instance (both axes track it); the draws are made whether or
+        // not the scenario draws, so the stream of one key never depends on another key.
+        let draw = |what: u64| uniform(seed, &[STREAM_REFERENCE, k, what]);
+        self.reference_draws[2 * env] = s.reference_frequency.at(draw(0));
+        self.reference_draws[2 * env + 1] = s.reference_phase.at(draw(1));
         for axis in (0..AXES).filter(|_| s.coupling == Coupling::None) {
             let draw = |what: u64| uniform(seed, &[STREAM_DISTURBANCE, k, axis as u64, what]);
             let component = Sinusoid {
@@ -411,7 +421,7 @@ impl EnvBatch {
     /// True normalized errors and breach flags of `env` at its current time.
     fn write_errors(&mut self, env: usize) {
         let t = self.sim.time()[env];
-        let point = TaskPoint::at(&self.reference, &self.envelope, t);
+        let point = TaskPoint::at(&self.reference_of(env), &self.envelope, t);
         let r = env * AXES..(env + 1) * AXES;
         point.errors(
             &self.sim.rate()[r.clone()],
@@ -422,9 +432,9 @@ impl EnvBatch {
 
     /// The first observation of `env`'s episode (see [`Finish::observe`]).
     fn write_obs(&mut self, env: usize) {
-        let finish = finish!(self);
         let t = self.sim.time()[env];
-        let point = TaskPoint::at(&self.reference, &self.envelope, t);
+        let point = TaskPoint::at(&self.reference_of(env), &self.envelope, t);
+        let finish = finish!(self);
         let d = self.obs_dim;
         let view = self.sim.view();
         let integral = &mut self.integral[env * AXES..(env + 1) * AXES];
@@ -460,9 +470,27 @@ impl EnvBatch {
     pub fn envelope(&self) -> Envelope {
         self.envelope
     }
-    /// The rate reference.
+    /// The rate reference of a scenario whose reference is fixed (see
+    /// [`Self::reference_of`] for a drawn one).
     pub fn reference(&self) -> Reference {
         self.reference
+    }
+    /// The rate reference of instance `env`'s current episode.
+    pub fn reference_of(&self, env: usize) -> Reference {
+        if self.scenario.reference_is_drawn() {
+            let (f, phase) = (
+                self.reference_draws[2 * env],
+                self.reference_draws[2 * env + 1],
+            );
+            reference_with(&self.reference, f, phase)
+        } else {
+            self.reference
+        }
+    }
+    /// The reference frequency (Hz) and phase (rad) of each instance's current episode,
+    /// two values per instance (`num_envs × 2`, row-major).
+    pub fn reference_draws(&self) -> &[f64] {
+        &self.reference_draws
     }
     /// Control periods per episode.
     pub fn episode_steps(&self) -> u64 {
@@ -547,6 +575,10 @@ macro_rules! finish {
             scenario: &$env.scenario,
             envelope: &$env.envelope,
             reference: &$env.reference,
+            reference_draws: $env
+                .scenario
+                .reference_is_drawn()
+                .then_some(&$env.reference_draws[..]),
             episode_steps: $env.episode_steps,
             seeds: &$env.seeds,
             episode: &$env.episode,
@@ -556,6 +588,20 @@ macro_rules! finish {
     };
 }
 use finish;
+
+/// `reference` (a sine, as every drawn reference is) with frequency `frequency` (Hz) and
+/// phase `phase` (rad).
+#[inline(always)]
+pub(super) fn reference_with(reference: &Reference, frequency: f64, phase: f64) -> Reference {
+    match *reference {
+        Reference::Sine { amplitude, .. } => Reference::Sine {
+            amplitude,
+            frequency,
+            phase,
+        },
+        step @ Reference::Step { .. } => step,
+    }
+}
 
 fn shape(name: &str, n: usize, got: usize) -> GimbalError {
     GimbalError::Shape {

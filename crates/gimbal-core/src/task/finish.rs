@@ -17,7 +17,7 @@ use crate::physics::batch::{ChunkView, AXES};
 use crate::physics::perturbation::uniform;
 use crate::physics::simd::{self, lane_loop};
 use crate::task::action::ActionChunk;
-use crate::task::env::{STATE_BOUND, STREAM_NOISE};
+use crate::task::env::{reference_with, STATE_BOUND, STREAM_NOISE};
 use crate::task::envelope::Envelope;
 use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
@@ -68,6 +68,9 @@ pub(super) struct Finish<'a> {
     pub(super) scenario: &'a Scenario,
     pub(super) envelope: &'a Envelope,
     pub(super) reference: &'a Reference,
+    /// Each instance's reference frequency and phase (the batch's, two per instance)
+    /// where the scenario draws them; `None` when every instance tracks `reference`.
+    pub(super) reference_draws: Option<&'a [f64]>,
     pub(super) episode_steps: u64,
     pub(super) seeds: &'a [u64],
     pub(super) episode: &'a [u64],
@@ -222,7 +225,8 @@ impl Finish<'_> {
         let all_active = act.active[envs.clone()].iter().all(|&a| a);
         let times = &view.time[envs.clone()];
         let ideal = passthrough && !noisy;
-        if ideal && all_active && times.iter().all(|&t| t == times[0]) {
+        let shared_reference = self.reference_draws.is_none();
+        if ideal && shared_reference && all_active && times.iter().all(|&t| t == times[0]) {
             // Lock-step instances with an ideal gyro: every lane has the same reference
             // and envelope.
             if times[0] != point.t {
@@ -236,7 +240,11 @@ impl Finish<'_> {
                     continue;
                 }
                 let t = view.time[e];
-                if t != point.t {
+                if let Some(draws) = self.reference_draws {
+                    let i = 2 * (view.env0 + e);
+                    let own = reference_with(self.reference, draws[i], draws[i + 1]);
+                    *point = TaskPoint::at(&own, self.envelope, t);
+                } else if t != point.t {
                     *point = TaskPoint::at(self.reference, self.envelope, t);
                 }
                 for axis in 0..AXES {

@@ -6,6 +6,7 @@ pub(crate) mod action;
 pub mod env;
 pub mod envelope;
 mod finish;
+pub mod gains;
 pub mod observation;
 pub mod reference;
 pub mod reward;

@@ -15,6 +15,7 @@ use crate::error::{GimbalError, Result};
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
 use crate::task::envelope::Envelope;
+use crate::task::gains;
 use crate::task::observation;
 use crate::task::reference::Reference;
 use crate::task::sensor::{self, Amplifier, Gyro, GyroFilter};
@@ -40,6 +41,14 @@ impl Drawn {
         match *self {
             Self::Fixed(v) => v,
             Self::Range { min, max } => min + (max - min) * u,
+        }
+    }
+
+    /// The least and the greatest value (both the value when fixed).
+    pub fn bounds(&self) -> (f64, f64) {
+        match *self {
+            Self::Fixed(v) => (v, v),
+            Self::Range { min, max } => (min, max),
         }
     }
 
@@ -110,8 +119,8 @@ pub enum Residual {
 }
 
 /// Gains of the PID under a residual agent (`u_max` is the scenario's). The defaults are
-/// [`PidParams::default`]'s; the Python environments fill in the tuned gains of
-/// `default_gains.toml` unless the scenario sets this table.
+/// the tuned `[pid]` table of the gains file ([`crate::task::gains`]), the same for every
+/// entry point; a parameter the file leaves out keeps [`PidParams::default`]'s.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ResidualPid {
@@ -128,11 +137,13 @@ pub struct ResidualPid {
 impl Default for ResidualPid {
     fn default() -> Self {
         let p = PidParams::default();
+        let tuned = gains::tuned().policy("pid", None);
+        let gain = |name: &str, fallback: f64| tuned.get(name).copied().unwrap_or(fallback);
         Self {
-            kp: p.kp,
-            ki: p.ki,
-            kd: p.kd,
-            derivative_filter: p.derivative_filter,
+            kp: gain("kp", p.kp),
+            ki: gain("ki", p.ki),
+            kd: gain("kd", p.kd),
+            derivative_filter: gain("derivative_filter", p.derivative_filter),
         }
     }
 }
@@ -147,10 +158,11 @@ pub struct Scenario {
     pub reference: ReferenceKind,
     /// Reference amplitude, rad/s (> 0). Default 1.
     pub reference_amplitude: f64,
-    /// Sine reference frequency, Hz (>= 0). Default 0.5.
-    pub reference_frequency: f64,
-    /// Sine reference phase, rad. Default 0.
-    pub reference_phase: f64,
+    /// Sine reference frequency, Hz (>= 0), fixed or drawn per episode and instance.
+    /// Default 0.5.
+    pub reference_frequency: Drawn,
+    /// Sine reference phase, rad, fixed or drawn per episode and instance. Default 0.
+    pub reference_phase: Drawn,
     /// Carrier-rate disturbance amplitude A, rad/s. Default 0 (none).
     pub disturbance_amplitude: Drawn,
     /// Disturbance angular frequency ω, rad/s. Default 3.
@@ -294,8 +306,8 @@ impl Default for Scenario {
             description: String::new(),
             reference: ReferenceKind::Step,
             reference_amplitude: 1.0,
-            reference_frequency: 0.5,
-            reference_phase: 0.0,
+            reference_frequency: Drawn::Fixed(0.5),
+            reference_phase: Drawn::Fixed(0.0),
             disturbance_amplitude: Drawn::Fixed(0.0),
             disturbance_omega: Drawn::Fixed(3.0),
             disturbance_phase: Drawn::Fixed(0.0),
@@ -406,8 +418,10 @@ impl Scenario {
                 )));
             }
         }
+        self.reference_frequency.validate("reference_frequency")?;
+        let (low, high) = self.reference_frequency.bounds();
         let non_negative = [
-            ("reference_frequency", self.reference_frequency),
+            ("reference_frequency", low.min(high)),
             ("effort_penalty", self.effort_penalty),
             ("gyro_noise", self.gyro_noise),
         ];
@@ -431,9 +445,12 @@ impl Scenario {
         self.residual_controller()
             .validate()
             .map_err(|e| GimbalError::Scenario(format!("residual_pid: {e}")))?;
-        if !self.reference_phase.is_finite() {
+        self.reference_phase.validate("reference_phase")?;
+        if self.reference == ReferenceKind::Step && self.reference_is_drawn() {
             return Err(GimbalError::Scenario(
-                "reference_phase must be finite".into(),
+                "reference_frequency and reference_phase are drawn only for a sine reference: \
+                 set reference = \"sine\" or give them as numbers"
+                    .into(),
             ));
         }
         perturbation::validate(self.perturbation)
@@ -569,18 +586,32 @@ impl Scenario {
         }
     }
 
-    /// The rate reference.
-    pub fn rate_reference(&self) -> Reference {
+    /// Whether `reference_frequency` or `reference_phase` is a range, drawn per episode
+    /// and instance (then each instance has its own reference).
+    pub fn reference_is_drawn(&self) -> bool {
+        let drawn = |d: &Drawn| matches!(d, Drawn::Range { .. });
+        drawn(&self.reference_frequency) || drawn(&self.reference_phase)
+    }
+
+    /// The rate reference for the uniform draws `u = [frequency, phase]` in [0, 1) (any
+    /// `u` for a fixed reference).
+    pub fn rate_reference_at(&self, u: [f64; 2]) -> Reference {
         match self.reference {
             ReferenceKind::Step => Reference::Step {
                 amplitude: self.reference_amplitude,
             },
             ReferenceKind::Sine => Reference::Sine {
                 amplitude: self.reference_amplitude,
-                frequency: self.reference_frequency,
-                phase: self.reference_phase,
+                frequency: self.reference_frequency.at(u[0]),
+                phase: self.reference_phase.at(u[1]),
             },
         }
+    }
+
+    /// The rate reference: the scenario's for a fixed one, the lower ends of the ranges
+    /// for a drawn one (whose instances each have their own, [`Self::rate_reference_at`]).
+    pub fn rate_reference(&self) -> Reference {
+        self.rate_reference_at([0.0, 0.0])
     }
 
     /// Length of the observation (see [`crate::task::observation`]).
