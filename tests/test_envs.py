@@ -1,7 +1,7 @@
 """Tests of the Gymnasium environments (gimbal_gym.envs) through their public API."""
 
-import tomllib
 import math
+import tomllib
 from pathlib import Path
 
 import gymnasium as gym
