@@ -2,11 +2,16 @@
 models, so that the committed tables, plots and run records are the command's own output.
 
     python benchmarks/publish_benchmark.py DIR [--dest docs/benchmark]
+    python benchmarks/publish_benchmark.py --regenerate [--dest docs/benchmark]
 
 Copies ``results.md``, ``results.csv``, the plots and ``references/*.json`` as they are, and
 each ``runs/<name>/run.json`` as ``runs/<name>.json`` (the models stay in DIR: a few MB per
 run; ``gimbal-gym benchmark --export-best agents`` commits the best one per task). Files in
 the destination that DIR no longer has are removed, so the copy is never a mix of two runs.
+
+``--regenerate`` rewrites the destination's ``results.md``, ``results.csv`` and plots from
+its own ``references/*.json`` and ``runs/*.json`` with the current aggregation
+(``gimbal_gym.cli.benchmark``), without training or evaluating anything.
 """
 
 from __future__ import annotations
@@ -45,11 +50,35 @@ def publish(src: Path, dest: Path) -> int:
     return len(runs)
 
 
+def regenerate(dest: Path, reps: int | None = None) -> int:
+    """Rewrites the tables and plots of a published directory from its run records;
+    returns the number of runs."""
+    import json
+
+    from gimbal_gym.cli.benchmark import BOOTSTRAP_REPS, write_results
+
+    refs = {
+        p.stem: json.loads(p.read_text("utf-8"))
+        for p in sorted((dest / "references").glob("*.json"))
+    }
+    records = [json.loads(p.read_text("utf-8")) for p in sorted((dest / "runs").glob("*.json"))]
+    write_results(dest, refs, records, None, reps=BOOTSTRAP_REPS if reps is None else reps)
+    return len(records)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("src", type=Path, help="the benchmark's --out directory")
+    parser.add_argument("src", type=Path, nargs="?", help="the benchmark's --out directory")
     parser.add_argument("--dest", type=Path, default=ROOT / "docs" / "benchmark")
+    parser.add_argument(
+        "--regenerate", action="store_true", help="rewrite --dest's tables from its records"
+    )
     args = parser.parse_args(argv)
+    if args.regenerate:
+        print(f"regenerated {args.dest} from {regenerate(args.dest)} runs")
+        return 0
+    if args.src is None:
+        parser.error("give the benchmark's --out directory, or --regenerate")
     print(f"copied {publish(args.src, args.dest)} runs to {args.dest}")
     return 0
 

@@ -96,6 +96,7 @@ def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys
         num_envs=2,
         cost_limit=5.0,
         eval_instances=4,
+        bootstrap_reps=200,
     )
     rows = benchmark.run(config, log=lambda _: None)
     runs = sorted(p.name for p in (out / "runs").iterdir())

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.seeds import DEFAULT_SEEDS
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
@@ -46,13 +47,15 @@ def add_run_arguments(
     p: argparse.ArgumentParser,
     *,
     num_envs: int,
+    seeds: str,
     policies: bool = False,
     set_help: str = "scenario override (repeatable), e.g. --set perturbation=0.3",
     threads_help: str = "physics threads",
 ) -> None:
     """The arguments of every command that runs a scenario: --scenario, --policy
     (repeatable, into ``policies``; only with ``policies``), --out, --set (into
-    ``overrides``), --num-envs (default ``num_envs``), --seed and --num-threads."""
+    ``overrides``), --num-envs (default ``num_envs``), --seed (default the first seed of the
+    range ``seeds`` of :data:`gimbal_gym.seeds.SEED_RANGES`) and --num-threads."""
     p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
     if policies:
         p.add_argument(
@@ -72,7 +75,13 @@ def add_run_arguments(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=set_help
     )
     p.add_argument("--num-envs", type=positive_int, default=num_envs, help="instances per batch")
-    p.add_argument("--seed", type=int, default=0, help="base seed (instance i: seed + i)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=DEFAULT_SEEDS[seeds],
+        help=f"base seed (instance i: seed + i; default {DEFAULT_SEEDS[seeds]}, the {seeds} "
+        "range of docs/benchmark.md's seed table)",
+    )
     p.add_argument("--num-threads", type=positive_int, default=None, help=threads_help)
 
 

@@ -28,20 +28,34 @@ from numpy.typing import NDArray
 from gimbal_gym._core import GimbalError
 from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
 from gimbal_gym.agents import python_rollout as _python_rollout
-from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.cli.settings import SettingsError, check_scenario
 from gimbal_gym.cli.stats import METRICS, instance_metrics
-from gimbal_gym.policies import POLICIES, Rollout, rollout
+from gimbal_gym.policies import POLICIES, Rollout, rollout, task_of
 
 __all__ = [
+    "AGENT_OPTIONS",
     "PolicySpec",
     "instance_seeds",
     "parse_policies",
     "parse_policy",
+    "policy_overrides",
     "run_metrics_of",
     "run_policy",
 ]
 
 _NAMES = ", ".join(POLICIES)
+
+#: Scenario options that change what an agent's action means or what it observes for
+#: learning (docs/design.md section 8): they belong to an agent (its train.json records
+#: them) and never reach a reference policy.
+AGENT_OPTIONS = (
+    "residual",
+    "residual_scale",
+    "residual_pid",
+    "action_mode",
+    "increment_scale",
+    "integral_error",
+)
 
 
 @dataclass
@@ -65,6 +79,11 @@ class PolicySpec:
     identity: dict[str, Any]
     files: AgentFiles | None = None
     params: dict[str, float] = field(default_factory=dict)
+    #: The task whose gains a reference policy starts from (None: the defaults).
+    task: str | None = None
+    #: The task options an agent was trained with (its ``train.json`` ``overrides``, e.g.
+    #: ``residual = "pid"``), applied to it alone.
+    recorded: dict[str, Any] = field(default_factory=dict)
     _agent: Agent | None = field(default=None, repr=False, compare=False)
 
     def agent(self) -> Agent:
@@ -81,11 +100,12 @@ class PolicySpec:
         return state
 
 
-def parse_policy(text: str, verify: bool = False) -> PolicySpec:
+def parse_policy(text: str, verify: bool = False, task: str | None = None) -> PolicySpec:
     """The policy named ``text``: ``ppc``, ``pid``, ``adrc``, ``pid-ff`` or ``sb3:PATH``. An
     agent is loaded here, so a missing or unreadable file fails before any work; ``verify``
     first checks its files against the SHA-256 in its ``train.json`` (agent files are
-    pickles).
+    pickles). A reference policy starts from the gains of ``task`` (its own table in the
+    gains file, else the defaults).
 
     Raises:
         SettingsError: an unknown name. AgentError: a bad agent path or file.
@@ -96,7 +116,7 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
     if kind in POLICIES:
         cls = POLICIES[kind]
         params = _policy_params(text, assignments) if colon else {}
-        policy = cls()
+        policy = cls(task=task)
         try:
             policy.set_params(**params)
         except GimbalError as e:  # OutOfRangeError, UnknownNameError
@@ -105,7 +125,7 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
         if params:
             label += " (" + ", ".join(f"{k}={v:g}" for k, v in params.items()) + ")"
         identity = {"kind": kind, "params": policy.params}
-        return PolicySpec(name, kind, label, identity, params=params)
+        return PolicySpec(name, kind, label, identity, params=params, task=task)
     if lower.startswith("sb3:"):
         path = name[4:]
         if not path:
@@ -116,11 +136,16 @@ def parse_policy(text: str, verify: bool = False) -> PolicySpec:
         spec.files = read_agent_files(path, verify=verify)
         agent = spec.agent()
         spec.label = agent.label
+        recorded = (spec.files.train_record or {}).get("overrides", {})
+        if not isinstance(recorded, dict):
+            raise AgentError(f"sb3 agent {agent.name!r}: train.json's overrides is not a table")
+        spec.recorded = dict(recorded)
         spec.identity = {
             "kind": "sb3",
             "algo": agent.algo,
             "name": agent.name,
             "sha256": agent.sha256,
+            "overrides": spec.recorded,
         }
         return spec
     raise SettingsError(
@@ -147,25 +172,57 @@ def _policy_params(text: str, assignments: str) -> dict[str, float]:
 
 
 def parse_policies(
-    texts: Sequence[str], obs_dim: int, scenario: str, verify: bool = False
+    texts: Sequence[str],
+    obs_dim: int,
+    scenario: str,
+    verify: bool = False,
+    overrides: Mapping[str, Any] | None = None,
 ) -> list[PolicySpec]:
     """Every ``--policy``, checked against the scenario's observation size (agents
-    verified first with ``verify``, see :func:`parse_policy`).
+    verified first with ``verify``, see :func:`parse_policy`). ``overrides`` are the
+    ``--set`` options: an agent runs with them plus the options it was trained with
+    (:func:`policy_overrides`), and one whose recorded options give another value to a
+    ``--set`` key is refused.
 
     Raises:
-        SettingsError: none given, or one given twice. AgentError: a bad or incompatible
-            agent.
+        SettingsError: none given, one given twice, or an agent's recorded options in
+            conflict with ``--set``. AgentError: a bad or incompatible agent.
     """
     if not texts:
         raise SettingsError(f"give at least one --policy ({_NAMES} or sb3:PATH)")
-    specs = [parse_policy(t, verify) for t in texts]
+    given = dict(overrides or {})
+    specs = [parse_policy(t, verify, task_of(scenario)) for t in texts]
     labels = [s.label for s in specs]
     for s in specs:
         if labels.count(s.label) > 1:
             raise SettingsError(f"--policy {s.text!r}: {s.label} is given more than once")
         if s.kind == "sb3":
-            s.agent().check(obs_dim, f"scenario {scenario!r}")
+            conflicts = {
+                k: (given[k], v) for k, v in s.recorded.items() if k in given and given[k] != v
+            }
+            if conflicts:
+                detail = ", ".join(
+                    f"{k} = {a!r} (--set) but {b!r} (train.json)" for k, (a, b) in conflicts.items()
+                )
+                raise SettingsError(
+                    f"--policy {s.text!r}: the agent was trained with other task options: "
+                    f"{detail}; drop those --set options (the agent's own apply to it alone)"
+                )
+            own = obs_dim
+            if s.recorded:
+                _, own = check_scenario(scenario, policy_overrides(s, given))
+            s.agent().check(own, f"scenario {scenario!r} with its train.json options")
     return specs
+
+
+def policy_overrides(spec: PolicySpec, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The scenario options ``spec`` runs with: for an agent, ``overrides`` plus the task
+    options it was trained with; for a reference policy, ``overrides`` without the
+    agents' learning options (:data:`AGENT_OPTIONS`), so that it always runs on the plain
+    task, with its tuned gains."""
+    if spec.kind == "sb3":
+        return {**overrides, **spec.recorded}
+    return {k: v for k, v in overrides.items() if k not in AGENT_OPTIONS}
 
 
 def instance_seeds(seed: int, num_envs: int, episode: int) -> NDArray[np.uint64]:
@@ -181,7 +238,9 @@ def run_policy(
     seeds: NDArray[np.uint64],
     num_threads: int | None = None,
 ) -> Rollout:
-    """One episode of ``spec`` on the instances seeded ``seeds``."""
+    """One episode of ``spec`` on the instances seeded ``seeds``, with the options
+    :func:`policy_overrides` gives it."""
+    overrides = policy_overrides(spec, overrides)
     if spec.kind == "sb3":
         return _python_rollout(
             spec.agent(),
@@ -191,7 +250,7 @@ def run_policy(
             label=spec.label,
             **overrides,
         )
-    policy = POLICIES[spec.kind]()
+    policy = POLICIES[spec.kind](task=spec.task)
     policy.set_params(**spec.params)
     return rollout(
         policy,

@@ -2,7 +2,7 @@
 
     gimbal-gym evaluate --scenario paper-step-dr --policy ppc --policy pid \\
         --policy sb3:agents/ppo-paper-step-dr [--num-envs 1000] [--episodes 1] \\
-        [--seed 0] [--set KEY=VALUE ...] --out DIR
+        [--seed 2**41] [--set KEY=VALUE ...] --out DIR
 
 Every policy runs on the same instances (:mod:`gimbal_gym.cli.comparison`: instance i of batch
 j seeded ``seed + j num_envs + i``, so the same plant multipliers and disturbances), PPC
@@ -50,6 +50,7 @@ from gimbal_gym.cli.settings import (
 )
 from gimbal_gym.cli.stats import METRICS, TRANSIENT_SECONDS, Metric, describe
 from gimbal_gym.policies import Rollout
+from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = ["EvaluateConfig", "PolicyResult", "add_evaluate", "markdown_table", "run"]
 
@@ -64,7 +65,7 @@ class EvaluateConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     num_envs: int = 1000
     episodes: int = 1
-    seed: int = 0
+    seed: int = DEFAULT_SEEDS["evaluate"]
     num_threads: int | None = None
     plots: bool = True
     #: Check each sb3 agent's files against the SHA-256 in its train.json before loading.
@@ -104,7 +105,9 @@ def validate(config: EvaluateConfig) -> tuple[list[PolicySpec], dict[str, Any]]:
     if config.seed < 0:
         raise SettingsError(f"--seed must be >= 0, got {config.seed}")
     scenario, obs_dim = check_scenario(config.scenario, config.overrides)
-    specs = parse_policies(config.policies, obs_dim, config.scenario, config.verify)
+    specs = parse_policies(
+        config.policies, obs_dim, config.scenario, config.verify, config.overrides
+    )
     check_output_dir(config.out)
     return specs, scenario
 
@@ -343,7 +346,7 @@ def add_evaluate(subparsers: Any) -> None:
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "
         "mean, std, worst case, 95 %% CI per metric) and overlay plots into --out.",
     )
-    add_run_arguments(p, num_envs=1000, policies=True)
+    add_run_arguments(p, num_envs=1000, seeds="evaluate", policies=True)
     p.add_argument("--episodes", type=positive_int, default=1, help="batches (episodes each)")
     p.add_argument(
         "--verify",

@@ -3,7 +3,7 @@ per cell, resumable, locally or as Ray tasks.
 
     gimbal-gym sweep --scenario paper-step-dr --policy ppc --policy pid \\
         --grid perturbation=0,0.1,0.2,0.3,0.4,0.5 --grid disturbance_omega=1,3,10,30 \\
-        [--num-envs 1000] [--episodes 1] [--seed 0] [--set KEY=VALUE ...] \\
+        [--num-envs 1000] [--episodes 1] [--seed 2**42] [--set KEY=VALUE ...] \\
         [--axis both|pitch|yaw] --out DIR [--backend local|ray] [--ray-address ADDRESS]
 
 A *cell* is one point of the grid (the Cartesian product of the ``--grid`` values, applied
@@ -65,7 +65,12 @@ from gimbal_gym.cli._common import (
     require,
     run_on_ray,
 )
-from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
+from gimbal_gym.cli.comparison import (
+    PolicySpec,
+    parse_policies,
+    policy_overrides,
+    run_metrics_of,
+)
 from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
@@ -77,6 +82,7 @@ from gimbal_gym.cli.settings import (
 )
 from gimbal_gym.cli.stats import METRICS, describe
 from gimbal_gym.envs import load_scenario
+from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = [
     "BACKENDS",
@@ -110,7 +116,7 @@ class SweepConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     num_envs: int = 1000
     episodes: int = 1
-    seed: int = 0
+    seed: int = DEFAULT_SEEDS["sweep"]
     num_threads: int | None = None
     backend: str = "local"
     ray_address: str | None = None
@@ -213,10 +219,15 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         except GimbalError as e:
             raise type(e)(f"--grid point {point}: {e}") from e
         obs_dims.append(obs_dim)
-    specs = parse_policies(config.policies, obs_dims[0], config.scenario)
+    specs = parse_policies(
+        config.policies, obs_dims[0], config.scenario, overrides=config.overrides
+    )
     for spec in specs:
         if spec.kind == "sb3":
             for point, obs_dim in zip(points, obs_dims, strict=True):
+                if spec.recorded:  # its train.json options may change the observation
+                    own = policy_overrides(spec, {**config.overrides, **point})
+                    _, obs_dim = check_scenario(config.scenario, own)
                 spec.agent().check(obs_dim, f"grid point {point}")
     require("gimbal-gym sweep (Parquet results)", "sweep", "pyarrow")
     if config.plots:
@@ -585,6 +596,7 @@ def add_sweep(subparsers: Any) -> None:
     add_run_arguments(
         p,
         num_envs=1000,
+        seeds="sweep",
         policies=True,
         set_help="scenario override applied to every cell (repeatable)",
         threads_help="physics threads per cell (default: all cores locally, 1 per Ray task)",

@@ -37,6 +37,7 @@ import numpy as np
 from gimbal_gym import __version__
 from gimbal_gym.cli._common import add_run_arguments, positive_int, pyplot, require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
+from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = [
     "ALGOS",
@@ -91,7 +92,7 @@ class TrainConfig:
     out: Path
     overrides: dict[str, Any] = field(default_factory=dict)
     num_envs: int = 16
-    seed: int = 0
+    seed: int = DEFAULT_SEEDS["train"]
     num_threads: int | None = None
     torch_threads: int = 1
     net_arch: tuple[int, ...] = (64, 64)
@@ -379,7 +380,7 @@ def add_train(subparsers: Any) -> None:
         "and settings) and learning_curve.png/.csv into --out.",
     )
     p.add_argument("--algo", choices=ALGOS, required=True, help="the algorithm")
-    add_run_arguments(p, num_envs=16)
+    add_run_arguments(p, num_envs=16, seeds="train")
     p.add_argument("--timesteps", type=positive_int, required=True, help="environment steps")
     p.add_argument("--torch-threads", type=positive_int, default=1, help="torch threads")
     p.add_argument(

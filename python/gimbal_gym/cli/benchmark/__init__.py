@@ -39,6 +39,7 @@ from gimbal_gym.cli.benchmark.plots import (
 )
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
+    BOOTSTRAP_REPS,
     EVAL_INSTANCES,
     EVAL_SEED_BASE,
     FIGURES,
@@ -63,6 +64,7 @@ from gimbal_gym.cli.benchmark.results import (
     TARGETS,
     best_run,
     export_best,
+    improvement_probability,
     interval_estimates,
     result_rows,
     summary_markdown,
@@ -82,6 +84,7 @@ from gimbal_gym.cli.benchmark.training import (
 
 __all__ = [
     "ALGOS",
+    "BOOTSTRAP_REPS",
     "EVAL_INSTANCES",
     "EVAL_SEED_BASE",
     "FIGURES",
@@ -103,6 +106,7 @@ __all__ = [
     "evaluation_seeds",
     "export_best",
     "hyperparameters",
+    "improvement_probability",
     "interval_estimates",
     "make_model",
     "normalized_score",
@@ -158,7 +162,14 @@ def add_benchmark(subparsers: Any) -> None:
         "--export-best",
         type=Path,
         default=None,
-        help="copy each task's best run (by validation score) into this directory",
+        help="copy each task's best run (lowest validation breach rate after 0.5 s) into "
+        "this directory",
+    )
+    parser.add_argument(
+        "--bootstrap-reps",
+        type=positive_int,
+        default=BOOTSTRAP_REPS,
+        help=f"bootstrap resamples of every CI (default {BOOTSTRAP_REPS}, rliable's)",
     )
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
@@ -188,6 +199,7 @@ def add_benchmark(subparsers: Any) -> None:
             backend=args.backend,
             ray_address=args.ray_address,
             plots=not args.no_plots,
+            bootstrap_reps=args.bootstrap_reps,
             command="gimbal-gym " + shlex.join(args.argv),
         )
         rows = run(config, progress=None if args.no_progress else tqdm)

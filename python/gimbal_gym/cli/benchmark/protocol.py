@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym.cli.settings import SettingsError, check_scenario
+from gimbal_gym.seeds import SEED_RANGES
 
 #: ``--algo`` names and the class each trains.
 ALGOS = ("ppo", "sac", "td3", "recurrent-ppo", "tqc", "crossq", "ppo-lagrangian")
@@ -26,14 +27,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 #: Instance seeds of training run s: s * TRAIN_SEED_STRIDE + i, i < num_envs <= stride.
 TRAIN_SEED_STRIDE = 2**16
-#: Training seeds s must be below this, so every training instance seed is < 2**31.
-MAX_TRAIN_SEED = 2**15
+#: Training seeds s must be below this, so every training instance seed is in the
+#: training range (< 2**31).
+MAX_TRAIN_SEED = SEED_RANGES["train"].end // TRAIN_SEED_STRIDE
 #: First instance seed of the validation set (model selection only) and its size (or
 #: the evaluation's, if that is smaller).
-VALIDATION_SEED_BASE = 2**39
+VALIDATION_SEED_BASE = SEED_RANGES["validation"].first
 VALIDATION_INSTANCES = 200
 #: First instance seed of the held-out evaluation set.
-EVAL_SEED_BASE = 2**40
+EVAL_SEED_BASE = SEED_RANGES["benchmark"].first
 EVAL_INSTANCES = 1000
 HYPERPARAMETERS_PATH = Path(__file__).resolve().parents[2] / "hyperparameters.toml"
 REFERENCES = ("zero", "pid", "adrc", "pid-ff")
@@ -45,6 +47,8 @@ REFERENCE_LABELS = {
     "adrc": "ADRC (tuned)",
     "pid-ff": "PID-FF (tuned)",
 }
+#: Bootstrap resamples of every confidence interval (rliable's default).
+BOOTSTRAP_REPS = 50_000
 #: The figures each evaluation reports (means over instances and axes).
 FIGURES = ("late_breach_rate", "rmse", "rms_voltage")
 
@@ -126,6 +130,8 @@ class BenchmarkConfig:
     backend: str = "local"
     ray_address: str | None = None
     plots: bool = True
+    #: Bootstrap resamples of the results' confidence intervals.
+    bootstrap_reps: int = BOOTSTRAP_REPS
     command: str = "gimbal-gym benchmark"
 
 
@@ -163,12 +169,16 @@ def evaluate_policy(
     return {**figures(slice(0, eval_instances)), "validation": figures(slice(eval_instances, None))}
 
 
-def _reference_policy(name: str, dt: float) -> Callable[[NDArray[np.float32]], Any]:
+def _reference_policy(
+    name: str, dt: float, task: str | None = None
+) -> Callable[[NDArray[np.float32]], Any]:
+    """A reference row's policy, with the gains tuned for ``task`` where it has its own."""
     if name == "zero":
         return lambda obs: np.zeros((len(obs), 2), dtype=np.float32)
-    from gimbal_gym.policies import ADRC, PID, PIDFF
+    from gimbal_gym.policies import ADRC, PID, PIDFF, task_of
 
-    return {"pid": PID, "adrc": ADRC, "pid-ff": PIDFF}[name](dt=dt)
+    cls = {"pid": PID, "adrc": ADRC, "pid-ff": PIDFF}[name]
+    return cls(dt=dt, task=None if task is None else task_of(task))
 
 
 def reference_record(task: str, instances: int) -> dict[str, Any]:
@@ -176,7 +186,7 @@ def reference_record(task: str, instances: int) -> dict[str, Any]:
     scenario, _ = check_scenario(task, {})
     record: dict[str, Any] = {"task": task, "scenario_in_effect": scenario}
     for name in REFERENCES:
-        policy = _reference_policy(name, float(scenario["dt"]))
+        policy = _reference_policy(name, float(scenario["dt"]), task)
         # PID-FF reads the privileged carrier rate; the plants and seeds stay the same.
         overrides = getattr(policy, "scenario_overrides", {})
         record[name] = evaluate_policy(policy, task, overrides, instances)

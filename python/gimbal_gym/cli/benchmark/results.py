@@ -1,6 +1,7 @@
 """The benchmark's aggregation: the rows of results.csv, the IQM and stratified-bootstrap
-CIs over training seeds (rliable), results.md with each task's target, and the best run
-by validation score and its export."""
+CIs over training seeds (rliable) of the score and of each primary figure, the probability
+of improvement over ADRC and PID, results.md with each task's target, and the best run by
+the validation late breach rate and its export."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym.cli.benchmark.protocol import (
+    BOOTSTRAP_REPS,
     EVAL_INSTANCES,
     FIGURES,
     REFERENCE_LABELS,
@@ -47,6 +49,7 @@ def result_rows(
                         {"zero": ref["zero"]["validation"], "pid": ref["pid"]["validation"]},
                     ),
                     **{k: e[k] for k in FIGURES},
+                    "validation_late_breach_rate": e["validation"]["late_breach_rate"],
                     "breach_free_fraction": e["breach_free_fraction"],
                 }
             )
@@ -68,6 +71,7 @@ def result_rows(
                     v["J"], {"zero": ref["zero"]["validation"], "pid": ref["pid"]["validation"]}
                 ),
                 **{k: e[k] for k in FIGURES},
+                "validation_late_breach_rate": v["late_breach_rate"],
                 "breach_free_fraction": e["breach_free_fraction"],
             }
         )
@@ -84,13 +88,14 @@ def run_groups(
     return groups
 
 
-def interval_estimates(scores: Sequence[float], reps: int = 2000) -> tuple[float, float, float]:
-    """IQM of ``scores`` (one per training seed) and its stratified-bootstrap 95 % CI
-    (rliable), with a fixed bootstrap seed so that the same runs give the same tables."""
+def _bootstrap(
+    data: Mapping[str, Any], func: Callable[..., Any], reps: int
+) -> tuple[float, float, float]:
+    """rliable's point estimate and stratified-bootstrap 95 % CI of ``func`` on the one
+    entry of ``data``, with a fixed bootstrap seed so that the same runs give the same
+    tables."""
     from rliable import library as rly
-    from rliable import metrics
 
-    data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
     # rliable 1.2's stratified bootstrap draws its resamples from numpy's global generator
     # (np.random.choice), whatever random_state it is given: seed that one for the call,
     # and give the caller's state back.
@@ -102,35 +107,79 @@ def interval_estimates(scores: Sequence[float], reps: int = 2000) -> tuple[float
             # deprecates.
             warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
             point, interval = rly.get_interval_estimates(
-                data,
-                lambda x: np.array([metrics.aggregate_iqm(x)]),
-                reps=reps,
-                random_state=np.random.RandomState(0),
+                data, func, reps=reps, random_state=np.random.RandomState(0)
             )
     finally:
         np.random.set_state(state)  # noqa: NPY002
-    return float(point["x"][0]), float(interval["x"][0][0]), float(interval["x"][1][0])
+    (key,) = data
+    return float(point[key][0]), float(interval[key][0][0]), float(interval[key][1][0])
+
+
+def interval_estimates(
+    scores: Sequence[float], reps: int = BOOTSTRAP_REPS
+) -> tuple[float, float, float]:
+    """IQM of ``scores`` (one per training seed) and its stratified-bootstrap 95 % CI
+    (rliable, ``reps`` resamples; rliable's default, 50 000, unless a caller asks for
+    fewer)."""
+    from rliable import metrics
+
+    data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
+    return _bootstrap(data, lambda x: np.array([metrics.aggregate_iqm(x)]), reps)
+
+
+def improvement_probability(
+    better: Sequence[float], than: Sequence[float], reps: int = BOOTSTRAP_REPS
+) -> tuple[float, float, float]:
+    """rliable's probability of improvement P(X > Y) of the runs ``better`` over the runs
+    ``than`` (one value per run, higher is better; a reference controller is one run),
+    with its stratified-bootstrap 95 % CI."""
+    from rliable import metrics
+
+    x = np.asarray(better, dtype=np.float64).reshape(-1, 1)
+    y = np.asarray(than, dtype=np.float64).reshape(-1, 1)
+    return _bootstrap(
+        {"p": [x, y]},
+        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+        reps,
+    )
 
 
 def _fmt(value: float, spec: str = ".3f") -> str:
     return "n/a" if value is None or not math.isfinite(value) else format(value, spec)
 
 
+def _interval(values: Sequence[float], reps: int, spec: str) -> str:
+    """``IQM [low, high]`` of per-seed values (the value alone for one seed)."""
+    if len(values) < 2:
+        return _fmt(values[0], spec)
+    iqm, low, high = interval_estimates(values, reps)
+    return f"{_fmt(iqm, spec)} [{_fmt(low, spec)}, {_fmt(high, spec)}]"
+
+
 def summary_markdown(
     refs: Mapping[str, Mapping[str, Any]],
     rows: Sequence[Mapping[str, Any]],
     config: BenchmarkConfig | None = None,
+    reps: int | None = None,
 ) -> str:
-    """results.md: per task, the references and every (algo, variant) over its seeds."""
+    """results.md: per task, the references and every (algo, variant) over its seeds: IQM
+    and 95 % CI of the score and the three primary figures, and the probability that a run
+    has a lower late breach rate than ADRC and than PID. ``reps``: bootstrap resamples
+    (default the config's, else :data:`BOOTSTRAP_REPS`)."""
+    if reps is None:
+        reps = BOOTSTRAP_REPS if config is None else config.bootstrap_reps
     lines = [
         "# gimbal-gym benchmark results",
         "",
         "Generated by `gimbal-gym benchmark` from the runs in this directory (do not edit by "
         "hand). Protocol: docs/benchmark.md. Score = (J - J_zero) / (J_PID - J_zero) on the "
         f"task's default reward over {EVAL_INSTANCES if config is None else config.eval_instances} "
-        "held-out instances (seeds from 2^40); IQM and stratified-bootstrap 95 % CI over "
-        "training seeds (rliable). Breach rate after 0.5 s, RMSE and RMS voltage are means "
-        "over instances and axes, then the median over seeds.",
+        "held-out instances (seeds from 2^40). Breach rate after 0.5 s, RMSE and RMS voltage "
+        "are means over instances and axes; each learned row gives the interquartile mean "
+        "(IQM) over training seeds of the score and of these figures with its "
+        f"stratified-bootstrap 95 % CI (rliable, {reps} resamples), and rliable's probability "
+        "of improvement P(lower breach rate after 0.5 s) over ADRC and over PID, the "
+        "reference being one run, with its CI.",
         "",
     ]
     groups = run_groups(rows)
@@ -138,32 +187,43 @@ def summary_markdown(
         lines += [f"## {task}", ""]
         lines.append(
             "| controller | seeds | steps per run | train CPU min per run | score IQM [95 % CI] "
-            "| best seed score | breach rate after 0.5 s | RMSE (rad/s) | RMS voltage (V) |"
+            "| breach rate after 0.5 s | RMSE (rad/s) | RMS voltage (V) "
+            "| P(better than ADRC) | P(better than PID) |"
         )
-        lines.append("|---|---|---|---|---|---|---|---|---|")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|")
+        reference = {}
         for row in rows:
             if row["task"] == task and row["variant"] == "reference":
+                reference[row["algo"]] = row
                 label = REFERENCE_LABELS[row["algo"]]
                 lines.append(
-                    f"| {label} | - | - | - | {_fmt(row['score'])} | - | "
+                    f"| {label} | - | - | - | {_fmt(row['score'])} | "
                     f"{_fmt(row['late_breach_rate'], '.4f')} | {_fmt(row['rmse'], '.4g')} | "
-                    f"{_fmt(row['rms_voltage'], '.3f')} |"
+                    f"{_fmt(row['rms_voltage'], '.3f')} | - | - |"
                 )
         for (t, algo, variant), members in groups.items():
             if t != task:
                 continue
             scores = [m["score"] for m in members]
-            iqm, low, high = (
-                interval_estimates(scores) if len(scores) > 1 else (scores[0], math.nan, math.nan)
-            )
-            med = {k: float(np.median([m[k] for m in members])) for k in FIGURES}
+            breach = [m["late_breach_rate"] for m in members]
+            poi = []
+            for name in ("adrc", "pid"):
+                if name not in reference:
+                    poi.append("n/a")
+                    continue
+                # Lower is better: compare negated rates.
+                p, low, high = improvement_probability(
+                    [-b for b in breach], [-reference[name]["late_breach_rate"]], reps
+                )
+                poi.append(f"{_fmt(p, '.2f')} [{_fmt(low, '.2f')}, {_fmt(high, '.2f')}]")
             label = algo if variant == "plain" else f"{algo} ({variant})"
             lines.append(
                 f"| {label} | {len(members)} | {members[0]['timesteps']} | "
                 f"{np.median([m['train_cpu_seconds'] for m in members]) / 60:.1f} | "
-                f"{_fmt(iqm)} [{_fmt(low)}, {_fmt(high)}] | {_fmt(max(scores))} | "
-                f"{_fmt(med['late_breach_rate'], '.4f')} | {_fmt(med['rmse'], '.4g')} | "
-                f"{_fmt(med['rms_voltage'], '.3f')} |"
+                f"{_interval(scores, reps, '.3f')} | {_interval(breach, reps, '.4f')} | "
+                f"{_interval([m['rmse'] for m in members], reps, '.4g')} | "
+                f"{_interval([m['rms_voltage'] for m in members], reps, '.3f')} | "
+                f"{poi[0]} | {poi[1]} |"
             )
         lines.append("")
         best = best_run(rows, task)
@@ -190,16 +250,24 @@ TARGETS: dict[str, tuple[str, Callable[[Mapping[str, Any], Mapping[str, Any]], b
 
 
 def best_run(rows: Sequence[Mapping[str, Any]], task: str) -> Mapping[str, Any] | None:
-    """The task's learned run with the highest validation score (never the evaluation's)."""
+    """The task's learned run with the lowest validation late breach rate (the task's
+    target metric; the validation score breaks ties), never chosen by the evaluation."""
     runs = [r for r in rows if r["task"] == task and r["variant"] != "reference"]
-    return max(runs, key=lambda r: r["validation_score"], default=None)
+    return min(
+        runs,
+        key=lambda r: (r["validation_late_breach_rate"], -r["validation_score"]),
+        default=None,
+    )
 
 
 def target_line(task: str, best: Mapping[str, Any], pid: Mapping[str, Any]) -> str:
-    """The best run (by validation score) on the held-out figures against the target."""
+    """The best run (by the validation late breach rate) on the held-out figures against
+    the target."""
     name = f"{best['algo']} ({best['variant']}) seed {best['seed']}"
     text = (
-        f"Best run by validation score: **{name}**: score {_fmt(best['score'])}, breach rate "
+        "Best run by the validation breach rate after 0.5 s "
+        f"({_fmt(best['validation_late_breach_rate'], '.4f')}): **{name}**: score "
+        f"{_fmt(best['score'])}, breach rate "
         f"after 0.5 s {_fmt(best['late_breach_rate'], '.4f')} (PID "
         f"{_fmt(pid['late_breach_rate'], '.4f')}), RMSE {_fmt(best['rmse'], '.4g')} (PID "
         f"{_fmt(pid['rmse'], '.4g')}), RMS voltage {_fmt(best['rms_voltage'], '.3f')} V (PID "
@@ -212,7 +280,7 @@ def target_line(task: str, best: Mapping[str, Any], pid: Mapping[str, Any]) -> s
 
 
 def export_best(runs_dir: Path, rows: Sequence[Mapping[str, Any]], dest: Path) -> list[Path]:
-    """Copies each task's best run (validation score) to ``dest/<algo>-<variant>-<task>``:
+    """Copies each task's best run (:func:`best_run`) to ``dest/<algo>-<variant>-<task>``:
     model, normalization, train.json and learning curve, loadable as ``sb3:PATH``."""
     written = []
     for task in sorted({r["task"] for r in rows}):

@@ -192,8 +192,10 @@ def write_results(
     config: BenchmarkConfig | None,
     log: Callable[[str], Any] = print,
     plots: bool = True,
+    reps: int | None = None,
 ) -> list[dict[str, Any]]:
-    """results.csv, results.md and the plots from the references and run records."""
+    """results.csv, results.md and the plots from the references and run records
+    (``reps`` bootstrap resamples, default the config's)."""
     rows = result_rows(refs, records)
     buffer = []
     columns = list(rows[0]) if rows else []
@@ -203,7 +205,7 @@ def write_results(
         writer.writerows(rows)
         buffer.append(f.name)
     os.replace(buffer[0], out / "results.csv")
-    text = summary_markdown(refs, rows, config)
+    text = summary_markdown(refs, rows, config, reps)
     write_atomic(out / "results.md", (text + "\n").encode())
     if plots and (config is None or config.plots) and records:
         plot_performance_profile(rows, out / "performance_profile.png")

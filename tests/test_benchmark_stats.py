@@ -1,0 +1,78 @@
+"""The benchmark's statistics: rliable's resamples, the probability of improvement, the
+selection by the validation late breach rate, and the committed tables from their records."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import pytest
+
+from conftest import ROOT
+from gimbal_gym.cli import benchmark
+from gimbal_gym.cli.benchmark.results import best_run, result_rows, target_line
+
+pytest.importorskip("rliable")
+PUBLISHED = ROOT / "docs" / "benchmark"
+
+
+def _published():
+    refs = {
+        p.stem: json.loads(p.read_text()) for p in sorted((PUBLISHED / "references").glob("*.json"))
+    }
+    records = [json.loads(p.read_text()) for p in sorted((PUBLISHED / "runs").glob("*.json"))]
+    return refs, records
+
+
+def test_rliables_default_resamples():
+    assert benchmark.BOOTSTRAP_REPS == 50_000
+    assert benchmark.BenchmarkConfig(["t"], ["ppo"], ["plain"], 1, 1, ROOT).bootstrap_reps == 50_000
+
+
+def test_probability_of_improvement():
+    p, low, high = benchmark.improvement_probability([0.9, 0.8, 0.7], [0.5], reps=200)
+    assert p == 1.0 and low == high == 1.0
+    p, *_ = benchmark.improvement_probability([0.9, 0.1], [0.5], reps=200)
+    assert p == 0.5
+    p, low, high = benchmark.improvement_probability([0.9, 0.6, 0.1, 0.2], [0.5], reps=200)
+    assert p == 0.5 and 0.0 <= low <= p <= high <= 1.0
+
+
+def _row(seed, validation_breach, validation_score):
+    return {
+        "task": "t",
+        "algo": "ppo",
+        "variant": "plain",
+        "seed": seed,
+        "validation_late_breach_rate": validation_breach,
+        "validation_score": validation_score,
+    }
+
+
+def test_the_best_run_has_the_lowest_validation_breach_rate_not_the_best_score():
+    rows = [_row(0, 0.05, 1.2), _row(1, 0.01, 0.9), _row(2, 0.01, 1.0), _row(3, 0.02, 2.0)]
+    assert best_run(rows, "t")["seed"] == 2  # lowest rate; the score breaks the tie
+
+
+def test_the_published_tables_are_their_records_aggregated():
+    refs, records = _published()
+    rows = result_rows(refs, records)
+    with open(PUBLISHED / "results.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == len(rows)
+    for got, want in zip(table, rows, strict=True):
+        assert list(got) == list(want)
+        for key, value in want.items():
+            if isinstance(value, float):
+                assert math.isclose(float(got[key]), value, rel_tol=0, abs_tol=0), key
+            else:
+                assert got[key] == str(value), key
+    text = (PUBLISHED / "results.md").read_text()
+    assert "best seed" not in text
+    assert f"{benchmark.BOOTSTRAP_REPS} resamples" in text
+    assert "P(better than ADRC)" in text and "P(better than PID)" in text
+    for task in refs:
+        best = best_run(rows, task)
+        pid = next(r for r in rows if r["task"] == task and r["algo"] == "pid")
+        assert target_line(task, best, pid) in text
