@@ -93,3 +93,38 @@ def test_the_headline_tasks_draw_their_timing(task):
     if task == "sine-random":
         assert isinstance(s["reference_frequency"], dict)
         assert isinstance(s["reference_phase"], dict)
+
+
+def _exploit_module():
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("exploit", ROOT / "benchmarks" / "exploit.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_pulse_schedule_adds_one_pulse_per_instant_and_tells_the_observer():
+    exploit = _exploit_module()
+    params = ADRC().params
+    plain = exploit.PulsedADRC(params, 1e-3)
+    pulsed = exploit.PulsedADRC(params, 1e-3, [0.010, 0.020], [1.0, -1.0], 4.0, 0.002)
+    t = np.arange(30) * 1e-3
+    pulse = pulsed.pulse(t)
+    assert np.flatnonzero(pulse).tolist() == [8, 18]
+    assert pulse[8] == 4.0 and pulse[18] == -4.0
+    # Without pulses the law is ADRC's (to rounding); with them the observer is fed the
+    # applied voltage, so the next action differs from ADRC's.
+    batch = _batch({"episode_seconds": 0.05}, n=2)
+    reference = ADRC()
+    for k in range(30):
+        obs = batch.obs.copy()
+        a, b, c = reference(obs), plain(obs), pulsed(obs)
+        assert np.allclose(a, b, rtol=0, atol=1e-12)
+        if k == 8:
+            assert np.allclose(c, np.clip(b + 0.4, -1, 1), rtol=0, atol=1e-12)
+        if k == 9:
+            assert not np.allclose(c, b, rtol=0, atol=1e-6)
+        batch.step(a)
