@@ -31,6 +31,16 @@ pub fn integer(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i64> {
     })
 }
 
+/// A count (num_envs, num_threads, ...): as [`integer`], but an int too large for i64 is
+/// refused with the count's own range (the check for >= 1 is the caller's).
+pub fn count(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i64> {
+    if is_bool(obj) || !(obj.is_instance_of::<PyInt>() || obj.hasattr("__index__")?) {
+        return Err(DTYPE_ERROR.err(format!("{name}: expected an int, got {}", describe(obj))));
+    }
+    obj.extract::<i64>()
+        .map_err(|_| OUT_OF_RANGE_ERROR.err(format!("{name}: must be in [1, 2**63), got {obj}")))
+}
+
 /// An int in [0, 2**64) (a seed).
 pub fn unsigned(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
     if is_bool(obj) || !(obj.is_instance_of::<PyInt>() || obj.hasattr("__index__")?) {
@@ -132,15 +142,15 @@ macro_rules! named_optional {
 
 named!(
     int,
-    integer,
+    count,
     i64,
     num_envs,
     obs_dim,
-    axis,
     isolation_periods,
     periods
 );
-named_optional!(optional_int, integer, i64, num_threads);
+named!(index, integer, i64, axis);
+named_optional!(optional_int, count, i64, num_threads);
 named!(seed, unsigned, u64, seed);
 named!(
     real,

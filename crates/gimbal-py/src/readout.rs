@@ -218,7 +218,7 @@ macro_rules! plant_readout {
             ///     OutOfRangeError, DTypeError.
             fn plant_params<'py>(
                 slf: &Bound<'py, Self>,
-                #[pyo3(from_py_with = $crate::args::int::axis)] axis: i64,
+                #[pyo3(from_py_with = $crate::args::index::axis)] axis: i64,
             ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
                 let what = concat!(stringify!($class), ".plant_params");
                 $crate::readout::plant_params(slf, what, axis)

@@ -289,7 +289,7 @@ impl Simulator {
     ///     OutOfRangeError, UnknownNameError, DTypeError.
     fn set_plant_params(
         slf: &Bound<'_, Self>,
-        #[pyo3(from_py_with = args::int::axis)] axis: i64,
+        #[pyo3(from_py_with = args::index::axis)] axis: i64,
         params: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let mut this = borrow_mut(slf, "Simulator.set_plant_params")?;

@@ -294,7 +294,8 @@ impl Policies {
         if let Controller::Pid(sets) = controller {
             if scenario.coupling != Coupling::Gimbal && sets.iter().any(|p| p.secant_limit > 0.0) {
                 return Err(GimbalError::Scenario(
-                    "the PID's secant correction reads the coupled gimbal's elevation: it needs                      coupling = \"gimbal\" (set secant_limit = 0 for the decoupled axes)"
+                    "the PID's secant correction reads the coupled gimbal's elevation: it needs \
+                     coupling = \"gimbal\" (set secant_limit = 0 for the decoupled axes)"
                         .into(),
                 ));
             }

@@ -23,7 +23,7 @@ use crate::physics::params::ParamScale;
 use crate::physics::perturbation::{self, uniform};
 use crate::task::action::{ActionPass, ActionState};
 use crate::task::envelope::Envelope;
-use crate::task::finish::{Finish, GyroMemory, StepOutputs, TaskPoint};
+use crate::task::finish::{observation_faulted, Finish, GyroMemory, StepOutputs, TaskPoint};
 use crate::task::observation;
 use crate::task::reference::Reference;
 use crate::task::scenario::{Coupling, Residual, Scenario};
@@ -42,7 +42,8 @@ pub enum AutoresetMode {
     SameStep,
 }
 
-/// Above this |rate| (rad/s) or |torque| (N·m) the state counts as a numerical fault.
+/// Above this |rate| (rad/s) or |torque| (N·m) the state counts as a numerical fault, and
+/// so does an observation with a measured rate this large or any non-finite field.
 pub const STATE_BOUND: f64 = 1e6;
 
 /// Numerical faults of the raw simulator (the task below handles its own by truncating
@@ -360,7 +361,10 @@ impl EnvBatch {
         self.cost[env] = 0.0;
         self.terminated[env] = false;
         self.truncated[env] = false;
-        self.numerical_fault[env] = false;
+        // A first observation that would be a fault in a step is flagged here too (the
+        // reset's info), and the instance's first step ends the episode.
+        let d = self.obs_dim;
+        self.numerical_fault[env] = observation_faulted(&self.obs[env * d..(env + 1) * d]);
         self.write_errors(env);
         Ok(())
     }

@@ -172,6 +172,16 @@ fn axis_fields(
     f
 }
 
+/// Whether an observation row counts as a numerical fault: a field that is not finite
+/// (as f32: a finite f64 beyond f32's range is an infinity there), or a measured rate
+/// with |rate| >= [`STATE_BOUND`] (a huge gyro bias or noise, say), as for the true state.
+#[inline]
+pub(super) fn observation_faulted(row: &[f32]) -> bool {
+    let rate = |axis| row[observation::index(axis, AxisField::Rate)];
+    !(row.iter().all(|v| v.is_finite())
+        && (0..AXES).all(|axis| f64::from(rate(axis)).abs() < STATE_BOUND))
+}
+
 /// The per-instance outputs of [`Finish::ends`].
 struct Ends {
     cost: f64,
@@ -325,6 +335,7 @@ impl Finish<'_> {
             out.breach[axes.clone()].copy_from_slice(breach);
         }
         let steps = &view.steps[envs.clone()];
+        let d = out.obs.len() / out.reward.len();
         let cost = &mut out.cost[envs.clone()];
         let numerical_fault = &mut out.numerical_fault[envs.clone()];
         let reward = &mut out.reward[envs.clone()];
@@ -347,7 +358,6 @@ impl Finish<'_> {
             (terminated[j], truncated[j]) = (o.terminated, o.truncated);
             ended[j] = o.terminated || o.truncated;
         }
-        let d = out.obs.len() / out.reward.len();
         let rows = out.obs[d * envs.start..d * envs.end].chunks_exact_mut(d);
         for (j, row) in rows.enumerate().filter(|&(j, _)| stepped(j)) {
             let (lane, e) = (AXES * j, envs.start + j);
@@ -358,6 +368,12 @@ impl Finish<'_> {
             let integral = &mut out.integral[local..local + AXES];
             let measured_error = [tile.measured_error[lane], tile.measured_error[lane + 1]];
             self.write_extras(view, e, row, measured_error, integral, true);
+            if !numerical_fault[j] && observation_faulted(row) {
+                // The state is within bounds but what the controller would see is not:
+                // the same fault, so no infinity reaches a policy unflagged.
+                (numerical_fault[j], reward[j]) = (true, 0.0);
+                (terminated[j], truncated[j], ended[j]) = (false, true, true);
+            }
         }
     }
 

@@ -14,6 +14,7 @@ use crate::control::pid::PidParams;
 use crate::error::{GimbalError, Result};
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
+use crate::task::env::STATE_BOUND;
 use crate::task::envelope::Envelope;
 use crate::task::observation;
 use crate::task::reference::Reference;
@@ -40,6 +41,22 @@ impl Drawn {
         match *self {
             Self::Fixed(v) => v,
             Self::Range { min, max } => min + (max - min) * u,
+        }
+    }
+
+    /// Checks that |value| < `bound` over the whole range (`why` gives the unit and the
+    /// reason).
+    fn validate_within(&self, name: &str, bound: f64, why: &str) -> Result<()> {
+        let (min, max) = match *self {
+            Self::Fixed(v) => (v, v),
+            Self::Range { min, max } => (min, max),
+        };
+        if min.abs() < bound && max.abs() < bound {
+            Ok(())
+        } else {
+            Err(GimbalError::Scenario(format!(
+                "{name} must be within (-{bound:e}, {bound:e}) {why}, got {self:?}"
+            )))
         }
     }
 
@@ -285,6 +302,9 @@ pub const SCENARIO_KEYS: [&str; 42] = [
     "yaw",
 ];
 
+/// Largest |elevation| and |azimuth| at an episode's start, rad (one turn, 2π).
+pub const MAX_START_ANGLE: f64 = 2.0 * std::f64::consts::PI;
+
 /// Default damping ratio of the gyro's bandwidth filter.
 pub const DEFAULT_GYRO_ZETA: f64 = 0.7;
 
@@ -337,21 +357,49 @@ impl Default for Scenario {
     }
 }
 
+/// The keys that configure a residual agent (`residual = "pid"`).
+const RESIDUAL_KEYS: [&str; 2] = ["residual_scale", "residual_pid"];
+
+/// Longest line of a parser message kept in a [`GimbalError::Scenario`], characters.
+const MAX_EXCERPT_LINE: usize = 120;
+
+/// A parser message with every line cut to [`MAX_EXCERPT_LINE`] characters: its excerpt
+/// of the file would otherwise repeat a line of any length (a 200 KB line of nested
+/// arrays, say).
+fn excerpt(message: &str) -> String {
+    message
+        .lines()
+        .map(|line| match line.char_indices().nth(MAX_EXCERPT_LINE) {
+            Some((cut, _)) => format!("{}...", &line[..cut]),
+            None => line.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 impl Scenario {
     /// Parses TOML `text`, applies `overrides` and validates the result.
     pub fn parse(text: &str, overrides: &[(String, toml::Value)]) -> Result<Self> {
-        let mut table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| GimbalError::Scenario(format!("not valid TOML: {e}")))?;
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            GimbalError::Scenario(format!("not valid TOML: {}", excerpt(&e.to_string())))
+        })?;
         for (key, value) in overrides {
             Self::apply_override(&mut table, key, value.clone())?;
+        }
+        // The residual's settings without a residual would be accepted and ignored.
+        if table.get("residual").and_then(toml::Value::as_str) != Some("pid") {
+            if let Some(key) = RESIDUAL_KEYS.iter().find(|k| table.contains_key(**k)) {
+                return Err(GimbalError::Scenario(format!(
+                    "{key} applies to a residual agent only: set residual = \"pid\" too"
+                )));
+            }
         }
         let scenario: Scenario =
             toml::Value::Table(table)
                 .try_into()
                 .map_err(|e: toml::de::Error| {
                     // Display adds the key ("in `u_max`") that message() leaves out.
-                    let text = e.to_string();
+                    let text = excerpt(&e.to_string());
                     let lines: Vec<&str> = text
                         .lines()
                         .map(str::trim)
@@ -468,8 +516,14 @@ impl Scenario {
             self.amplifier_dead_zone,
             self.amplifier_slew_rate,
             self.u_max,
+            self.dt,
         )?;
         self.gyro_bias.validate("gyro_bias")?;
+        self.gyro_bias.validate_within(
+            "gyro_bias",
+            STATE_BOUND,
+            "rad/s: a measured rate beyond it is a numerical fault",
+        )?;
         if self.gyro_omega_n.is_none() && self.gyro_zeta != DEFAULT_GYRO_ZETA {
             return Err(GimbalError::Scenario(
                 "gyro_zeta applies to the gyro's bandwidth filter: set gyro_omega_n too".into(),
@@ -514,8 +568,18 @@ impl Scenario {
                 d.validate(&format!("{key} ({axis})"))?;
             }
         }
+        for (axis, d) in axes.iter().zip(&self.carrier_amplitude) {
+            d.validate_within(
+                &format!("carrier_amplitude ({axis})"),
+                STATE_BOUND,
+                "rad/s: a body rate beyond it is a numerical fault",
+            )?;
+        }
         self.elevation.validate("elevation")?;
         self.azimuth.validate("azimuth")?;
+        for (key, d) in [("elevation", &self.elevation), ("azimuth", &self.azimuth)] {
+            d.validate_within(key, MAX_START_ANGLE, "rad: one turn at most")?;
+        }
         let set = |d: &Drawn| *d != Drawn::Fixed(0.0);
         match self.coupling {
             Coupling::None => {
@@ -532,6 +596,14 @@ impl Scenario {
                 }
             }
             Coupling::Gimbal => {
+                for (axis, table) in [("pitch", &self.pitch), ("yaw", &self.yaw)] {
+                    if table.contains_key("J_L") {
+                        return Err(GimbalError::Scenario(format!(
+                            "{axis}.J_L applies to the decoupled axes only: with coupling = \
+                             \"gimbal\" the load inertia is the gimbals' inertia"
+                        )));
+                    }
+                }
                 if set(&self.disturbance_amplitude) {
                     return Err(GimbalError::Scenario(
                         "disturbance_amplitude applies to the decoupled axes only: with \
@@ -688,13 +760,13 @@ mod tests {
             "[pitch]\nJ_L = -1",
             "dt = nan",
             "residual = \"ppc\"",
-            "residual_scale = 0",
-            "residual_scale = 1.5",
+            "residual = \"pid\"\nresidual_scale = 0",
+            "residual = \"pid\"\nresidual_scale = 1.5",
             "increment_scale = nan",
             "action_mode = \"delta\"",
-            "residual_pid = { kp = -1.0 }",
-            "residual_pid = { kp = 0.0, ki = 0.0, kd = 0.0 }",
-            "residual_pid = { gain = 1.0 }",
+            "residual = \"pid\"\nresidual_pid = { kp = -1.0 }",
+            "residual = \"pid\"\nresidual_pid = { kp = 0.0, ki = 0.0, kd = 0.0 }",
+            "residual = \"pid\"\nresidual_pid = { gain = 1.0 }",
             "gyro_omega_n = 0",
             "gyro_zeta = 0.5",
             "gyro_omega_n = 500\ngyro_zeta = -1",
@@ -740,10 +812,56 @@ mod tests {
                 "elevation",
             ),
             ("coupling = \"rigid\"", "coupling"),
+            ("coupling = \"gimbal\"\n[pitch]\nJ_L = 0.002", "pitch.J_L"),
+            ("coupling = \"gimbal\"\n[yaw]\nJ_L = 0.002", "yaw.J_L"),
+            (
+                "coupling = \"gimbal\"\ncarrier_amplitude = [1e300, 0, 0]",
+                "carrier_amplitude (p)",
+            ),
+            ("coupling = \"gimbal\"\nelevation = 1e300", "elevation"),
+            (
+                "coupling = \"gimbal\"\nazimuth = { min = 0, max = 7 }",
+                "azimuth",
+            ),
         ] {
             let err = Scenario::parse(text, &[]).unwrap_err().to_string();
             assert!(err.contains(needle), "{text}: {err}");
         }
+        // Other Table 1 symbols still apply to the coupled gimbal's motors.
+        Scenario::parse("coupling = \"gimbal\"\n[pitch]\nR_a = 1.5", &[]).unwrap();
+    }
+
+    #[test]
+    fn residual_settings_need_a_residual() {
+        for text in [
+            "residual_scale = 0.5",
+            "residual_pid = { kp = 1.0 }",
+            "residual = \"none\"\nresidual_scale = 0.5",
+        ] {
+            let err = Scenario::parse(text, &[]).unwrap_err().to_string();
+            assert!(err.contains("residual = \"pid\""), "{text}: {err}");
+        }
+        let over = [("residual_scale".to_string(), toml::Value::Float(0.5))];
+        assert!(Scenario::parse("", &over).is_err());
+        let s = Scenario::parse("residual = \"pid\"", &over).unwrap();
+        assert_eq!(s.residual_scale, 0.5);
+    }
+
+    #[test]
+    fn parser_messages_cut_long_lines() {
+        let deep = format!("x = {}{}", "[".repeat(100_000), "]".repeat(100_000));
+        let err = Scenario::parse(&deep, &[]).unwrap_err().to_string();
+        assert!(err.len() < 2000, "{} characters", err.len());
+        assert!(err.contains("not valid TOML"), "{err}");
+    }
+
+    #[test]
+    fn gyro_bias_beyond_the_fault_bound_is_refused() {
+        for text in ["gyro_bias = 1e300", "gyro_bias = { min = 0, max = 1e30 }"] {
+            let err = Scenario::parse(text, &[]).unwrap_err().to_string();
+            assert!(err.contains("gyro_bias") && err.contains("fault"), "{err}");
+        }
+        Scenario::parse("gyro_bias = { min = -0.5, max = 0.5 }", &[]).unwrap();
     }
 
     #[test]

@@ -69,6 +69,17 @@ impl GyroFilter {
         }
     }
 
+    /// Whether every coefficient is finite (false where ω_n² or the matrix exponential
+    /// overflows).
+    pub fn is_finite(&self) -> bool {
+        self.phi
+            .iter()
+            .flatten()
+            .chain(&self.hold)
+            .chain(&self.ramp)
+            .all(|x| x.is_finite())
+    }
+
     /// The state of a gyro that has read `rate` for a long time.
     pub fn settled(rate: f64) -> FilterState {
         FilterState {
@@ -96,15 +107,23 @@ impl GyroFilter {
     }
 }
 
+/// Most squarings [`expm4`] does: enough for any finite norm (log2(f64::MAX / 0.5) is
+/// 1025), so the count stays bounded whatever the matrix.
+const MAX_SQUARINGS: u32 = 1100;
+
 /// e^M of a 4×4 matrix by scaling and squaring with a Taylor polynomial: after scaling
-/// the norm is below 1/2, where 18 terms leave a truncation error below 1e-19.
+/// the norm is below 1/2, where 18 terms leave a truncation error below 1e-19. A matrix
+/// with a non-finite entry gives all NaN (the scenario refuses such a filter).
 fn expm4(mut m: [[f64; 4]; 4]) -> [[f64; 4]; 4] {
     let norm = m
         .iter()
         .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
         .fold(0.0, f64::max);
+    if !norm.is_finite() {
+        return [[f64::NAN; 4]; 4];
+    }
     let squarings = if norm > 0.5 {
-        (norm / 0.5).log2().ceil() as u32
+        ((norm / 0.5).log2().ceil() as u32).min(MAX_SQUARINGS)
     } else {
         0
     };
@@ -235,9 +254,24 @@ impl Amplifier {
 /// per axis and instance).
 pub const MAX_DELAY: u32 = 1000;
 
-/// Checks the sensor and actuator keys of a scenario: `gyro_omega_n` and `gyro_zeta`
-/// finite and > 0, `gyro_quantization` finite and >= 0, `gyro_delay` <= [`MAX_DELAY`],
-/// `amplifier_dead_zone` in [0, u_max), `amplifier_slew_rate` finite and > 0.
+/// Largest ω_n·dt of the gyro's filter. The exact discretization ([`GyroFilter::new`])
+/// squares a matrix whose norm grows as (ω_n dt)² / dt; up to this bound (with ζ up to
+/// [`MAX_GYRO_ZETA`]) its coefficients stay finite and its step response within the
+/// continuous one's range for every dt from 1e-6 s to 10 s, and beyond it the rounding of
+/// the squarings grows into NaN (from ω_n dt of about 1e12 at dt = 1 ms). At ω_n dt = 1e4
+/// the filter's ringing decays by e^(-1e4 ζ) per period: the gyro is ideal for this dt.
+pub const MAX_GYRO_OMEGA_N_DT: f64 = 1e4;
+
+/// Largest damping ratio of the gyro's filter (see [`MAX_GYRO_OMEGA_N_DT`]); at ζ = 1e3
+/// the filter is a first-order lag of bandwidth ω_n / (2ζ).
+pub const MAX_GYRO_ZETA: f64 = 1e3;
+
+/// Checks the sensor and actuator keys of a scenario: `gyro_omega_n` finite and > 0 with
+/// ω_n·dt <= [`MAX_GYRO_OMEGA_N_DT`], `gyro_zeta` in (0, [`MAX_GYRO_ZETA`]],
+/// `gyro_quantization` finite and >= 0, `gyro_delay` <= [`MAX_DELAY`],
+/// `amplifier_dead_zone` in [0, u_max), `amplifier_slew_rate` finite and > 0; and that the
+/// filter for control period `dt` has finite coefficients.
+#[allow(clippy::too_many_arguments)]
 pub fn validate(
     omega_n: Option<f64>,
     zeta: f64,
@@ -246,6 +280,7 @@ pub fn validate(
     dead_zone: f64,
     slew_rate: Option<f64>,
     u_max: f64,
+    dt: f64,
 ) -> Result<()> {
     let bad = |msg: String| Err(GimbalError::Scenario(msg));
     for (name, v) in [
@@ -260,8 +295,27 @@ pub fn validate(
             }
         }
     }
-    if !(zeta.is_finite() && zeta > 0.0) {
-        return bad(format!("gyro_zeta must be finite and > 0, got {zeta}"));
+    if !(zeta.is_finite() && zeta > 0.0 && zeta <= MAX_GYRO_ZETA) {
+        return bad(format!(
+            "gyro_zeta must be in (0, {MAX_GYRO_ZETA:e}] (beyond that the gyro filter's \
+             discretization is not accurate in double precision), got {zeta}"
+        ));
+    }
+    if let Some(w) = omega_n {
+        if !(w * dt <= MAX_GYRO_OMEGA_N_DT) {
+            return bad(format!(
+                "gyro_omega_n * dt must be at most {MAX_GYRO_OMEGA_N_DT:e} (beyond that the \
+                 gyro filter's discretization overflows in double precision, and the gyro is \
+                 ideal at this dt anyway: omit gyro_omega_n), got gyro_omega_n = {w:e} with dt = {dt:e}"
+            ));
+        }
+        if !GyroFilter::new(w, zeta, dt).is_finite() {
+            return bad(format!(
+                "gyro_omega_n = {w:e} with dt = {dt:e} gives a gyro filter that overflows in \
+                 double precision (omega_n squared is not finite): use a larger dt or a \
+                 smaller gyro_omega_n"
+            ));
+        }
     }
     if !(quantization.is_finite() && quantization >= 0.0) {
         return bad(format!(
@@ -341,6 +395,51 @@ mod tests {
         let e = expm4(m);
         assert!((e[0][0] - w.cos()).abs() < 1e-14 && (e[0][1] - w.sin()).abs() < 1e-14);
         assert!((e[2][2] - 1.0).abs() < 1e-15 && e[0][2] == 0.0);
+    }
+
+    #[test]
+    fn expm_squarings_are_bounded_for_any_matrix() {
+        // An overflowing ω_n² once made the squaring count saturate at 2^32 - 1 (a hang).
+        let mut m = [[0.0; 4]; 4];
+        m[1][0] = f64::INFINITY;
+        assert!(expm4(m).iter().flatten().all(|x| x.is_nan()));
+        m[1][0] = -f64::MAX;
+        let started = std::time::Instant::now();
+        let _ = expm4(m);
+        assert!(started.elapsed().as_secs() < 1);
+        assert!(!GyroFilter::new(1e300, 0.7, T).is_finite());
+    }
+
+    #[test]
+    fn filter_stays_finite_and_bounded_across_the_valid_range() {
+        for dt in [1e-6, 1e-3, 0.1, 10.0] {
+            for zeta in [1e-3, 0.7, 10.0, MAX_GYRO_ZETA] {
+                for omega_dt in [1e-6, 1.0, 100.0, MAX_GYRO_OMEGA_N_DT] {
+                    let (w, args) = (omega_dt / dt, (zeta, 0.0, 0, 0.0, None, 10.0, dt));
+                    validate(
+                        Some(w),
+                        args.0,
+                        args.1,
+                        args.2,
+                        args.3,
+                        args.4,
+                        args.5,
+                        args.6,
+                    )
+                    .unwrap();
+                    let f = GyroFilter::new(w, zeta, dt);
+                    assert!(f.is_finite(), "{dt} {zeta} {omega_dt}");
+                    let mut s = FilterState {
+                        input: 1.0,
+                        ..FilterState::default()
+                    };
+                    for _ in 0..300 {
+                        let y = f.step(&mut s, 1.0);
+                        assert!(y.abs() <= 2.0 + 1e-9, "{dt} {zeta} {omega_dt}: {y}");
+                    }
+                }
+            }
+        }
     }
 
     fn ideal() -> Gyro {
@@ -475,13 +574,16 @@ mod tests {
 
     #[test]
     fn validation_names_the_key() {
-        let ok = |o, z, q, d, dz, s| validate(o, z, q, d, dz, s, 10.0);
+        let ok = |o, z, q, d, dz, s| validate(o, z, q, d, dz, s, 10.0, T);
         ok(None, 0.7, 0.0, 0, 0.0, None).unwrap();
         ok(Some(500.0), 0.2, 1e-3, 5, 0.5, Some(1000.0)).unwrap();
         for (case, key) in [
             (ok(Some(0.0), 0.7, 0.0, 0, 0.0, None), "gyro_omega_n"),
             (ok(Some(f64::NAN), 0.7, 0.0, 0, 0.0, None), "gyro_omega_n"),
             (ok(None, 0.0, 0.0, 0, 0.0, None), "gyro_zeta"),
+            (ok(Some(500.0), 1e300, 0.0, 0, 0.0, None), "gyro_zeta"),
+            (ok(Some(1e300), 0.7, 0.0, 0, 0.0, None), "gyro_omega_n * dt"),
+            (ok(Some(5e15), 0.7, 0.0, 0, 0.0, None), "gyro_omega_n * dt"),
             (ok(None, 0.7, -1.0, 0, 0.0, None), "gyro_quantization"),
             (ok(None, 0.7, 0.0, MAX_DELAY + 1, 0.0, None), "gyro_delay"),
             (ok(None, 0.7, 0.0, 0, 10.0, None), "amplifier_dead_zone"),
