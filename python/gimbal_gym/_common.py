@@ -61,8 +61,8 @@ def with_residual_gains(text: str, overrides: Mapping[str, Any]) -> dict[str, An
         return merged
     try:
         table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return merged  # the core reports it
+    except (tomllib.TOMLDecodeError, RecursionError):
+        return merged  # the core reports it (and parses deep nesting without recursion)
     if merged.get("residual", table.get("residual")) == "pid" and "residual_pid" not in table:
         from gimbal_gym.policies import PID_PARAM_NAMES, default_gains
 

@@ -68,6 +68,33 @@ class AgentFiles:
     normalization: bytes | None
     train_record: dict[str, Any] | None
 
+    def __post_init__(self) -> None:
+        """Refuses a ``train.json`` that is valid JSON but not the record ``gimbal-gym
+        train`` writes: not an object, or an ``algo`` that is not a str, or a ``sha256``
+        that is not an object of str."""
+        record = self.train_record
+        if record is None:
+            return
+        where = f"sb3 agent {self.name!r}: {TRAIN_FILE}"
+        if not isinstance(record, dict):
+            raise AgentError(
+                f"{where} must hold a JSON object (as `gimbal-gym train` writes), got a "
+                f"{_json_type(record)}"
+            )
+        if "algo" in record and not isinstance(record["algo"], str):
+            raise AgentError(
+                f'{where}: "algo" must be a string, got a {_json_type(record["algo"])}'
+            )
+        digests = record.get("sha256")
+        if "sha256" in record and not (
+            isinstance(digests, dict)
+            and all(v is None or isinstance(v, str) for v in digests.values())
+        ):
+            raise AgentError(
+                f'{where}: "sha256" must be an object of hex strings, got {_json_type(digests)} '
+                f"{str(digests)[:80]}"
+            )
+
     @property
     def sha256(self) -> str:
         """SHA-256 over the model and normalization bytes (what decides its actions)."""
@@ -96,6 +123,19 @@ class AgentFiles:
                     f"records {recorded.get(key)}; not loading files that differ from the "
                     "trained ones"
                 )
+
+
+def _json_type(value: Any) -> str:
+    """The JSON name of a parsed value's type, for messages."""
+    names = {
+        dict: "object",
+        list: "array",
+        str: "string",
+        bool: "boolean",
+        int: "number",
+        float: "number",
+    }
+    return "null" if value is None else names.get(type(value), type(value).__name__)
 
 
 def read_agent_files(path: str | os.PathLike[str], verify: bool = False) -> AgentFiles:

@@ -108,9 +108,16 @@ def load_scenario(scenario: str | os.PathLike[str]) -> str:
 
     Raises:
         UnknownNameError: an unknown name (the message lists the valid ones).
-        ScenarioError: a path that does not exist.
+        ScenarioError: a path that does not exist, or a file that is not UTF-8 text.
     """
-    return _scenario_file(scenario).read_text(encoding="utf-8")
+    path = _scenario_file(scenario)
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(
+            f"scenario file {os.fspath(path)!r} is not UTF-8 text (TOML must be): "
+            f"byte {e.start} is {e.object[e.start : e.start + 1]!r}"
+        ) from None
 
 
 def new_env_batch(
@@ -153,7 +160,22 @@ def action_space() -> spaces.Box[np.float32]:
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
-RENDER_MODES = ["rgb_array", "human"]
+class RenderModes(list[str]):
+    """A list of render modes whose ``in`` refuses what is not a str or None with a
+    DTypeError: ``gym.make`` asks ``render_mode in metadata["render_modes"]`` before the
+    env sees the argument, and then calls str methods on it (an ``AttributeError`` inside
+    Gymnasium for ``render_mode=1``)."""
+
+    def __contains__(self, mode: object) -> bool:
+        if mode is not None and not isinstance(mode, str):
+            raise DTypeError(
+                f"render_mode: expected None or a str ({' or '.join(map(repr, self))}), "
+                f"got {mode!r} ({type(mode).__name__})"
+            )
+        return super().__contains__(mode)
+
+
+RENDER_MODES = RenderModes(["rgb_array", "human"])
 """The class's ``metadata["render_modes"]``: the scope picture of :mod:`gimbal_gym.scope`,
 as an array or in a window. An instance's metadata lists "human" only where a window can
 open (a display and matplotlib)."""
@@ -168,8 +190,8 @@ def _scope(render_mode: str | None, batch: EnvBatch, instances: int) -> Scope | 
     """The scope recording the first ``instances`` instances, or None without rendering.
 
     Raises:
-        OutOfRangeError: an unknown render mode, or "human" without a display or
-            matplotlib.
+        DTypeError: a render mode that is not a str. OutOfRangeError: an unknown render
+            mode, or "human" without a display or matplotlib.
     """
     if render_mode is None:
         return None
@@ -272,7 +294,8 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       envelope.
     - Truncation: after ``episode_seconds / dt`` steps (5000 by default: the time limit
       is the environment's own, no ``TimeLimit`` wrapper), or on a numerical fault (the
-      state turned non-finite or reached 1e6; ``info["numerical_fault"]`` is True).
+      state or an observed field turned non-finite, or the state or the measured rate
+      reached 1e6; ``info["numerical_fault"]`` is True).
 
     After the end, ``step`` raises ``ResetNeededError`` until ``reset``.
 
@@ -376,6 +399,13 @@ class GimbalEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         batch = self._live()
         if seed is not None:
             seed_value(seed)  # checked before gymnasium's own seeding sees it
+            if not isinstance(seed, int):
+                # Gymnasium's Env.reset takes only a Python int (its seeding refuses numpy
+                # integers); refused here with the documented class instead.
+                raise DTypeError(
+                    f"seed: expected a Python int (as Gymnasium's Env.reset), got "
+                    f"{type(seed).__name__} {seed}: pass int(seed)"
+                )
         super().reset(seed=seed)
         if seed is not None:
             seeds: NDArray[np.uint64] | None = np.array([seed_value(seed)], dtype=np.uint64)
@@ -580,12 +610,13 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
     def reset(
         self,
         *,
-        seed: int | list[int | None] | None = None,
+        seed: int | list[int | None] | NDArray[np.integer[Any]] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Resets all instances, or those of ``options["reset_mask"]`` (a bool ndarray of
         shape (num_envs,) with at least one True). ``seed``: None (each draws its next
-        episode), an int s (instance i gets s + i) or a list of num_envs ints or Nones."""
+        episode), an int s (instance i gets s + i), or a list of num_envs ints or Nones or
+        a 1-D integer array of num_envs seeds (e.g. ``np.arange(n)``)."""
         batch = self._live()
         n = self.num_envs
         mask = self._reset_mask(options)
@@ -597,10 +628,17 @@ class GimbalVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             super().reset(seed=base)
             batch.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(base), mask=mask)
         else:
+            if isinstance(seed, np.ndarray) and seed.ndim == 1 and seed.dtype.kind in "iu":
+                seed = seed.tolist()  # a seed per instance, as a list of ints
             if not isinstance(seed, list | tuple):
                 raise DTypeError(
-                    f"seed: expected None, an int or a list of num_envs ints or Nones, got "
-                    f"{type(seed).__name__}"
+                    f"seed: expected None, an int, or a list or 1-D integer array of num_envs "
+                    f"seeds (ints or Nones), got {type(seed).__name__}"
+                    + (
+                        f" {seed.dtype} of shape {seed.shape}"
+                        if isinstance(seed, np.ndarray)
+                        else ""
+                    )
                 )
             seeds = list(seed)
             if len(seeds) != n:
