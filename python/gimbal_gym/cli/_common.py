@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.envs import scenario_names
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
@@ -20,12 +21,29 @@ def require(what: str, extra: str, *modules: str, instead: str = "") -> None:
     """Raises SettingsError, before any work, when a module ``what`` needs is missing,
     naming the modules and the pyproject extra that installs them (e.g. "gimbal-gym
     reproduce needs matplotlib: pip install 'gimbal-gym[reproduce]' (or --no-plots)")."""
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    require_all(what, [(extra, modules, instead)])
+
+
+def require_all(what: str, needs: Sequence[tuple[str, Sequence[str], str]]) -> None:
+    """:func:`require` for several extras at once, ``needs`` = (extra, modules, instead)
+    each: one message names every missing module and one pip command every extra they
+    need (the alternative ``instead`` only where a single extra is missing)."""
+    missing = [
+        (extra, [m for m in modules if importlib.util.find_spec(m) is None], instead)
+        for extra, modules, instead in needs
+    ]
+    missing = [m for m in missing if m[1]]
     if missing:
-        alternative = f" (or {instead})" if instead else ""
+        names = [name for _, modules, _ in missing for name in modules]
+        extras = ",".join(dict.fromkeys(extra for extra, _, _ in missing))
+        alternative = f" (or {missing[0][2]})" if len(missing) == 1 and missing[0][2] else ""
         raise SettingsError(
-            f"{what} needs {' and '.join(missing)}: pip install 'gimbal-gym[{extra}]'{alternative}"
+            f"{what} needs {' and '.join(names)}: pip install 'gimbal-gym[{extras}]'{alternative}"
         )
+
+
+SCENARIO_HELP = f"a name in envs/ ({', '.join(scenario_names())}) or a .toml path"
+"""The help of a scenario argument, with the scenario names."""
 
 
 def positive_int(text: str) -> int:
@@ -53,7 +71,7 @@ def add_run_arguments(
     """The arguments of every command that runs a scenario: --scenario, --policy
     (repeatable, into ``policies``; only with ``policies``), --out, --set (into
     ``overrides``), --num-envs (default ``num_envs``), --seed and --num-threads."""
-    p.add_argument("--scenario", required=True, help="a name in envs/ or a .toml path")
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     if policies:
         p.add_argument(
             "--policy",

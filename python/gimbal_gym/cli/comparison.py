@@ -34,6 +34,7 @@ from gimbal_gym.policies import POLICIES, Rollout, rollout
 
 __all__ = [
     "PolicySpec",
+    "check_compatible",
     "instance_seeds",
     "parse_policies",
     "parse_policy",
@@ -146,15 +147,41 @@ def _policy_params(text: str, assignments: str) -> dict[str, float]:
     return params
 
 
-def parse_policies(
-    texts: Sequence[str], obs_dim: int, scenario: str, verify: bool = False
-) -> list[PolicySpec]:
-    """Every ``--policy``, checked against the scenario's observation size (agents
-    verified first with ``verify``, see :func:`parse_policy`).
+def check_compatible(
+    spec: PolicySpec, scenario: str | os.PathLike[str], overrides: Mapping[str, Any]
+) -> None:
+    """Refuses, before any work, a reference policy that cannot run on ``scenario`` with
+    ``overrides`` (e.g. ``pid:secant_limit=6`` on the decoupled axes, ``pid-ff`` without
+    the privileged observation): the core's own checks, by a one-instance episode that
+    records nothing kept. An sb3 agent is checked by its observation size instead.
 
     Raises:
-        SettingsError: none given, or one given twice. AgentError: a bad or incompatible
-            agent.
+        SettingsError: the policy and the scenario do not fit (the core's message).
+    """
+    if spec.kind == "sb3":
+        return
+    policy = POLICIES[spec.kind]()
+    policy.set_params(**spec.params)
+    try:
+        rollout(policy, scenario, num_envs=1, num_threads=1, fields=["breach"], **overrides)
+    except GimbalError as e:
+        raise SettingsError(f"--policy {spec.text!r} cannot run on this scenario: {e}") from e
+
+
+def parse_policies(
+    texts: Sequence[str],
+    obs_dim: int,
+    scenario: str,
+    verify: bool = False,
+    overrides: Mapping[str, Any] | None = None,
+) -> list[PolicySpec]:
+    """Every ``--policy``, checked against the scenario's observation size (agents
+    verified first with ``verify``, see :func:`parse_policy`) and, with ``overrides``
+    (the scenario's), against the scenario itself (:func:`check_compatible`).
+
+    Raises:
+        SettingsError: none given, one given twice, or one that cannot run on the
+            scenario. AgentError: a bad or incompatible agent.
     """
     if not texts:
         raise SettingsError(f"give at least one --policy ({_NAMES} or sb3:PATH)")
@@ -165,6 +192,8 @@ def parse_policies(
             raise SettingsError(f"--policy {s.text!r}: {s.label} is given more than once")
         if s.kind == "sb3":
             s.agent().check(obs_dim, f"scenario {scenario!r}")
+        elif overrides is not None:
+            check_compatible(s, scenario, overrides)
     return specs
 
 

@@ -39,7 +39,7 @@ from gimbal_gym.cli._common import (
     positive_int,
     progress_bar,
     pyplot,
-    require,
+    require_all,
 )
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
@@ -104,7 +104,9 @@ def validate(config: EvaluateConfig) -> tuple[list[PolicySpec], dict[str, Any]]:
     if config.seed < 0:
         raise SettingsError(f"--seed must be >= 0, got {config.seed}")
     scenario, obs_dim = check_scenario(config.scenario, config.overrides)
-    specs = parse_policies(config.policies, obs_dim, config.scenario, config.verify)
+    specs = parse_policies(
+        config.policies, obs_dim, config.scenario, config.verify, config.overrides
+    )
     check_output_dir(config.out)
     return specs, scenario
 
@@ -341,7 +343,7 @@ def add_evaluate(subparsers: Any) -> None:
         help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH) on the same perturbed plants",
         description="Run every --policy on the same instances of --scenario (same seeds, "
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "
-        "mean, std, worst case, 95 %% CI per metric) and overlay plots into --out.",
+        "mean, std, worst case, 95 % CI per metric) and overlay plots into --out.",
     )
     add_run_arguments(p, num_envs=1000, policies=True)
     p.add_argument("--episodes", type=positive_int, default=1, help="batches (episodes each)")
@@ -355,8 +357,10 @@ def add_evaluate(subparsers: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     def handler(args: argparse.Namespace) -> int:
-        if not args.no_plots:
-            require("gimbal-gym evaluate", "sweep", "matplotlib", instead="--no-plots")
+        needs = [] if args.no_plots else [("sweep", ["matplotlib"], "--no-plots")]
+        if any(p.strip().lower().startswith("sb3:") for p in args.policies):
+            needs.append(("sb3", ["stable_baselines3", "torch"], ""))
+        require_all("gimbal-gym evaluate", needs)
         config = EvaluateConfig(
             scenario=args.scenario,
             policies=list(args.policies),

@@ -39,23 +39,63 @@ SUBCOMMANDS: list[Callable[[Any], None]] = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _ShowDefaults(argparse.HelpFormatter):
+    """Appends "(default: X)" to an option's help where it has a default worth naming
+    (not None, False or an empty list, and the help does not give it already)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or default is None
+            or default is False
+            or default == []
+            or default == argparse.SUPPRESS
+            or action.required
+            or not action.option_strings
+        ):
+            return action.help
+        return text + " (default: %(default)s)"
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of the script and of every subcommand: no abbreviated options (an
+    abbreviation could later name another option), and help that shows the defaults."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        base = kwargs.get("formatter_class", argparse.HelpFormatter)
+        kwargs["formatter_class"] = type(f"Defaults{base.__name__}", (_ShowDefaults, base), {})
+        super().__init__(*args, **kwargs)
+        #: The subcommands' parsers by name (the script's parser only).
+        self.subcommands: dict[str, argparse.ArgumentParser] = {}
+
+
+def build_parser() -> Parser:
     """The argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="gimbal-gym",
         description="gimbal-gym: batched two-axis optronic stabilized platform simulator.",
     )
     parser.add_argument("--version", action="version", version=f"gimbal-gym {__version__}")
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=Parser
+    )
     for add in SUBCOMMANDS:
         add(subparsers)
+    parser.subcommands = subparsers.choices
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gimbal-gym`` script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        # The subcommand's own usage, not the script's (argparse's default).
+        parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     args.argv = argv
     try:
         return int(args.handler(args))

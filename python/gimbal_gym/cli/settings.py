@@ -114,6 +114,11 @@ def write_atomic(path: Path, data: bytes) -> None:
     ``os.replace``, so a reader sees the old file or the whole new one, never a part."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        # mkstemp makes the file 0600; an output gets the mode open() would give it
+        # (0644 under the usual umask 022), like every other file the commands write.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -65,7 +65,7 @@ from gimbal_gym.cli._common import (
     require,
     run_on_ray,
 )
-from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
+from gimbal_gym.cli.comparison import PolicySpec, check_compatible, parse_policies, run_metrics_of
 from gimbal_gym.cli.settings import (
     SettingsError,
     check_output_dir,
@@ -215,9 +215,14 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         obs_dims.append(obs_dim)
     specs = parse_policies(config.policies, obs_dims[0], config.scenario)
     for spec in specs:
-        if spec.kind == "sb3":
-            for point, obs_dim in zip(points, obs_dims, strict=True):
+        for point, obs_dim in zip(points, obs_dims, strict=True):
+            if spec.kind == "sb3":
                 spec.agent().check(obs_dim, f"grid point {point}")
+            else:
+                try:
+                    check_compatible(spec, config.scenario, {**config.overrides, **point})
+                except SettingsError as e:
+                    raise SettingsError(f"--grid point {point}: {e}") from e
     require("gimbal-gym sweep (Parquet results)", "sweep", "pyarrow")
     if config.plots:
         require("gimbal-gym sweep", "sweep", "matplotlib", instead="--no-plots")

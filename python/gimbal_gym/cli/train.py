@@ -37,6 +37,7 @@ import numpy as np
 from gimbal_gym import __version__
 from gimbal_gym.cli._common import add_run_arguments, positive_int, pyplot, require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
+from gimbal_gym.envs import new_env_batch
 
 __all__ = [
     "ALGOS",
@@ -151,6 +152,24 @@ def validate(config: TrainConfig) -> dict[str, Any]:
     scenario, _ = check_scenario(config.scenario, config.overrides)
     check_output_dir(config.out)
     return scenario
+
+
+def short_budget_warning(config: TrainConfig) -> str | None:
+    """A warning when ``config.timesteps`` is shorter than one episode of every instance
+    (episode steps times num_envs), so that no episode may finish and the learning curve
+    stays empty; None otherwise."""
+    batch = new_env_batch(
+        config.scenario, config.overrides, num_envs=1, num_threads=1, autoreset="same_step", seed=0
+    )
+    one_episode = int(batch.episode_steps) * config.num_envs
+    if config.timesteps >= one_episode:
+        return None
+    return (
+        f"warning: --timesteps {config.timesteps} is shorter than one episode of the "
+        f"{config.num_envs} instances ({batch.episode_steps} steps each, {one_episode} in "
+        "all): episodes end only early (a breach with terminate_on_breach, a fault), so "
+        "the learning curve may stay empty"
+    )
 
 
 def _progress_callback(total: int, show: bool) -> Any:
@@ -274,6 +293,8 @@ def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = 
     """Validates, trains and writes the output directory (see the module docs); returns
     the path of ``model.zip``."""
     validate(config)
+    if (warning := short_budget_warning(config)) is not None:
+        log(warning)
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 

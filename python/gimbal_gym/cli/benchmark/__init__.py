@@ -24,11 +24,12 @@ configuration uses only ``VALIDATION_SEED_BASE + i`` (i < 200).
 from __future__ import annotations
 
 import argparse
+import importlib
 import shlex
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym.cli._common import positive_int, require
+from gimbal_gym.cli._common import SCENARIO_HELP, positive_int, require
 
 # By role: protocol (names, seeds, settings, evaluation, score), training (one run),
 # runs (checks, orchestration, result files), results (aggregation, tables), plots.
@@ -79,6 +80,7 @@ from gimbal_gym.cli.benchmark.training import (
     make_model,
     train_and_evaluate,
 )
+from gimbal_gym.cli.settings import SettingsError
 
 __all__ = [
     "ALGOS",
@@ -122,6 +124,25 @@ __all__ = [
 ]
 
 
+def require_statistics() -> None:
+    """Imports the aggregation's statistics stack (rliable and its bootstrap library,
+    arch), so that a version that is installed but fails at import (arch with an
+    incompatible pandas, say) is refused before any training, not after it.
+
+    Raises:
+        SettingsError: an import fails (the message names the module and the error).
+    """
+    for module in ("arch.bootstrap", "rliable.library", "rliable.metrics"):
+        try:
+            importlib.import_module(module)
+        except Exception as e:  # any failure at import, not only ImportError
+            raise SettingsError(
+                f"gimbal-gym benchmark aggregates with rliable, but {module} does not import "
+                f"({type(e).__name__}: {e}); reinstall its pinned versions: "
+                "pip install 'gimbal-gym[benchmark]'"
+            ) from e
+
+
 def add_benchmark(subparsers: Any) -> None:
     """Registers ``gimbal-gym benchmark``."""
     parser = subparsers.add_parser(
@@ -130,7 +151,9 @@ def add_benchmark(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--task", action="append", required=True, help="scenario (repeatable)")
+    parser.add_argument(
+        "--task", action="append", required=True, help=f"scenario (repeatable): {SCENARIO_HELP}"
+    )
     parser.add_argument("--algo", action="append", required=True, choices=ALGOS, help="repeatable")
     parser.add_argument(
         "--variant", action="append", choices=list(VARIANTS), help="repeatable (default plain)"
@@ -171,6 +194,7 @@ def add_benchmark(subparsers: Any) -> None:
         if set(args.algo) & {"recurrent-ppo", "tqc", "crossq"}:
             modules.append("sb3_contrib")
         require("gimbal-gym benchmark", "benchmark", *modules)
+        require_statistics()
         if args.backend == "ray":
             require("--backend ray", "ray", "ray", instead="--backend local")
 

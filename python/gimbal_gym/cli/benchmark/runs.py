@@ -4,9 +4,9 @@ yet (here or on Ray), and the result files from every finished run in the direct
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,7 +28,7 @@ from gimbal_gym.cli.benchmark.protocol import (
     training_seeds,
 )
 from gimbal_gym.cli.benchmark.results import result_rows, summary_markdown
-from gimbal_gym.cli.benchmark.training import compute_run
+from gimbal_gym.cli.benchmark.training import compute_run, remove_leftovers
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario, write_atomic
 
 
@@ -119,6 +119,7 @@ def run(
     out = Path(config.out)
     runs_dir = out / "runs"
     runs_dir.mkdir(exist_ok=True)
+    remove_leftovers(runs_dir)
     refs = _references(config, log)
     for path in sorted((out / "references").glob("*.json")):
         refs.setdefault(path.stem, json.loads(path.read_text("utf-8")))
@@ -194,16 +195,15 @@ def write_results(
     plots: bool = True,
 ) -> list[dict[str, Any]]:
     """results.csv, results.md and the plots from the references and run records."""
+    # Everything is computed before anything is written, so that a failure leaves the
+    # previous results.csv and results.md as they were (and in agreement).
     rows = result_rows(refs, records)
-    buffer = []
-    columns = list(rows[0]) if rows else []
-    with tempfile.NamedTemporaryFile("w", delete=False, dir=out, suffix=".csv", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
-        buffer.append(f.name)
-    os.replace(buffer[0], out / "results.csv")
     text = summary_markdown(refs, rows, config)
+    table = io.StringIO(newline="")
+    writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else [])
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(out / "results.csv", table.getvalue().encode())
     write_atomic(out / "results.md", (text + "\n").encode())
     if plots and (config is None or config.plots) and records:
         plot_performance_profile(rows, out / "performance_profile.png")

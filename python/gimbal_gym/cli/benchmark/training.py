@@ -170,13 +170,26 @@ def train_and_evaluate(
     }
 
 
+#: The prefix of a run's temporary directory (``.NAME.`` then random characters).
+TMP_PREFIX = "."
+
+
+def remove_leftovers(runs_dir: Path) -> list[Path]:
+    """Removes the temporary directories of runs that were killed before they moved into
+    place (a finished run is a directory without the leading dot); returns them."""
+    stale = [p for p in runs_dir.glob(f"{TMP_PREFIX}*") if p.is_dir()]
+    for path in stale:
+        shutil.rmtree(path, ignore_errors=True)
+    return stale
+
+
 def compute_run(
     spec: RunSpec, runs_dir: str, eval_instances: int, show: bool = False
 ) -> dict[str, Any]:
     """Trains and evaluates ``spec`` in a temporary directory under ``runs_dir`` and moves
     it into place in one rename, ``run.json`` last inside it."""
     final = Path(runs_dir) / spec.name
-    tmp = Path(tempfile.mkdtemp(prefix=f".{spec.name}.", dir=runs_dir))
+    tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{spec.name}.", dir=runs_dir))
     try:
         record = train_and_evaluate(spec, tmp, eval_instances, show)
         write_atomic(tmp / "run.json", (json.dumps(record, indent=1) + "\n").encode())
