@@ -354,3 +354,21 @@ def test_single_env_numpy_seed_is_refused_as_gymnasium_does():
         env.reset(seed=np.int64(3))
     obs, _ = env.reset(seed=3)
     assert np.array_equal(obs, GimbalEnv("paper-step-dr", **SHORT).reset(seed=3)[0])
+
+
+def test_benchmark_failed_aggregation_leaves_the_previous_results(tmp_path, monkeypatch):
+    # Once: results.csv was rewritten, then the aggregation died, leaving a results.md of
+    # the previous invocation that disagreed with it.
+    from gimbal_gym.cli.benchmark import runs
+
+    (tmp_path / "results.csv").write_text("old\n")
+    (tmp_path / "results.md").write_text("old\n")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("aggregation failed")
+
+    monkeypatch.setattr(runs, "summary_markdown", broken)
+    with pytest.raises(RuntimeError, match="aggregation failed"):
+        runs.write_results(tmp_path, {}, [], None, plots=False)
+    assert (tmp_path / "results.csv").read_text() == "old\n"
+    assert (tmp_path / "results.md").read_text() == "old\n"

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from gimbal_gym import GimbalError, __version__
@@ -69,7 +69,7 @@ class Parser(argparse.ArgumentParser):
         kwargs["formatter_class"] = type(f"Defaults{base.__name__}", (_ShowDefaults, base), {})
         super().__init__(*args, **kwargs)
         #: The subcommands' parsers by name (the script's parser only).
-        self.subcommands: dict[str, argparse.ArgumentParser] = {}
+        self.subcommands: Mapping[str, argparse.ArgumentParser] = {}
 
 
 def build_parser() -> Parser:

@@ -360,18 +360,26 @@ impl Default for Scenario {
 /// The keys that configure a residual agent (`residual = "pid"`).
 const RESIDUAL_KEYS: [&str; 2] = ["residual_scale", "residual_pid"];
 
-/// Longest line of a parser message kept in a [`GimbalError::Scenario`], characters.
+/// Longest line of a parser's excerpt of the file kept in a [`GimbalError::Scenario`],
+/// characters.
 const MAX_EXCERPT_LINE: usize = 120;
 
-/// A parser message with every line cut to [`MAX_EXCERPT_LINE`] characters: its excerpt
-/// of the file would otherwise repeat a line of any length (a 200 KB line of nested
-/// arrays, say).
+/// A parser message with each line of its excerpt of the file (`12 | text` and the
+/// `   |   ^` marker under it) cut to [`MAX_EXCERPT_LINE`] characters: the excerpt would
+/// otherwise repeat a line of any length (a 200 KB line of nested arrays, say). The
+/// message's own lines (the list of valid keys, say) are kept whole.
 fn excerpt(message: &str) -> String {
+    let quotes_the_file = |line: &str| {
+        let rest = line
+            .trim_start()
+            .trim_start_matches(|c: char| c.is_ascii_digit());
+        rest.trim_start().starts_with('|')
+    };
     message
         .lines()
         .map(|line| match line.char_indices().nth(MAX_EXCERPT_LINE) {
-            Some((cut, _)) => format!("{}...", &line[..cut]),
-            None => line.to_string(),
+            Some((cut, _)) if quotes_the_file(line) => format!("{}...", &line[..cut]),
+            _ => line.to_string(),
         })
         .collect::<Vec<_>>()
         .join("\n")
