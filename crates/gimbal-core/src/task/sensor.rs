@@ -302,7 +302,7 @@ pub fn validate(
         ));
     }
     if let Some(w) = omega_n {
-        if !(w * dt <= MAX_GYRO_OMEGA_N_DT) {
+        if w * dt > MAX_GYRO_OMEGA_N_DT {
             return bad(format!(
                 "gyro_omega_n * dt must be at most {MAX_GYRO_OMEGA_N_DT:e} (beyond that the \
                  gyro filter's discretization overflows in double precision, and the gyro is \
