@@ -51,6 +51,7 @@ from gimbal_gym.policies import (
 __all__ = [
     "AGENT_OPTIONS",
     "PolicySpec",
+    "check_compatible",
     "instance_seeds",
     "parse_policies",
     "parse_policy",
@@ -294,6 +295,29 @@ def _policy_params(text: str, assignments: str) -> dict[str, float]:
     return params
 
 
+def check_compatible(
+    spec: PolicySpec, scenario: str | os.PathLike[str], overrides: Mapping[str, Any]
+) -> None:
+    """Refuses, before any work, a reference policy that cannot run on ``scenario`` with
+    ``overrides`` (e.g. ``pid:secant_limit=6`` on the decoupled axes, ``pid-ff`` without
+    the privileged observation): the core's own checks, by a one-instance episode that
+    records nothing kept. An sb3 agent is checked by its observation size instead, your
+    own controller by its first call (:func:`parse_policies`).
+
+    Raises:
+        SettingsError: the policy and the scenario do not fit (the core's message).
+    """
+    if spec.kind in ("sb3", "python"):
+        return
+    policy = POLICIES[spec.kind](task=spec.task)
+    policy.set_params(**spec.params)
+    own = policy_overrides(spec, overrides)
+    try:
+        rollout(policy, scenario, num_envs=1, num_threads=1, fields=["breach"], **own)
+    except GimbalError as e:
+        raise SettingsError(f"--policy {spec.text!r} cannot run on this scenario: {e}") from e
+
+
 def parse_policies(
     texts: Sequence[str],
     obs_dim: int,
@@ -303,15 +327,17 @@ def parse_policies(
     seed: int = 0,
 ) -> list[PolicySpec]:
     """Every ``--policy``, checked against the scenario's observation size (agents
-    verified first with ``verify``, see :func:`parse_policy`). ``overrides`` are the
-    ``--set`` options: an agent runs with them plus the options it was trained with
+    verified first with ``verify``, see :func:`parse_policy`) and, with ``overrides``
+    (the ``--set`` options), against the scenario itself (:func:`check_compatible`). An
+    agent runs with ``overrides`` plus the options it was trained with
     (:func:`policy_overrides`), and one whose recorded options give another value to a
     ``--set`` key is refused. Your own controller is called once on the first
     observation of the instance seeded ``seed`` of ``scenario`` with ``overrides``.
 
     Raises:
-        SettingsError: none given, one given twice, or an agent's recorded options in
-            conflict with ``--set``. AgentError: a bad or incompatible agent.
+        SettingsError: none given, one given twice, an agent's recorded options in
+            conflict with ``--set``, or a policy that cannot run on the scenario.
+            AgentError: a bad or incompatible agent.
     """
     if not texts:
         raise SettingsError(f"give at least one --policy ({_NAMES}, {_FORMS})")
@@ -337,8 +363,10 @@ def parse_policies(
             if s.recorded:
                 _, own = check_scenario(scenario, policy_overrides(s, given))
             s.agent().check(own, f"scenario {scenario!r} with its train.json options")
-        if s.kind == "python":
+        elif s.kind == "python":
             _probe(s, scenario, policy_overrides(s, given), seed)
+        elif overrides is not None:
+            check_compatible(s, scenario, overrides)
     return specs
 
 

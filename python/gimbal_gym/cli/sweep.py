@@ -67,6 +67,7 @@ from gimbal_gym.cli._common import (
 )
 from gimbal_gym.cli.comparison import (
     PolicySpec,
+    check_compatible,
     parse_policies,
     policy_overrides,
     run_metrics_of,
@@ -223,12 +224,17 @@ def validate(config: SweepConfig) -> tuple[list[CellTask], list[PolicySpec]]:
         config.policies, obs_dims[0], config.scenario, overrides=config.overrides, seed=config.seed
     )
     for spec in specs:
-        if spec.kind == "sb3":
-            for point, obs_dim in zip(points, obs_dims, strict=True):
+        for point, obs_dim in zip(points, obs_dims, strict=True):
+            if spec.kind == "sb3":
                 if spec.recorded:  # its train.json options may change the observation
                     own = policy_overrides(spec, {**config.overrides, **point})
                     _, obs_dim = check_scenario(config.scenario, own)
                 spec.agent().check(obs_dim, f"grid point {point}")
+            else:
+                try:
+                    check_compatible(spec, config.scenario, {**config.overrides, **point})
+                except SettingsError as e:
+                    raise SettingsError(f"--grid point {point}: {e}") from e
     require("gimbal-gym sweep (Parquet results)", "sweep", "pyarrow")
     if config.plots:
         require("gimbal-gym sweep", "sweep", "matplotlib", instead="--no-plots")
