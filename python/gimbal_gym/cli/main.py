@@ -6,6 +6,7 @@
     gimbal-gym sweep --scenario S --policy ... --grid KEY=V1,V2 ... --out DIR [--backend ray]
     gimbal-gym bench --out DIR [--quick] [--no-kernel] [--only TEXT]
     gimbal-gym benchmark --task T --algo A [--variant V] --seeds N --timesteps N --out DIR
+    gimbal-gym export --policy P --format c|onnx [--precision f32|q15|int8] --out DIR
 
 Each subcommand is registered by an ``add_<name>(subparsers)`` function listed in
 :data:`SUBCOMMANDS`, which adds its parser and sets ``handler`` to a function taking the
@@ -24,6 +25,7 @@ from gimbal_gym import GimbalError, __version__
 from gimbal_gym.cli.bench import add_bench
 from gimbal_gym.cli.benchmark import add_benchmark
 from gimbal_gym.cli.evaluate import add_evaluate
+from gimbal_gym.cli.export import add_export
 from gimbal_gym.cli.reproduce import add_reproduce
 from gimbal_gym.cli.sweep import add_sweep
 from gimbal_gym.cli.train import add_train
@@ -36,6 +38,7 @@ SUBCOMMANDS: list[Callable[[Any], None]] = [
     add_train,
     add_bench,
     add_benchmark,
+    add_export,
 ]
 
 

@@ -196,28 +196,28 @@ class _Arith:
 def _pid_c(ar: _Arith, p: Mapping[str, float], dt: float) -> str:
     """The law of control/pid.rs ``voltage_with_feedforward`` for axis ``a``."""
     tau, kd, kp, ki, u_max = (float(p[k]) for k in ("derivative_filter", "kd", "kp", "ki", "u_max"))
-    L, S, lit = ar.load, ar.store, ar.lit
+    ld, st, lit = ar.load, ar.store, ar.lit
     return f"""
 /* control/pid.rs: P + conditional-integration I + filtered D, limited to +-u_max. */
 static real pid_voltage(STATE *s, int a, real error, real feedforward) {{
     real previous, d, p, step, i, unclamped;
     if (s->primed[a]) {{
-        previous = {L("previous_error")};
+        previous = {ld("previous_error")};
     }} else {{
-        {S("derivative", lit(0.0))}
+        {st("derivative", lit(0.0))}
         previous = error;
     }}
-    d = ({lit(tau)} * {L("derivative")} + {lit(kd)} * (error - previous)) / {lit(tau + dt)};
+    d = ({lit(tau)} * {ld("derivative")} + {lit(kd)} * (error - previous)) / {lit(tau + dt)};
     p = {lit(kp)} * error;
     step = {lit(ki * dt)} * error;
-    i = clampr({L("integral")} + step, {lit(-u_max)}, {lit(u_max)});
+    i = clampr({ld("integral")} + step, {lit(-u_max)}, {lit(u_max)});
     unclamped = p + i + d + feedforward;
     if ({ar.fn("fabs")}(unclamped) > {lit(u_max)} && step * unclamped > {lit(0.0)}) {{
-        i = {L("integral")}; /* this step would only deepen the saturation */
+        i = {ld("integral")}; /* this step would only deepen the saturation */
     }}
-    {S("integral", "i")}
-    {S("derivative", "d")}
-    {S("previous_error", "error")}
+    {st("integral", "i")}
+    {st("derivative", "d")}
+    {st("previous_error", "error")}
     s->primed[a] = 1;
     return clampr(p + i + d + feedforward, {lit(-u_max)}, {lit(u_max)});
 }}
@@ -226,7 +226,7 @@ static real pid_voltage(STATE *s, int a, real error, real feedforward) {{
 
 def _law_c(ar: _Arith, ctrl: Classical) -> str:
     """The per-axis law ``law_voltage(s, a, obs)`` (V) of a classical controller."""
-    p, dt, lit, L, S, inp = ctrl.params, ctrl.dt, ar.lit, ar.load, ar.store, ar.inp
+    p, dt, lit, ld, st = ctrl.params, ctrl.dt, ar.lit, ar.load, ar.store
     if ctrl.kind == "pid":
         return (
             _pid_c(ar, p, dt)
@@ -240,34 +240,38 @@ static real law_voltage(STATE *s, int a, const float *obs) {{
         oo, oc, b0, u_max = (float(p[k]) for k in ("omega_o", "omega_c", "b0", "u_max"))
         beta = math.exp(-oo * dt)
         m = 1.0 - beta
-        l1, l2, l3 = 1.0 - beta * beta * beta, 1.5 * m * m * (1.0 + beta) / dt, m * m * m / (dt * dt)
+        l1, l2, l3 = (
+            1.0 - beta * beta * beta,
+            1.5 * m * m * (1.0 + beta) / dt,
+            m * m * m / (dt * dt),
+        )
         return f"""
 /* control/adrc.rs: linear ADRC, a discrete ESO (triple pole at exp(-omega_o dt)). */
 static real law_voltage(STATE *s, int a, const float *obs) {{
     real rate = {inp_axis(ar, 2)}, reference = {inp_axis(ar, 1)};
     real z1, z2, z3, reference_rate, u0, u;
     if (s->primed[a]) {{
-        real bu = {lit(b0)} * {L("previous_voltage")};
+        real bu = {lit(b0)} * {ld("previous_voltage")};
         real p1, p2, innovation;
-        z1 = {L("z1")}; z2 = {L("z2")}; z3 = {L("z3")};
+        z1 = {ld("z1")}; z2 = {ld("z2")}; z3 = {ld("z3")};
         p1 = z1 + {lit(dt)} * z2 + {lit(0.5 * dt * dt)} * (z3 + bu);
         p2 = z2 + {lit(dt)} * (z3 + bu);
         innovation = rate - p1;
-        {S("z1", f"p1 + {lit(l1)} * innovation")}
-        {S("z2", f"p2 + {lit(l2)} * innovation")}
-        {S("z3", f"z3 + {lit(l3)} * innovation")}
+        {st("z1", f"p1 + {lit(l1)} * innovation")}
+        {st("z2", f"p2 + {lit(l2)} * innovation")}
+        {st("z3", f"z3 + {lit(l3)} * innovation")}
     }} else {{
-        {S("z1", "rate")}
-        {S("z2", lit(0.0))}
-        {S("z3", lit(0.0))}
-        {S("previous_reference", "reference")}
+        {st("z1", "rate")}
+        {st("z2", lit(0.0))}
+        {st("z3", lit(0.0))}
+        {st("previous_reference", "reference")}
     }}
-    z1 = {L("z1")}; z2 = {L("z2")}; z3 = {L("z3")};
-    reference_rate = (reference - {L("previous_reference")}) / {lit(dt)};
+    z1 = {ld("z1")}; z2 = {ld("z2")}; z3 = {ld("z3")};
+    reference_rate = (reference - {ld("previous_reference")}) / {lit(dt)};
     u0 = {lit(oc * oc)} * (reference - z1) + {lit(2.0 * oc)} * (reference_rate - z2);
     u = clampr((u0 - z3) / {lit(b0)}, {lit(-u_max)}, {lit(u_max)});
-    {S("previous_voltage", "u")}
-    {S("previous_reference", "reference")}
+    {st("previous_voltage", "u")}
+    {st("previous_reference", "reference")}
     s->primed[a] = 1;
     return u;
 }}
@@ -291,14 +295,14 @@ static real law_voltage(STATE *s, int a, const float *obs) {{
     real error = -{inp_axis(ar, 0)};
     real rate = {inp_axis(ar, 1)} + (a == 0 ? {ar.inp(15)} : {ar.inp(16)});
     int primed = s->primed[a];
-    real previous_rate = primed ? {L("previous_relative_rate")} : rate;
+    real previous_rate = primed ? {ld("previous_relative_rate")} : rate;
     real ahead = rate + {lit(p["friction_anticipation"])} * (rate - previous_rate) / {lit(dt)};
     real f = friction(ahead);
-    real previous_f = primed ? {L("previous_friction")} : f;
+    real previous_f = primed ? {ld("previous_friction")} : f;
     real feedforward = ({lit(pl["R_a"])} * f + {lit(pl["L_a"])} * (f - previous_f) / {lit(dt)})
         * {lit(1.0 / (pl["C_m"] * pl["k_PWM"]))};
-    {S("previous_friction", "f")}
-    {S("previous_relative_rate", "rate")}
+    {st("previous_friction", "f")}
+    {st("previous_relative_rate", "rate")}
     return pid_voltage(s, a, error, feedforward);
 }}
 """
@@ -343,13 +347,17 @@ def inp_axis(ar: _Arith, field: int) -> str:
 
 
 def _array(name: str, ctype: str, values: np.ndarray, fmt: str) -> str:
-    flat = ", ".join(fmt.format(float(v)) if "f" in fmt or "r" in fmt else str(int(v)) for v in values.ravel())
+    flat = ", ".join(
+        fmt.format(float(v)) if "f" in fmt or "r" in fmt else str(int(v)) for v in values.ravel()
+    )
     return f"static const {ctype} {name}[{values.size}] = {{{flat}}};\n"
 
 
-def _mlp_c(ar: _Arith, ctrl: Mlp, scales: Mapping[str, float]) -> str:
+def _mlp_c(ar: _Arith, ctrl: Mlp, scales: Mapping[str, float], command_from_obs: bool) -> str:
     """The actor of an SB3 agent: normalization, layers, deterministic action, clip and
-    the residual composition, writing the normalized voltage of both axes into y."""
+    the residual composition, writing the normalized voltage of both axes into y. With
+    ``command_from_obs`` the previous command is read from the observation (what the
+    residual task shows the agent) instead of the state: the open-loop check's variant."""
     real = ar.real
     lit = ar.lit
     out = []
@@ -363,11 +371,13 @@ def _mlp_c(ar: _Arith, ctrl: Mlp, scales: Mapping[str, float]) -> str:
             fs_w = float(scales[f"weight{k}"])
             wq = np.clip(np.round(w.astype(np.float64) * (qmax / fs_w)), -qmax - 1, qmax)
             out.append(_array(f"W{k}", ar.store_t, wq, "{}"))
-            out.append(f"#define W{k}_SCALE {repr(float(np.float32(fs_w / qmax)))}f\n")
+            out.append(f"#define W{k}_SCALE {float(np.float32(fs_w / qmax))!r}f\n")
         else:
             out.append(_array(f"W{k}", real, w.astype(np.float64), "{!r}" + ar.f))
         out.append(_array(f"B{k}", real, b.astype(np.float64), "{!r}" + ar.f))
-    act = {"tanh": ar.fn("tanh") + "(v)", "relu": f"(v > {lit(0.0)} ? v : {lit(0.0)})"}[ctrl.activation]
+    act = {"tanh": ar.fn("tanh") + "(v)", "relu": f"(v > {lit(0.0)} ? v : {lit(0.0)})"}[
+        ctrl.activation
+    ]
     lines = [
         "static void mlp(STATE *s, const float *obs, real y[2]) {",
         f"    real x[{max(dims)}], h[{max(dims)}], c[2];",
@@ -379,13 +389,16 @@ def _mlp_c(ar: _Arith, ctrl: Mlp, scales: Mapping[str, float]) -> str:
     lines.append(f"    for (i = 0; i < {ctrl.obs_dim}; i++) {{")
     pa0, pa1 = PREVIOUS_ACTION
     c0, c1 = (ar.load("command").replace("[a]", f"[{a}]") for a in (0, 1))
-    lines.append(
-        f"        double o = i == {pa0} ? (double)(float){c0} : "
-        f"(i == {pa1} ? (double)(float){c1} : (double)obs[i]);"
-    )
+    if command_from_obs:
+        lines.append("        double o = (double)obs[i];")
+    else:
+        lines.append(
+            f"        double o = i == {pa0} ? (double)(float){c0} : "
+            f"(i == {pa1} ? (double)(float){c1} : (double)obs[i]);"
+        )
     if ctrl.obs_mean is not None:
         clip = ctrl.clip_obs
-        lines.append(f"        o = (o - OBS_MEAN[i]) / OBS_STD[i];")
+        lines.append("        o = (o - OBS_MEAN[i]) / OBS_STD[i];")
         lines.append(f"        o = o < -{clip!r} ? -{clip!r} : (o > {clip!r} ? {clip!r} : o);")
     # SB3 hands the network float32 observations.
     lines.append("        x[i] = (real)(float)o;")
@@ -394,11 +407,16 @@ def _mlp_c(ar: _Arith, ctrl: Mlp, scales: Mapping[str, float]) -> str:
         n_out, n_in = w.shape
         last = k == len(ctrl.layers) - 1
         if ar.fixed:
-            lines.append(f"    for (i = 0; i < {n_in}; i++) xq[i] = q_store(x[i], {ar.fs(f'act{k}')});")
+            lines.append(
+                f"    for (i = 0; i < {n_in}; i++) xq[i] = q_store(x[i], {ar.fs(f'act{k}')});"
+            )
             lines.append(f"    for (j = 0; j < {n_out}; j++) {{")
             lines.append(f"        {acc_t} acc = 0;")
-            lines.append(f"        real v;")
-            lines.append(f"        for (i = 0; i < {n_in}; i++) acc += ({acc_t})W{k}[j * {n_in} + i] * xq[i];")
+            lines.append("        real v;")
+            lines.append(
+                f"        for (i = 0; i < {n_in}; i++) "
+                f"acc += ({acc_t})W{k}[j * {n_in} + i] * xq[i];"
+            )
             lines.append(
                 f"        v = (real)acc * (W{k}_SCALE * ({ar.fs(f'act{k}')} / QMAX)) + B{k}[j];"
             )
@@ -435,6 +453,7 @@ def generate_c(
     delay: int = 0,
     scales: Mapping[str, float] | None = None,
     note: str = "",
+    command_from_obs: bool = False,
 ) -> CCode:
     """The C export of ``ctrl`` as ``NAME.h`` / ``NAME.c`` text.
 
@@ -498,16 +517,18 @@ void {name}_state_values(const {name}_state *s, double *out);
 
 #endif
 """
-    law = _law_c(ar, ctrl) if isinstance(ctrl, Classical) else _mlp_c(ar, ctrl, scales or {})
+    law = (
+        _law_c(ar, ctrl)
+        if isinstance(ctrl, Classical)
+        else _mlp_c(ar, ctrl, scales or {}, command_from_obs)
+    )
     values = "\n".join(
         f"    out[{2 * k + a}] = (double){ar.load(f).replace('[a]', f'[{a}]')};"
         for k, f in enumerate(fields)
         for a in range(2)
     )
     if isinstance(ctrl, Classical):
-        per_axis = [
-            "        real y = law_voltage(s, a, obs) * " + ar.lit(1.0 / ctrl.u_max) + ";"
-        ]
+        per_axis = ["        real y = law_voltage(s, a, obs) * " + ar.lit(1.0 / ctrl.u_max) + ";"]
         head = "    int a;\n"
         pre = ""
     else:

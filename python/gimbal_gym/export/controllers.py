@@ -61,6 +61,8 @@ class Classical:
     params: dict[str, float]
     dt: float
     obs_dim: int
+    #: The scenario (name or path) whose u_max, period and envelope it adopted.
+    scenario: str
     #: Scenario overrides the law needs (pid-ff: the privileged carrier rate).
     overrides: dict[str, Any] = field(default_factory=dict)
     #: The nominal Table 1 plant (pid-ff's feed-forward inverts it), by symbol.
@@ -97,6 +99,8 @@ class Mlp:
     dt: float
     u_max: float
     obs_dim: int
+    #: The scenario (name or path) it is exported for.
+    scenario: str
     #: The residual PID's parameters (with the scenario's u_max) and residual_scale, or None.
     residual_pid: dict[str, float] | None
     residual_scale: float
@@ -128,7 +132,9 @@ def controller_of(
     name = text.strip()
     kind, colon, assignments = name.lower().partition(":")
     if kind in POLICIES:
-        return _classical(kind, assignments if colon else "", scenario or "paper-step-dr", overrides)
+        return _classical(
+            kind, assignments if colon else "", scenario or "paper-step-dr", overrides
+        )
     if kind == "sb3" and name[4:]:
         return _mlp(name[4:], scenario, overrides)
     raise ExportError(
@@ -147,7 +153,9 @@ def _classical(
         try:
             params[key.strip()] = float(value) if eq else float("nan")
         except ValueError:
-            raise ExportError(f"--policy {kind}:{assignments}: {item!r} is not KEY=NUMBER") from None
+            raise ExportError(
+                f"--policy {kind}:{assignments}: {item!r} is not KEY=NUMBER"
+            ) from None
     merged = {**cls.scenario_overrides, **overrides}
     s = scenario_of(scenario, merged)
     try:
@@ -167,6 +175,7 @@ def _classical(
         params=p,
         dt=float(s["dt"]),
         obs_dim=int(s["obs_dim"]),
+        scenario=os.fspath(scenario),
         overrides=dict(cls.scenario_overrides),
         plant=dict(plant),
     )
@@ -177,7 +186,8 @@ def _mlp(path: str, scenario: str | os.PathLike[str] | None, overrides: dict[str
     agent = load_agent(files)
     record = files.train_record or {}
     train_overrides = dict(record.get("overrides", {}))
-    s = scenario_of(scenario or record.get("scenario", "paper-step-dr"), {**train_overrides, **overrides})
+    scenario = scenario or str(record.get("scenario", "paper-step-dr"))
+    s = scenario_of(scenario, {**train_overrides, **overrides})
     agent.check(int(s["obs_dim"]))
     if s["action_mode"] != "absolute" or float(s["amplifier_dead_zone"]) != 0.0:
         raise ExportError(
@@ -196,7 +206,7 @@ def _mlp(path: str, scenario: str | os.PathLike[str] | None, overrides: dict[str
     else:
         raise ExportError(f"sb3 agent {agent.name!r}: {type(policy).__name__} has no export")
     layers, activations = [], set()
-    for module in list(body) + [head]:
+    for module in [*list(body), head]:
         kind = type(module).__name__
         if kind == "Linear":
             w = module.weight.detach().cpu().numpy().astype(np.float32)
@@ -231,6 +241,7 @@ def _mlp(path: str, scenario: str | os.PathLike[str] | None, overrides: dict[str
         dt=float(s["dt"]),
         u_max=float(s["u_max"]),
         obs_dim=int(s["obs_dim"]),
+        scenario=os.fspath(scenario),
         residual_pid=residual,
         residual_scale=float(s["residual_scale"]),
         train_overrides=train_overrides,

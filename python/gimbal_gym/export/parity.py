@@ -49,11 +49,17 @@ CALIBRATION_SEED = 2**41
 
 @dataclass(frozen=True)
 class Recording:
-    """Observations (T, N, obs_dim) float32 and the normalized voltages (T, N, 2) that the
-    original applied after each."""
+    """Observations (T, N, obs_dim) float32 and the voltages (T, N, 2) that the original
+    applied after each (V, u_max times the normalized voltage)."""
 
     obs: NDArray[np.float32]
-    actions: NDArray[np.float64]
+    voltage: NDArray[np.float64]
+    u_max: float
+
+    def difference(self, actions: NDArray[np.float64]) -> float:
+        """The largest difference of normalized ``actions`` (T, N, 2) from the original's,
+        compared in volts (u_max a against the applied voltage) and given in units of u_max."""
+        return float(np.abs(actions * self.u_max - self.voltage).max() / self.u_max)
 
 
 def _overrides(ctrl: Controller) -> dict[str, Any]:
@@ -80,15 +86,26 @@ def record(
             return agent(o)
 
     run = python_rollout(act, scenario, seeds=seeds, **{**_overrides(ctrl), **overrides})
-    u_max = run.u_max
-    return Recording(np.stack(obs).reshape(-1, n, obs[0].shape[1]), run.voltage / u_max)
+    return Recording(np.stack(obs).reshape(-1, n, obs[0].shape[1]), run.voltage, run.u_max)
 
 
-def open_loop(lib: CompiledController, rec: Recording) -> NDArray[np.float64]:
-    """The export's outputs on the recorded observations, (T, N, 2)."""
-    t, n, _ = rec.obs.shape
-    policy = lib.policy(n)
-    return np.stack([policy(rec.obs[k]) for k in range(t)])
+def open_loop(
+    ctrl: Controller,
+    rec: Recording,
+    precision: str = "f64",
+    scales: Mapping[str, float] | None = None,
+) -> NDArray[np.float64]:
+    """The outputs of the C export of ``ctrl`` at ``precision`` on the recorded
+    observations, (T, N, 2). An agent's export reads its previous command from the
+    recorded observation here (the residual task shows it there), so that every call sees
+    exactly the original's inputs."""
+    code = generate_c(ctrl, "gg_open_loop", precision, 0, scales, command_from_obs=True)
+    return replay(compile_c(code).policy(rec.obs.shape[1]), rec)
+
+
+def replay(policy: Callable[[NDArray[np.float32]], Any], rec: Recording) -> NDArray[np.float64]:
+    """``policy``'s outputs on the recorded observations, in order, (T, N, 2)."""
+    return np.stack([np.asarray(policy(rec.obs[k]), dtype=np.float64) for k in range(len(rec.obs))])
 
 
 def original_run(
@@ -117,22 +134,18 @@ def original_run(
 
 def exported_run(
     ctrl: Controller,
-    lib: CompiledController,
+    policy: Callable[[NDArray[np.float32]], Any],
     scenario: str | os.PathLike[str],
     seeds: NDArray[Any],
     num_threads: int | None = None,
     **overrides: Any,
 ) -> Rollout:
-    """The compiled export on ``seeds``, on the plain task (an agent's residual PID is in
+    """An export's batched ``policy`` (a :class:`CompiledPolicy` or an ONNX policy for
+    ``len(seeds)`` instances) on ``seeds``, on the plain task (an agent's residual PID is in
     the export)."""
     merged = {**(ctrl.overrides if isinstance(ctrl, Classical) else {}), **overrides}
     return python_rollout(
-        lib.policy(len(seeds)),
-        scenario,
-        seeds=seeds,
-        num_threads=num_threads,
-        label=f"{ctrl.label} ({lib.code.precision}, delay {lib.code.delay})",
-        **merged,
+        policy, scenario, seeds=seeds, num_threads=num_threads, label=ctrl.label, **merged
     )
 
 
@@ -145,14 +158,13 @@ def relative_difference(a: float, b: float) -> float:
     return abs(a - b) / max(abs(a), abs(b))
 
 
-def compare(
-    original: Mapping[str, float], exported: Mapping[str, float]
-) -> tuple[float, str]:
-    """The largest relative difference between two tables of figures and its key."""
+def compare(original: Mapping[str, float], exported: Mapping[str, float]) -> tuple[float, str]:
+    """The largest relative difference between two tables of figures and its key ("" where
+    every figure is equal)."""
     worst, key = 0.0, ""
     for k, a in original.items():
         d = relative_difference(float(a), float(exported[k]))
-        if d > worst or not key:
+        if d > worst:
             worst, key = d, k
     return worst, key
 
@@ -233,6 +245,45 @@ def export(
     return compile_c(code)
 
 
-#: A callable that summarizes a rollout into named figures (the CLI passes the evaluate
-#: table's).
+#: Summarizes a rollout into named figures (the CLI passes the evaluate table's).
 Summarize = Callable[[Rollout], Mapping[str, float]]
+#: Makes a batched policy for a number of instances.
+PolicyFactory = Callable[[int], Callable[[NDArray[np.float32]], Any]]
+
+
+@dataclass(frozen=True)
+class Report:
+    """Open- and closed-loop parity of an export with its original."""
+
+    open_loop_observations: int
+    open_loop_max_abs: float
+    closed_loop_instances: int
+    closed_loop_max_relative: float
+    closed_loop_worst_figure: str
+    original: dict[str, float]
+    exported: dict[str, float]
+
+
+def check(
+    ctrl: Controller,
+    exported: PolicyFactory,
+    replayed: PolicyFactory,
+    scenario: str | os.PathLike[str],
+    summarize: Summarize,
+    *,
+    num_envs: int = 1000,
+    open_loop_envs: int = 20,
+    seed: int = 0,
+    **overrides: Any,
+) -> Report:
+    """Open loop: ``replayed(n)`` (the export reading its inputs from the recording) on
+    the observations of the original on ``open_loop_envs`` instances; closed loop:
+    ``exported(n)`` and the original on ``num_envs`` instances seeded ``seed + i``, each
+    summarized by ``summarize``."""
+    rec = record(ctrl, scenario, np.arange(open_loop_envs, dtype=np.uint64) + seed, **overrides)
+    diff = rec.difference(replay(replayed(open_loop_envs), rec))
+    seeds = np.arange(seed, seed + num_envs, dtype=np.uint64)
+    a = dict(summarize(original_run(ctrl, scenario, seeds, **overrides)))
+    b = dict(summarize(exported_run(ctrl, exported(num_envs), scenario, seeds, **overrides)))
+    worst, key = compare(a, b)
+    return Report(int(rec.obs.shape[0] * rec.obs.shape[1]), diff, num_envs, worst, key, a, b)
