@@ -118,6 +118,8 @@ def run_export(args: argparse.Namespace) -> int:
     print(f"wrote {', '.join(str(out / f) for f in files)}, export.json")
     if not args.check:
         return 0
+    exported: Any
+    replayed: Any
     if fmt == "c":
         lib = compile_c(code)
         opened = compile_c(generate_c(ctrl, name, precision, 0, scales, command_from_obs=True))

@@ -74,10 +74,10 @@ class Classical:
 
     def original(self) -> ReferencePolicy:
         """The Rust policy with the same parameters (state reset on time 0)."""
-        cls = POLICIES[self.kind]
+        cls: Any = POLICIES[self.kind]
         if self.kind == "ppc":
             return cls(**self.params)
-        return cls(dt=self.dt, **self.params)  # type: ignore[call-arg]
+        return cls(dt=self.dt, **self.params)
 
 
 @dataclass
@@ -146,7 +146,7 @@ def controller_of(
 def _classical(
     kind: str, assignments: str, scenario: str | os.PathLike[str], overrides: dict[str, Any]
 ) -> Classical:
-    cls = POLICIES[kind]
+    cls: Any = POLICIES[kind]
     params: dict[str, float] = {}
     for item in filter(None, assignments.split(",")):
         key, eq, value = item.partition("=")

@@ -53,8 +53,8 @@ def _module(ctrl: Mlp, delay: int) -> Any:
             d = ctrl.obs_dim
             mean = ctrl.obs_mean if ctrl.obs_mean is not None else np.zeros(d)
             std = ctrl.obs_std if ctrl.obs_std is not None else np.ones(d)
-            self.register_buffer("mean", torch.from_numpy(np.asarray(mean, dtype=np.float64)))
-            self.register_buffer("std", torch.from_numpy(np.asarray(std, dtype=np.float64)))
+            self.mean: Any = torch.from_numpy(np.asarray(mean, dtype=np.float64))
+            self.std: Any = torch.from_numpy(np.asarray(std, dtype=np.float64))
 
         def forward(self, obs: Any, state: Any) -> Any:
             start = (obs[:, TIME : TIME + 1] == 0.0).expand_as(state)
@@ -125,7 +125,7 @@ def onnx_bytes(ctrl: Controller, delay: int = 0) -> bytes:
     torch.onnx.export(
         module,
         (obs, state),
-        buffer,
+        buffer,  # type: ignore[arg-type]
         input_names=["obs", "state"],
         output_names=["action", "next_state"],
         dynamic_axes={k: {0: "n"} for k in ("obs", "state", "action", "next_state")},
@@ -150,7 +150,7 @@ class OnnxPolicy:
     def __init__(self, data: bytes, num_envs: int, command_from_obs: bool = False):
         try:
             import onnx
-            import onnxruntime as ort
+            import onnxruntime as ort  # type: ignore[import-untyped]
         except ImportError as e:
             raise ExportError(
                 "ONNX checks need onnx and onnxruntime: pip install 'gimbal-gym[export]'"
