@@ -50,7 +50,9 @@ def main() -> int:
         for text in POLICIES:
             ctrl = controller_of(text, scenario)
             base = figures(original_run(ctrl, scenario, seeds))
-            rows.append({"scenario": scenario, "controller": ctrl.label, "variant": "original", **base})
+            rows.append(
+                {"scenario": scenario, "controller": ctrl.label, "variant": "original", **base}
+            )
             scales = calibrate(ctrl, scenario)
             for precision, delay in VARIANTS:
                 lib = export(ctrl, "gg_precision", precision, delay, scenario, scales)
