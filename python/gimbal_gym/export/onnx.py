@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -122,16 +123,23 @@ def onnx_bytes(ctrl: Controller, delay: int = 0) -> bytes:
     obs = torch.zeros((1, ctrl.obs_dim), dtype=torch.float32)
     state = torch.zeros((1, state_width(delay)), dtype=torch.float64)
     buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        # The TorchScript exporter announces its own deprecation in favour of dynamo's.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        _export(torch, module, obs, state, buffer)
+    return buffer.getvalue()
+
+
+def _export(torch: Any, module: Any, obs: Any, state: Any, buffer: io.BytesIO) -> None:
     torch.onnx.export(
         module,
         (obs, state),
-        buffer,  # type: ignore[arg-type]
+        buffer,
         input_names=["obs", "state"],
         output_names=["action", "next_state"],
         dynamic_axes={k: {0: "n"} for k in ("obs", "state", "action", "next_state")},
         dynamo=False,
     )
-    return buffer.getvalue()
 
 
 def write_onnx(data: bytes, out: str | os.PathLike[str], name: str) -> Path:
