@@ -5,6 +5,8 @@
 //!
 //! The modules are layered; each layer uses only the ones above it in this list:
 //! - [`physics`]: the plant, its parameters and disturbance, the integrator and the batch;
+//! - [`law`]: discrete control laws on plain numbers (the PID), which the task's residual
+//!   mode and the reference policies share;
 //! - [`task`]: what the gimbals must do (scenarios, references, envelope, reward,
 //!   observation) and the batched environment built on the physics;
 //! - [`control`]: the reference policies that act on the task's observations;
@@ -17,6 +19,7 @@
 pub mod control;
 pub mod error;
 pub mod eval;
+pub mod law;
 mod named_params;
 pub mod parallel;
 pub mod physics;

@@ -3,7 +3,8 @@
 
 use gimbal_core::physics::coupled::GimbalInertia;
 use gimbal_core::physics::disturbance::Sinusoid;
-use gimbal_core::task::env::{contain_faults, AutoresetMode, EnvBatch};
+use gimbal_core::physics::faults::contain_faults;
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism};
 

@@ -2,8 +2,9 @@
 //! extreme parameters is flagged and reset, and every other instance stays bitwise
 //! identical to a run in which that instance was nominal, across the fault and its reset.
 
+use gimbal_core::physics::faults::{contain_faults, STATE_BOUND};
 use gimbal_core::physics::perturbation::uniform;
-use gimbal_core::task::env::{contain_faults, AutoresetMode, EnvBatch, STATE_BOUND};
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism, ParamScale, AXES};
 

@@ -7,7 +7,8 @@
 //! Bounded for `make test` (a few seconds); for a long run set PROPTEST_CASES, e.g.
 //! `PROPTEST_CASES=20000 cargo test --release -p gimbal-core --test fuzz_batch`.
 
-use gimbal_core::task::env::{contain_faults, AutoresetMode, EnvBatch, STATE_BOUND};
+use gimbal_core::physics::faults::{contain_faults, STATE_BOUND};
+use gimbal_core::task::env::{AutoresetMode, EnvBatch};
 use gimbal_core::task::scenario::Scenario;
 use gimbal_core::{Batch, Parallelism, ParamScale, PlantParams, AXES};
 use proptest::prelude::*;

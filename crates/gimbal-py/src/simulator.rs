@@ -1,6 +1,6 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
-use gimbal_core::task::env::contain_faults;
+use gimbal_core::physics::faults::contain_faults;
 use gimbal_core::{Batch, Parallelism, ParamScale, AXES};
 use numpy::ndarray::Ix1;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};

@@ -8,6 +8,7 @@ pub mod batch;
 pub mod coupled;
 pub mod disturbance;
 pub mod exp;
+pub mod faults;
 pub mod friction;
 pub mod integrator;
 pub mod ln;

@@ -7,7 +7,8 @@
 //! 3. the normalized voltage is c (`residual = "none"`), or
 //!    clip(u_PID / u_max + `residual_scale` c, -1, 1) (`"pid"`), where u_PID is the
 //!    `residual_pid` controller's output on the rate error of the observation the agent
-//!    acted on, the same law and state as [`crate::pid::PidPolicy`], reset with the episode.
+//!    acted on, with the law and state of [`crate::law::pid`] (the PID policy's), reset
+//!    with the episode.
 //!
 //! The voltage is that times u_max, through the scenario's amplifier (dead zone and slew
 //! limit, [`crate::task::sensor`]; ideal by default). The effort penalty of the reward is
@@ -20,8 +21,8 @@
 
 use std::ops::Range;
 
-use crate::control::pid::{PidParams, PidState};
 use crate::error::Result;
+use crate::law::pid::{PidParams, PidState};
 use crate::parallel::DisjointMut;
 use crate::physics::batch::{filled, AXES};
 use crate::task::observation::{self, AxisField};

@@ -13,8 +13,8 @@
 //! reproduces a whole run whatever the thread count, and instance `i` of a vector env
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
-use crate::control::pid::PidParams;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::law::pid::PidParams;
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{filled, Batch, AXES};
 use crate::physics::coupled::GimbalInertia;
@@ -29,6 +29,10 @@ use crate::task::reference::Reference;
 use crate::task::scenario::{Coupling, Residual, Scenario};
 use crate::task::sensor::{Amplifier, FilterState, Gyro};
 use crate::task::step_copy::{Outputs, SharedStepCopy, StepCopy};
+use crate::task::streams::{
+    STREAM_CARRIER, STREAM_DISTURBANCE, STREAM_GYRO_BIAS, STREAM_POSE, STREAM_REFERENCE,
+    STREAM_SCALES,
+};
 use std::ops::Range;
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
@@ -41,47 +45,6 @@ pub enum AutoresetMode {
     /// [`EnvBatch::final_obs`].
     SameStep,
 }
-
-/// Above this |rate| (rad/s) or |torque| (N·m) the state counts as a numerical fault, and
-/// so does an observation with a measured rate this large or any non-finite field.
-pub const STATE_BOUND: f64 = 1e6;
-
-/// Numerical faults of the raw simulator (the task below handles its own by truncating
-/// the episode): sets `faults[env]` (one flag per instance) where an axis of `env` is
-/// non-finite or has |x1| or |x2| >= [`STATE_BOUND`] (only extreme parameters do that,
-/// e.g. `C_m = 1e200`), resets those instances (zero state and clock, as
-/// [`Batch::reset`]) and returns how many there were. Every other instance is untouched.
-/// Allocates nothing.
-pub fn contain_faults(batch: &mut Batch, faults: &mut [bool]) -> Result<usize> {
-    if faults.len() != batch.num_envs() {
-        return Err(GimbalError::Shape {
-            name: "numerical_fault".into(),
-            expected: format!("{} flags (one per instance)", batch.num_envs()),
-            got: faults.len().to_string(),
-        });
-    }
-    let mut count = 0;
-    for (env, fault) in faults.iter_mut().enumerate() {
-        *fault = (env * AXES..(env + 1) * AXES).any(|i| {
-            let (x1, x2) = (batch.rate()[i], batch.torque()[i]);
-            !(x1.abs() < STATE_BOUND && x2.abs() < STATE_BOUND)
-        });
-        if *fault {
-            batch.reset_env(env);
-            count += 1;
-        }
-    }
-    Ok(count)
-}
-
-// Stream tags of the counter-based draws.
-const STREAM_SCALES: u64 = 0;
-const STREAM_DISTURBANCE: u64 = 1;
-pub(super) const STREAM_NOISE: u64 = 2;
-const STREAM_CARRIER: u64 = 3;
-const STREAM_POSE: u64 = 4;
-const STREAM_GYRO_BIAS: u64 = 5;
-const STREAM_REFERENCE: u64 = 6;
 
 /// A batch of task environments.
 #[derive(Debug)]
@@ -486,7 +449,7 @@ impl EnvBatch {
                 self.reference_draws[2 * env],
                 self.reference_draws[2 * env + 1],
             );
-            reference_with(&self.reference, f, phase)
+            self.reference.with_timing(f, phase)
         } else {
             self.reference
         }
@@ -592,20 +555,6 @@ macro_rules! finish {
     };
 }
 use finish;
-
-/// `reference` (a sine, as every drawn reference is) with frequency `frequency` (Hz) and
-/// phase `phase` (rad).
-#[inline(always)]
-pub(super) fn reference_with(reference: &Reference, frequency: f64, phase: f64) -> Reference {
-    match *reference {
-        Reference::Sine { amplitude, .. } => Reference::Sine {
-            amplitude,
-            frequency,
-            phase,
-        },
-        step @ Reference::Step { .. } => step,
-    }
-}
 
 fn shape(name: &str, n: usize, got: usize) -> GimbalError {
     GimbalError::Shape {

@@ -14,16 +14,17 @@ use std::cell::RefCell;
 use std::ops::Range;
 
 use crate::physics::batch::{ChunkView, AXES};
+use crate::physics::faults::STATE_BOUND;
 use crate::physics::perturbation::uniform;
 use crate::physics::simd::{self, lane_loop};
 use crate::task::action::ActionChunk;
-use crate::task::env::{reference_with, STATE_BOUND, STREAM_NOISE};
 use crate::task::envelope::Envelope;
 use crate::task::observation::{self, AxisField};
 use crate::task::reference::Reference;
 use crate::task::reward;
 use crate::task::scenario::{Coupling, Scenario};
 use crate::task::sensor::{FilterState, Gyro};
+use crate::task::streams::STREAM_NOISE;
 
 /// Instances per tile: the tile's arrays (about 14 KiB) stay in L1.
 const TILE: usize = 64;
@@ -252,7 +253,7 @@ impl Finish<'_> {
                 let t = view.time[e];
                 if let Some(draws) = self.reference_draws {
                     let i = 2 * (view.env0 + e);
-                    let own = reference_with(self.reference, draws[i], draws[i + 1]);
+                    let own = self.reference.with_timing(draws[i], draws[i + 1]);
                     *point = TaskPoint::at(&own, self.envelope, t);
                 } else if t != point.t {
                     *point = TaskPoint::at(self.reference, self.envelope, t);

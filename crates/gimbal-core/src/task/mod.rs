@@ -13,3 +13,4 @@ pub mod reward;
 pub mod scenario;
 pub mod sensor;
 pub mod step_copy;
+mod streams;

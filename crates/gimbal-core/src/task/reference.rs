@@ -20,6 +20,20 @@ pub enum Reference {
 }
 
 impl Reference {
+    /// This reference (a sine, as every drawn reference is) with frequency `frequency`
+    /// (Hz) and phase `phase` (rad); a step is unchanged.
+    #[inline(always)]
+    pub fn with_timing(&self, frequency: f64, phase: f64) -> Self {
+        match *self {
+            Self::Sine { amplitude, .. } => Self::Sine {
+                amplitude,
+                frequency,
+                phase,
+            },
+            step @ Self::Step { .. } => step,
+        }
+    }
+
     /// x_d(t), rad/s.
     pub fn rate(&self, t: f64) -> f64 {
         match *self {

@@ -10,11 +10,11 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::pid::PidParams;
 use crate::error::{GimbalError, Result};
+use crate::law::pid::PidParams;
+use crate::physics::faults::STATE_BOUND;
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
-use crate::task::env::STATE_BOUND;
 use crate::task::envelope::Envelope;
 use crate::task::gains;
 use crate::task::observation;
