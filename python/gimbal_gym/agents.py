@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym._core import GimbalError
+from gimbal_gym.errors import AgentError
 from gimbal_gym.policies import python_rollout
 
 __all__ = ["Agent", "AgentError", "load_agent", "python_rollout"]
@@ -50,11 +50,6 @@ SIGNALS = ("rate_error", "reference", "rate", "voltage", "carrier_rate")
 
 # Index of the time since reset in every observation (observation.rs's TIME).
 _TIME_FIELD = 14
-
-
-class AgentError(GimbalError, ValueError):
-    """A learned agent cannot be used: its files are missing or unreadable, or it was made
-    for other observation or action spaces than the scenario's."""
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym._core import GimbalError
 from gimbal_gym.envs import new_env_batch
+from gimbal_gym.errors import SettingsError
 
 __all__ = [
     "SettingsError",
@@ -27,12 +27,6 @@ __all__ = [
     "parse_value",
     "write_atomic",
 ]
-
-
-class SettingsError(GimbalError, ValueError):
-    """A command's setting is unusable: malformed ``KEY=VALUE`` text, an empty or malformed
-    sweep grid, an output directory that cannot be written, or results on disk computed
-    with other settings."""
 
 
 def parse_value(text: str) -> Any:

@@ -17,7 +17,7 @@ loads it, :mod:`~gimbal_gym.export.onnx` writes and runs the ONNX graph of an ML
 
 from __future__ import annotations
 
-from gimbal_gym._core import GimbalError
+from gimbal_gym.errors import ExportError
 
 __all__ = ["DELAYS", "FORMATS", "PRECISIONS", "ExportError"]
 
@@ -27,8 +27,3 @@ FORMATS = ("c", "onnx")
 PRECISIONS = ("f64", "f32", "q15", "int8")
 #: Computation delays in control periods (``--delay``).
 DELAYS = (0, 1)
-
-
-class ExportError(GimbalError, ValueError):
-    """A controller cannot be exported as asked: an unknown format, precision or delay, a
-    policy that has no export, or a C compiler that is missing or fails."""
