@@ -88,9 +88,15 @@ class CompiledPolicy:
         self._out = np.zeros((self.num_envs, 2), dtype=lib.out_dtype)
         self.reset()
 
-    def reset(self) -> None:
-        """Initializes every instance's state."""
-        self.lib._init(self._addr, self.num_envs)
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Initializes the state of every instance, or of those where the bool ``mask``
+        ((num_envs,)) is True (what :func:`gimbal_gym.policies.rollout` calls when
+        episodes restart)."""
+        if mask is None:
+            self.lib._init(self._addr, self.num_envs)
+            return
+        for i in np.flatnonzero(np.asarray(mask, dtype=bool).reshape(-1)[: self.num_envs]):
+            self.lib._init(self._addr + int(i) * self.lib.state_size, 1)
 
     def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
         x = np.ascontiguousarray(obs, dtype=np.float32)
