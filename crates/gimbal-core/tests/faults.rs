@@ -146,3 +146,53 @@ fn env_fault_truncates_resets_next_step_and_leaves_the_others_bitwise_identical(
         }
     }
 }
+
+/// A valid but absurd scenario whose state stays bounded while what the controller
+/// observes does not: the reset flags it, and every step truncates it with the fault flag
+/// and reward 0, in both autoreset modes.
+#[test]
+fn an_observation_beyond_its_bounds_is_a_fault_at_reset_and_in_every_step() {
+    for (key, value) in [
+        ("gyro_noise", toml::Value::Float(1e30)), // measured rate >= STATE_BOUND
+        ("reference_amplitude", toml::Value::Float(1e300)), // reference inf as f32
+    ] {
+        let over = [
+            (key.to_string(), value),
+            ("episode_seconds".into(), 0.01.into()),
+        ];
+        let s = Scenario::parse("", &over).unwrap();
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            let mut e =
+                EnvBatch::new(s.clone(), 3, Parallelism::new(Some(2)).unwrap(), mode, 0).unwrap();
+            e.reset(Some(&[1, 2, 3]), None).unwrap();
+            assert!(e.numerical_fault().iter().all(|&f| f), "{key}: reset");
+            for k in 0..4 {
+                e.step(&[0.0f64; 6]).unwrap();
+                assert!(e.numerical_fault().iter().all(|&f| f), "{key}");
+                assert!(e.reward().iter().all(|&r| r == 0.0), "{key}");
+                // NEXT_STEP: every other step is the reset step of the ended episodes.
+                let ends = mode == AutoresetMode::SameStep || k % 2 == 0;
+                assert!(
+                    e.truncated().iter().all(|&t| t == ends),
+                    "{key} {mode:?} {k}"
+                );
+                assert!(e.sim().rate().iter().all(|x| x.abs() < STATE_BOUND));
+            }
+        }
+    }
+    // A nominal scenario is never flagged.
+    let s = Scenario::parse("episode_seconds = 0.01", &[]).unwrap();
+    let mut e = EnvBatch::new(
+        s,
+        3,
+        Parallelism::new(Some(2)).unwrap(),
+        AutoresetMode::NextStep,
+        0,
+    )
+    .unwrap();
+    e.reset(Some(&[1, 2, 3]), None).unwrap();
+    for _ in 0..20 {
+        assert!(!e.numerical_fault().iter().any(|&f| f));
+        e.step(&[0.1f64; 6]).unwrap();
+    }
+}

@@ -178,8 +178,21 @@ fn axis_fields(
 #[inline]
 pub(super) fn observation_faulted(row: &[f32]) -> bool {
     let rate = |axis| row[observation::index(axis, AxisField::Rate)];
-    !(row.iter().all(|v| v.is_finite())
-        && (0..AXES).all(|axis| f64::from(rate(axis)).abs() < STATE_BOUND))
+    non_finite(row) || (0..AXES).any(|axis| f64::from(rate(axis)).abs() >= STATE_BOUND)
+}
+
+/// Below this magnitude (half of f32's largest) an f64 and its sum with a rate below
+/// [`STATE_BOUND`] convert to finite f32.
+const F32_FINITE: f64 = f32::MAX as f64 * 0.5;
+
+/// Whether any of `fields` is an infinity or NaN: the largest magnitude's bits are then at
+/// or above +inf's (an integer max, which vectorizes and never branches per field).
+#[inline(always)]
+fn non_finite(fields: &[f32]) -> bool {
+    let largest = fields
+        .iter()
+        .fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff));
+    largest >= f32::INFINITY.to_bits()
 }
 
 /// The per-instance outputs of [`Finish::ends`].
@@ -294,11 +307,20 @@ impl Finish<'_> {
                 tile.error[l] = error;
                 tile.nu[l] = nu;
                 tile.breach[l] = reward::breached(nu);
-                tile.fault[l] = !(rate[l].abs() < STATE_BOUND && torque[l].abs() < STATE_BOUND);
                 // An ideal gyro's `Gyro::measure`, with the offset summed as `observe` does.
                 let noise = if noisy { tile.noise[l] } else { 0.0 };
                 let measured = if passthrough { rate[l] + (bias[l] + noise) } else { tile.measured[l] };
                 tile.measured_error[l] = measured - x_d;
+                // The state, the measured rate and every observed field of the axis: with
+                // the rates and the torque below STATE_BOUND (and the command within ±1),
+                // the f32 fields are finite where the reference, the envelope's half-width
+                // and the normalized measured error are (the sum is NaN or large if any is).
+                // The time and the extras are checked with the row.
+                let nu_measured = (measured - x_d) / bound;
+                tile.fault[l] = !(rate[l].abs() < STATE_BOUND
+                    && torque[l].abs() < STATE_BOUND
+                    && measured.abs() < STATE_BOUND
+                    && x_d.abs() + bound + nu_measured.abs() < F32_FINITE);
                 tile.fields[l] = axis_fields(x_d, bound, measured, torque[l], command[l]);
             }
         );
@@ -368,7 +390,7 @@ impl Finish<'_> {
             let integral = &mut out.integral[local..local + AXES];
             let measured_error = [tile.measured_error[lane], tile.measured_error[lane + 1]];
             self.write_extras(view, e, row, measured_error, integral, true);
-            if !numerical_fault[j] && observation_faulted(row) {
+            if !numerical_fault[j] && non_finite(&row[observation::TIME..]) {
                 // The state is within bounds but what the controller would see is not:
                 // the same fault, so no infinity reaches a policy unflagged.
                 (numerical_fault[j], reward[j]) = (true, 0.0);
