@@ -60,7 +60,7 @@ def test_reproduce_tables_recompute(experiment, policy):
 # before and after the metrics moved into the core). Regenerating one turns its case into
 # an XPASS, which fails (strict): then remove the entry.
 STALE_FEASIBILITY = {"paper-step", "paper-step-dr", "paper-sine-dr"}
-STALE_EVALUATE = {"paper-step-dr"}
+STALE_EVALUATE: set[str] = set()
 
 
 @pytest.mark.parametrize("task", ["paper-step", "paper-step-dr", "paper-sine", "paper-sine-dr"])

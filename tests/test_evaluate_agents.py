@@ -42,7 +42,7 @@ def test_the_agent_gets_its_recorded_options_and_the_references_the_plain_task()
 
 def test_a_set_option_that_conflicts_with_the_recorded_ones_is_refused(tmp_path):
     with pytest.raises(SettingsError, match=r"residual_scale = 0\.2 \(--set\) but 0\.1"):
-        _specs({"residual_scale": 0.2})
+        _specs({"residual": "pid", "residual_scale": 0.2})
     # The same value is no conflict.
     assert _specs({"residual": "pid"})[0].recorded["residual"] == "pid"
     code = main(

@@ -16,6 +16,7 @@ from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
 from gimbal_gym.cli.sweep import SweepConfig, parse_grid
 from gimbal_gym.cli.sweep import run as sweep
 from gimbal_gym.policies import PID, rollout
+from gimbal_gym.seeds import DEFAULT_SEEDS
 
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"
 TINY = {"episode_seconds": 0.6}
@@ -80,7 +81,7 @@ def test_sweep_writes_one_tidy_table_csv_and_parquet(tmp_path, capsys):
         assert float(a["perturbation"]) == b["perturbation"]
         assert float(a["mean"]) == b["mean"] or (np.isnan(b["mean"]) and a["mean"] == "nan")
     # A cell is exactly what evaluate computes for that point: PID at (0.5, 30 rad/s).
-    seeds = instance_seeds(0, 3, 0)
+    seeds = instance_seeds(DEFAULT_SEEDS["sweep"], 3, 0)  # the sweep's default --seed
     run = rollout(
         PID(),
         "paper-step-dr",
