@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -38,6 +39,21 @@ def test_the_agent_gets_its_recorded_options_and_the_references_the_plain_task()
     for spec in (pid, adrc):
         assert policy_overrides(spec, given) == {"perturbation": 0.3}
     assert set(AGENT_OPTIONS) >= set(recorded)
+
+
+def test_only_the_options_that_define_the_agent_follow_it(tmp_path):
+    # An agent trained on short, perturbed episodes is evaluated on the evaluation's own
+    # episodes: only its action and observation options are its own.
+    agent = tmp_path / "agent"
+    shutil.copytree(ROOT / AGENT, agent)
+    record = json.loads((agent / "train.json").read_text())
+    record["overrides"] = {**record["overrides"], "episode_seconds": 0.1, "perturbation": 0.2}
+    (agent / "train.json").write_text(json.dumps(record))
+    (spec,) = parse_policies(
+        [f"sb3:{agent}"], 15, "paper-sine-dr", overrides={"episode_seconds": 0.6}
+    )
+    assert spec.recorded == {"residual": "pid", "residual_scale": 0.1}
+    assert policy_overrides(spec, {"episode_seconds": 0.6})["episode_seconds"] == 0.6
 
 
 def test_a_set_option_that_conflicts_with_the_recorded_ones_is_refused(tmp_path):

@@ -101,8 +101,10 @@ class PolicySpec:
     params: dict[str, float] = field(default_factory=dict)
     #: The task whose gains a reference policy starts from (None: the defaults).
     task: str | None = None
-    #: The task options an agent was trained with (its ``train.json`` ``overrides``, e.g.
-    #: ``residual = "pid"``), applied to it alone.
+    #: The options that define an agent's action and observation (:data:`AGENT_OPTIONS`)
+    #: as it was trained with them (its ``train.json`` ``overrides``, e.g.
+    #: ``residual = "pid"``), applied to it alone. The other recorded options (episode
+    #: length, perturbation, ...) were its training conditions: the evaluation's apply.
     recorded: dict[str, Any] = field(default_factory=dict)
     _agent: Agent | None = field(default=None, repr=False, compare=False)
     _target: Any = field(default=None, repr=False, compare=False)
@@ -170,7 +172,7 @@ def parse_policy(text: str, verify: bool = False, task: str | None = None) -> Po
         recorded = (spec.files.train_record or {}).get("overrides", {})
         if not isinstance(recorded, dict):
             raise AgentError(f"sb3 agent {agent.name!r}: train.json's overrides is not a table")
-        spec.recorded = dict(recorded)
+        spec.recorded = {k: v for k, v in recorded.items() if k in AGENT_OPTIONS}
         spec.identity = {
             "kind": "sb3",
             "algo": agent.algo,
