@@ -55,18 +55,8 @@ def test_reproduce_tables_recompute(experiment, policy):
     assert got == {k: row[k] for k in got}
 
 
-# Tables (or rows) that a rerun of their own recorded settings no longer gives: the
-# simulator's bits changed after they were generated (the same figures come from the code
-# before and after the metrics moved into the core). Regenerating one turns its case into
-# an XPASS, which fails (strict): then remove the entry.
-STALE_FEASIBILITY = {"paper-step", "paper-step-dr", "paper-sine-dr"}
-STALE_EVALUATE: set[str] = set()
-
-
 @pytest.mark.parametrize("task", ["paper-step", "paper-step-dr", "paper-sine", "paper-sine-dr"])
-def test_feasibility_rows_recompute(task, request):
-    if task in STALE_FEASIBILITY:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="committed row is stale"))
+def test_feasibility_rows_recompute(task):
     dt, width = 0.001, 0.4
     rows = _rows(
         DOCS / "reproduce" / "feasibility" / "feasibility.csv", "dt_s", "width_rad_s", "task"
@@ -89,9 +79,7 @@ def test_feasibility_rows_recompute(task, request):
 
 
 @pytest.mark.parametrize("scenario", ["paper-step-dr"])
-def test_evaluate_tables_recompute(scenario, request):
-    if scenario in STALE_EVALUATE:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="committed table is stale"))
+def test_evaluate_tables_recompute(scenario):
     folder = DOCS / "evaluate" / scenario
     record = json.loads((folder / "evaluate.json").read_text())
     rows = _rows(folder / "metrics.csv", "policy", "metric")
