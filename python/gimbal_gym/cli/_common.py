@@ -13,7 +13,6 @@ from typing import Any, TypeVar
 
 from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.envs import scenario_names
-from gimbal_gym.figures import pyplot as pyplot
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 Task = TypeVar("Task")

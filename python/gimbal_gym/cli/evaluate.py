@@ -38,7 +38,6 @@ from gimbal_gym.cli._common import (
     add_run_arguments,
     positive_int,
     progress_bar,
-    pyplot,
     require_all,
 )
 from gimbal_gym.cli.comparison import PolicySpec, parse_policies, run_metrics_of
@@ -49,6 +48,7 @@ from gimbal_gym.cli.settings import (
     parse_overrides,
 )
 from gimbal_gym.cli.stats import METRICS, TRANSIENT_SECONDS, Metric, describe
+from gimbal_gym.figures import pyplot
 from gimbal_gym.policies import Rollout
 from gimbal_gym.seeds import DEFAULT_SEEDS
 

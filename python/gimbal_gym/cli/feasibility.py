@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import Simulator, __version__
-from gimbal_gym.cli._common import pyplot
 from gimbal_gym.envs import load_scenario
+from gimbal_gym.figures import pyplot
 from gimbal_gym.metrics import rollout_metrics
 from gimbal_gym.policies import ReferencePolicy, rollout
 from gimbal_gym.tuning import SEARCHES, search

@@ -47,8 +47,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym import __version__, _core
-from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, pyplot, require
+from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, require
 from gimbal_gym.cli.feasibility import control_period_analysis, least_gain_factor, run_map
+from gimbal_gym.figures import pyplot
 from gimbal_gym.metrics import TRANSIENT_SECONDS as TRANSIENT
 from gimbal_gym.metrics import rollout_metrics, summarize
 from gimbal_gym.policies import DEFAULT_GAINS_PATH, POLICIES, PPC, ReferencePolicy, Rollout, rollout

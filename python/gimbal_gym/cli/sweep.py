@@ -61,7 +61,6 @@ from gimbal_gym.cli._common import (
     add_run_arguments,
     positive_int,
     progress_bar,
-    pyplot,
     require,
     run_on_ray,
 )
@@ -83,6 +82,7 @@ from gimbal_gym.cli.settings import (
 )
 from gimbal_gym.cli.stats import METRICS, describe
 from gimbal_gym.envs import load_scenario
+from gimbal_gym.figures import pyplot
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = [

@@ -35,9 +35,10 @@ from typing import Any
 import numpy as np
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import add_run_arguments, positive_int, pyplot, require
+from gimbal_gym.cli._common import add_run_arguments, positive_int, require
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario
 from gimbal_gym.envs import new_env_batch
+from gimbal_gym.figures import pyplot
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = [

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym.cli._common import pyplot
 from gimbal_gym.cli.benchmark.results import run_groups
+from gimbal_gym.figures import pyplot
 
 
 def plot_performance_profile(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
