@@ -256,7 +256,7 @@ def algorithm_classes() -> dict[str, Any]:
         raise AgentError(
             "sb3 agents need stable-baselines3 and torch: pip install 'gimbal-gym[sb3]'"
         ) from e
-    from gimbal_gym.lagrangian import PPOLagrangian
+    from gimbal_gym.lagrangian import PPOLagrangian, PPOPIDLagrangian
 
     classes: dict[str, type[BaseAlgorithm]] = {
         "PPO": PPO,
@@ -265,6 +265,7 @@ def algorithm_classes() -> dict[str, Any]:
         "A2C": A2C,
         "DDPG": DDPG,
         "PPO-LAGRANGIAN": PPOLagrangian,
+        "PPO-PID-LAGRANGIAN": PPOPIDLagrangian,
     }
     try:
         from sb3_contrib import TQC, CrossQ, RecurrentPPO

@@ -1,18 +1,31 @@
 """PPO-Lagrangian: stable-baselines3's PPO with a cost critic and a Lagrange multiplier on
 the mean episode cost (``info["cost"]``, Safety-Gymnasium's convention), as in Ray, Achiam
 and Amodei, "Benchmarking Safe Exploration in Deep Reinforcement Learning" (2019) and
-OmniSafe's ``PPOLag``.
+OmniSafe's ``PPOLag``; and PPO-PID-Lagrangian, the same with the multiplier set by a PID
+controller on the constraint violation (Stooke, Achiam and Abbeel, "Responsive Safety in
+Reinforcement Learning by PID Lagrangian Methods", ICML 2020; OmniSafe's ``CPPOPID``).
 
 Per rollout of ``n_steps`` steps on every instance:
 
 * the cost critic V_c gives generalized advantage estimates A_c of the cost, like the value
   function does for the reward (same gamma and GAE lambda; at a time-limit truncation the
   cost is bootstrapped with V_c of the final observation, as SB3 does for the reward);
-* the multiplier is updated by projected gradient ascent on the constraint,
-  ``lambda <- max(0, lambda + lagrangian_lr (J_c - cost_limit))``, where J_c is the mean
-  episode cost: the cost summed over the last ``cost_window`` steps of each instance
-  (one episode length: a whole episode's worth even while episodes are long and still
-  running), averaged over instances;
+* J_c is the mean episode cost: the cost summed over the last ``cost_window`` steps of
+  each instance (one episode length: a whole episode's worth even while episodes are long
+  and still running), averaged over instances. With ``cost_start = k`` a step's cost
+  counts only from the k-th sample of its episode on (the samples after a transient):
+  the cost of a step is that of the observation it returns, sample 1 being the first
+  after a reset, so ``k = TRANSIENT_SECONDS / dt`` counts exactly the samples that the
+  late breach rate counts, and any window of one episode length holds the same number of
+  them;
+* PPO-Lagrangian updates the multiplier by projected gradient ascent on the constraint,
+  ``lambda <- max(0, lambda + lagrangian_lr (J_c - cost_limit))``;
+  PPO-PID-Lagrangian sets it from the violation ``delta = J_c - cost_limit`` (Stooke et
+  al., Algorithm 2, as OmniSafe's ``PIDLagrangian`` computes it):
+  ``I <- max(0, I + ki delta)``, ``P <- EMA_p(delta)``, ``D = max(0, EMA_d(J_c) -
+  EMA_d(J_c) d_delay updates ago)``, ``lambda = min(penalty_max, max(0, kp P + I + kd D))``
+  (OmniSafe applies ``penalty_max`` only without the ``1 + lambda`` normalization below,
+  so its default here is no cap);
 * the policy takes PPO's clipped step on the advantage ``(A_r - lambda A_c) / (1 + lambda)``;
 * V_c is regressed on the cost returns for ``n_epochs`` epochs of ``batch_size`` samples.
 
@@ -30,7 +43,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["PPOLagrangian"]
+__all__ = ["PPOLagrangian", "PPOPIDLagrangian"]
 
 
 class PPOLagrangian(PPO):
@@ -44,6 +57,8 @@ class PPOLagrangian(PPO):
         lagrangian_lr: step size of the multiplier per unit of constraint violation.
         initial_lagrangian: the multiplier at the start (>= 0).
         cost_net_arch: hidden layers of the cost critic (tanh, like PPO's MLP default).
+        cost_start: the first sample of an episode whose cost counts (module docs); 0 and
+            1 count them all.
         **kwargs: PPO's arguments.
 
     ``lagrangian`` is the current multiplier, ``episode_cost`` the latest J_c (NaN until
@@ -59,8 +74,11 @@ class PPOLagrangian(PPO):
         lagrangian_lr: float = 0.05,
         initial_lagrangian: float = 0.0,
         cost_net_arch: tuple[int, ...] = (64, 64),
+        cost_start: int = 0,
         **kwargs: Any,
     ) -> None:
+        if cost_start < 0:
+            raise ValueError(f"PPOLagrangian: cost_start must be >= 0, got {cost_start}")
         if not cost_limit >= 0.0 or cost_window < 1 or not lagrangian_lr > 0.0:
             raise ValueError(
                 "PPOLagrangian: cost_limit must be >= 0, cost_window >= 1, lagrangian_lr > 0; "
@@ -73,6 +91,7 @@ class PPOLagrangian(PPO):
         self.lagrangian_lr = float(lagrangian_lr)
         self.lagrangian = float(initial_lagrangian)
         self.cost_net_arch = tuple(cost_net_arch)
+        self.cost_start = int(cost_start)
         self.episode_cost = float("nan")
         self.history: list[tuple[int, float, float]] = []
         super().__init__(policy, env, **kwargs)
@@ -91,6 +110,8 @@ class PPOLagrangian(PPO):
         self._ring_filled = 0
         self._step_costs: list[np.ndarray] = []
         self._terminal_obs: list[tuple[int, int, np.ndarray]] = []
+        # Samples of each instance's current episode so far (the reset's is sample 0).
+        self._episode_samples = np.zeros(self.n_envs, dtype=np.int64)
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         names, variables = super()._get_torch_save_params()
@@ -105,6 +126,7 @@ class PPOLagrangian(PPO):
             "_step_costs",
             "_terminal_obs",
             "_cost_obs",
+            "_episode_samples",
         ]
 
     def _update_info_buffer(
@@ -113,9 +135,13 @@ class PPOLagrangian(PPO):
         # Called once per environment step of collect_rollouts, with that step's infos.
         super()._update_info_buffer(infos, dones)
         step = len(self._step_costs)
-        self._step_costs.append(np.array([float(info.get("cost", 0.0)) for info in infos]))
+        cost = np.array([float(info.get("cost", 0.0)) for info in infos])
+        self._episode_samples += 1
+        cost[self._episode_samples < self.cost_start] = 0.0
+        self._step_costs.append(cost)
         if dones is None:
             return
+        self._episode_samples[np.asarray(dones, dtype=bool)] = 0
         for env, done in enumerate(dones):
             info = infos[env]
             if done and info.get("TimeLimit.truncated", False) and "terminal_observation" in info:
@@ -142,8 +168,7 @@ class PPOLagrangian(PPO):
             self._ring_filled += 1
         if self._ring_filled >= self.cost_window:
             self.episode_cost = float(self._cost_ring.sum(axis=0).mean())
-            violation = self.episode_cost - self.cost_limit
-            self.lagrangian = max(0.0, self.lagrangian + self.lagrangian_lr * violation)
+            self.lagrangian = self._update_multiplier(self.episode_cost)
         self.history.append((self.num_timesteps, self.episode_cost, self.lagrangian))
         self.logger.record("lagrangian/multiplier", self.lagrangian)
         self.logger.record("lagrangian/episode_cost", self.episode_cost)
@@ -166,6 +191,11 @@ class PPOLagrangian(PPO):
             self.gae_lambda,
         )
         return True
+
+    def _update_multiplier(self, episode_cost: float) -> float:
+        """The multiplier after an update on the mean episode cost J_c (gradient ascent)."""
+        violation = episode_cost - self.cost_limit
+        return max(0.0, self.lagrangian + self.lagrangian_lr * violation)
 
     def train(self) -> None:
         buffer = self.rollout_buffer
@@ -192,6 +222,72 @@ class PPOLagrangian(PPO):
                 loss.backward()
                 self.cost_optimizer.step()
         self.logger.record("lagrangian/cost_value_loss", float(loss.item()))
+
+
+class PPOPIDLagrangian(PPOLagrangian):
+    """PPO-Lagrangian with the multiplier set by a PID controller on the violation
+    J_c - ``cost_limit`` (module docs; Stooke, Achiam and Abbeel 2020). The defaults are
+    OmniSafe's ``CPPOPID`` configuration.
+
+    Args:
+        pid_kp, pid_ki, pid_kd: the gains on the smoothed violation, its integral and the
+            rise of the smoothed cost.
+        pid_d_delay: the derivative compares the smoothed cost with its value this many
+            updates ago.
+        pid_delta_p_ema_alpha, pid_delta_d_ema_alpha: the exponential moving averages'
+            weight of the old value, for the proportional and the derivative term.
+        penalty_max: the largest multiplier (module docs).
+        initial_lagrangian: the multiplier before the first update.
+        **kwargs: PPOLagrangian's arguments (``lagrangian_lr`` is not used).
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        pid_kp: float = 0.1,
+        pid_ki: float = 0.01,
+        pid_kd: float = 0.01,
+        pid_d_delay: int = 10,
+        pid_delta_p_ema_alpha: float = 0.95,
+        pid_delta_d_ema_alpha: float = 0.95,
+        penalty_max: float = float("inf"),
+        initial_lagrangian: float = 0.001,
+        **kwargs: Any,
+    ) -> None:
+        gains = (pid_kp, pid_ki, pid_kd, penalty_max)
+        if not all(g >= 0.0 for g in gains) or pid_d_delay < 1:
+            raise ValueError(
+                "PPOPIDLagrangian: pid_kp, pid_ki, pid_kd and penalty_max must be >= 0 and "
+                f"pid_d_delay >= 1; got {gains[:3]}, {penalty_max}, {pid_d_delay}"
+            )
+        if not (0.0 <= pid_delta_p_ema_alpha < 1.0 and 0.0 <= pid_delta_d_ema_alpha < 1.0):
+            raise ValueError(
+                "PPOPIDLagrangian: the EMA alphas must be in [0, 1); got "
+                f"{pid_delta_p_ema_alpha}, {pid_delta_d_ema_alpha}"
+            )
+        self.pid_kp, self.pid_ki, self.pid_kd = float(pid_kp), float(pid_ki), float(pid_kd)
+        self.pid_d_delay = int(pid_d_delay)
+        self.pid_delta_p_ema_alpha = float(pid_delta_p_ema_alpha)
+        self.pid_delta_d_ema_alpha = float(pid_delta_d_ema_alpha)
+        self.penalty_max = float(penalty_max)
+        self.pid_integral = 0.0
+        self.pid_delta_p = 0.0
+        self.pid_cost_d = 0.0
+        # The smoothed cost of the last pid_d_delay updates, oldest first.
+        self.pid_cost_history = [0.0]
+        super().__init__(policy, env, initial_lagrangian=initial_lagrangian, **kwargs)
+
+    def _update_multiplier(self, episode_cost: float) -> float:
+        delta = episode_cost - self.cost_limit
+        self.pid_integral = max(0.0, self.pid_integral + self.pid_ki * delta)
+        a_p, a_d = self.pid_delta_p_ema_alpha, self.pid_delta_d_ema_alpha
+        self.pid_delta_p = a_p * self.pid_delta_p + (1.0 - a_p) * delta
+        self.pid_cost_d = a_d * self.pid_cost_d + (1.0 - a_d) * episode_cost
+        rise = max(0.0, self.pid_cost_d - self.pid_cost_history[0])
+        self.pid_cost_history = [*self.pid_cost_history, self.pid_cost_d][-self.pid_d_delay :]
+        raw = self.pid_kp * self.pid_delta_p + self.pid_integral + self.pid_kd * rise
+        return min(self.penalty_max, max(0.0, raw))
 
 
 def gae(

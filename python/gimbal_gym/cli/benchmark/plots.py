@@ -1,5 +1,5 @@
 """The benchmark's figures: rliable performance profiles of the score, learning curves,
-and PPO-Lagrangian's episode cost against its limit."""
+and the Lagrangians' episode cost against its limit."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from gimbal_gym.cli.benchmark.protocol import LAGRANGIANS
 from gimbal_gym.cli.benchmark.results import run_groups
 from gimbal_gym.figures import pyplot
 
@@ -87,29 +88,34 @@ def plot_learning_curves(records: Sequence[Mapping[str, Any]], path: Path) -> No
 
 
 def plot_lagrangian(records: Sequence[Mapping[str, Any]], path: Path) -> None:
-    """PPO-Lagrangian: episode cost J_c against its limit, and the multiplier, per seed."""
+    """Both Lagrangians: episode cost J_c against its limit, and the multiplier, per seed
+    (one colour per algorithm), one column per task."""
     plt = pyplot()
-    lag = [r for r in records if r["meta"]["algo"] == "ppo-lagrangian" and r["lagrangian"]]
+    lag = [r for r in records if r["meta"]["algo"] in LAGRANGIANS and r["lagrangian"]]
     tasks = sorted({r["meta"]["task"] for r in lag})
     fig, axes = plt.subplots(
         2, len(tasks), figsize=(6 * len(tasks), 6), squeeze=False, sharex="col"
     )
     for col, task in enumerate(tasks):
         top, bottom = axes[0][col], axes[1][col]
-        limit = None
-        for i, r in enumerate(x for x in lag if x["meta"]["task"] == task):
-            h = np.asarray(r["lagrangian"], dtype=np.float64)
-            limit = r["meta"]["cost_limit"]
-            top.plot(h[:, 0], h[:, 1], color=f"C{i}", lw=1, label=f"seed {r['meta']['seed']}")
-            bottom.plot(h[:, 0], h[:, 2], color=f"C{i}", lw=1)
-        if limit is not None:
+        limits = set()
+        for colour, algo in enumerate(LAGRANGIANS):
+            runs = [x for x in lag if x["meta"]["task"] == task and x["meta"]["algo"] == algo]
+            for i, r in enumerate(runs):
+                h = np.asarray(r["lagrangian"], dtype=np.float64)
+                limits.add(r["meta"]["cost_limit"])
+                label = f"{algo} ({len(runs)} seeds)" if i == 0 else None
+                top.plot(h[:, 0], h[:, 1], color=f"C{colour}", lw=0.8, alpha=0.6, label=label)
+                bottom.plot(h[:, 0], h[:, 2], color=f"C{colour}", lw=0.8, alpha=0.6)
+        for limit in sorted(limits):
             top.axhline(limit, color="k", ls="--", lw=1, label=f"limit {limit:g}")
-        top.set_title(f"{task}: PPO-Lagrangian episode cost (breached axis-samples)", fontsize=9)
+        top.set_title(f"{task}: episode cost (breached axis-samples)", fontsize=9)
         top.set_ylabel("mean episode cost J_c")
         top.set_yscale("symlog", linthresh=10)
         top.grid(alpha=0.3)
         top.legend(fontsize=7)
         bottom.set_ylabel("Lagrange multiplier")
+        bottom.set_yscale("symlog", linthresh=1)
         bottom.set_xlabel("environment steps")
         bottom.grid(alpha=0.3)
     fig.tight_layout()

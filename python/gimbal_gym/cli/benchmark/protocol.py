@@ -17,7 +17,18 @@ from gimbal_gym.cli.settings import SettingsError, check_scenario
 from gimbal_gym.seeds import SEED_RANGES
 
 #: ``--algo`` names and the class each trains.
-ALGOS = ("ppo", "sac", "td3", "recurrent-ppo", "tqc", "crossq", "ppo-lagrangian")
+ALGOS = (
+    "ppo",
+    "sac",
+    "td3",
+    "recurrent-ppo",
+    "tqc",
+    "crossq",
+    "ppo-lagrangian",
+    "ppo-pid-lagrangian",
+)
+#: The algorithms under a cost constraint (``--cost-limit``).
+LAGRANGIANS = ("ppo-lagrangian", "ppo-pid-lagrangian")
 #: ``--variant`` names: scenario overrides on top of the task.
 VARIANTS: dict[str, dict[str, Any]] = {
     "plain": {},

@@ -20,6 +20,7 @@ from gimbal_gym.cli.benchmark.plots import (
 )
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
+    LAGRANGIANS,
     REFERENCES,
     VARIANTS,
     BenchmarkConfig,
@@ -58,8 +59,9 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
             raise SettingsError(f"--variant {variant!r}: choose one of {', '.join(VARIANTS)}")
     if config.seeds < 1 or config.timesteps < 1 or config.eval_instances < 1:
         raise SettingsError("--seeds, --timesteps and --eval-instances must be >= 1")
-    if "ppo-lagrangian" in config.algos and config.cost_limit is None:
-        raise SettingsError("--algo ppo-lagrangian needs --cost-limit (mean episode cost)")
+    constrained = [a for a in config.algos if a in LAGRANGIANS]
+    if constrained and config.cost_limit is None:
+        raise SettingsError(f"--algo {constrained[0]} needs --cost-limit (mean episode cost)")
     if config.cost_limit is not None and not config.cost_limit >= 0:
         raise SettingsError(f"--cost-limit must be >= 0, got {config.cost_limit}")
     if config.backend not in ("local", "ray"):
@@ -78,7 +80,7 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
             seed,
             config.timesteps,
             config.num_envs,
-            config.cost_limit if algo == "ppo-lagrangian" else None,
+            config.cost_limit if algo in LAGRANGIANS else None,
         )
         for task in config.tasks
         for algo in config.algos
@@ -210,7 +212,7 @@ def write_results(
     if plots and (config is None or config.plots) and records:
         plot_performance_profile(rows, out / "performance_profile.png")
         plot_learning_curves(records, out / "learning_curves.png")
-        if any(r["meta"]["algo"] == "ppo-lagrangian" for r in records):
+        if any(r["meta"]["algo"] in LAGRANGIANS for r in records):
             plot_lagrangian(records, out / "lagrangian_cost.png")
     log(text)
     log(f"wrote {out / 'results.md'}, results.csv and the plots")

@@ -4,6 +4,7 @@ its training and evaluation, and its directory moved into place in one rename.""
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -15,6 +16,7 @@ import numpy as np
 
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
+    LAGRANGIANS,
     RunSpec,
     evaluate_policy,
     hyperparameters,
@@ -30,7 +32,16 @@ def _policy_kwargs(algo: str, hp: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def make_model(spec: RunSpec, env: Any, episode_steps: int) -> Any:
+def late_sample(dt: float) -> int:
+    """The first sample of an episode at t >= TRANSIENT_SECONDS (sample k is at t = k dt),
+    as the late breach rate counts them."""
+    from gimbal_gym.metrics import TRANSIENT_SECONDS
+
+    k = math.ceil(TRANSIENT_SECONDS / dt)
+    return k - 1 if (k - 1) * dt >= TRANSIENT_SECONDS else k
+
+
+def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
     """The untrained model of ``spec`` on ``env`` with the hyperparameter file's values."""
     hp = hyperparameters(spec.algo)
     # SB3 seeds the VecEnv with the algorithm's seed (instance i: seed + i), so the
@@ -42,16 +53,19 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int) -> Any:
         from stable_baselines3 import PPO
 
         return PPO("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
-    if spec.algo == "ppo-lagrangian":
-        from gimbal_gym.lagrangian import PPOLagrangian
+    if spec.algo in LAGRANGIANS:
+        from gimbal_gym.lagrangian import PPOLagrangian, PPOPIDLagrangian
 
         if spec.cost_limit is None:
-            raise SettingsError("--algo ppo-lagrangian needs --cost-limit")
-        return PPOLagrangian(
+            raise SettingsError(f"--algo {spec.algo} needs --cost-limit")
+        late = bool(hp.pop("cost_after_transient", False))
+        cls = PPOLagrangian if spec.algo == "ppo-lagrangian" else PPOPIDLagrangian
+        return cls(
             "MlpPolicy",
             env,
             cost_limit=spec.cost_limit,
             cost_window=episode_steps,
+            cost_start=late_sample(dt) if late else 0,
             policy_kwargs=policy_kwargs,
             **hp,
             **common,
@@ -113,7 +127,7 @@ def train_and_evaluate(
     )
     episode_steps = int(base.batch.episode_steps)
     env = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False, gamma=0.99)
-    model = make_model(spec, env, episode_steps)
+    model = make_model(spec, env, episode_steps, float(base.batch.dt))
     callback = _progress_callback(spec.timesteps, show)
     started, started_cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.timesteps, callback=callback)
