@@ -83,7 +83,9 @@ def test_the_published_records_aggregate_into_the_tables():
             for r in rows
             if r["task"] == task and r["variant"] != "reference"
         )
-        pid = next(r for r in rows if r["task"] == task and r["algo"] == "pid")
-        assert target_line(task, best, pid) in text
+        reference = {
+            r["algo"]: r for r in rows if r["task"] == task and r["variant"] == "reference"
+        }
+        assert target_line(task, best, reference) in text
         row = next(line for line in text.splitlines() if line.startswith("| ppo (residual) |"))
         assert row.count("[") == 6  # score, 3 figures, 2 probabilities

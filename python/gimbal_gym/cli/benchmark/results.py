@@ -161,11 +161,12 @@ def summary_markdown(
     rows: Sequence[Mapping[str, Any]],
     config: BenchmarkConfig | None = None,
     reps: int | None = None,
+    exploit: Sequence[Mapping[str, str]] = (),
 ) -> str:
     """results.md: per task, the references and every (algo, variant) over its seeds: IQM
     and 95 % CI of the score and the three primary figures, and the probability that a run
-    has a lower late breach rate than ADRC and than PID. ``reps``: bootstrap resamples
-    (default the config's, else :data:`BOOTSTRAP_REPS`)."""
+    has a lower late breach rate than ADRC and than PID; then the exploit rows, if any.
+    ``reps``: bootstrap resamples (default the config's, else :data:`BOOTSTRAP_REPS`)."""
     if reps is None:
         reps = BOOTSTRAP_REPS if config is None else config.bootstrap_reps
     lines = [
@@ -228,23 +229,61 @@ def summary_markdown(
         lines.append("")
         best = best_run(rows, task)
         if best is not None:
-            pid = next(r for r in rows if r["task"] == task and r["algo"] == "pid")
-            lines += [target_line(task, best, pid), ""]
+            lines += [target_line(task, best, reference), ""]
+    if exploit:
+        lines += exploit_section(exploit)
     return "\n".join(lines)
 
 
-#: The benchmark's target per task: (what, check(agent row, PID row)).
-TARGETS: dict[str, tuple[str, Callable[[Mapping[str, Any], Mapping[str, Any]], bool]]] = {
+def exploit_section(exploit: Sequence[Mapping[str, str]]) -> list[str]:
+    """The exploit row (``exploit.csv`` of ``python benchmarks/exploit.py``, see
+    exploit.md) beside ADRC, task by task: evidence of whether a task's timing can be
+    memorized."""
+    lines = [
+        "## Can the timing be memorized? ADRC + fixed pulse schedule",
+        "",
+        "A schedule of pulses learned from ADRC's late breaches on training instances of "
+        "paper-sine-dr and applied unchanged (exploit.md, `python benchmarks/exploit.py`; "
+        "its own evaluation instances).",
+        "",
+        "| task | controller | instances | breach rate after 0.5 s | RMSE (rad/s) "
+        "| RMS voltage (V) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in exploit:
+        lines.append(
+            f"| {row['task']} | {row['controller']} | {row['instances']} | "
+            f"{_fmt(float(row['late_breach_rate']), '.4f')} | {_fmt(float(row['rmse']), '.4g')} | "
+            f"{_fmt(float(row['rms_voltage']), '.3f')} |"
+        )
+    return [*lines, ""]
+
+
+#: The benchmark's target per task: (what, check(agent row, reference rows by name)).
+TARGETS: dict[
+    str, tuple[str, Callable[[Mapping[str, Any], Mapping[str, Mapping[str, Any]]], bool]]
+] = {
     "paper-sine-dr": (
         "breach rate after 0.5 s <= half PID's at RMS voltage <= 2x PID's",
-        lambda a, p: (
-            a["late_breach_rate"] <= 0.5 * p["late_breach_rate"]
-            and a["rms_voltage"] <= 2.0 * p["rms_voltage"]
+        lambda a, r: (
+            a["late_breach_rate"] <= 0.5 * r["pid"]["late_breach_rate"]
+            and a["rms_voltage"] <= 2.0 * r["pid"]["rms_voltage"]
         ),
     ),
     "paper-step-dr": (
         "no breach after 0.5 s and RMSE <= 1.5x PID's",
-        lambda a, p: a["late_breach_rate"] == 0.0 and a["rmse"] <= 1.5 * p["rmse"],
+        lambda a, r: a["late_breach_rate"] == 0.0 and a["rmse"] <= 1.5 * r["pid"]["rmse"],
+    ),
+    "sine-random": (
+        "breach rate after 0.5 s below ADRC's at RMS voltage <= 1.5x ADRC's",
+        lambda a, r: (
+            a["late_breach_rate"] < r["adrc"]["late_breach_rate"]
+            and a["rms_voltage"] <= 1.5 * r["adrc"]["rms_voltage"]
+        ),
+    ),
+    "step-random": (
+        "no breach after 0.5 s and RMSE <= ADRC's",
+        lambda a, r: a["late_breach_rate"] == 0.0 and a["rmse"] <= r["adrc"]["rmse"],
     ),
 }
 
@@ -260,9 +299,12 @@ def best_run(rows: Sequence[Mapping[str, Any]], task: str) -> Mapping[str, Any] 
     )
 
 
-def target_line(task: str, best: Mapping[str, Any], pid: Mapping[str, Any]) -> str:
+def target_line(
+    task: str, best: Mapping[str, Any], reference: Mapping[str, Mapping[str, Any]]
+) -> str:
     """The best run (by the validation late breach rate) on the held-out figures against
-    the target."""
+    the target; ``reference``: the task's reference rows by name."""
+    pid = reference["pid"]
     name = f"{best['algo']} ({best['variant']}) seed {best['seed']}"
     text = (
         "Best run by the validation breach rate after 0.5 s "
@@ -275,7 +317,7 @@ def target_line(task: str, best: Mapping[str, Any], pid: Mapping[str, Any]) -> s
     )
     if task in TARGETS:
         what, check = TARGETS[task]
-        text += f" Target ({what}): **{'met' if check(best, pid) else 'not met'}**."
+        text += f" Target ({what}): **{'met' if check(best, reference) else 'not met'}**."
     return text
 
 

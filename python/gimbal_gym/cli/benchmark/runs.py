@@ -202,7 +202,12 @@ def write_results(
     # Everything is computed before anything is written, so that a failure leaves the
     # previous results.csv and results.md as they were (and in agreement).
     rows = result_rows(refs, records)
-    text = summary_markdown(refs, rows, config, reps)
+    exploit_csv = out / "exploit.csv"
+    exploit = []
+    if exploit_csv.is_file():
+        with open(exploit_csv, newline="", encoding="utf-8") as f:
+            exploit = list(csv.DictReader(f))
+    text = summary_markdown(refs, rows, config, reps, exploit)
     table = io.StringIO(newline="")
     writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else [])
     writer.writeheader()
