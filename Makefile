@@ -6,7 +6,7 @@
 #   make test   set up with every tool (requirements-dev.txt), then Rust fmt/clippy/tests,
 #               ruff, the stub check, mypy and pytest
 #   make dev    set up the demo's packages and (re)build the extension only
-#   make bench  set up, then gimbal-gym bench --out out/bench (throughput vs the peers, ~6 min)
+#   make bench  set up, then gimbal-gym bench --out out/throughput (throughput vs the peers, ~6 min)
 #   make clean  remove .venv and the built extension (cargo clean removes target/)
 #
 # Set-up is incremental: .venv is created once and reused, packages are reinstalled only
@@ -62,7 +62,7 @@ demo: $(EXTENSION)
 	@echo "The paper reproduced: $(abspath out/reproduce)/report.md (committed copy: docs/reproduce/report.md)"
 
 bench: $(PACKAGES) $(EXTENSION)
-	"$(VENV)/bin/gimbal-gym" bench --out out/bench
+	"$(VENV)/bin/gimbal-gym" bench --out out/throughput
 
 test: $(PACKAGES) $(EXTENSION)
 	cargo fmt --all --check

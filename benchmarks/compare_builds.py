@@ -27,7 +27,7 @@ else:
     core = importlib.util.module_from_spec(spec)
     sys.modules["gimbal_gym._core"] = core
     spec.loader.exec_module(core)
-from gimbal_gym._bench import throughput
+from gimbal_gym._throughput import throughput
 n, threads, seconds, scenario = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 step = throughput._gimbal_vector(threads, scenario=scenario)(n)
 print(statistics.median(throughput.measure(step, seconds, 3)) * n)

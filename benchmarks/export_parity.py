@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gimbal_gym.agents import python_rollout
-from gimbal_gym.cli.export import evaluate_figures, open_loop_tolerance
+from gimbal_gym.experiments.export import evaluate_figures, open_loop_tolerance
 from gimbal_gym.export.c import generate_c
 from gimbal_gym.export.compiled import compile_c
 from gimbal_gym.export.controllers import controller_of

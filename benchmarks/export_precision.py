@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_gym.cli.stats import instance_metrics
+from gimbal_gym.experiments.stats import instance_metrics
 from gimbal_gym.export.controllers import controller_of
 from gimbal_gym.export.parity import calibrate, export, exported_run, original_run
 

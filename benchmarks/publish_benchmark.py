@@ -11,7 +11,7 @@ the destination that DIR no longer has are removed, so the copy is never a mix o
 
 ``--regenerate`` rewrites the destination's ``results.md``, ``results.csv`` and plots from
 its own ``references/*.json`` and ``runs/*.json`` with the current aggregation
-(``gimbal_gym.cli.benchmark``), without training or evaluating anything.
+(``gimbal_gym.experiments.benchmark``), without training or evaluating anything.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def regenerate(dest: Path, reps: int | None = None) -> int:
     returns the number of runs."""
     import json
 
-    from gimbal_gym.cli.benchmark import BOOTSTRAP_REPS, write_results
+    from gimbal_gym.experiments.benchmark import BOOTSTRAP_REPS, write_results
 
     refs = {
         p.stem: json.loads(p.read_text("utf-8"))

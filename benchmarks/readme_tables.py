@@ -6,7 +6,7 @@ never holds a number typed in by hand.
 
 A generated block sits between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``;
 ``benchmark`` comes from ``docs/benchmark/results.csv`` (written by ``gimbal-gym benchmark``),
-``throughput`` from ``docs/bench/side_by_side.csv`` and ``docs/bench/results.csv``
+``throughput`` from ``docs/throughput/side_by_side.csv`` and ``docs/throughput/results.csv``
 (written by ``gimbal-gym bench``).
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_gym._bench.throughput import (
+from gimbal_gym._throughput.throughput import (
     CARTPOLE_SINGLE,
     CARTPOLE_VECTOR,
     COUPLED,
@@ -30,7 +30,7 @@ from gimbal_gym._bench.throughput import (
     SINGLE,
     VECTOR,
 )
-from gimbal_gym.cli.benchmark import REFERENCE_LABELS, interval_estimates
+from gimbal_gym.experiments.benchmark import REFERENCE_LABELS, interval_estimates
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

@@ -11,8 +11,8 @@ metrics.md/.csv and overlay plots into --out and prints, per metric, who wins.
 import argparse
 from pathlib import Path
 
-from gimbal_gym.cli.evaluate import EvaluateConfig, best, run
-from gimbal_gym.cli.stats import METRICS
+from gimbal_gym.experiments.evaluate import EvaluateConfig, best, run
+from gimbal_gym.experiments.stats import METRICS
 
 
 def main() -> None:

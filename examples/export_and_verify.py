@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gimbal_gym.cli.export import evaluate_figures, open_loop_tolerance
+from gimbal_gym.experiments.export import evaluate_figures, open_loop_tolerance
 from gimbal_gym.export.c import generate_c, write_c
 from gimbal_gym.export.compiled import compile_c
 from gimbal_gym.export.controllers import controller_of

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gimbal_gym.cli.evaluate import EvaluateConfig, run
+from gimbal_gym.experiments.evaluate import EvaluateConfig, run
 from gimbal_gym.metrics import rollout_metrics
 from gimbal_gym.policies import PID, rollout
 

@@ -11,7 +11,7 @@ results.parquet, summary.md and sweep.png (heatmaps) into --out.
 import argparse
 from pathlib import Path
 
-from gimbal_gym.cli.sweep import SweepConfig, run
+from gimbal_gym.experiments.sweep import SweepConfig, run
 
 
 def main() -> None:

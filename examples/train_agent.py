@@ -10,7 +10,7 @@ prints the command that evaluates the agent against PPC and PID.
 import argparse
 from pathlib import Path
 
-from gimbal_gym.cli.train import TrainConfig, run
+from gimbal_gym.experiments.train import TrainConfig, run
 
 
 def main() -> None:

@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gimbal_gym.cli import benchmark
-from gimbal_gym.cli.benchmark import (
+from gimbal_gym.experiments import benchmark
+from gimbal_gym.experiments.benchmark import (
     EVAL_INSTANCES,
     EVAL_SEED_BASE,
     MAX_TRAIN_SEED,
@@ -22,7 +22,7 @@ from gimbal_gym.cli.benchmark import (
     evaluation_seeds,
     training_seeds,
 )
-from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.experiments.settings import SettingsError
 
 
 @settings(deadline=None)

@@ -10,8 +10,8 @@ import math
 import pytest
 
 from conftest import ROOT
-from gimbal_gym.cli import benchmark
-from gimbal_gym.cli.benchmark.results import best_run, result_rows, target_line
+from gimbal_gym.experiments import benchmark
+from gimbal_gym.experiments.benchmark.results import best_run, result_rows, target_line
 
 pytest.importorskip("rliable")
 PUBLISHED = ROOT / "docs" / "benchmark"

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from gimbal_gym.cli import feasibility, reproduce
-from gimbal_gym.cli.comparison import parse_policy, run_metrics_of
-from gimbal_gym.cli.stats import METRICS, describe
+from gimbal_gym.experiments import feasibility, reproduce
+from gimbal_gym.experiments.comparison import parse_policy, run_metrics_of
+from gimbal_gym.experiments.stats import METRICS, describe
 from gimbal_gym.metrics import TRANSIENT_SECONDS, rollout_metrics
 from gimbal_gym.policies import PPC, rollout
 from gimbal_gym.tuning import SEARCHES

@@ -8,9 +8,9 @@ from hypothesis import strategies as st
 
 import gimbal_gym  # noqa: F401  (registers the environment)
 from gimbal_gym import GimbalEnv, NonFiniteError, ScenarioError
-from gimbal_gym.cli.comparison import parse_policy
 from gimbal_gym.cli.main import main
-from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.experiments.comparison import parse_policy
+from gimbal_gym.experiments.settings import SettingsError
 from gimbal_gym.policies import PID, rollout
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 

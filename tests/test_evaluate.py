@@ -11,12 +11,12 @@ import pytest
 from conftest import ROOT
 from gimbal_gym import ScenarioError, UnknownNameError
 from gimbal_gym.agents import AgentError, load_agent, python_rollout
-from gimbal_gym.cli.comparison import instance_seeds, parse_policy
-from gimbal_gym.cli.evaluate import EvaluateConfig
-from gimbal_gym.cli.evaluate import run as evaluate
 from gimbal_gym.cli.main import main
-from gimbal_gym.cli.settings import SettingsError, parse_overrides
-from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
+from gimbal_gym.experiments.comparison import instance_seeds, parse_policy
+from gimbal_gym.experiments.evaluate import EvaluateConfig
+from gimbal_gym.experiments.evaluate import run as evaluate
+from gimbal_gym.experiments.settings import SettingsError, parse_overrides
+from gimbal_gym.experiments.stats import METRICS, describe, instance_metrics
 from gimbal_gym.policies import PID, PPC, rollout
 
 AGENT = ROOT / "agents" / "ppo-paper-step-dr"

@@ -11,10 +11,14 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from gimbal_gym.cli.benchmark.protocol import EVAL_INSTANCES, EVAL_SEED_BASE, evaluate_policy
-from gimbal_gym.cli.comparison import AGENT_OPTIONS, parse_policies, policy_overrides
 from gimbal_gym.cli.main import main
-from gimbal_gym.cli.settings import SettingsError, check_scenario
+from gimbal_gym.experiments.benchmark.protocol import (
+    EVAL_INSTANCES,
+    EVAL_SEED_BASE,
+    evaluate_policy,
+)
+from gimbal_gym.experiments.comparison import AGENT_OPTIONS, parse_policies, policy_overrides
+from gimbal_gym.experiments.settings import SettingsError, check_scenario
 
 pytest.importorskip("stable_baselines3")
 AGENT = "agents/ppo-lagrangian-residual-paper-sine-dr"

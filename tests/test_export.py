@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gimbal_gym.cli.export import (
+from gimbal_gym.cli.main import main
+from gimbal_gym.experiments.export import (
     CLOSED_LOOP_TOLERANCE,
     OPEN_LOOP_TOLERANCE,
     evaluate_figures,
     open_loop_tolerance,
 )
-from gimbal_gym.cli.main import main
 from gimbal_gym.export import ExportError
 from gimbal_gym.export.c import generate_c
 from gimbal_gym.export.compiled import compile_c, compiler

@@ -199,7 +199,7 @@ def test_benchmark_preflight_imports_the_statistics_stack(tmp_path, capsys):
 
 
 def test_benchmark_resume_removes_killed_runs_temporary_directories(tmp_path):
-    from gimbal_gym.cli.benchmark.training import remove_leftovers
+    from gimbal_gym.experiments.benchmark.training import remove_leftovers
 
     runs = tmp_path / "runs"
     (runs / ".ppo-paper-step-plain-s0.abc123").mkdir(parents=True)
@@ -313,7 +313,7 @@ def test_evaluate_names_every_missing_extra_at_once(tmp_path):
 
 
 def test_train_budget_shorter_than_an_episode_warns():
-    from gimbal_gym.cli.train import TrainConfig, short_budget_warning
+    from gimbal_gym.experiments.train import TrainConfig, short_budget_warning
 
     config = TrainConfig(algo="ppo", scenario="paper-step", timesteps=100, out=ROOT, num_envs=4)
     warning = short_budget_warning(config)
@@ -359,7 +359,7 @@ def test_single_env_numpy_seed_is_refused_as_gymnasium_does():
 def test_benchmark_failed_aggregation_leaves_the_previous_results(tmp_path, monkeypatch):
     # Once: results.csv was rewritten, then the aggregation died, leaving a results.md of
     # the previous invocation that disagreed with it.
-    from gimbal_gym.cli.benchmark import runs
+    from gimbal_gym.experiments.benchmark import runs
 
     (tmp_path / "results.csv").write_text("old\n")
     (tmp_path / "results.md").write_text("old\n")

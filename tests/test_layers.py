@@ -225,7 +225,11 @@ def test_python_modules_form_no_cycle():
 
 @pytest.mark.parametrize(
     ("planted", "line"),
-    [("metrics.py", "from gimbal_gym.cli import main"), ("tuning.py", "import gimbal_gym.cli")],
+    [
+        ("metrics.py", "from gimbal_gym.cli import main"),
+        ("tuning.py", "import gimbal_gym.cli"),
+        ("experiments/train.py", "from gimbal_gym.cli._common import positive_int"),
+    ],
 )
 def test_the_python_check_catches_a_planted_cli_import(tmp_path, planted, line):
     for f in PACKAGE.rglob("*.py"):
@@ -235,4 +239,5 @@ def test_the_python_check_catches_a_planted_cli_import(tmp_path, planted, line):
     path = tmp_path / planted
     path.write_text(f"{line}\n" + path.read_text())
     found = library_imports_of_cli(python_graph(tmp_path))
-    assert any(m == f"gimbal_gym.{Path(planted).stem}" for m, _ in found)
+    planted_module = "gimbal_gym." + planted.removesuffix(".py").replace("/", ".")
+    assert any(m == planted_module for m, _ in found)

@@ -7,7 +7,8 @@ import itertools
 import re
 
 from conftest import ROOT
-from gimbal_gym.cli.benchmark.protocol import (
+from gimbal_gym.cli.main import build_parser
+from gimbal_gym.experiments.benchmark.protocol import (
     EVAL_INSTANCES,
     EVAL_SEED_BASE,
     MAX_TRAIN_SEED,
@@ -17,10 +18,9 @@ from gimbal_gym.cli.benchmark.protocol import (
     evaluation_seeds,
     training_seeds,
 )
-from gimbal_gym.cli.evaluate import EvaluateConfig
-from gimbal_gym.cli.main import build_parser
-from gimbal_gym.cli.sweep import SweepConfig
-from gimbal_gym.cli.train import TrainConfig
+from gimbal_gym.experiments.evaluate import EvaluateConfig
+from gimbal_gym.experiments.sweep import SweepConfig
+from gimbal_gym.experiments.train import TrainConfig
 from gimbal_gym.seeds import DEFAULT_SEEDS, SEED_RANGES, instance_range
 from gimbal_gym.tuning import ROBUST_SEED
 

@@ -6,15 +6,15 @@ import json
 import numpy as np
 import pytest
 
-import gimbal_gym.cli.sweep as sweep_module
+import gimbal_gym.experiments.sweep as sweep_module
 from conftest import ROOT
 from gimbal_gym import ScenarioError, UnknownNameError
-from gimbal_gym.cli.comparison import instance_seeds
 from gimbal_gym.cli.main import main
-from gimbal_gym.cli.settings import SettingsError
-from gimbal_gym.cli.stats import METRICS, describe, instance_metrics
-from gimbal_gym.cli.sweep import SweepConfig, parse_grid
-from gimbal_gym.cli.sweep import run as sweep
+from gimbal_gym.experiments.comparison import instance_seeds
+from gimbal_gym.experiments.settings import SettingsError
+from gimbal_gym.experiments.stats import METRICS, describe, instance_metrics
+from gimbal_gym.experiments.sweep import SweepConfig, parse_grid
+from gimbal_gym.experiments.sweep import run as sweep
 from gimbal_gym.policies import PID, rollout
 from gimbal_gym.seeds import DEFAULT_SEEDS
 

@@ -8,8 +8,8 @@ import pytest
 
 from gimbal_gym.agents import load_agent
 from gimbal_gym.cli.main import build_parser, main
-from gimbal_gym.cli.train import TrainConfig, file_sha256
-from gimbal_gym.cli.train import run as train
+from gimbal_gym.experiments.train import TrainConfig, file_sha256
+from gimbal_gym.experiments.train import run as train
 
 TINY = ["--set", "episode_seconds=0.1", "--num-envs", "4", "--no-progress"]
 

@@ -1,47 +1,18 @@
-"""What the subcommands share: argument types, the check for optional packages, the
-progress bar and the Ray runner (matplotlib's set-up is the library's,
-:func:`gimbal_gym.figures.pyplot`)."""
+"""What the subcommands' argument parsers share: argument types, the run arguments and
+the progress bar."""
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from gimbal_gym.cli.settings import SettingsError
 from gimbal_gym.envs import scenario_names
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 Task = TypeVar("Task")
 Result = TypeVar("Result")
-
-
-def require(what: str, extra: str, *modules: str, instead: str = "") -> None:
-    """Raises SettingsError, before any work, when a module ``what`` needs is missing,
-    naming the modules and the pyproject extra that installs them (e.g. "gimbal-gym
-    reproduce needs matplotlib: pip install 'gimbal-gym[reproduce]' (or --no-plots)")."""
-    require_all(what, [(extra, modules, instead)])
-
-
-def require_all(what: str, needs: Sequence[tuple[str, Sequence[str], str]]) -> None:
-    """:func:`require` for several extras at once, ``needs`` = (extra, modules, instead)
-    each: one message names every missing module and one pip command every extra they
-    need (the alternative ``instead`` only where a single extra is missing)."""
-    missing = [
-        (extra, [m for m in modules if importlib.util.find_spec(m) is None], instead)
-        for extra, modules, instead in needs
-    ]
-    missing = [m for m in missing if m[1]]
-    if missing:
-        names = [name for _, modules, _ in missing for name in modules]
-        extras = ",".join(dict.fromkeys(extra for extra, _, _ in missing))
-        alternative = f" (or {missing[0][2]})" if len(missing) == 1 and missing[0][2] else ""
-        raise SettingsError(
-            f"{what} needs {' and '.join(names)}: pip install 'gimbal-gym[{extras}]'{alternative}"
-        )
 
 
 SCENARIO_HELP = f"a name in envs/ ({', '.join(scenario_names())}) or a .toml path"
@@ -114,32 +85,3 @@ def progress_bar(show: bool) -> Callable[..., Any] | None:
     from tqdm import tqdm
 
     return tqdm
-
-
-def run_on_ray(
-    compute: Callable[..., Result],
-    tasks: Sequence[Task],
-    address: str | None,
-    done: Callable[[Task, Result], None],
-    *args: Any,
-) -> None:
-    """Runs ``compute(task, *args)`` for every task as a Ray task of one CPU, on the
-    cluster at ``address`` (None: a local one, started and shut down here unless Ray is
-    already running), and calls ``done(task, result)`` as each finishes. ``compute`` must
-    be a module-level function, so that the workers import it."""
-    import ray
-
-    started = False
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(compute)
-        pending = {remote.remote(task, *args): task for task in tasks}
-        while pending:
-            finished, _ = ray.wait(list(pending), num_returns=1)
-            for ref in finished:
-                done(pending.pop(ref), ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()

@@ -22,12 +22,12 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from gimbal_gym import GimbalError, __version__
-from gimbal_gym.cli.bench import add_bench
 from gimbal_gym.cli.benchmark import add_benchmark
 from gimbal_gym.cli.evaluate import add_evaluate
 from gimbal_gym.cli.export import add_export
 from gimbal_gym.cli.reproduce import add_reproduce
 from gimbal_gym.cli.sweep import add_sweep
+from gimbal_gym.cli.throughput import add_bench
 from gimbal_gym.cli.train import add_train
 
 #: The subcommands, in the order ``--help`` lists them.

@@ -36,9 +36,9 @@ from numpy.typing import NDArray
 
 from gimbal_gym._core import GimbalError
 from gimbal_gym.agents import SIGNALS, Agent, AgentError, AgentFiles, load_agent
-from gimbal_gym.cli.settings import SettingsError, check_scenario
-from gimbal_gym.cli.stats import METRICS, instance_metrics
 from gimbal_gym.envs import new_env_batch
+from gimbal_gym.experiments.settings import SettingsError, check_scenario
+from gimbal_gym.experiments.stats import METRICS, instance_metrics
 from gimbal_gym.policies import (
     POLICIES,
     Rollout,

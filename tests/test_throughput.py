@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 import gimbal_gym
-from gimbal_gym._bench import numpy_gimbal
+from gimbal_gym._throughput import numpy_gimbal
 from gimbal_gym.cli.main import main
 
 

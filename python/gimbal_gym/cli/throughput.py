@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym.cli._common import require
+from gimbal_gym.experiments.extras import require
 
 
 def add_bench(subparsers: Any) -> None:
@@ -39,7 +39,7 @@ def add_bench(subparsers: Any) -> None:
 
 
 def bench(args: argparse.Namespace) -> int:
-    from gimbal_gym._bench import throughput
+    from gimbal_gym._throughput import throughput
 
     needs = {m for row in throughput.selected(args.only) for m in row.needs}
     require("gimbal-gym bench", "bench", "matplotlib", *sorted(needs))

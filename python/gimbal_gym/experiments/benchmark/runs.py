@@ -12,13 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from gimbal_gym import __version__
-from gimbal_gym.cli._common import run_on_ray
-from gimbal_gym.cli.benchmark.plots import (
+from gimbal_gym.experiments.backends import run_on_ray
+from gimbal_gym.experiments.benchmark.plots import (
     plot_lagrangian,
     plot_learning_curves,
     plot_performance_profile,
 )
-from gimbal_gym.cli.benchmark.protocol import (
+from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     LAGRANGIANS,
     REFERENCES,
@@ -28,9 +28,14 @@ from gimbal_gym.cli.benchmark.protocol import (
     reference_record,
     training_seeds,
 )
-from gimbal_gym.cli.benchmark.results import result_rows, summary_markdown
-from gimbal_gym.cli.benchmark.training import compute_run, remove_leftovers
-from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario, write_atomic
+from gimbal_gym.experiments.benchmark.results import result_rows, summary_markdown
+from gimbal_gym.experiments.benchmark.training import compute_run, remove_leftovers
+from gimbal_gym.experiments.settings import (
+    SettingsError,
+    check_output_dir,
+    check_scenario,
+    write_atomic,
+)
 
 
 def _read_json(path: Path, meta: dict[str, Any]) -> dict[str, Any] | None:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym.cli.benchmark.protocol import (
+from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     LAGRANGIANS,
     RunSpec,
@@ -22,7 +22,7 @@ from gimbal_gym.cli.benchmark.protocol import (
     hyperparameters,
     training_seeds,
 )
-from gimbal_gym.cli.settings import SettingsError, write_atomic
+from gimbal_gym.experiments.settings import SettingsError, write_atomic
 
 
 def _policy_kwargs(algo: str, hp: dict[str, Any]) -> dict[str, Any]:
@@ -110,7 +110,7 @@ def train_and_evaluate(
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from gimbal_gym.agents import load_agent
-    from gimbal_gym.cli.train import (
+    from gimbal_gym.experiments.train import (
         MODEL_FILE,
         NORMALIZATION_FILE,
         TRAIN_FILE,

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym.cli.settings import SettingsError, check_scenario
+from gimbal_gym.experiments.settings import SettingsError, check_scenario
 from gimbal_gym.seeds import SEED_RANGES
 
 #: ``--algo`` names and the class each trains.
@@ -157,7 +157,7 @@ def evaluate_policy(
     return J under the task's reward and the primary figures (means over instances and
     axes). The validation figures are under ``"validation"``."""
     from gimbal_gym.agents import SIGNALS
-    from gimbal_gym.cli.stats import instance_metrics
+    from gimbal_gym.experiments.stats import instance_metrics
     from gimbal_gym.policies import python_rollout
 
     validation = min(VALIDATION_INSTANCES, eval_instances)

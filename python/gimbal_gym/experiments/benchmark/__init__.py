@@ -23,22 +23,16 @@ configuration uses only ``VALIDATION_SEED_BASE + i`` (i < 200).
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import shlex
-from pathlib import Path
-from typing import Any
-
-from gimbal_gym.cli._common import SCENARIO_HELP, positive_int, require
 
 # By role: protocol (names, seeds, settings, evaluation, score), training (one run),
 # runs (checks, orchestration, result files), results (aggregation, tables), plots.
-from gimbal_gym.cli.benchmark.plots import (
+from gimbal_gym.experiments.benchmark.plots import (
     plot_lagrangian,
     plot_learning_curves,
     plot_performance_profile,
 )
-from gimbal_gym.cli.benchmark.protocol import (
+from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     BOOTSTRAP_REPS,
     EVAL_INSTANCES,
@@ -61,7 +55,7 @@ from gimbal_gym.cli.benchmark.protocol import (
     reference_record,
     training_seeds,
 )
-from gimbal_gym.cli.benchmark.results import (
+from gimbal_gym.experiments.benchmark.results import (
     TARGETS,
     best_run,
     export_best,
@@ -71,18 +65,18 @@ from gimbal_gym.cli.benchmark.results import (
     summary_markdown,
     target_line,
 )
-from gimbal_gym.cli.benchmark.runs import (
+from gimbal_gym.experiments.benchmark.runs import (
     run,
     stored_runs,
     validate,
     write_results,
 )
-from gimbal_gym.cli.benchmark.training import (
+from gimbal_gym.experiments.benchmark.training import (
     compute_run,
     make_model,
     train_and_evaluate,
 )
-from gimbal_gym.cli.settings import SettingsError
+from gimbal_gym.experiments.settings import SettingsError
 
 __all__ = [
     "ALGOS",
@@ -145,91 +139,3 @@ def require_statistics() -> None:
                 f"({type(e).__name__}: {e}); reinstall its pinned versions: "
                 "pip install 'gimbal-gym[benchmark]'"
             ) from e
-
-
-def add_benchmark(subparsers: Any) -> None:
-    """Registers ``gimbal-gym benchmark``."""
-    parser = subparsers.add_parser(
-        "benchmark",
-        help="train, evaluate by the protocol and aggregate learned controllers",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument(
-        "--task", action="append", required=True, help=f"scenario (repeatable): {SCENARIO_HELP}"
-    )
-    parser.add_argument("--algo", action="append", required=True, choices=ALGOS, help="repeatable")
-    parser.add_argument(
-        "--variant", action="append", choices=list(VARIANTS), help="repeatable (default plain)"
-    )
-    parser.add_argument(
-        "--seeds", type=positive_int, required=True, help="training seeds per configuration"
-    )
-    parser.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
-    parser.add_argument(
-        "--timesteps", type=positive_int, required=True, help="environment steps per run"
-    )
-    parser.add_argument("--num-envs", type=positive_int, default=16, help="instances per run (16)")
-    parser.add_argument(
-        "--cost-limit", type=float, default=None, help="PPO-Lagrangian's mean episode cost limit"
-    )
-    parser.add_argument(
-        "--eval-instances",
-        type=positive_int,
-        default=EVAL_INSTANCES,
-        help=f"held-out instances (default {EVAL_INSTANCES}, the protocol's)",
-    )
-    parser.add_argument("--backend", choices=("local", "ray"), default="local")
-    parser.add_argument("--ray-address", default=None)
-    parser.add_argument(
-        "--export-best",
-        type=Path,
-        default=None,
-        help="copy each task's best run (lowest validation breach rate after 0.5 s) into "
-        "this directory",
-    )
-    parser.add_argument(
-        "--bootstrap-reps",
-        type=positive_int,
-        default=BOOTSTRAP_REPS,
-        help=f"bootstrap resamples of every CI (default {BOOTSTRAP_REPS}, rliable's)",
-    )
-    parser.add_argument("--no-plots", action="store_true")
-    parser.add_argument("--no-progress", action="store_true")
-    parser.add_argument("--out", type=Path, required=True)
-
-    def handler(args: argparse.Namespace) -> int:
-        from tqdm import tqdm
-
-        modules = ["stable_baselines3", "torch", "rliable", "matplotlib"]
-        if set(args.algo) & {"recurrent-ppo", "tqc", "crossq"}:
-            modules.append("sb3_contrib")
-        require("gimbal-gym benchmark", "benchmark", *modules)
-        require_statistics()
-        if args.backend == "ray":
-            require("--backend ray", "ray", "ray", instead="--backend local")
-
-        config = BenchmarkConfig(
-            tasks=args.task,
-            algos=args.algo,
-            variants=args.variant or ["plain"],
-            seeds=args.seeds,
-            timesteps=args.timesteps,
-            out=args.out,
-            first_seed=args.first_seed,
-            num_envs=args.num_envs,
-            cost_limit=args.cost_limit,
-            eval_instances=args.eval_instances,
-            backend=args.backend,
-            ray_address=args.ray_address,
-            plots=not args.no_plots,
-            bootstrap_reps=args.bootstrap_reps,
-            command="gimbal-gym " + shlex.join(args.argv),
-        )
-        rows = run(config, progress=None if args.no_progress else tqdm)
-        if args.export_best is not None:
-            for path in export_best(Path(args.out) / "runs", rows, args.export_best):
-                print(f"best run copied to {path}")
-        return 0
-
-    parser.set_defaults(handler=handler)

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym.cli.benchmark.protocol import LAGRANGIANS
-from gimbal_gym.cli.benchmark.results import run_groups
+from gimbal_gym.experiments.benchmark.protocol import LAGRANGIANS
+from gimbal_gym.experiments.benchmark.results import run_groups
 from gimbal_gym.figures import pyplot
 
 

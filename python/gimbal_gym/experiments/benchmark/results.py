@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym.cli.benchmark.protocol import (
+from gimbal_gym.experiments.benchmark.protocol import (
     BOOTSTRAP_REPS,
     EVAL_INSTANCES,
     FIGURES,

@@ -15,7 +15,7 @@ Rows (the peers of docs/design.md section 6):
 * the same env's ``EnvBatch`` stepped directly (the kernel through one binding call);
 * the same with PPC computed in Rust on each step's observation;
 * the single env from ``gym.make`` (num_envs 1) and the SB3 ``GimbalSB3VecEnv``;
-* :mod:`gimbal_gym._bench.numpy_gimbal`: the same dynamics in numpy with plain RK4 at 1 ms;
+* :mod:`gimbal_gym._throughput.numpy_gimbal`: the same dynamics in numpy with plain RK4 at 1 ms;
 * Gymnasium's numpy CartPole vector env, and SyncVectorEnv over CartPole-v1;
 * EnvPool's CartPole-v1 in sync mode with the same thread count;
 * the Rust kernels alone (criterion, ``cargo bench -p gimbal-core --bench step``):
@@ -157,7 +157,7 @@ def _sb3(threads: int) -> Callable[[int], Callable[[int], object]]:
 
 
 def _numpy_rk4(n: int) -> Callable[[int], object]:
-    from gimbal_gym._bench.numpy_gimbal import NumpyGimbal
+    from gimbal_gym._throughput.numpy_gimbal import NumpyGimbal
 
     sim = NumpyGimbal(n)
     actions = _actions(n, (2,), np.float64)
