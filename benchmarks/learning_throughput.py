@@ -1,0 +1,196 @@
+"""Learning throughput: environment steps per CPU-second and per wall-second of the
+benchmark's gradient learners on ``GimbalSB3VecEnv``, with the wall time split into the
+simulator, the rest of the rollout collection (policy inference, wrappers, buffers) and
+the gradient updates; every configuration measured side by side in one process,
+``--rounds`` rounds in turn, medians reported.
+
+    python benchmarks/learning_throughput.py [--task paper-sine-dr] [--rounds 3]
+                                             [--out docs/benchmark]
+
+The configurations (:data:`CONFIGS`) are today's benchmark settings (the hyperparameter
+file's ``[ppo]`` and ``[sac]`` tables at 16 instances) beside the same algorithms on large
+batches. Large-batch PPO follows Rudin et al., "Learning to Walk in Minutes Using
+Massively Parallel Deep Reinforcement Learning" (CoRL 2021, legged_gym's PPO settings:
+thousands of instances, a short rollout of 24 steps per instance, 4 minibatches, 5 epochs):
+here 1024 instances x 32 steps, 4 minibatches of 8192, 5 epochs. Large-batch SAC keeps
+one gradient step per vector step (SB3's ``train_freq = 1``, ``gradient_steps = 1``), so
+each gradient step comes with 256 transitions instead of 16. One torch thread and one
+simulator thread throughout, as in the benchmark.
+
+The simulator time is the Rust step and its numpy outputs (``step_wait`` of the
+environment itself, inside VecMonitor and VecNormalize); the update time is the
+algorithm's ``train``; collection is the rest of ``learn`` (policy forward passes,
+wrappers, the rollout or replay buffer). The CPU time is the process's (all threads).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import shlex
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
+
+from gimbal_gym import __version__
+from gimbal_gym.experiments.benchmark.protocol import hyperparameters
+from gimbal_gym.sb3 import GimbalSB3VecEnv
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: (label, algo, instances, hyperparameters replacing the file's, environment steps per
+#: measurement).
+CONFIGS: list[tuple[str, str, int, dict[str, Any], int]] = [
+    ("PPO, 16 instances (benchmark)", "ppo", 16, {}, 4 * 4096),
+    (
+        "PPO, 1024 instances (large batch)",
+        "ppo",
+        1024,
+        {"n_steps": 32, "batch_size": 8192, "n_epochs": 5},
+        3 * 32768,
+    ),
+    ("SAC, 16 instances (benchmark)", "sac", 16, {}, 8000),
+    ("SAC, 256 instances (large batch)", "sac", 256, {}, 256 * 120),
+]
+
+
+class Timed(VecEnvWrapper):
+    """Wall time spent in the wrapped environment's ``step_wait`` and ``reset``."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        started = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - started
+        return obs
+
+    def step_wait(self) -> Any:
+        started = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - started
+        return out
+
+
+def measure(algo: str, instances: int, changes: dict[str, Any], steps: int, task: str) -> dict:
+    """One measurement: a fresh model learning for ``steps`` environment steps."""
+    from stable_baselines3 import PPO, SAC
+
+    hp = {**hyperparameters(algo), **changes}
+    net_arch = list(hp.pop("net_arch"))
+    base = GimbalSB3VecEnv(task, num_envs=instances, seed=0, num_threads=1)
+    timed = Timed(base)
+    env = VecNormalize(VecMonitor(timed), norm_obs=True, norm_reward=False, gamma=0.99)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    model = cls(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": net_arch},
+        gamma=0.99,
+        seed=0,
+        device="cpu",
+        verbose=0,
+        **hp,
+    )
+    update = [0.0]
+    train = model.train
+
+    def timed_train(*args: Any, **kwargs: Any) -> Any:
+        started = time.perf_counter()
+        result = train(*args, **kwargs)
+        update[0] += time.perf_counter() - started
+        return result
+
+    model.train = timed_train  # type: ignore[method-assign]
+    wall, cpu = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    done = int(model.num_timesteps)
+    env.close()
+    return {
+        "steps": done,
+        "wall_seconds": wall,
+        "cpu_seconds": cpu,
+        "steps_per_cpu_second": done / cpu,
+        "steps_per_wall_second": done / wall,
+        "simulator_share": timed.seconds / wall,
+        "update_share": update[0] / wall,
+        "collection_share": (wall - timed.seconds - update[0]) / wall,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="paper-sine-dr")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmark")
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    results: dict[str, list[dict]] = {label: [] for label, *_ in CONFIGS}
+    load_before = os.getloadavg()
+    for r in range(args.rounds):
+        for label, algo, instances, changes, steps in CONFIGS:
+            m = measure(algo, instances, changes, steps, args.task)
+            results[label].append(m)
+            print(
+                f"round {r}: {label}: {m['steps_per_cpu_second']:,.0f} steps/CPU-s, "
+                f"{m['steps_per_wall_second']:,.0f} steps/wall-s",
+                flush=True,
+            )
+    load_after = os.getloadavg()
+    rows = []
+    for label, algo, instances, _, _ in CONFIGS:
+        ms = results[label]
+        row = {"configuration": label, "algo": algo, "instances": instances}
+        for key in ms[0]:
+            row[key] = statistics.median(m[key] for m in ms)
+        rows.append(row)
+    base_cpu = rows[0]["steps_per_cpu_second"]
+    command = "python benchmarks/learning_throughput.py " + shlex.join(
+        [str(a) for a in (argv if argv is not None else sys.argv[1:])]
+    )
+    lines = [
+        "# Learning throughput",
+        "",
+        f"Generated by `{command.strip()}` (gimbal-gym {__version__}); do not edit by hand. "
+        "What it measures: the script's docstring.",
+        "",
+        f"Task `{args.task}`; {platform.machine()} {platform.processor() or ''}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}; load average "
+        f"{load_before[0]:.1f} before and {load_after[0]:.1f} after (the machine was shared "
+        "with other jobs: the CPU-second figures are the robust ones). Medians of "
+        f"{args.rounds} rounds, the configurations in turn in each round.",
+        "",
+        "| configuration | steps per CPU-second | x benchmark PPO | steps per wall-second "
+        "| simulator | collection (policy, wrappers, buffer) | updates |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['configuration']} | {row['steps_per_cpu_second']:,.0f} | "
+            f"{row['steps_per_cpu_second'] / base_cpu:.1f} | "
+            f"{row['steps_per_wall_second']:,.0f} | {100 * row['simulator_share']:.0f} % | "
+            f"{100 * row['collection_share']:.0f} % | {100 * row['update_share']:.0f} % |"
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "learning_throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with open(args.out / "learning_throughput.csv", "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
