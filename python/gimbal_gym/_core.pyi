@@ -314,6 +314,24 @@ class EnvBatch:
     @property
     def reference_draws(self) -> NDArray[np.float64]:
         """(num_envs, 2) reference frequency (Hz) and phase (rad) of the current episode."""
+    def set_disturbance(self, amplitude: ArrayLike, omega: ArrayLike, phase: ArrayLike) -> None:
+        """Fixes the carrier-rate disturbance of every (env, axis) ((num_envs, 2) each,
+        rad/s, rad/s, rad, within the scenario's ranges) from each instance's next
+        episode on, until ``clear_overrides``."""
+
+    def set_reference_timing(self, frequency: ArrayLike, phase: ArrayLike) -> None:
+        """Fixes the reference frequency (Hz) and phase (rad) of every instance ((num_envs,)
+        each, within the scenario's ranges) from its next episode on."""
+
+    def set_plant_scales(
+        self, inv_inertia: ArrayLike, back_emf: ArrayLike, resistance: ArrayLike
+    ) -> None:
+        """Fixes s_J, s_E, s_R of every (env, axis) ((num_envs, 2) each, within
+        [1 - perturbation, 1 + perturbation]) from each instance's next episode on."""
+
+    def clear_overrides(self) -> None:
+        """Drops every fixed draw: from each instance's next episode on it draws again."""
+
 
     @property
     def inv_inertia(self) -> NDArray[np.float64]:

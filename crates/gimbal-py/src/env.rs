@@ -28,6 +28,8 @@ use crate::errors::{
 use crate::fresh::FreshOutputs;
 use crate::readout::{plant_readout, ReadsBatch};
 
+mod overrides;
+
 /// Upper bound on the bytes one instance needs (simulator, observation and output
 /// buffers), used to refuse a `num_envs` that cannot be allocated instead of aborting.
 const BYTES_PER_ENV: usize = 1024;

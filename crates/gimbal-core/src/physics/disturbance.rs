@@ -31,6 +31,13 @@ impl Disturbance<'_> {
         phase: &[],
     };
 
+    /// The largest |ω_k| of the components with a nonzero amplitude (0 if none), rad/s.
+    pub fn fastest_omega(&self) -> f64 {
+        self.components()
+            .filter(|&(a, _, _)| a != 0.0)
+            .fold(0.0, |m, (_, w, _)| m.max(w.abs()))
+    }
+
     /// Carrier rate w(t), rad/s.
     #[inline]
     pub fn rate(&self, t: f64) -> f64 {

@@ -35,6 +35,8 @@ use crate::task::streams::{
 };
 use std::ops::Range;
 
+mod overrides;
+
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AutoresetMode {
@@ -83,6 +85,8 @@ pub struct EnvBatch {
     numerical_fault: Vec<bool>,
     normalized_error: Vec<f64>,
     breach: Vec<bool>,
+    /// Values that replace the episode draws ([`overrides`]).
+    overrides: overrides::Overrides,
 }
 
 impl EnvBatch {
@@ -144,6 +148,7 @@ impl EnvBatch {
             numerical_fault: vec![false; num_envs],
             normalized_error: vec![0.0; n],
             breach: vec![false; n],
+            overrides: overrides::Overrides::default(),
         })
     }
 
@@ -345,6 +350,7 @@ impl EnvBatch {
         let seed = self.seeds[env];
         let s = &self.scenario;
         let scales = perturbation::scales(seed, s.perturbation, STREAM_SCALES, k);
+        let scales = self.overrides.scales(env).unwrap_or(scales);
         self.sim.set_env_scales(env, scales)?;
         if s.coupling == Coupling::Gimbal {
             let draw = |what: u64, i: u64| uniform(seed, &[STREAM_CARRIER, k, i, what]);
@@ -365,6 +371,9 @@ impl EnvBatch {
         let draw = |what: u64| uniform(seed, &[STREAM_REFERENCE, k, what]);
         self.reference_draws[2 * env] = s.reference_frequency.at(draw(0));
         self.reference_draws[2 * env + 1] = s.reference_phase.at(draw(1));
+        if let Some(fixed) = self.overrides.reference(env) {
+            self.reference_draws[2 * env..2 * env + 2].copy_from_slice(&fixed);
+        }
         for axis in (0..AXES).filter(|_| s.coupling == Coupling::None) {
             let draw = |what: u64| uniform(seed, &[STREAM_DISTURBANCE, k, axis as u64, what]);
             let component = Sinusoid {
@@ -372,6 +381,7 @@ impl EnvBatch {
                 omega: s.disturbance_omega.at(draw(1)),
                 phase: s.disturbance_phase.at(draw(2)),
             };
+            let component = self.overrides.disturbance(env, axis).unwrap_or(component);
             self.sim.set_axis_disturbance(env, axis, &[component])?;
         }
         self.sim.reset_env(env);

@@ -292,6 +292,7 @@ impl Batch {
         self.half_turn.resize(stored, [1.0, 0.0]);
         for i in 0..self.rate.len() {
             self.sync_rotor(i);
+            self.update_substeps(i);
             let t = self.time[i / AXES];
             let s = self.model(i).state_at(self.rate[i], self.torque[i], t);
             self.store(i, s);
@@ -374,6 +375,7 @@ impl Batch {
             self.phase[i * k + j] = c.phase;
         }
         self.sync_rotor(i);
+        self.update_substeps(i);
         let s = self
             .model(i)
             .state_at(self.rate[i], self.torque[i], self.time[env]);

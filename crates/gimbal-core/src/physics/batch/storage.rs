@@ -145,6 +145,12 @@ impl Batch {
     pub(super) fn update_coefficients(&mut self, i: usize) {
         let [sj, se, sr] = [0, 1, 2].map(|w| self.scales[w][i]);
         self.coefficients[i] = AxisCoefficients::new(&self.params[i % AXES], sj, se, sr);
+        self.update_substeps(i);
+    }
+
+    /// Recomputes the substeps of axis `i` ([`crate::physics::integrator::AxisModel::substeps`])
+    /// after its coefficients or its disturbance changed.
+    pub(super) fn update_substeps(&mut self, i: usize) {
         self.substeps[i] = self.model(i).substeps(self.dt) as u32;
     }
 }

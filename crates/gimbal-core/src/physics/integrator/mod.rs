@@ -46,6 +46,13 @@ pub const MAX_EVENTS_PER_STEP: usize = 8;
 /// Largest ρ h of one RK4 slip step, ρ a bound on the Jacobian's spectral radius (RK4 is
 /// stable to about 2.8 on the real and imaginary axes; this keeps a margin).
 pub const STABLE_STEP: f64 = 2.0;
+/// Largest ω h of one RK4 step, rad, ω the fastest disturbance component's angular
+/// frequency. RK4 samples the carrier only at its stages, an error of order (ω h)⁴ on the
+/// carrier's increment, and a well isolated line-of-sight rate sits 30 dB or more below
+/// the carrier, which magnifies it: one step per 1 ms period drifts by +0.1 dB at 125 Hz
+/// and +1.8 dB at 200 Hz. At ω h <= 0.5 (80 Hz at 1 ms, so the default tasks are
+/// unchanged) the isolation stays within 0.01 dB of the exact discrete loop.
+pub const DISTURBANCE_STEP: f64 = 0.5;
 /// Cap on the substeps of one control period.
 pub const MAX_SUBSTEPS: usize = 10_000;
 
@@ -230,7 +237,9 @@ impl AxisModel<'_> {
     }
 
     /// Substeps needed so that ρ h_sub <= [`STABLE_STEP`], where ρ bounds the spectral
-    /// radius of the slip dynamics' Jacobian: c + a (B_v + max Stribeck slope) + sqrt(a b).
+    /// radius of the slip dynamics' Jacobian: c + a (B_v + max Stribeck slope) + sqrt(a b),
+    /// and ω h_sub <= [`DISTURBANCE_STEP`] for every disturbance component with a nonzero
+    /// amplitude.
     pub fn substeps(&self, h: f64) -> usize {
         let (c, f) = (&self.coefficients, &self.friction);
         // max over v of |d/dv (F_s - F_c) exp(-(v/v_s)^2)| = sqrt(2/e) |F_s - F_c| / v_s
@@ -239,7 +248,8 @@ impl AxisModel<'_> {
         let rho = c.resistance
             + c.inv_inertia * (f.viscous + stribeck)
             + (c.inv_inertia * c.back_emf).sqrt();
-        let x = rho * h / STABLE_STEP;
+        let omega = self.disturbance.fastest_omega();
+        let x = (rho * h / STABLE_STEP).max(omega * h / DISTURBANCE_STEP);
         if x <= 1.0 {
             1
         } else if x.is_finite() {
