@@ -36,6 +36,16 @@ CASES = [
         "pip install 'gimbal-gym[sb3]'",
     ),
     (
+        "matplotlib",
+        ["response", "--scenario", "paper-step", "--policy", "pid"],
+        "gimbal-gym response needs matplotlib: pip install 'gimbal-gym[response]' (or --no-plots)",
+    ),
+    (
+        "cmaes",
+        ["robustness", "--scenario", "paper-step-dr", "--policy", "pid"],
+        "gimbal-gym robustness needs cmaes: pip install 'gimbal-gym[response]'",
+    ),
+    (
         "pyarrow",
         ["sweep", "--scenario", "paper-step", "--policy", "ppc", "--grid", "perturbation=0.1,0.2"],
         "needs pyarrow: pip install 'gimbal-gym[sweep]'",

@@ -78,7 +78,9 @@ def _theory(controller: control.StateSpace, scales: np.ndarray, axis: int, f: np
     a, b_u, b_w = _plant(scales, axis)
     plant = control.c2d(control.ss(a, b_u, [[1.0, 0.0]], 0.0), DT, method="zoh")
     phi, gam, cp = (np.asarray(m) for m in (plant.A, plant.B, plant.C))
-    ac, bc, cc, dc = (np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
+    ac, bc, cc, dc = (
+        np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D)
+    )
     br, by, dr, dy = bc[:, :1], bc[:, 1:], dc[:, :1], dc[:, 1:]
     acl = np.block([[phi + gam @ dy @ cp, gam @ cc], [by @ cp, ac]])
     bcl = np.vstack([gam @ dr, br])
@@ -208,15 +210,33 @@ def test_fixed_draws_hold_from_the_next_episode_and_are_deterministic() -> None:
 @pytest.mark.parametrize(
     ("call", "error"),
     [
-        (lambda b: b.set_disturbance(np.ones((3, 2)), np.ones((3, 2)), np.zeros((3, 2))), "ShapeError"),
-        (lambda b: b.set_disturbance(np.ones((2, 2)), np.full((2, 2), np.nan), np.zeros((2, 2))), "NonFiniteError"),
-        (lambda b: b.set_disturbance(np.ones((2, 2)), np.full((2, 2), 500.0), np.zeros((2, 2))), "OutOfRangeError"),
-        (lambda b: b.set_disturbance(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2))), "OutOfRangeError"),
+        (
+            lambda b: b.set_disturbance(np.ones((3, 2)), np.ones((3, 2)), np.zeros((3, 2))),
+            "ShapeError",
+        ),
+        (
+            lambda b: b.set_disturbance(np.ones((2, 2)), np.full((2, 2), np.nan), np.zeros((2, 2))),
+            "NonFiniteError",
+        ),
+        (
+            lambda b: b.set_disturbance(np.ones((2, 2)), np.full((2, 2), 500.0), np.zeros((2, 2))),
+            "OutOfRangeError",
+        ),
+        (
+            lambda b: b.set_disturbance(np.ones((2, 2)), np.ones((2, 2)), np.ones((2, 2))),
+            "OutOfRangeError",
+        ),
         (lambda b: b.set_disturbance("x", np.ones((2, 2)), np.zeros((2, 2))), "DTypeError"),
         (lambda b: b.set_reference_timing(np.ones(2), np.zeros(3)), "ShapeError"),
         (lambda b: b.set_reference_timing(np.full(2, 9.0), np.zeros(2)), "OutOfRangeError"),
-        (lambda b: b.set_plant_scales(np.full((2, 2), 1.6), np.ones((2, 2)), np.ones((2, 2))), "OutOfRangeError"),
-        (lambda b: b.set_plant_scales(np.ones((2, 2)), np.ones((2, 2)), np.full((2, 2), np.inf)), "NonFiniteError"),
+        (
+            lambda b: b.set_plant_scales(np.full((2, 2), 1.6), np.ones((2, 2)), np.ones((2, 2))),
+            "OutOfRangeError",
+        ),
+        (
+            lambda b: b.set_plant_scales(np.ones((2, 2)), np.ones((2, 2)), np.full((2, 2), np.inf)),
+            "NonFiniteError",
+        ),
     ],
 )
 def test_bad_fixed_draws_are_refused_before_anything_changes(call, error: str) -> None:
@@ -252,3 +272,27 @@ def test_measure_refuses_bad_sweeps() -> None:
         kind = args.pop("kind")
         with pytest.raises(gimbal_gym.OutOfRangeError, match=word):
             response.measure(kind, make, SCENARIO, **args)
+
+
+def test_margins_of_the_measured_linear_pid_loop_match_python_control() -> None:
+    f = response.log_frequencies(20.0, 400.0, 48)
+    make = response.reference_factory("pid", {}, None, {"u_max": 10.0})
+    measured = response.measure(
+        "loop",
+        make,
+        "paper-step",
+        response.friction_off(),
+        frequencies=f,
+        amplitudes=[0.5],
+        num_threads=1,
+    )
+    got = response.margins(f, measured.value[:, 0, 0, 0])
+    a, b_u, _ = _plant(np.ones((3, 2)), 0)
+    plant = control.c2d(control.ss(a, b_u, [[1.0, 0.0]], 0.0), DT, method="zoh")
+    k = _pid(PID().params)
+    k_y = control.ss(k.A, k.B[:, 1:], k.C, k.D[:, 1:], DT)
+    gm, pm, _, w_phase, w_gain, _ = control.stability_margins(-k_y * plant)
+    assert got["gain_margin_db"] == pytest.approx(20 * np.log10(gm), abs=0.1)
+    assert got["phase_margin_deg"] == pytest.approx(pm, abs=0.5)
+    assert got["phase_crossover_hz"] == pytest.approx(w_phase / (2 * np.pi), rel=0.01)
+    assert got["gain_crossover_hz"] == pytest.approx(w_gain / (2 * np.pi), rel=0.01)

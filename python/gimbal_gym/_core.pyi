@@ -332,7 +332,6 @@ class EnvBatch:
     def clear_overrides(self) -> None:
         """Drops every fixed draw: from each instance's next episode on it draws again."""
 
-
     @property
     def inv_inertia(self) -> NDArray[np.float64]:
         """(num_envs, 2) s_J of the current episode."""

@@ -737,6 +737,7 @@ def python_rollout(
     episode_return: NDArray[np.float64] | None = None,
     stop_at_first_end: bool = False,
     fields: Sequence[str] | None = None,
+    prepare: Callable[[Any], None] | None = None,
     **overrides: Any,
 ) -> Rollout:
     """One episode of ``policy`` on ``len(seeds)`` instances of ``scenario`` (instance i
@@ -754,7 +755,9 @@ def python_rollout(
     PID also resets on its own where the observation's time is 0. ``episode_return``, if
     given ((N,) float64), receives each instance's return: the sum of the environment's
     rewards over the episode. ``label`` names the policy in the result (default
-    :func:`policy_name`).
+    :func:`policy_name`). ``prepare``, if given, is called with the
+    :class:`gimbal_gym._core.EnvBatch` before its reset, e.g. to fix its draws
+    (``set_plant_scales``, as :mod:`gimbal_gym.robustness` does).
 
     Raises:
         UnknownNameError, ScenarioError: a bad scenario, key or value.
@@ -790,6 +793,8 @@ def python_rollout(
     ended = np.empty((steps, n), dtype=bool)
     sim, obs = batch.sim, batch.obs
     reset = getattr(policy, "reset", None)
+    if prepare is not None:
+        prepare(batch)
     batch.reset(seeds=seed_array)
     draws = np.array(batch.reference_draws)  # each instance's frequency and phase
     if callable(reset):

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym._core import OutOfRangeError, TRANSIENT_SECONDS
+from gimbal_gym._core import TRANSIENT_SECONDS, OutOfRangeError
 from gimbal_gym.envs import load_scenario, new_env_batch
 from gimbal_gym.policies import POLICIES, check_actions
 
@@ -131,8 +131,10 @@ class Response:
 
     @property
     def magnitude_db(self) -> NDArray[np.float64]:
-        """20 log10 |value|, (F, M, P, 2)."""
-        return 20.0 * np.log10(np.abs(self.value))
+        """20 log10 |value|, (F, M, P, 2); -inf where the response is exactly 0 (an axis
+        that friction holds stuck)."""
+        with np.errstate(divide="ignore"):
+            return 20.0 * np.log10(np.abs(self.value))
 
     @property
     def phase_deg(self) -> NDArray[np.float64]:
@@ -224,7 +226,7 @@ def _groups(
         j = i
         while j < order.size and need[order[j]] * 1.5 >= longest:
             j += 1
-        groups.append((order[i:j], int(math.ceil(longest / dt)) + 1))
+        groups.append((order[i:j], math.ceil(longest / dt) + 1))
         i = j
     return groups
 
@@ -235,8 +237,8 @@ def measure(
     scenario: str,
     overrides: Mapping[str, Any] | None = None,
     *,
-    frequencies: Sequence[float],
-    amplitudes: Sequence[float],
+    frequencies: Sequence[float] | NDArray[np.float64],
+    amplitudes: Sequence[float] | NDArray[np.float64],
     plants: int = 1,
     seed: int = 0,
     transient: float = TRANSIENT_SECONDS,
@@ -318,14 +320,11 @@ def measure(
             omega = 2.0 * math.pi * freq[fi]
             if kind == "isolation":
                 both = np.repeat(amp[mi][:, None], 2, axis=1)
-                batch.set_disturbance(
-                    both, np.repeat(omega[:, None], 2, axis=1), np.zeros((n, 2))
-                )
+                batch.set_disturbance(both, np.repeat(omega[:, None], 2, axis=1), np.zeros((n, 2)))
             elif kind == "tracking":
                 batch.set_reference_timing(freq[fi], np.zeros(n))
             value[fi, mi, plant] = _run(
-                batch, make_policy, kind, omega, plant, seed, steps, dt, transient, u_max,
-                amp[mi]
+                batch, make_policy, kind, omega, plant, seed, steps, dt, transient, u_max, amp[mi]
             )
             scales[plant] = np.stack([batch.inv_inertia, batch.back_emf, batch.resistance], axis=1)
     settings = {
@@ -339,12 +338,11 @@ def measure(
         "periods": periods,
         "window": window,
         "dt": dt,
-        "batches": [
-            {"frequencies": freq[i].tolist(), "samples": s} for i, s in groups
-        ],
+        "batches": [{"frequencies": freq[i].tolist(), "samples": s} for i, s in groups],
     }
-    return Response(kind, freq, amp, plants, value, scales, _time.perf_counter() - started,
-                    settings)
+    return Response(
+        kind, freq, amp, plants, value, scales, _time.perf_counter() - started, settings
+    )
 
 
 def _cell_overrides(
@@ -388,7 +386,7 @@ def _run(
     theta = omega * dt
     # Each cell's window: the whole periods after the transient, ending at the last sample.
     period_samples = 2.0 * math.pi / theta
-    first = int(math.ceil(transient / dt))
+    first = math.ceil(transient / dt)
     whole = np.floor((steps - first) / period_samples)
     start = (steps - np.rint(whole * period_samples)).astype(np.int64)
     start = np.where(whole >= 1, start, first)
@@ -432,14 +430,14 @@ def summarize(response: Response) -> dict[str, NDArray[np.float64]]:
     (%). Worst is the largest magnitude (least isolation) for ``isolation`` and ``loop``,
     the farthest from 0 dB for ``tracking``."""
     mag = response.magnitude_db.reshape(*response.value.shape[:2], -1)
+    with np.errstate(divide="ignore"):
+        mean_db = 20.0 * np.log10(np.abs(response.value).reshape(*mag.shape).mean(axis=2))
     phase = np.degrees(np.angle(response.value.reshape(*response.value.shape[:2], -1)))
     out = {
-        "mean_db": 20.0 * np.log10(np.abs(response.value).reshape(*mag.shape).mean(axis=2)),
+        "mean_db": mean_db,
         "best_db": mag.min(axis=2),
         "worst_db": mag.max(axis=2),
-        "phase_deg": np.degrees(
-            np.angle(response.value.reshape(*mag.shape).mean(axis=2))
-        ),
+        "phase_deg": np.degrees(np.angle(response.value.reshape(*mag.shape).mean(axis=2))),
         "phase_min_deg": phase.min(axis=2),
         "phase_max_deg": phase.max(axis=2),
     }
@@ -471,33 +469,45 @@ def tracking_bandwidth(
 
 
 def margins(frequency: NDArray[np.float64], loop: NDArray[np.complex128]) -> dict[str, float]:
-    """Gain and phase margins of one measured loop gain L (F,) at frequencies (F,) Hz:
-    the gain crossover (|L| = 1) and the phase crossover (L's phase through -180 deg),
-    interpolated linearly in log frequency between sweep points. A crossover outside the
-    sweep gives NaN."""
+    """Gain and phase margins of one measured loop gain L (F,) at frequencies (F,) Hz,
+    crossings interpolated linearly in log frequency between sweep points (NaN where the
+    sweep holds none):
+
+    * gain crossover: the last frequency where |L| falls through 1; the phase margin is
+      180 deg plus L's phase there;
+    * phase crossover: the first frequency above the gain crossover where L's phase
+      (unwrapped along the sweep, starting within (-270, 90] deg) passes -180 deg; the
+      gain margin is -20 log10 |L| there, the gain increase that destabilizes the loop.
+    """
     mag = 20.0 * np.log10(np.abs(loop))
     phase = np.degrees(np.unwrap(np.angle(loop)))
-    # Put the phase near the usual branch: an integrating loop starts near -90 deg.
-    phase -= 360.0 * np.round((phase[0] + 90.0) / 360.0)
+    phase -= 360.0 * np.ceil((phase[0] - 90.0) / 360.0)
     logf = np.log10(frequency)
+    out = {
+        "gain_crossover_hz": math.nan,
+        "phase_margin_deg": math.nan,
+        "phase_crossover_hz": math.nan,
+        "gain_margin_db": math.nan,
+    }
 
-    def crossing(y: NDArray[np.float64], level: float) -> tuple[float, int]:
-        for i in range(1, y.size):
-            if (y[i - 1] - level) * (y[i] - level) <= 0 and y[i - 1] != y[i]:
-                w = (level - y[i - 1]) / (y[i] - y[i - 1])
-                return float(logf[i - 1] + w * (logf[i] - logf[i - 1])), i
-        return math.nan, -1
+    def at(y: NDArray[np.float64], level: float, i: int) -> float:
+        w = (level - y[i - 1]) / (y[i] - y[i - 1])
+        return float(logf[i - 1] + w * (logf[i] - logf[i - 1]))
 
-    out = {"gain_crossover_hz": math.nan, "phase_margin_deg": math.nan,
-           "phase_crossover_hz": math.nan, "gain_margin_db": math.nan}
-    x, i = crossing(mag, 0.0)
-    if i > 0:
-        out["gain_crossover_hz"] = 10**x
-        out["phase_margin_deg"] = 180.0 + float(np.interp(x, logf, phase))
-    x, i = crossing(phase, -180.0)
-    if i > 0:
-        out["phase_crossover_hz"] = 10**x
-        out["gain_margin_db"] = -float(np.interp(x, logf, mag))
+    down = [i for i in range(1, mag.size) if mag[i - 1] >= 0.0 > mag[i]]
+    if not down:
+        return out
+    i = down[-1]
+    x = at(mag, 0.0, i)
+    out["gain_crossover_hz"] = 10**x
+    out["phase_margin_deg"] = 180.0 + float(np.interp(x, logf, phase))
+    for j in range(i, phase.size):
+        if (phase[j - 1] + 180.0) * (phase[j] + 180.0) <= 0.0 and phase[j - 1] != phase[j]:
+            xp = at(phase, -180.0, j)
+            if xp >= x:
+                out["phase_crossover_hz"] = 10**xp
+                out["gain_margin_db"] = -float(np.interp(xp, logf, mag))
+                break
     return out
 
 

@@ -65,7 +65,7 @@ def positive_float(text: str) -> float:
 def add_run_arguments(
     p: argparse.ArgumentParser,
     *,
-    num_envs: int,
+    num_envs: int | None,
     seeds: str,
     policies: bool = False,
     set_help: str = "scenario override (repeatable), e.g. --set perturbation=0.3",
@@ -73,8 +73,9 @@ def add_run_arguments(
 ) -> None:
     """The arguments of every command that runs a scenario: --scenario, --policy
     (repeatable, into ``policies``; only with ``policies``), --out, --set (into
-    ``overrides``), --num-envs (default ``num_envs``), --seed (default the first seed of the
-    range ``seeds`` of :data:`gimbal_gym.seeds.SEED_RANGES`) and --num-threads."""
+    ``overrides``), --num-envs (default ``num_envs``; none when it is None), --seed
+    (default the first seed of the range ``seeds`` of :data:`gimbal_gym.seeds.SEED_RANGES`)
+    and --num-threads."""
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     if policies:
         p.add_argument(
@@ -95,7 +96,10 @@ def add_run_arguments(
     p.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=set_help
     )
-    p.add_argument("--num-envs", type=positive_int, default=num_envs, help="instances per batch")
+    if num_envs is not None:
+        p.add_argument(
+            "--num-envs", type=positive_int, default=num_envs, help="instances per batch"
+        )
     p.add_argument(
         "--seed",
         type=int,

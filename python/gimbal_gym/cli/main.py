@@ -7,6 +7,8 @@
     gimbal-gym bench --out DIR [--quick] [--no-kernel] [--only TEXT]
     gimbal-gym benchmark --task T --algo A [--variant V] --seeds N --timesteps N --out DIR
     gimbal-gym export --policy P --format c|onnx [--precision f32|q15|int8] --out DIR
+    gimbal-gym response --scenario S --policy P ... [--friction-off] [--by-amplitude] --out DIR
+    gimbal-gym robustness --scenario S --policy P ... [--metric M] [--evaluations N] --out DIR
 
 Each subcommand is registered by an ``add_<name>(subparsers)`` function listed in
 :data:`SUBCOMMANDS`, which adds its parser and sets ``handler`` to a function taking the
@@ -27,6 +29,8 @@ from gimbal_gym.cli.benchmark import add_benchmark
 from gimbal_gym.cli.evaluate import add_evaluate
 from gimbal_gym.cli.export import add_export
 from gimbal_gym.cli.reproduce import add_reproduce
+from gimbal_gym.cli.response import add_response
+from gimbal_gym.cli.robustness import add_robustness
 from gimbal_gym.cli.sweep import add_sweep
 from gimbal_gym.cli.train import add_train
 
@@ -39,6 +43,8 @@ SUBCOMMANDS: list[Callable[[Any], None]] = [
     add_bench,
     add_benchmark,
     add_export,
+    add_response,
+    add_robustness,
 ]
 
 

@@ -9,7 +9,10 @@ batched Rust rollouts (:func:`gimbal_gym.policies.rollout`) and writes, into ``-
   peak voltage;
 * ``<experiment>.png``: the rate error of PPC and PID, median and 5-95 % band over
   instances and axes, with the task envelope +-delta1 h1(t);
-* ``report.md``: the paper's claims one by one, each with its numbers and verdict.
+* ``report.md``: the paper's claims one by one, each with its numbers and verdict;
+* ``isolation.png``: the isolation degree of PPC, PID and ADRC against carrier frequency
+  at two amplitudes (:func:`isolation_section`), the paper's "more than 95 %" across
+  frequency.
 
 Experiments (the paper's Fig. 5-7, plus the control-period evidence):
 
@@ -572,6 +575,128 @@ def report(
     (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
 
 
+#: The isolation sweep of the report: the paper's perturbed step task, its policies.
+ISOLATION_SCENARIO = "paper-step-dr"
+ISOLATION_POLICIES = ("ppc", "pid", "adrc")
+ISOLATION_FREQUENCIES = (0.1, 100.0, 24)  # Hz: low, high, count (log-spaced)
+ISOLATION_AMPLITUDES = (0.1, 1.0)  # rad/s
+
+
+def isolation_section(
+    out: Path,
+    plants: int,
+    seed: int,
+    num_threads: int | None,
+    plots: bool,
+    progress: Callable[..., Any] | None = None,
+) -> list[str]:
+    """The paper's "more than 95 % isolation" across frequency and amplitude: the
+    isolation degree of PPC, PID and ADRC on ``paper-step-dr`` (``plants`` plants per
+    cell, :func:`gimbal_gym.response.measure`), the range where it holds, and
+    ``isolation.png``. Returns the report's markdown lines."""
+    from gimbal_gym import response
+
+    freq = response.log_frequencies(*ISOLATION_FREQUENCIES[:2], int(ISOLATION_FREQUENCIES[2]))
+    paper_hz = 3.0 / (2.0 * math.pi)  # the paper's disturbance, 3 rad/s
+    freq = np.unique(np.append(freq, paper_hz))
+    batch = response.scenario_in_effect(ISOLATION_SCENARIO, {})
+    results = {}
+    for name in ISOLATION_POLICIES:
+        make = response.reference_factory(name, {}, None, batch)
+        results[POLICIES[name].label] = response.measure(
+            "isolation",
+            make,
+            ISOLATION_SCENARIO,
+            {},
+            frequencies=freq,
+            amplitudes=ISOLATION_AMPLITUDES,
+            plants=plants,
+            seed=seed,
+            num_threads=num_threads,
+            progress=progress,
+        )
+    i_paper = int(np.argmin(np.abs(freq - paper_hz)))
+    lines = [
+        "",
+        "## Isolation across frequency and amplitude",
+        "",
+        'The paper claims "more than 95 %" disturbance isolation at one frequency (3 '
+        "rad/s) and one amplitude. Here the carrier rate is A sin(2 pi f t) at "
+        f"{freq.size} frequencies from {freq[0]:g} to {freq[-1]:g} Hz (3 rad/s = "
+        f"{paper_hz:.3f} Hz among them) and amplitudes "
+        + ", ".join(f"{a:g}" for a in ISOLATION_AMPLITUDES)
+        + f" rad/s, on `{ISOLATION_SCENARIO}` (unit step reference, 50 % perturbation), "
+        f"{plants} plants per cell (`gimbal_gym.response`, docs/response.md). Isolation "
+        "is 100 (1 - |X1/W|) % at the carrier frequency, over the whole periods after "
+        f'{TRANSIENT:g} s; "holds up to" is the highest sweep frequency below which every '
+        "sweep frequency keeps the worst plant (and axis) above 95 %. PPC at the 1 ms period "
+        "is in its +-u_max relay cycle (docs/design.md section 2), whose oscillation "
+        "reaches the line of sight at every frequency: a negative isolation means more "
+        "LOS rate at the carrier frequency than the carrier itself.",
+        "",
+        "| policy | amplitude (rad/s) | at 3 rad/s: mean / worst (%) | at 1 Hz | at 10 Hz "
+        "| at 50 Hz | worst plant > 95 % up to |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, r in results.items():
+        s = response.summarize(r)
+        for m, amplitude in enumerate(r.amplitude):
+            worst = s["worst_percent"][:, m]
+            fails = np.flatnonzero(worst <= 95.0)
+            if fails.size == 0:
+                holds = f"all {freq[-1]:g} Hz"
+            elif fails[0] == 0:
+                holds = f"nowhere (below 95 % at {freq[0]:g} Hz)"
+            else:
+                holds = f"{freq[fails[0] - 1]:.3g} Hz (fails at {freq[fails[0]]:.3g} Hz)"
+
+            def at(f: float, m: int = m, s: dict[str, Any] = s) -> str:
+                i = int(np.argmin(np.abs(np.log(freq / f))))
+                return f"{s['mean_percent'][i, m]:.2f} / {s['worst_percent'][i, m]:.2f}"
+
+            lines.append(
+                f"| {label} | {amplitude:g} | {at(freq[i_paper])} | {at(1.0)} | {at(10.0)} "
+                f"| {at(50.0)} | {holds} |"
+            )
+    lines.append("")
+    if plots:
+        plt = pyplot()
+        fig, axes = plt.subplots(
+            1,
+            len(ISOLATION_AMPLITUDES),
+            figsize=(5 * len(ISOLATION_AMPLITUDES), 3.6),
+            squeeze=False,
+        )
+        for label, r in results.items():
+            s = response.summarize(r)
+            for m, ax in enumerate(axes[0]):
+                (line,) = ax.semilogx(freq, s["mean_percent"][:, m], label=label)
+                best = 100.0 * (1.0 - 10.0 ** (s["best_db"][:, m] / 20.0))
+                ax.fill_between(
+                    freq, s["worst_percent"][:, m], best, alpha=0.2, color=line.get_color()
+                )
+                ax.set_title(f"carrier amplitude {r.amplitude[m]:g} rad/s")
+        for ax in axes[0]:
+            ax.axhline(95.0, color="k", ls=":", lw=1)
+            ax.axvline(paper_hz, color="grey", ls="--", lw=1)
+            ax.set_ylim(50, 100.5)
+            ax.set_xlabel("carrier frequency (Hz)")
+            ax.set_ylabel("isolation (%)")
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0, 0].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "isolation.png", dpi=110)
+        plt.close(fig)
+        lines += [
+            "Isolation degree against frequency, mean over plants and axes, band from the "
+            "best to the worst plant; dotted 95 %, dashed the paper's 3 rad/s.",
+            "",
+            "![isolation.png](isolation.png)",
+            "",
+        ]
+    return lines
+
+
 def run(
     out: Path,
     num_envs: int = 1000,
@@ -583,10 +708,12 @@ def run(
     command: str = "gimbal-gym reproduce",
     progress: Callable[..., Any] | None = None,
     extra_policies: Sequence[str] = (),
+    isolation_plants: int = 20,
 ) -> Path:
     """Run every experiment and write the report into ``out``; returns report.md's path.
     ``extra_policies`` (names of :data:`gimbal_gym.policies.POLICIES`, e.g. "adrc") run in
-    every experiment beside its own."""
+    every experiment beside its own. ``isolation_plants`` (0: none) is the plants per cell
+    of the report's isolation sweep (:func:`isolation_section`)."""
     if num_envs < 1 or fine_envs < 1:
         raise _core.OutOfRangeError("num_envs and fine_envs must be >= 1")
     out.mkdir(parents=True, exist_ok=True)
@@ -608,6 +735,10 @@ def run(
     tables = write_tables(results, out)
     figures = plot(results, out) if plots else []
     report(results, tables, figures, out, command, time.perf_counter() - started)
+    if isolation_plants:
+        lines = isolation_section(out, isolation_plants, seed, num_threads, plots, progress)
+        with (out / "report.md").open("a", encoding="utf-8") as f:
+            f.write("\n".join(lines))
     return out / "report.md"
 
 
@@ -650,6 +781,13 @@ def add_reproduce(subparsers: Any) -> None:
         "(retuning PPC per cell; resumable: cells are stored in --out/cells) and write "
         "feasibility.md, feasibility.csv and feasibility.png into --out",
     )
+    p.add_argument(
+        "--isolation-plants",
+        type=int,
+        default=20,
+        help="plants per cell of the report's isolation sweep across frequency and "
+        "amplitude (0: skip it)",
+    )
     p.add_argument("--num-threads", type=positive_int, default=None, help="default: all")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -675,6 +813,7 @@ def reproduce(args: argparse.Namespace) -> int:
         command="gimbal-gym " + shlex.join(args.argv),
         progress=progress,
         extra_policies=args.policies,
+        isolation_plants=args.isolation_plants,
     )
     print(f"report: {report}")
     return 0

@@ -51,7 +51,8 @@ pub const STABLE_STEP: f64 = 2.0;
 /// carrier's increment, and a well isolated line-of-sight rate sits 30 dB or more below
 /// the carrier, which magnifies it: one step per 1 ms period drifts by +0.1 dB at 125 Hz
 /// and +1.8 dB at 200 Hz. At ω h <= 0.5 (80 Hz at 1 ms, so the default tasks are
-/// unchanged) the isolation stays within 0.01 dB of the exact discrete loop.
+/// unchanged) the isolation stays within 0.05 dB of the exact discrete loop up to 0.4 x
+/// Nyquist (tests/test_response.py).
 pub const DISTURBANCE_STEP: f64 = 0.5;
 /// Cap on the substeps of one control period.
 pub const MAX_SUBSTEPS: usize = 10_000;

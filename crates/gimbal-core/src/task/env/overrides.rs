@@ -161,7 +161,7 @@ mod tests {
         s.disturbance_amplitude = Drawn::Range { min: 0.0, max: 2.0 };
         s.disturbance_omega = Drawn::Range { min: 1.0, max: 1000.0 };
         s.disturbance_phase = Drawn::Range { min: -4.0, max: 4.0 };
-        EnvBatch::new(s, n, Parallelism::Threads(1), AutoresetMode::SameStep, 7).unwrap()
+        EnvBatch::new(s, n, Parallelism::sequential(), AutoresetMode::SameStep, 7).unwrap()
     }
 
     #[test]
