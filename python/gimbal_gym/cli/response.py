@@ -386,6 +386,8 @@ def add_response(subparsers: Any) -> None:
         if any(t.strip().lower().startswith("sb3:") for t in args.policies):
             needs.append(("sb3", ["stable_baselines3", "torch"], ""))
         require_all("gimbal-gym response", needs)
+        if args.seed < 0:
+            raise SettingsError(f"--seed must be >= 0, got {args.seed}")
         kinds = [k.strip() for k in args.measure.split(",") if k.strip()]
         bad = [k for k in kinds if k not in response.KINDS]
         if bad or not kinds:

@@ -27,7 +27,12 @@ from gimbal_gym import __version__, robustness
 from gimbal_gym.cli._common import add_run_arguments, positive_int, progress_bar, require_all
 from gimbal_gym.cli.comparison import parse_policies
 from gimbal_gym.cli.response import factory_of, run_overrides
-from gimbal_gym.cli.settings import check_output_dir, check_scenario, parse_overrides
+from gimbal_gym.cli.settings import (
+    SettingsError,
+    check_output_dir,
+    check_scenario,
+    parse_overrides,
+)
 from gimbal_gym.response import scenario_in_effect
 
 __all__ = ["add_robustness"]
@@ -61,6 +66,8 @@ def add_robustness(subparsers: Any) -> None:
 
     def handler(args: argparse.Namespace) -> int:
         require_all("gimbal-gym robustness", [("response", ["cmaes"], "")])
+        if args.seed < 0:
+            raise SettingsError(f"--seed must be >= 0, got {args.seed}")
         overrides = parse_overrides(args.overrides)
         _, obs_dim = check_scenario(args.scenario, overrides)
         specs = parse_policies(args.policies, obs_dim, args.scenario, False, overrides, args.seed)
