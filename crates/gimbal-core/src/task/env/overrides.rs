@@ -82,7 +82,12 @@ impl EnvBatch {
     ///
     /// Errors (nothing changes): `Shape`, `NonFinite`, `OutOfRange`, and `Scenario` with
     /// the coupled gimbal (its carrier has its own keys).
-    pub fn set_disturbance(&mut self, amplitude: &[f64], omega: &[f64], phase: &[f64]) -> Result<()> {
+    pub fn set_disturbance(
+        &mut self,
+        amplitude: &[f64],
+        omega: &[f64],
+        phase: &[f64],
+    ) -> Result<()> {
         let s = &self.scenario;
         if s.coupling == Coupling::Gimbal {
             return Err(GimbalError::Scenario(
@@ -93,7 +98,12 @@ impl EnvBatch {
         }
         let n = self.num_envs();
         for (name, key, values, drawn) in [
-            ("amplitude", "disturbance_amplitude", amplitude, s.disturbance_amplitude),
+            (
+                "amplitude",
+                "disturbance_amplitude",
+                amplitude,
+                s.disturbance_amplitude,
+            ),
             ("omega", "disturbance_omega", omega, s.disturbance_omega),
             ("phase", "disturbance_phase", phase, s.disturbance_phase),
         ] {
@@ -114,7 +124,12 @@ impl EnvBatch {
         let s = &self.scenario;
         let n = self.num_envs();
         for (name, key, values, drawn) in [
-            ("frequency", "reference_frequency", frequency, s.reference_frequency),
+            (
+                "frequency",
+                "reference_frequency",
+                frequency,
+                s.reference_frequency,
+            ),
             ("phase", "reference_phase", phase, s.reference_phase),
         ] {
             ensure_len(name, values, &[n])?;
@@ -159,8 +174,14 @@ mod tests {
         let mut s = Scenario::default();
         s.perturbation = 0.5;
         s.disturbance_amplitude = Drawn::Range { min: 0.0, max: 2.0 };
-        s.disturbance_omega = Drawn::Range { min: 1.0, max: 1000.0 };
-        s.disturbance_phase = Drawn::Range { min: -4.0, max: 4.0 };
+        s.disturbance_omega = Drawn::Range {
+            min: 1.0,
+            max: 1000.0,
+        };
+        s.disturbance_phase = Drawn::Range {
+            min: -4.0,
+            max: 4.0,
+        };
         EnvBatch::new(s, n, Parallelism::sequential(), AutoresetMode::SameStep, 7).unwrap()
     }
 
@@ -168,18 +189,32 @@ mod tests {
     fn fixed_draws_take_effect_at_the_next_episode_and_hold_until_cleared() {
         let mut b = batch(3);
         b.reset(None, None).unwrap();
-        let drawn = b.param_scale(crate::physics::params::ParamScale::InvInertia).to_vec();
+        let drawn = b
+            .param_scale(crate::physics::params::ParamScale::InvInertia)
+            .to_vec();
         let sj = [0.6, 0.7, 0.8, 0.9, 1.1, 1.2];
         let ones = [1.0; 6];
         b.set_plant_scales([&sj, &ones, &ones]).unwrap();
-        assert_eq!(b.param_scale(crate::physics::params::ParamScale::InvInertia), &drawn[..]);
+        assert_eq!(
+            b.param_scale(crate::physics::params::ParamScale::InvInertia),
+            &drawn[..]
+        );
         b.reset(None, None).unwrap();
-        assert_eq!(b.param_scale(crate::physics::params::ParamScale::InvInertia), &sj[..]);
+        assert_eq!(
+            b.param_scale(crate::physics::params::ParamScale::InvInertia),
+            &sj[..]
+        );
         b.reset(None, None).unwrap();
-        assert_eq!(b.param_scale(crate::physics::params::ParamScale::InvInertia), &sj[..]);
+        assert_eq!(
+            b.param_scale(crate::physics::params::ParamScale::InvInertia),
+            &sj[..]
+        );
         b.clear_overrides();
         b.reset(None, None).unwrap();
-        assert_ne!(b.param_scale(crate::physics::params::ParamScale::InvInertia), &sj[..]);
+        assert_ne!(
+            b.param_scale(crate::physics::params::ParamScale::InvInertia),
+            &sj[..]
+        );
     }
 
     #[test]
@@ -189,9 +224,15 @@ mod tests {
         let zero = [0.0; 4];
         // Wrong length, non-finite, outside the scenario's range.
         assert!(b.set_disturbance(&ok[..3], &ok, &zero).is_err());
-        assert!(b.set_disturbance(&zero, &[1.0, f64::NAN, 1.0, 1.0], &zero).is_err());
-        assert!(b.set_disturbance(&zero, &[1.0, 2000.0, 1.0, 1.0], &zero).is_err());
-        assert!(b.set_disturbance(&[3.0, 0.0, 0.0, 0.0], &ok, &zero).is_err());
+        assert!(b
+            .set_disturbance(&zero, &[1.0, f64::NAN, 1.0, 1.0], &zero)
+            .is_err());
+        assert!(b
+            .set_disturbance(&zero, &[1.0, 2000.0, 1.0, 1.0], &zero)
+            .is_err());
+        assert!(b
+            .set_disturbance(&[3.0, 0.0, 0.0, 0.0], &ok, &zero)
+            .is_err());
         let big = [1.6, 1.0, 1.0, 1.0];
         let one = [1.0; 4];
         assert!(b.set_plant_scales([&one, &big, &one]).is_err());
