@@ -56,6 +56,13 @@ def add_reproduce(subparsers: Any) -> None:
         "(retuning PPC per cell; resumable: cells are stored in --out/cells) and write "
         "feasibility.md, feasibility.csv and feasibility.png into --out",
     )
+    p.add_argument(
+        "--isolation-plants",
+        type=int,
+        default=20,
+        help="plants per cell of the report's isolation sweep across frequency and "
+        "amplitude (0: skip it)",
+    )
     p.add_argument("--num-threads", type=positive_int, default=None, help="default: all")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -81,6 +88,7 @@ def reproduce(args: argparse.Namespace) -> int:
         command="gimbal-gym " + shlex.join(args.argv),
         progress=progress,
         extra_policies=args.policies,
+        isolation_plants=args.isolation_plants,
     )
     print(f"report: {report}")
     return 0
