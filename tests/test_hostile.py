@@ -217,6 +217,14 @@ def test_residual_settings_without_residual_are_refused():
     batch({"residual": "pid", "residual_scale": 0.5})
 
 
+def test_increment_scale_without_increment_actions_is_refused():
+    # Once accepted and ignored, as residual_scale without residual.
+    for overrides in ({"increment_scale": 0.5}, {"action_mode": "absolute", "increment_scale": 0.5}):
+        with pytest.raises(ScenarioError, match='set action_mode = "increment"'):
+            batch(overrides)
+    batch({"action_mode": "increment", "increment_scale": 0.5})
+
+
 def test_load_inertia_with_the_coupled_gimbal_is_refused():
     for axis in ("pitch", "yaw"):
         with pytest.raises(ScenarioError, match=f"{axis}.J_L applies to the decoupled"):

@@ -140,6 +140,14 @@ class Simulator:
         """0 stuck, -1/+1 slipping, (num_envs, 2) int8: live read-only view."""
 
     @property
+    def angle(self) -> NDArray[np.float64] | None:
+        """Coupled gimbal angles [theta, psi], rad, (num_envs, 2) copy; None if decoupled."""
+
+    @property
+    def gimbal_inertia(self) -> dict[str, float] | None:
+        """Coupled gimbal moments "A_x" ... "E_z", kg·m²; None if decoupled."""
+
+    @property
     def time(self) -> NDArray[np.float64]:
         """Seconds since each instance's last reset, (num_envs,): live read-only view."""
 
@@ -173,6 +181,15 @@ class Simulator:
 
     def set_plant_params(self, axis: int, params: dict[str, float]) -> None:
         """Replace Table 1 parameters ("J_L", "C_m", ...) of ``axis`` for every instance."""
+
+    def set_coupling(self, coupled: bool, inertia: dict[str, float] | None = None) -> None:
+        """Switch to the coupled two-axis gimbal (or back) and reset every instance."""
+
+    def set_carrier(self, amplitude: ArrayLike, omega: ArrayLike, phase: ArrayLike) -> None:
+        """Carrier body rates p, q, r (coupled); each (num_envs, 3) or (num_envs, 3, K)."""
+
+    def set_initial_angle(self, angle: ArrayLike) -> None:
+        """The angles [theta, psi] (rad, (num_envs, 2)) each instance resets to (coupled)."""
 
     def plant_params(self, axis: int) -> dict[str, float]:
         """The Table 1 parameters of ``axis`` by symbol."""
@@ -366,6 +383,14 @@ class SimulatorView:
     @property
     def friction_mode(self) -> NDArray[np.int8]:
         """0 stuck, -1/+1 slipping, (num_envs, 2)."""
+
+    @property
+    def angle(self) -> NDArray[np.float64] | None:
+        """Coupled gimbal angles [theta, psi], rad, (num_envs, 2) copy; None if decoupled."""
+
+    @property
+    def gimbal_inertia(self) -> dict[str, float] | None:
+        """Coupled gimbal moments "A_x" ... "E_z", kg·m²; None if decoupled."""
 
     @property
     def time(self) -> NDArray[np.float64]:

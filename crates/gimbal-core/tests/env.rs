@@ -323,7 +323,6 @@ fn option_defaults_leave_the_run_unchanged_bit_for_bit() {
     let explicit = options(&[
         ("action_mode", str_value("absolute")),
         ("residual", str_value("none")),
-        ("increment_scale", toml::Value::Float(0.7)),
         ("integral_error", toml::Value::Boolean(false)),
     ]);
     assert_eq!(trace(options(&[])), trace(explicit));

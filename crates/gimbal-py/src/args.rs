@@ -181,6 +181,7 @@ named!(
     boolean,
     bool,
     step,
+    coupled,
     stop_at_first_end,
     detect_episode_starts
 );

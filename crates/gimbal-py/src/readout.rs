@@ -98,6 +98,41 @@ pub fn param_scale<'py, C: ReadsBatch>(
     })
 }
 
+/// A (num_envs, 2) copy of the gimbal angles [θ, ψ], or None when the batch is not in
+/// coupled mode (a copy, not a view: a change of mode frees the angles' storage).
+pub fn angle<'py, C: ReadsBatch>(
+    slf: &Bound<'py, C>,
+    what: &str,
+) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+    C::read(slf, what, |_, b| match b.gimbal() {
+        Some(g) => PyArray1::from_slice(slf.py(), g.angle())
+            .reshape([b.num_envs(), AXES])
+            .map(Some),
+        None => Ok(None),
+    })
+}
+
+/// The coupled gimbal's moments of inertia as a dict from name ("A_x" ... "E_z") to
+/// kg·m², or None when the batch is not in coupled mode.
+pub fn gimbal_inertia<'py, C: ReadsBatch>(
+    slf: &Bound<'py, C>,
+    what: &str,
+) -> PyResult<Option<Bound<'py, PyDict>>> {
+    let inertia = C::read(slf, what, |_, b| Ok(b.gimbal().map(|g| g.inertia())))?;
+    let Some(i) = inertia else {
+        return Ok(None);
+    };
+    let dict = PyDict::new(slf.py());
+    let moments = i.azimuth.iter().chain(&i.elevation);
+    for (name, value) in gimbal_core::physics::coupled::GimbalInertia::NAMES
+        .iter()
+        .zip(moments)
+    {
+        dict.set_item(name, value)?;
+    }
+    Ok(Some(dict))
+}
+
 /// The nominal plant parameters of `axis` as a dict from Table 1 symbol to value.
 pub fn plant_params<'py, C: ReadsBatch>(
     slf: &Bound<'py, C>,
@@ -188,6 +223,28 @@ macro_rules! plant_readout {
             ) -> PyResult<Bound<'py, numpy::PyArray2<i8>>> {
                 let what = concat!(stringify!($class), ".friction_mode");
                 $crate::readout::axes_view(slf, what, gimbal_core::Batch::friction_mode)
+            }
+
+            /// The coupled gimbal's angles [θ (elevation), ψ (azimuth)] relative to the
+            /// carrier per instance, rad: a float64 copy of shape (num_envs, 2), or None
+            /// when not in coupled mode.
+            #[getter]
+            fn angle<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<Option<Bound<'py, numpy::PyArray2<f64>>>> {
+                let what = concat!(stringify!($class), ".angle");
+                $crate::readout::angle(slf, what)
+            }
+
+            /// The coupled gimbal's principal moments of inertia, a dict from "A_x",
+            /// "A_y", "A_z" (azimuth gimbal), "E_x", "E_y", "E_z" (elevation gimbal with
+            /// its payload) to kg·m², or None when not in coupled mode.
+            #[getter]
+            fn gimbal_inertia<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+                let what = concat!(stringify!($class), ".gimbal_inertia");
+                $crate::readout::gimbal_inertia(slf, what)
             }
 
             /// Seconds since each instance's last reset (its episode clock): a live

@@ -1,14 +1,20 @@
 //! `gimbal_gym.Simulator`: the core `Batch` behind a Python class.
 
+use gimbal_core::physics::coupled::store::BODY_AXES;
+use gimbal_core::physics::coupled::GimbalInertia;
+use gimbal_core::physics::disturbance::Sinusoid;
 use gimbal_core::physics::faults::contain_faults;
-use gimbal_core::{Batch, Parallelism, ParamScale, AXES};
+use gimbal_core::{Batch, GimbalError, Parallelism, ParamScale, AXES};
 use numpy::ndarray::Ix1;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::args;
 use crate::convert::{self, readonly_view, shape_error};
-use crate::errors::{borrow, borrow_mut, detached, guarded, to_py, PANIC_ERROR};
+use crate::describe::describe;
+use crate::errors::{
+    borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, NON_FINITE_ERROR, PANIC_ERROR,
+};
 use crate::readout::{self, plant_readout, ReadsBatch};
 
 /// Bytes of storage per instance (state, scales, coefficients, clock, scratch), an upper
@@ -276,6 +282,144 @@ impl Simulator {
         })
     }
 
+    /// Switches every instance to the coupled two-axis gimbal (docs/coupled.md) or back
+    /// to two independent axes, and resets them all (zero state and clock).
+    ///
+    /// In coupled mode `rate` holds the line-of-sight rates [ω_Ey, ω_Ez] that the gyros
+    /// measure, `relative_rate` the bearing rates [θ̇, ψ̇], `angle` the angles [θ, ψ];
+    /// the carrier moves by `set_carrier` (still until then) instead of
+    /// `set_disturbance`, and the load is the gimbals' bodies (`J_L` is not used).
+    ///
+    /// Args:
+    ///     coupled: True for the coupled gimbal, False for independent axes.
+    ///     inertia: None (the defaults) or a dict from "A_x", "A_y", "A_z", "E_x",
+    ///         "E_y", "E_z" to kg·m² (`gimbal_inertia` of a scenario; a moment left
+    ///         out keeps its default); coupled mode only.
+    ///
+    /// Raises:
+    ///     DTypeError, UnknownNameError, OutOfRangeError (a moment not finite and > 0,
+    ///     or a body's moments that break the triangle inequality), ScenarioError
+    ///     (inertia with coupled=False).
+    #[pyo3(signature = (coupled, inertia = None))]
+    fn set_coupling(
+        slf: &Bound<'_, Self>,
+        #[pyo3(from_py_with = args::flag::coupled)] coupled: bool,
+        inertia: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "Simulator.set_coupling")?;
+        let inertia = inertia.filter(|i| !i.is_none());
+        if !coupled && inertia.is_some() {
+            return Err(to_py(GimbalError::Scenario(
+                "inertia: the gimbal inertias apply in coupled mode only (coupled=True)".into(),
+            )));
+        }
+        let inertia = coupled.then(|| gimbal_inertia(inertia)).transpose()?;
+        let batch = &mut this.batch;
+        detached(slf.py(), || batch.set_coupling(inertia))
+    }
+
+    /// Sets the carrier's body rates p, q, r (roll, pitch, yaw) of every instance in
+    /// coupled mode, each a sum of K sinusoids A_k sin(omega_k t + phi_k) (rad/s, t the
+    /// episode clock); takes effect at each instance's next reset.
+    ///
+    /// Args:
+    ///     amplitude: A, rad/s. omega: angular frequency, rad/s. phase: phi, rad.
+    ///         All three array-like of the same shape: (num_envs, 3) for one sinusoid per
+    ///         body axis, or (num_envs, 3, K) for K summed components.
+    ///
+    /// Raises:
+    ///     ScenarioError (not in coupled mode), DTypeError, ShapeError, NonFiniteError.
+    fn set_carrier(
+        slf: &Bound<'_, Self>,
+        amplitude: &Bound<'_, PyAny>,
+        omega: &Bound<'_, PyAny>,
+        phase: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "Simulator.set_carrier")?;
+        let n = this.batch.num_envs();
+        if this.batch.gimbal().is_none() {
+            return Err(to_py(GimbalError::Scenario(
+                "set_carrier: the carrier's body rates exist in coupled mode only \
+                 (set_coupling(True)); the independent axes take set_disturbance"
+                    .into(),
+            )));
+        }
+        let expected = format!("array of shape ({n}, {BODY_AXES}) or ({n}, {BODY_AXES}, K)");
+        let a = convert::real_array(amplitude, "amplitude", &expected)?;
+        let k = match a.shape[..] {
+            [rows, BODY_AXES] if rows == n => 1,
+            [rows, BODY_AXES, k] if rows == n => k,
+            _ => return Err(shape_error("amplitude", &expected, &a.description)),
+        };
+        let same = format!("the shape of amplitude, {}", convert::shape_str(&a.shape));
+        let like_amplitude = |obj, name| {
+            let v = convert::real_array(obj, name, &same)?;
+            if v.shape == a.shape {
+                Ok(v.values)
+            } else {
+                Err(shape_error(name, &same, &v.description))
+            }
+        };
+        let omega = like_amplitude(omega, "omega")?;
+        let phase = like_amplitude(phase, "phase")?;
+        for (name, values) in [
+            ("amplitude", &a.values),
+            ("omega", &omega),
+            ("phase", &phase),
+        ] {
+            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+                return Err(NON_FINITE_ERROR.err(format!("{name}: must be finite, got {v}")));
+            }
+        }
+        let batch = &mut this.batch;
+        detached(slf.py(), || {
+            let mut rates: [Vec<Sinusoid>; BODY_AXES] = Default::default();
+            for env in 0..n {
+                for (axis, comps) in rates.iter_mut().enumerate() {
+                    comps.clear();
+                    let base = (env * BODY_AXES + axis) * k;
+                    comps.extend((base..base + k).map(|i| Sinusoid {
+                        amplitude: a.values[i],
+                        omega: omega[i],
+                        phase: phase[i],
+                    }));
+                }
+                batch.set_carrier(env, rates.each_ref().map(Vec::as_slice))?;
+            }
+            Ok(())
+        })
+    }
+
+    /// Sets the angles [θ, ψ] (rad) that each instance resets to, in coupled mode; takes
+    /// effect at its next reset.
+    ///
+    /// Args:
+    ///     angle: array-like of shape (num_envs, 2), finite.
+    ///
+    /// Raises:
+    ///     ScenarioError (not in coupled mode), DTypeError, ShapeError, NonFiniteError.
+    fn set_initial_angle(slf: &Bound<'_, Self>, angle: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut this = borrow_mut(slf, "Simulator.set_initial_angle")?;
+        if this.batch.gimbal().is_none() {
+            return Err(to_py(GimbalError::Scenario(
+                "set_initial_angle: the gimbal angles exist in coupled mode only \
+                 (set_coupling(True))"
+                    .into(),
+            )));
+        }
+        let values = this.axis_values(angle, "angle")?;
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return Err(NON_FINITE_ERROR.err(format!("angle: must be finite, got {v}")));
+        }
+        let batch = &mut this.batch;
+        detached(slf.py(), || {
+            for (env, a) in values.chunks_exact(AXES).enumerate() {
+                batch.set_initial_angle(env, [a[0], a[1]])?;
+            }
+            Ok(())
+        })
+    }
+
     /// Replaces nominal plant parameters of `axis` (0 pitch, 1 yaw) for every instance.
     ///
     /// Args:
@@ -295,11 +439,49 @@ impl Simulator {
         let mut this = borrow_mut(slf, "Simulator.set_plant_params")?;
         let axis = readout::axis_index(axis)?;
         let params = args::dict(params, "params")?;
+        if this.batch.gimbal().is_some() && params.contains("J_L")? {
+            return Err(to_py(GimbalError::Scenario(
+                "J_L applies to the independent axes only: in coupled mode the load is the \
+                 gimbals' bodies (set_coupling(True, inertia=...))"
+                    .into(),
+            )));
+        }
         let current = guarded(|| this.batch.plant_params(axis).map_err(to_py))?;
         let new = convert::plant_params(current, &params)?;
         let batch = &mut this.batch;
         detached(slf.py(), || batch.set_plant_params(axis, new))
     }
+}
+
+/// The six moments of `inertia` (a dict from "A_x" ... "E_z" to kg·m²) over the defaults.
+fn gimbal_inertia(inertia: Option<&Bound<'_, PyAny>>) -> PyResult<GimbalInertia> {
+    let mut moments = GimbalInertia::default();
+    let Some(obj) = inertia else {
+        return Ok(moments);
+    };
+    for (key, value) in args::dict(obj, "inertia")?.iter() {
+        let key: String = key.extract().map_err(|_| {
+            DTYPE_ERROR.err(format!(
+                "inertia: keys must be str names, got {}",
+                describe(&key)
+            ))
+        })?;
+        let Some(i) = GimbalInertia::NAMES.iter().position(|n| *n == key) else {
+            return Err(to_py(GimbalError::UnknownName {
+                kind: "gimbal moment of inertia".into(),
+                name: key,
+                valid: GimbalInertia::NAMES.join(", "),
+            }));
+        };
+        let value = args::real(&value, &key)?;
+        if i < 3 {
+            moments.azimuth[i] = value;
+        } else {
+            moments.elevation[i - 3] = value;
+        }
+    }
+    moments.validate().map_err(to_py)?;
+    Ok(moments)
 }
 
 /// Raises PanicError through the same guard as every simulator call, so the tests can

@@ -17,7 +17,6 @@ use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::law::pid::PidParams;
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{filled, Batch, AXES};
-use crate::physics::coupled::GimbalInertia;
 use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
 use crate::physics::perturbation::{self, uniform};
@@ -104,7 +103,7 @@ impl EnvBatch {
         let zeros = vec![0.0; AXES * num_envs];
         sim.set_disturbance(&zeros, &zeros, &zeros, 1)?;
         if scenario.coupling == Coupling::Gimbal {
-            sim.set_coupling(Some(GimbalInertia::default()))?;
+            sim.set_coupling(Some(scenario.gimbal_inertia()))?;
         }
         let obs_dim = scenario.obs_dim();
         let n = AXES * num_envs;

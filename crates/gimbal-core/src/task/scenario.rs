@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{GimbalError, Result};
 use crate::law::pid::PidParams;
+use crate::physics::coupled::GimbalInertia;
 use crate::physics::faults::STATE_BOUND;
 use crate::physics::params::PlantParams;
 use crate::physics::perturbation;
@@ -132,6 +133,60 @@ pub enum Residual {
     Pid,
 }
 
+/// Principal moments of inertia of the coupled gimbal's bodies (`coupling = "gimbal"`
+/// only), kg·m²: `A_x`, `A_y`, `A_z` of the azimuth gimbal and `E_x`, `E_y`, `E_z` of the
+/// elevation gimbal with its payload, each about its own frame's axes. A moment left out
+/// keeps [`GimbalInertia::default`]'s. Each must be finite and > 0, and each body's three
+/// must obey the triangle inequality.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GimbalMoments {
+    /// A_x, kg·m².
+    #[serde(rename = "A_x")]
+    pub a_x: f64,
+    /// A_y, kg·m².
+    #[serde(rename = "A_y")]
+    pub a_y: f64,
+    /// A_z, kg·m².
+    #[serde(rename = "A_z")]
+    pub a_z: f64,
+    /// E_x (about the line of sight), kg·m².
+    #[serde(rename = "E_x")]
+    pub e_x: f64,
+    /// E_y (about the elevation bearing), kg·m².
+    #[serde(rename = "E_y")]
+    pub e_y: f64,
+    /// E_z, kg·m².
+    #[serde(rename = "E_z")]
+    pub e_z: f64,
+}
+
+impl Default for GimbalMoments {
+    fn default() -> Self {
+        let GimbalInertia {
+            azimuth: [a_x, a_y, a_z],
+            elevation: [e_x, e_y, e_z],
+        } = GimbalInertia::default();
+        Self {
+            a_x,
+            a_y,
+            a_z,
+            e_x,
+            e_y,
+            e_z,
+        }
+    }
+}
+
+impl From<GimbalMoments> for GimbalInertia {
+    fn from(m: GimbalMoments) -> Self {
+        Self {
+            azimuth: [m.a_x, m.a_y, m.a_z],
+            elevation: [m.e_x, m.e_y, m.e_z],
+        }
+    }
+}
+
 /// Gains of the PID under a residual agent (`u_max` is the scenario's). The defaults are
 /// the tuned `[pid]` table of the gains file ([`crate::task::gains`]), the same for every
 /// entry point; a parameter the file leaves out keeps [`PidParams::default`]'s.
@@ -243,6 +298,9 @@ pub struct Scenario {
     /// Azimuth angle ψ relative to the carrier at each episode start, rad;
     /// `coupling = "gimbal"` only. Default 0.
     pub azimuth: Drawn,
+    /// The gimbal bodies' moments of inertia; `coupling = "gimbal"` only (the decoupled
+    /// axes' load inertia is `pitch.J_L`, `yaw.J_L`). Default [`GimbalMoments::default`].
+    pub gimbal_inertia: GimbalMoments,
     /// What the action is: `"absolute"` (a normalized voltage command) or `"increment"`
     /// (a change of the command per step). Default absolute.
     pub action_mode: ActionMode,
@@ -266,7 +324,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 42] = [
+pub const SCENARIO_KEYS: [&str; 43] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -301,6 +359,7 @@ pub const SCENARIO_KEYS: [&str; 42] = [
     "carrier_phase",
     "elevation",
     "azimuth",
+    "gimbal_inertia",
     "action_mode",
     "increment_scale",
     "residual",
@@ -354,6 +413,7 @@ impl Default for Scenario {
             carrier_phase: [Drawn::Fixed(0.0); 3],
             elevation: Drawn::Fixed(0.0),
             azimuth: Drawn::Fixed(0.0),
+            gimbal_inertia: GimbalMoments::default(),
             action_mode: ActionMode::Absolute,
             increment_scale: 0.1,
             residual: Residual::None,
@@ -410,6 +470,15 @@ impl Scenario {
                     "{key} applies to a residual agent only: set residual = \"pid\" too"
                 )));
             }
+        }
+        // Likewise the increment's scale without increment actions.
+        if table.get("action_mode").and_then(toml::Value::as_str) != Some("increment")
+            && table.contains_key("increment_scale")
+        {
+            return Err(GimbalError::Scenario(
+                "increment_scale applies to increment actions only: set action_mode = \"increment\" too"
+                    .into(),
+            ));
         }
         let scenario: Scenario =
             toml::Value::Table(table)
@@ -609,6 +678,10 @@ impl Scenario {
                     ("carrier_amplitude", self.carrier_amplitude.iter().any(set)),
                     ("elevation", set(&self.elevation)),
                     ("azimuth", set(&self.azimuth)),
+                    (
+                        "gimbal_inertia",
+                        self.gimbal_inertia != GimbalMoments::default(),
+                    ),
                 ];
                 if let Some((key, _)) = gimbal_keys.iter().find(|(_, s)| *s) {
                     return Err(GimbalError::Scenario(format!(
@@ -618,11 +691,17 @@ impl Scenario {
                 }
             }
             Coupling::Gimbal => {
+                self.gimbal_inertia().validate().map_err(|e| match e {
+                    GimbalError::OutOfRange { name, message } => {
+                        GimbalError::Scenario(format!("gimbal_inertia.{name}: {message}"))
+                    }
+                    other => other,
+                })?;
                 for (axis, table) in [("pitch", &self.pitch), ("yaw", &self.yaw)] {
                     if table.contains_key("J_L") {
                         return Err(GimbalError::Scenario(format!(
                             "{axis}.J_L applies to the decoupled axes only: with coupling = \
-                             \"gimbal\" the load inertia is the gimbals' inertia"
+                             \"gimbal\" the load is the gimbals' bodies (gimbal_inertia)"
                         )));
                     }
                 }
@@ -636,6 +715,11 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// The coupled gimbal's moments of inertia (`gimbal_inertia`).
+    pub fn gimbal_inertia(&self) -> GimbalInertia {
+        self.gimbal_inertia.into()
     }
 
     /// The task's rate envelope (κ1, θ1, h_∞1, δ1).
@@ -881,6 +965,55 @@ mod tests {
         assert!(Scenario::parse("", &over).is_err());
         let s = Scenario::parse("residual = \"pid\"", &over).unwrap();
         assert_eq!(s.residual_scale, 0.5);
+    }
+
+    #[test]
+    fn gimbal_inertia_is_validated_and_coupled_only() {
+        let coupled = "coupling = \"gimbal\"\n";
+        let s = Scenario::parse(
+            &format!("{coupled}gimbal_inertia = {{ E_y = 1.4e-3 }}"),
+            &[],
+        )
+        .unwrap();
+        let i = s.gimbal_inertia();
+        assert_eq!(i.elevation[1], 1.4e-3);
+        assert_eq!(i.azimuth, GimbalInertia::default().azimuth);
+        for (text, needle) in [
+            (
+                "gimbal_inertia = { E_y = 0.0 }",
+                "gimbal_inertia.E_y: must be a finite",
+            ),
+            ("gimbal_inertia = { E_y = nan }", "gimbal_inertia.E_y"),
+            ("gimbal_inertia = { E_y = 1.0 }", "triangle inequality"),
+            ("gimbal_inertia = { J = 1.0 }", "unknown field `J`"),
+        ] {
+            let err = Scenario::parse(&format!("{coupled}{text}"), &[])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(needle), "{text}: {err}");
+        }
+        let err = Scenario::parse("gimbal_inertia = { E_y = 1e300 }", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("gimbal_inertia applies to the coupled gimbal only"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn increment_scale_needs_increment_actions() {
+        for text in [
+            "increment_scale = 0.5",
+            "action_mode = \"absolute\"\nincrement_scale = 0.5",
+        ] {
+            let err = Scenario::parse(text, &[]).unwrap_err().to_string();
+            assert!(err.contains("action_mode = \"increment\""), "{text}: {err}");
+        }
+        let over = [("increment_scale".to_string(), toml::Value::Float(0.5))];
+        assert!(Scenario::parse("", &over).is_err());
+        let s = Scenario::parse("action_mode = \"increment\"", &over).unwrap();
+        assert_eq!(s.increment_scale, 0.5);
     }
 
     #[test]
