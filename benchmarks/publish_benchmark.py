@@ -17,6 +17,7 @@ its own ``references/*.json`` and ``runs/*.json`` with the current aggregation
 from __future__ import annotations
 
 import argparse
+import shlex
 import shutil
 import sys
 from pathlib import Path
@@ -50,7 +51,7 @@ def publish(src: Path, dest: Path) -> int:
     return len(runs)
 
 
-def regenerate(dest: Path, reps: int | None = None) -> int:
+def regenerate(dest: Path, reps: int | None = None, command: str | None = None) -> int:
     """Rewrites the tables and plots of a published directory from its run records;
     returns the number of runs."""
     import json
@@ -62,7 +63,8 @@ def regenerate(dest: Path, reps: int | None = None) -> int:
         for p in sorted((dest / "references").glob("*.json"))
     }
     records = [json.loads(p.read_text("utf-8")) for p in sorted((dest / "runs").glob("*.json"))]
-    write_results(dest, refs, records, None, reps=BOOTSTRAP_REPS if reps is None else reps)
+    reps = BOOTSTRAP_REPS if reps is None else reps
+    write_results(dest, refs, records, None, reps=reps, command=command)
     return len(records)
 
 
@@ -75,7 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     if args.regenerate:
-        print(f"regenerated {args.dest} from {regenerate(args.dest)} runs")
+        command = shlex.join(
+            ["python", "benchmarks/publish_benchmark.py", *(sys.argv[1:] if argv is None else argv)]
+        )
+        print(f"regenerated {args.dest} from {regenerate(args.dest, command=command)} runs")
         return 0
     if args.src is None:
         parser.error("give the benchmark's --out directory, or --regenerate")

@@ -219,7 +219,10 @@ def test_residual_settings_without_residual_are_refused():
 
 def test_increment_scale_without_increment_actions_is_refused():
     # Once accepted and ignored, as residual_scale without residual.
-    for overrides in ({"increment_scale": 0.5}, {"action_mode": "absolute", "increment_scale": 0.5}):
+    for overrides in (
+        {"increment_scale": 0.5},
+        {"action_mode": "absolute", "increment_scale": 0.5},
+    ):
         with pytest.raises(ScenarioError, match='set action_mode = "increment"'):
             batch(overrides)
     batch({"action_mode": "increment", "increment_scale": 0.5})

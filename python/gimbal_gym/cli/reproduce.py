@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gimbal_gym import __version__, _core
+from gimbal_gym import __version__, _core, provenance
 from gimbal_gym.cli._common import positive_float, positive_int, progress_bar, require
 from gimbal_gym.cli.feasibility import control_period_analysis, least_gain_factor, run_map
 from gimbal_gym.figures import pyplot
@@ -242,8 +242,11 @@ def fmt(value: float, spec: str) -> str:
     return "—" if math.isnan(value) else format(value, spec)
 
 
-def write_tables(results: Sequence[Result], out: Path) -> str:
-    """metrics.csv and metrics.md; returns the markdown."""
+def write_tables(
+    results: Sequence[Result], out: Path, command: str = "gimbal-gym reproduce"
+) -> str:
+    """metrics.csv (with its provenance sidecar) and metrics.md, each recording
+    ``command``; returns the markdown (without that record: report.md has its own)."""
     with open(out / "metrics.csv", "w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f)
         header = ["experiment", "scenario", "policy", "instances"]
@@ -262,6 +265,7 @@ def write_tables(results: Sequence[Result], out: Path) -> str:
                 row += [f"{r.summary[key]['mean']:.6g}", f"{r.summary[key]['worst']:.6g}"]
             row.append(f"{r.summary['settling_time']['nan_fraction']:.6g}")
             writer.writerow(row)
+    provenance.write_sidecar(out / "metrics.csv", command)
     lines: list[str] = []
     for exp_name in dict.fromkeys(r.experiment.name for r in results):
         rows = [r for r in results if r.experiment.name == exp_name]
@@ -288,7 +292,8 @@ def write_tables(results: Sequence[Result], out: Path) -> str:
             lines.append(f"| {heading} | {unit} | " + " | ".join(cells) + " |")
         lines.append("")
     text = "\n".join(lines)
-    (out / "metrics.md").write_text(text + "\n", encoding="utf-8")
+    record = provenance.line(command)
+    (out / "metrics.md").write_text(f"{record}\n\n{text}\n", encoding="utf-8")
     return text
 
 
@@ -605,7 +610,7 @@ def run(
         if progress is not None and hasattr(iterator, "set_postfix_str"):
             iterator.set_postfix_str(f"{exp.name} {policy}")
         results.append(evaluate(exp, policy, seed, num_threads))
-    tables = write_tables(results, out)
+    tables = write_tables(results, out, command)
     figures = plot(results, out) if plots else []
     report(results, tables, figures, out, command, time.perf_counter() - started)
     return out / "report.md"

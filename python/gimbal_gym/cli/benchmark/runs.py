@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym import __version__
+from gimbal_gym import __version__, provenance
 from gimbal_gym.cli._common import run_on_ray
 from gimbal_gym.cli.benchmark.plots import (
     plot_lagrangian,
@@ -194,19 +194,24 @@ def write_results(
     log: Callable[[str], Any] = print,
     plots: bool = True,
     reps: int | None = None,
+    command: str | None = None,
 ) -> list[dict[str, Any]]:
-    """results.csv, results.md and the plots from the references and run records
-    (``reps`` bootstrap resamples, default the config's)."""
+    """results.csv (with its provenance sidecar), results.md and the plots from the
+    references and run records (``reps`` bootstrap resamples, default the config's;
+    ``command`` recorded as their maker, default the config's)."""
     # Everything is computed before anything is written, so that a failure leaves the
     # previous results.csv and results.md as they were (and in agreement).
     rows = result_rows(refs, records)
-    text = summary_markdown(refs, rows, config, reps)
+    if command is None:
+        command = "gimbal-gym benchmark" if config is None else config.command
+    text = summary_markdown(refs, rows, config, reps, command)
     table = io.StringIO(newline="")
     writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else [])
     writer.writeheader()
     writer.writerows(rows)
     write_atomic(out / "results.csv", table.getvalue().encode())
     write_atomic(out / "results.md", (text + "\n").encode())
+    provenance.write_sidecar(out / "results.csv", command)
     if plots and (config is None or config.plots) and records:
         plot_performance_profile(rows, out / "performance_profile.png")
         plot_learning_curves(records, out / "learning_curves.png")
