@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym import GimbalError
+from gimbal_gym import GimbalError, provenance
 from gimbal_gym.figures import pyplot
 
 NUM_ENVS = (1, 16, 256, 4096, 16384)
@@ -434,18 +434,27 @@ def _rounds(quick: bool) -> int:
     return 2 if quick else 7
 
 
+#: Wall time of one configuration's window in a side-by-side round, s: that of
+#: benchmarks/outside_harness.py, a check that shares no code with this module. Short
+#: windows (the rows' 0.3 s) put a ratio's two figures into whatever the other processes
+#: of a shared host do in that fraction of a second.
+ROUND_SECONDS = 1.5
+
+
 def run(
     out: Path,
     quick: bool = False,
     kernel: bool = True,
     only: Iterable[str] | None = None,
     progress: Callable[[str], None] = print,
+    command: str = "gimbal-gym bench",
 ) -> Path:
     """Measures every row into ``out`` (results.csv, results.md, throughput.png), and the
     side-by-side rounds (side_by_side.csv, also in results.md).
 
     ``only``: substrings of row names to keep (all rows if None); ``progress`` is called
-    with a label before each configuration.
+    with a label before each configuration; ``command`` is recorded in results.md and in
+    each CSV's provenance sidecar.
     """
     out.mkdir(parents=True, exist_ok=True)
     # Other processes' load shifts every row, the multi-threaded ones most: say what it was.
@@ -461,24 +470,26 @@ def run(
             rates = [r * n for r in measure(step, seconds, repeats)]
             results.append(_result(row.name, row.threads, n, rates))
             del step
-    paired = side_by_side(rows, _rounds(quick), seconds, progress)
+    paired = side_by_side(rows, _rounds(quick), seconds if quick else ROUND_SECONDS, progress)
     if kernel:
         results += kernel_rows(quick, progress, out / "criterion.log")
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(results[0]))
         writer.writeheader()
         writer.writerows(results)
+    provenance.write_sidecar(out / "results.csv", command)
     header = machine()
     busy = header
     if load is not None:
         end = os.getloadavg()[0]
         busy += f". Load average (1 min) {load:.1f} at the start, {end:.1f} at the end"
-    table = markdown(results, busy, quick)
+    table = markdown(results, busy, quick) + "\n" + provenance.line(command) + "\n"
     if paired:
         with open(out / "side_by_side.csv", "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(paired[0]))
             writer.writeheader()
             writer.writerows(paired)
+        provenance.write_sidecar(out / "side_by_side.csv", command)
         table += "\n" + side_by_side_markdown(paired)
     (out / "results.md").write_text(table)
     plot(results, out / "throughput.png", header)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -52,8 +53,11 @@ def bench(args: argparse.Namespace) -> int:
         )
         kernel = False
     args.out.mkdir(parents=True, exist_ok=True)
+    command = "gimbal-gym " + shlex.join(args.argv)
     if args.no_progress:
-        report = throughput.run(args.out, args.quick, kernel, args.only, lambda label: None)
+        report = throughput.run(
+            args.out, args.quick, kernel, args.only, lambda label: None, command
+        )
     else:
         from tqdm import tqdm
 
@@ -64,7 +68,7 @@ def bench(args: argparse.Namespace) -> int:
                     bar.update(1)
                 bar.set_description(label[:60])
 
-            report = throughput.run(args.out, args.quick, kernel, args.only, progress)
+            report = throughput.run(args.out, args.quick, kernel, args.only, progress, command)
             bar.update(1)
     print(Path(report).read_text())
     print(f"table: {report}")
