@@ -188,3 +188,41 @@ def test_cli_refuses_bad_controllers_before_any_work(tmp_path, monkeypatch, caps
     assert main([*args, "--num-envs", "2", "--no-plots", "--out", str(out)]) == 2
     assert words in capsys.readouterr().err
     assert not (out / "metrics.csv").exists()
+
+
+def test_own_controller_in_the_benchmark_beside_the_references(tmp_path):
+    from gimbal_gym.cli.benchmark import FIGURES, BenchmarkConfig, summary_markdown, validate
+    from gimbal_gym.cli.benchmark.results import result_rows
+    from gimbal_gym.cli.benchmark.runs import _references
+    from gimbal_gym.cli.settings import SettingsError
+
+    base = {
+        "tasks": ["paper-step"],
+        "algos": ["ppo"],
+        "variants": ["plain"],
+        "seeds": 1,
+        "timesteps": 10,
+        "eval_instances": 3,
+        "out": tmp_path / "b",
+    }
+    for bad, words in [("pid", "your own controller"), (f"python:{EXAMPLE}:nothing", "nothing")]:
+        with pytest.raises(SettingsError, match=words):
+            validate(BenchmarkConfig(**base, policies=(bad,)))
+    assert not (tmp_path / "b").exists()  # refused before any work
+    config = BenchmarkConfig(**base, policies=(TWIN,))
+    validate(config)
+    (tmp_path / "b").mkdir(exist_ok=True)
+    refs = _references(config, log=lambda line: None)
+    ref = refs["paper-step"]
+    twin = ref["own"]["PythonPID"]
+    assert twin["identity"]["kind"] == "python"
+    # The same instances and the same metrics: the PID's twin has the PID's figures.
+    for key in ("J", *FIGURES, "breach_free_fraction"):
+        assert twin[key] == ref["pid"][key], key
+    assert twin["validation"] == ref["pid"]["validation"]
+    rows = result_rows(refs, [])
+    assert [r["algo"] for r in rows] == ["zero", "pid", "adrc", "pid-ff", "PythonPID"]
+    assert "| PythonPID | - | - | - | 1.000 |" in summary_markdown(refs, rows, config)
+    # Stored beside the references: a rerun does not evaluate it again.
+    again = _references(config, log=pytest.fail)
+    assert again["paper-step"]["own"] == ref["own"]

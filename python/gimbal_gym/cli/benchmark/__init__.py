@@ -194,6 +194,13 @@ def add_benchmark(subparsers: Any) -> None:
         default=BOOTSTRAP_REPS,
         help=f"bootstrap resamples of every CI (default {BOOTSTRAP_REPS}, rliable's)",
     )
+    parser.add_argument(
+        "--policy",
+        action="append",
+        metavar="python:MODULE:NAME",
+        help="your own controller (python:MODULE:NAME or python:FILE.py:NAME), evaluated by "
+        "the protocol on the same instances and shown beside the reference rows (repeatable)",
+    )
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--out", type=Path, required=True)
@@ -225,6 +232,7 @@ def add_benchmark(subparsers: Any) -> None:
             plots=not args.no_plots,
             bootstrap_reps=args.bootstrap_reps,
             command="gimbal-gym " + shlex.join(args.argv),
+            policies=tuple(args.policy or ()),
         )
         rows = run(config, progress=None if args.no_progress else tqdm)
         if args.export_best is not None:

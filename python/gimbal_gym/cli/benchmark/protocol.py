@@ -133,6 +133,9 @@ class BenchmarkConfig:
     #: Bootstrap resamples of the results' confidence intervals.
     bootstrap_reps: int = BOOTSTRAP_REPS
     command: str = "gimbal-gym benchmark"
+    #: Your own controllers (``python:MODULE:NAME``, ``python:FILE.py:NAME``), evaluated
+    #: by the protocol beside the reference rows.
+    policies: tuple[str, ...] = ()
 
 
 def evaluate_policy(

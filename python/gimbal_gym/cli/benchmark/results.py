@@ -32,8 +32,8 @@ def result_rows(
     """One row per run (and per reference policy): settings, J, normalized score, figures."""
     rows = []
     for task, ref in refs.items():
-        for name in REFERENCES:
-            e = ref[name]
+        own = ref.get("own", {})  # your own controllers (--policy), beside the references
+        for name, e in [*((n, ref[n]) for n in REFERENCES), *own.items()]:
             rows.append(
                 {
                     "task": task,
@@ -201,7 +201,7 @@ def summary_markdown(
         for row in rows:
             if row["task"] == task and row["variant"] == "reference":
                 reference[row["algo"]] = row
-                label = REFERENCE_LABELS[row["algo"]]
+                label = REFERENCE_LABELS.get(row["algo"], row["algo"])
                 lines.append(
                     f"| {label} | - | - | - | {_fmt(row['score'])} | "
                     f"{_fmt(row['late_breach_rate'], '.4f')} | {_fmt(row['rmse'], '.4g')} | "

@@ -20,15 +20,18 @@ from gimbal_gym.cli.benchmark.plots import (
 )
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
+    REFERENCE_LABELS,
     REFERENCES,
     VARIANTS,
     BenchmarkConfig,
     RunSpec,
+    evaluate_policy,
     reference_record,
     training_seeds,
 )
 from gimbal_gym.cli.benchmark.results import result_rows, summary_markdown
 from gimbal_gym.cli.benchmark.training import compute_run, remove_leftovers
+from gimbal_gym.cli.comparison import PolicySpec, parse_policies
 from gimbal_gym.cli.settings import SettingsError, check_output_dir, check_scenario, write_atomic
 
 
@@ -69,6 +72,7 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
     for task in config.tasks:
         for variant in config.variants:
             check_scenario(task, VARIANTS[variant])
+    _own_controllers(config)
     check_output_dir(config.out)
     return [
         RunSpec(
@@ -87,9 +91,34 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
     ]
 
 
+def _own_controllers(config: BenchmarkConfig) -> list[PolicySpec]:
+    """The ``--policy`` controllers, each called once on every task's first observation.
+
+    Raises:
+        SettingsError: not a ``python:`` controller, a label that a reference row has or
+            that is given twice, or a controller that cannot run on a task.
+    """
+    for text in config.policies:
+        if not text.strip().lower().startswith("python:"):
+            raise SettingsError(
+                f"--policy {text!r}: the benchmark takes your own controller "
+                "(python:MODULE:NAME or python:FILE.py:NAME); the reference rows are built "
+                "in and learned controllers are trained by --algo"
+            )
+    specs: list[PolicySpec] = []
+    for task in config.tasks:
+        _, obs_dim = check_scenario(task, {})
+        specs = parse_policies(list(config.policies), obs_dim, task) if config.policies else []
+    for spec in specs:
+        if spec.label in REFERENCES or spec.label in REFERENCE_LABELS.values():
+            raise SettingsError(f"--policy {spec.text!r}: {spec.label} names a reference row")
+    return specs
+
+
 def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str, dict[str, Any]]:
     ref_dir = Path(config.out) / "references"
     ref_dir.mkdir(exist_ok=True)
+    specs = _own_controllers(config) if config.policies else []
     refs = {}
     for task in config.tasks:
         path = ref_dir / f"{task}.json"
@@ -104,6 +133,17 @@ def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str,
             log(f"evaluating the references on {task} ({config.eval_instances} instances)")
             record = {"meta": meta, **reference_record(task, config.eval_instances)}
             write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
+        # Your own controllers, kept beside the references (evaluated again when their
+        # source changes).
+        own = record.setdefault("own", {})
+        for spec in specs:
+            if own.get(spec.label, {}).get("identity") != spec.identity:
+                log(f"evaluating {spec.label} on {task} ({config.eval_instances} instances)")
+                policy = spec.python_policy()
+                overrides = getattr(policy, "scenario_overrides", {})
+                figures = evaluate_policy(policy, task, overrides, config.eval_instances)
+                own[spec.label] = {"identity": spec.identity, **figures}
+                write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
         refs[task] = record
     return refs
 
