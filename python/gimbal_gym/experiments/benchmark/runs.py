@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from gimbal_gym import __version__
+from gimbal_gym import __version__, provenance
 from gimbal_gym.experiments.backends import run_on_ray
 from gimbal_gym.experiments.benchmark.plots import (
     plot_lagrangian,
@@ -21,15 +21,18 @@ from gimbal_gym.experiments.benchmark.plots import (
 from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     LAGRANGIANS,
+    REFERENCE_LABELS,
     REFERENCES,
     VARIANTS,
     BenchmarkConfig,
     RunSpec,
+    evaluate_policy,
     reference_record,
     training_seeds,
 )
 from gimbal_gym.experiments.benchmark.results import result_rows, summary_markdown
 from gimbal_gym.experiments.benchmark.training import compute_run, remove_leftovers
+from gimbal_gym.experiments.comparison import PolicySpec, parse_policies
 from gimbal_gym.experiments.settings import (
     SettingsError,
     check_output_dir,
@@ -76,6 +79,7 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
     for task in config.tasks:
         for variant in config.variants:
             check_scenario(task, VARIANTS[variant])
+    _own_controllers(config)
     check_output_dir(config.out)
     return [
         RunSpec(
@@ -94,9 +98,34 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
     ]
 
 
+def _own_controllers(config: BenchmarkConfig) -> list[PolicySpec]:
+    """The ``--policy`` controllers, each called once on every task's first observation.
+
+    Raises:
+        SettingsError: not a ``python:`` controller, a label that a reference row has or
+            that is given twice, or a controller that cannot run on a task.
+    """
+    for text in config.policies:
+        if not text.strip().lower().startswith("python:"):
+            raise SettingsError(
+                f"--policy {text!r}: the benchmark takes your own controller "
+                "(python:MODULE:NAME or python:FILE.py:NAME); the reference rows are built "
+                "in and learned controllers are trained by --algo"
+            )
+    specs: list[PolicySpec] = []
+    for task in config.tasks:
+        _, obs_dim = check_scenario(task, {})
+        specs = parse_policies(list(config.policies), obs_dim, task) if config.policies else []
+    for spec in specs:
+        if spec.label in REFERENCES or spec.label in REFERENCE_LABELS.values():
+            raise SettingsError(f"--policy {spec.text!r}: {spec.label} names a reference row")
+    return specs
+
+
 def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str, dict[str, Any]]:
     ref_dir = Path(config.out) / "references"
     ref_dir.mkdir(exist_ok=True)
+    specs = _own_controllers(config) if config.policies else []
     refs = {}
     for task in config.tasks:
         path = ref_dir / f"{task}.json"
@@ -111,6 +140,17 @@ def _references(config: BenchmarkConfig, log: Callable[[str], Any]) -> dict[str,
             log(f"evaluating the references on {task} ({config.eval_instances} instances)")
             record = {"meta": meta, **reference_record(task, config.eval_instances)}
             write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
+        # Your own controllers, kept beside the references (evaluated again when their
+        # source changes).
+        own = record.setdefault("own", {})
+        for spec in specs:
+            if own.get(spec.label, {}).get("identity") != spec.identity:
+                log(f"evaluating {spec.label} on {task} ({config.eval_instances} instances)")
+                policy = spec.python_policy()
+                overrides = getattr(policy, "scenario_overrides", {})
+                figures = evaluate_policy(policy, task, overrides, config.eval_instances)
+                own[spec.label] = {"identity": spec.identity, **figures}
+                write_atomic(path, (json.dumps(record, indent=1) + "\n").encode())
         refs[task] = record
     return refs
 
@@ -201,9 +241,11 @@ def write_results(
     log: Callable[[str], Any] = print,
     plots: bool = True,
     reps: int | None = None,
+    command: str | None = None,
 ) -> list[dict[str, Any]]:
-    """results.csv, results.md and the plots from the references and run records
-    (``reps`` bootstrap resamples, default the config's)."""
+    """results.csv (with its provenance sidecar), results.md and the plots from the
+    references and run records (``reps`` bootstrap resamples, default the config's;
+    ``command`` recorded as their maker, default the config's)."""
     # Everything is computed before anything is written, so that a failure leaves the
     # previous results.csv and results.md as they were (and in agreement).
     rows = result_rows(refs, records)
@@ -212,13 +254,16 @@ def write_results(
     if exploit_csv.is_file():
         with open(exploit_csv, newline="", encoding="utf-8") as f:
             exploit = list(csv.DictReader(f))
-    text = summary_markdown(refs, rows, config, reps, exploit)
+    if command is None:
+        command = "gimbal-gym benchmark" if config is None else config.command
+    text = summary_markdown(refs, rows, config, reps, command, exploit)
     table = io.StringIO(newline="")
     writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else [])
     writer.writeheader()
     writer.writerows(rows)
     write_atomic(out / "results.csv", table.getvalue().encode())
     write_atomic(out / "results.md", (text + "\n").encode())
+    provenance.write_sidecar(out / "results.csv", command)
     if plots and (config is None or config.plots) and records:
         plot_performance_profile(rows, out / "performance_profile.png")
         plot_learning_curves(records, out / "learning_curves.png")
