@@ -20,6 +20,7 @@ __all__ = [
     "DTypeError",
     "EnvBatch",
     "GimbalError",
+    "MlpPolicy",
     "NonFiniteError",
     "OutOfRangeError",
     "PanicError",
@@ -541,10 +542,41 @@ class PidFfPolicy:
     ) -> NDArray[np.float64]:
         """One period: normalized actions (num_envs, 2); resets where masked or t == 0."""
 
+@final
+class MlpPolicy:
+    """A bank of small MLPs on (N, obs_dim) observations, weights from numpy; use
+    gimbal_gym.policies.MLP."""
+
+    def __new__(
+        cls,
+        weights: Any,
+        biases: Any,
+        input_mean: ArrayLike | None = None,
+        input_scale: ArrayLike | None = None,
+    ) -> MlpPolicy:
+        """Weights (in, out) or (count, in, out) and biases (out,) or (count, out) per
+        layer; tanh hidden layers of at most 64 units, output clipped to [-1, 1]."""
+
+    @property
+    def sizes(self) -> list[int]:
+        """Layer widths: the observation size, the hidden layers, then 2."""
+
+    @property
+    def count(self) -> int:
+        """Networks in the bank."""
+
+    @property
+    def params_per_network(self) -> int:
+        """Weights and biases of one network."""
+
+    def act(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Actions (N, 2) of observations (N, obs_dim); instance i runs network
+        i // (N // count)."""
+
 def rollout(
     scenario_text: str,
     overrides: dict[str, Any] | None,
-    policy: PpcPolicy | PidPolicy | AdrcPolicy | PidFfPolicy,
+    policy: PpcPolicy | PidPolicy | AdrcPolicy | PidFfPolicy | MlpPolicy,
     num_envs: int,
     seed: int = 0,
     num_threads: int | None = None,
@@ -553,7 +585,8 @@ def rollout(
     fields: list[str] | None = None,
     seeds: ArrayLike | None = None,
 ) -> dict[str, Any]:
-    """One closed-loop episode in Rust; (T, num_envs, 2) signals and scenario facts."""
+    """One closed-loop episode in Rust; (T, num_envs, 2) signals, each instance's
+    episode_return (num_envs,) and scenario facts."""
 
 def run_metrics(
     dt: float,

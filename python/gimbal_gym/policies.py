@@ -56,6 +56,7 @@ observations of the wrong shape (a policy built for N environments given M != N)
 
 from __future__ import annotations
 
+import itertools
 import math
 import numbers
 import os
@@ -76,6 +77,7 @@ __all__ = [
     "ADRC",
     "ADRC_PARAM_NAMES",
     "DEFAULT_GAINS_PATH",
+    "MLP",
     "PID",
     "PIDFF",
     "PID_FF_PARAM_NAMES",
@@ -89,6 +91,7 @@ __all__ = [
     "check_actions",
     "default_gains",
     "gain_tasks",
+    "mlp_param_count",
     "policy_name",
     "python_rollout",
     "rollout",
@@ -503,14 +506,197 @@ ReferencePolicy = PPC | PID | ADRC | PIDFF
 POLICIES: dict[str, type[ReferencePolicy]] = {cls.name: cls for cls in (PPC, PID, ADRC, PIDFF)}
 
 
+class MLP:
+    """A small MLP on the observation, evaluated in Rust ("mlp"): the policy that
+    :mod:`gimbal_gym.search` (CMA-ES, ARS) trains, whole episodes running without Python
+    (:func:`rollout`).
+
+    The network reads the whole observation, centred and scaled, x = (obs - input_mean) *
+    input_scale; its hidden layers (at most 4 of at most 64 units; none: a linear
+    policy a = x W + b) are tanh; its output, one normalized voltage per axis, is linear
+    and **clipped** to [-1, 1] (not squashed). Arithmetic is float32; the result is the
+    same network's in numpy within float rounding (``tests/test_mlp.py``).
+
+    A bank: weights of shape (count, in, out) and biases (count, out) hold ``count``
+    networks; on N observations (N a multiple of count) instance i runs network i // (N //
+    count), so that :func:`rollout` evaluates a whole population of candidates in one call.
+
+    As a residual over a classical controller, run it on a scenario with ``residual =
+    "pid"`` (or ``"adrc"``): the environment adds the network's output, scaled by
+    ``residual_scale``, to the classical controller's (docs/design.md section 8).
+
+    Args:
+        weights: one array per layer, (in, out) or (count, in, out); the first ``in`` is
+            the observation size, the last ``out`` is 2.
+        biases: one array per layer, (out,) or (count, out).
+        input_mean, input_scale: None (0 and 1) or (obs_dim,) arrays.
+
+    Raises:
+        ShapeError: shapes that do not chain or do not fit the observations.
+        OutOfRangeError: a layer wider than 64, more than 4 hidden layers, an output other
+            than 2. NonFiniteError: NaN or inf in a weight or an observation.
+    """
+
+    name = "mlp"
+    label = "MLP"
+    scenario_overrides: ClassVar[Mapping[str, Any]] = {}
+
+    def __init__(
+        self,
+        weights: Sequence[ArrayLike],
+        biases: Sequence[ArrayLike],
+        input_mean: ArrayLike | None = None,
+        input_scale: ArrayLike | None = None,
+    ):
+        if isinstance(weights, np.ndarray) or isinstance(biases, np.ndarray):
+            raise DTypeError("weights, biases: expected lists of arrays, one per layer")
+        self._inner = _core.MlpPolicy(
+            [np.asarray(w) for w in weights],
+            [np.asarray(b) for b in biases],
+            None if input_mean is None else np.asarray(input_mean),
+            None if input_scale is None else np.asarray(input_scale),
+        )
+        self.weights = [np.array(w, dtype=np.float32) for w in weights]
+        self.biases = [np.array(b, dtype=np.float32) for b in biases]
+        dim = self.sizes[0]
+        self.input_mean = (
+            np.zeros(dim, np.float32) if input_mean is None else np.array(input_mean, np.float32)
+        )
+        self.input_scale = (
+            np.ones(dim, np.float32) if input_scale is None else np.array(input_scale, np.float32)
+        )
+
+    @classmethod
+    def from_vectors(
+        cls,
+        sizes: Sequence[int],
+        theta: ArrayLike,
+        input_mean: ArrayLike | None = None,
+        input_scale: ArrayLike | None = None,
+    ) -> MLP:
+        """The network (theta of shape (P,)) or bank (theta (count, P)) whose parameters
+        are ``theta``, layer by layer W (in x out, row-major) then b: the layout
+        :meth:`vector` returns and the search methods perturb.
+
+        Raises:
+            ShapeError: theta has another length than :func:`mlp_param_count` of sizes.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        bank = theta.ndim == 2
+        rows = theta if bank else theta[np.newaxis]
+        p = mlp_param_count(sizes)
+        if theta.ndim not in (1, 2) or rows.shape[1] != p:
+            raise ShapeError(
+                f"theta: expected ({p},) or (count, {p}) for sizes {list(sizes)}, "
+                f"got shape {theta.shape}"
+            )
+        weights, biases, at = [], [], 0
+        for i, o in itertools.pairwise(sizes):
+            w = rows[:, at : at + i * o].reshape(-1, i, o)
+            at += i * o
+            b = rows[:, at : at + o]
+            at += o
+            weights.append(w if bank else w[0])
+            biases.append(b if bank else b[0])
+        return cls(weights, biases, input_mean, input_scale)
+
+    def vector(self) -> NDArray[np.float64]:
+        """The parameters as one vector (P,), or (count, P) for a bank (see
+        :meth:`from_vectors`)."""
+        rows = [
+            part.reshape(self.count, -1)
+            for w, b in zip(self.weights, self.biases, strict=True)
+            for part in (w, b)
+        ]
+        flat = np.concatenate(rows, axis=1).astype(np.float64)
+        return flat if self.weights[0].ndim == 3 else flat[0]
+
+    @property
+    def sizes(self) -> list[int]:
+        """Layer widths: the observation size, the hidden layers, then 2."""
+        return list(self._inner.sizes)
+
+    @property
+    def count(self) -> int:
+        """Networks in the bank (1 for a single network)."""
+        return int(self._inner.count)
+
+    @property
+    def core(self) -> Any:
+        """The Rust policy (what :func:`rollout` runs)."""
+        return self._inner
+
+    @property
+    def params(self) -> dict[str, float]:
+        """No named gains: the weights are :attr:`weights` and :attr:`biases`."""
+        return {}
+
+    def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Actions (N, 2) of observations (N, obs_dim), or (2,) of one (obs_dim,)."""
+        batch, single = _as_batch(obs)
+        out = self._inner.act(batch)
+        return out[0] if single else out
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Nothing to clear: the network has no memory."""
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Writes the network to ``path`` (.npz: w0, b0, w1, b1, ..., input_mean,
+        input_scale), which :meth:`load` reads back."""
+        arrays: dict[str, Any] = {f"w{i}": w for i, w in enumerate(self.weights)}
+        arrays.update({f"b{i}": b for i, b in enumerate(self.biases)})
+        arrays.update(input_mean=self.input_mean, input_scale=self.input_scale)
+        with open(path, "wb") as f:
+            np.savez(f, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> MLP:
+        """The network :meth:`save` wrote to ``path``.
+
+        Raises:
+            OSError: no such file. ShapeError, DTypeError, NonFiniteError: the file does
+            not hold a valid network (missing or malformed arrays).
+        """
+        with np.load(path, allow_pickle=False) as data:
+            layers = sum(1 for k in data.files if k.startswith("w") and k[1:].isdigit())
+            missing = [
+                k
+                for k in [
+                    *(f"w{i}" for i in range(layers)),
+                    *(f"b{i}" for i in range(layers)),
+                    "input_mean",
+                    "input_scale",
+                ]
+                if k not in data.files
+            ]
+            if layers == 0 or missing:
+                raise ShapeError(
+                    f"{os.fspath(path)}: not an MLP file (missing {missing or ['w0']})"
+                )
+            return cls(
+                [data[f"w{i}"] for i in range(layers)],
+                [data[f"b{i}"] for i in range(layers)],
+                data["input_mean"],
+                data["input_scale"],
+            )
+
+    def __repr__(self) -> str:
+        return f"MLP(sizes={self.sizes}, count={self.count})"
+
+
+def mlp_param_count(sizes: Sequence[int]) -> int:
+    """Weights and biases of one network with layer widths ``sizes``."""
+    return sum(i * o + o for i, o in itertools.pairwise(sizes))
+
+
 @dataclass(frozen=True)
 class Rollout:
     """The recorded signals of one :func:`rollout` (units: rad/s, N·m, V, s).
 
     Per-axis signals are (T, num_envs, 2) float64 (``breach`` bool), time-major: sample k
     is the state at t_k before action k, and the voltage applied over [t_k, t_k + dt).
-    ``time`` and ``ended`` are (T, num_envs). Attribute access reaches the signals:
-    ``run.rate_error`` is ``run.signals["rate_error"]``.
+    ``time`` and ``ended`` are (T, num_envs); ``episode_return`` (num_envs,). Attribute
+    access reaches the signals: ``run.rate_error`` is ``run.signals["rate_error"]``.
     """
 
     scenario: str
@@ -529,6 +715,10 @@ class Rollout:
     reference_amplitude: float
     disturbance_omega: float | None
     u_max: float
+    #: Each instance's sum of the task's rewards over the recorded steps (num_envs,), from
+    #: the Rust rollout (None from a Python one, which returns it through its
+    #: ``episode_return`` argument).
+    episode_return: NDArray[np.float64] | None = None
 
     def __getattr__(self, name: str) -> NDArray[Any]:
         signals = self.__dict__.get("signals", {})
@@ -550,7 +740,7 @@ PYTHON_ROLLOUT_FIELDS = ("rate_error", "reference", "rate", "voltage", "carrier_
 
 
 def rollout(
-    policy: ReferencePolicy | Callable[[NDArray[np.float32]], ArrayLike],
+    policy: ReferencePolicy | MLP | Callable[[NDArray[np.float32]], ArrayLike],
     scenario: str | os.PathLike[str] = "paper-step",
     *,
     num_envs: int = 1,
@@ -601,7 +791,7 @@ def rollout(
             does not record, given with your own controller. UnknownNameError,
             ScenarioError: a bad scenario, key or value.
     """
-    if not isinstance(policy, _Policy):
+    if not isinstance(policy, _Policy | MLP):
         if params is not None:
             raise OutOfRangeError(
                 "params: per-instance parameters apply to the reference policies (PPC, PID, "
@@ -652,6 +842,7 @@ def rollout(
         "reference_amplitude",
         "disturbance_omega",
         "u_max",
+        "episode_return",
     }
     return Rollout(
         scenario=os.fspath(scenario),
@@ -670,13 +861,14 @@ def rollout(
         reference_amplitude=out["reference_amplitude"],
         disturbance_omega=out["disturbance_omega"],
         u_max=out["u_max"],
+        episode_return=out["episode_return"],
     )
 
 
 def policy_name(policy: Any) -> str:
     """The name of a policy in tables: a reference policy's class name, a function's
     ``__name__``, or an object's ``name`` attribute or class name."""
-    if isinstance(policy, _Policy):
+    if isinstance(policy, _Policy | MLP):
         return type(policy).__name__
     name = getattr(policy, "__name__", None) or getattr(policy, "name", None)
     return str(name) if isinstance(name, str) and name else type(policy).__name__

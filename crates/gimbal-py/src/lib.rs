@@ -9,6 +9,7 @@ mod env;
 mod errors;
 mod fresh;
 mod metrics;
+mod mlp;
 mod policies;
 mod readout;
 mod simulator;
@@ -52,6 +53,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policies::PidPolicy>()?;
     m.add_class::<policies::AdrcPolicy>()?;
     m.add_class::<policies::PidFfPolicy>()?;
+    m.add_class::<mlp::MlpPolicy>()?;
     m.add_function(wrap_pyfunction!(policies::rollout, m)?)?;
     for f in [
         wrap_pyfunction!(metrics::run_metrics, m)?,

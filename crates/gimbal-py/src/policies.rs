@@ -578,9 +578,12 @@ fn controller(
         let sets = per_instance(base, params, n, &PID_FF_PARAM_NAMES, PidFfParams::set)?;
         return Ok(Controller::PidFf(sets));
     }
+    if let Some(mlp) = crate::mlp::controller(policy, params)? {
+        return Ok(mlp);
+    }
     Err(DTYPE_ERROR.err(format!(
-        "policy: expected a PpcPolicy, PidPolicy, AdrcPolicy or PidFfPolicy \
-         (gimbal_gym.policies.PPC / PID / ADRC / PIDFF), got {}",
+        "policy: expected a PpcPolicy, PidPolicy, AdrcPolicy, PidFfPolicy or MlpPolicy \
+         (gimbal_gym.policies.PPC / PID / ADRC / PIDFF / MLP), got {}",
         describe(policy)
     )))
 }
@@ -627,6 +630,10 @@ fn trace_dict<'py>(
     }
     dict.set_item("time", PyArray1::from_vec(py, trace.time).reshape(env)?)?;
     dict.set_item("ended", PyArray1::from_vec(py, trace.ended).reshape(env)?)?;
+    dict.set_item(
+        "episode_return",
+        PyArray1::from_vec(py, trace.episode_return),
+    )?;
     dict.set_item("dt", trace.dt)?;
     dict.set_item("steps", t)?;
     dict.set_item("num_envs", n)?;

@@ -4,6 +4,7 @@
 //! stateful ones on one batched policy ([`stateful`]).
 
 pub mod adrc;
+pub mod mlp;
 pub mod pid;
 pub mod pid_ff;
 pub mod policy;

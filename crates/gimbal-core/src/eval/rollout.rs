@@ -16,7 +16,8 @@
 //!
 //! # Policies
 //!
-//! [`Controller`] holds PPC, PID, ADRC or PID-FF parameters, either one set shared by all
+//! [`Controller`] holds PPC, PID, ADRC or PID-FF parameters, or a bank of MLPs
+//! ([`crate::control::mlp`], stateless, one network per block of instances), either one set shared by all
 //! instances or one set per instance (what a batched gain search needs: one candidate per
 //! instance). The policies act through [`PpcPolicy::act`] / [`StatefulPolicy::act`] on
 //! the observation buffer, the same code that acts on observations passed from Python,
@@ -39,6 +40,7 @@
 //! [`crate::physics::batch`]), and the policies and recording run on the calling thread.
 
 use crate::control::adrc::AdrcParams;
+use crate::control::mlp::Mlp;
 use crate::control::pid::PidParams;
 use crate::control::pid_ff::PidFfParams;
 use crate::control::ppc::{PpcParams, PpcPolicy};
@@ -64,6 +66,9 @@ pub enum Controller {
     /// PID with friction feed-forward (needs a `privileged` scenario); `len` 1 or
     /// `num_envs`.
     PidFf(Vec<PidFfParams>),
+    /// A bank of MLPs ([`crate::control::mlp`]) reading the whole observation: its count
+    /// divides `num_envs`, and instance i runs network `i / (num_envs / count)`.
+    Mlp(Mlp),
 }
 
 impl Controller {
@@ -74,6 +79,7 @@ impl Controller {
             Self::Pid(p) => p.len(),
             Self::Adrc(p) => p.len(),
             Self::PidFf(p) => p.len(),
+            Self::Mlp(m) => m.count(),
         }
     }
 
@@ -146,6 +152,9 @@ macro_rules! per_axis_signals {
             pub time: Vec<f64>,
             /// The episode ended in the step after sample k, `(T, N)` (always recorded).
             pub ended: Vec<bool>,
+            /// Each instance's sum of the task's rewards over the recorded steps (across
+            /// restarts), `(N,)` (always recorded): what a policy search maximizes.
+            pub episode_return: Vec<f64>,
         }
 
         impl Trace {
@@ -169,6 +178,7 @@ macro_rules! per_axis_signals {
                     breach: buffer(f.breach, per_axis)?,
                     time: buffer(true, per_env)?,
                     ended: buffer(true, per_env)?,
+                    episode_return: buffer(true, num_envs)?,
                 })
             }
 
@@ -242,6 +252,7 @@ enum Policies {
     Pid(Stateful<PidParams>),
     Adrc(Stateful<AdrcParams>),
     PidFf(Stateful<PidFfParams>),
+    Mlp(Mlp),
 }
 
 /// One batched stateful policy for all instances, or one per instance.
@@ -282,7 +293,8 @@ impl<L: AxisLaw> Stateful<L> {
 impl Policies {
     fn new(controller: &Controller, scenario: &Scenario, n: usize, obs_dim: usize) -> Result<Self> {
         let count = controller.len();
-        if count != 1 && count != n {
+        // A bank of MLPs checks its own count against the batch.
+        if !matches!(controller, Controller::Mlp(_)) && count != 1 && count != n {
             return Err(GimbalError::Shape {
                 name: "policy params".into(),
                 expected: format!("1 shared set or one per instance ({n})"),
@@ -318,6 +330,10 @@ impl Policies {
             Controller::Adrc(sets) => Self::Adrc(Stateful::new(sets, batch, obs_dim, |p| {
                 AdrcParams { u_max, ..p }
             })?),
+            Controller::Mlp(m) => {
+                m.check_batch(n, obs_dim)?;
+                Self::Mlp(m.clone())
+            }
             Controller::PidFf(sets) => {
                 Self::PidFf(Stateful::new(sets, batch, obs_dim, |p| PidFfParams {
                     pid: PidParams { u_max, ..p.pid },
@@ -337,13 +353,14 @@ impl Policies {
             Self::Pid(p) => p.act(obs, obs_dim, dt, out),
             Self::Adrc(p) => p.act(obs, obs_dim, dt, out),
             Self::PidFf(p) => p.act(obs, obs_dim, dt, out),
+            Self::Mlp(m) => m.act(obs, out),
         }
     }
 
     /// Clears the state of the instances whose episode just ended.
     fn reset(&mut self, ended: &[bool]) -> Result<()> {
         match self {
-            Self::Ppc(_) => Ok(()),
+            Self::Ppc(_) | Self::Mlp(_) => Ok(()),
             Self::Pid(p) => p.reset(ended),
             Self::Adrc(p) => p.reset(ended),
             Self::PidFf(p) => p.reset(ended),
@@ -438,6 +455,9 @@ pub fn rollout(
             slots.copy_from_slice(env.voltage());
         }
         trace.ended[row..row + num_envs].copy_from_slice(env.ended());
+        for (sum, &r) in trace.episode_return.iter_mut().zip(env.reward()) {
+            *sum += r;
+        }
         if env.ended().iter().any(|&e| e) {
             policies.reset(env.ended())?;
             if options.end == EpisodeEnd::StopAtFirstEnd {
