@@ -86,7 +86,8 @@ def add_run_arguments(
             metavar="POLICY",
             help="ppc, pid, adrc, pid-ff (NAME:KEY=VALUE,... replaces parameters, e.g. "
             "pid:secant_limit=6), sb3:PATH (a `gimbal-gym train` directory or model "
-            ".zip) or python:MODULE:NAME / python:FILE.py:NAME (your own controller: a "
+            ".zip), mlp:PATH (a `gimbal-gym train --algo cma-es/ars` directory or its "
+            "policy.npz) or python:MODULE:NAME / python:FILE.py:NAME (your own controller: a "
             "function on batched observations or a class built with no arguments); "
             "repeat. Agent files (model.zip, vecnormalize.pkl) are pickles: loading one "
             "runs its code, so load only agents you trust",

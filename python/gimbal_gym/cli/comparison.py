@@ -5,7 +5,10 @@ A policy is named ``ppc``, ``pid``, ``adrc``, ``pid-ff`` (the tuned reference po
 reads the privileged carrier rate, which its rollout turns on), optionally with parameters
 replacing the tuned ones, ``NAME:KEY=VALUE,...`` (e.g. ``pid:secant_limit=6``, PID with the
 coupled gimbal's secant correction), or
-``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``), or your own
+``sb3:PATH`` (a stable-baselines3 agent written by ``gimbal-gym train``), ``mlp:PATH`` (an
+MLP searched by ``gimbal-gym train --algo cma-es`` or ``ars``: its directory or its
+``policy.npz``; run in Rust like the reference policies, with the task options of its
+``train.json``), or your own
 controller, ``python:MODULE:NAME`` or ``python:PATH/TO/FILE.py:NAME`` (a function on
 batched observations, or a class instantiated with no arguments; see
 :func:`gimbal_gym.policies.rollout`). Agents and your own controllers run batched from
@@ -40,6 +43,7 @@ from gimbal_gym.cli.settings import SettingsError, check_scenario
 from gimbal_gym.cli.stats import METRICS, instance_metrics
 from gimbal_gym.envs import new_env_batch
 from gimbal_gym.policies import (
+    MLP,
     POLICIES,
     Rollout,
     check_actions,
@@ -61,7 +65,7 @@ __all__ = [
 ]
 
 _NAMES = ", ".join(POLICIES)
-_FORMS = "sb3:PATH or python:MODULE:NAME (or python:FILE.py:NAME)"
+_FORMS = "sb3:PATH, mlp:PATH or python:MODULE:NAME (or python:FILE.py:NAME)"
 
 #: Scenario options that change what an agent's action means or what it observes for
 #: learning (docs/design.md section 8): they belong to an agent (its train.json records
@@ -70,6 +74,7 @@ AGENT_OPTIONS = (
     "residual",
     "residual_scale",
     "residual_pid",
+    "residual_adrc",
     "action_mode",
     "increment_scale",
     "integral_error",
@@ -83,7 +88,7 @@ class PolicySpec:
     Attributes:
         text: the name as given (``ppc``, ``pid``, ``adrc``, ``pid-ff``, ``sb3:PATH``,
             ``python:MODULE:NAME``).
-        kind: a name of :data:`gimbal_gym.policies.POLICIES`, "sb3" or "python".
+        kind: a name of :data:`gimbal_gym.policies.POLICIES`, "sb3", "mlp" or "python".
         label: the column heading (``PPC``, ``PID``, ``ADRC``, ``PID-FF``,
             ``PPO <agent name>``, the NAME of your own controller).
         identity: what decides its actions, for result metadata: the gains of a
@@ -181,6 +186,8 @@ def parse_policy(text: str, verify: bool = False, task: str | None = None) -> Po
             "overrides": spec.recorded,
         }
         return spec
+    if lower.startswith("mlp:"):
+        return _mlp_spec(name)
     if lower.startswith("python:"):
         target, source = _load_python_target(name)
         label = name.rsplit(":", 1)[1]
@@ -189,8 +196,54 @@ def parse_policy(text: str, verify: bool = False, task: str | None = None) -> Po
         return spec
     raise SettingsError(
         f"--policy {text!r}: expected {_NAMES}, sb3:PATH (a directory written by "
-        "`gimbal-gym train` or a model .zip) or python:MODULE:NAME (your own controller)"
+        "`gimbal-gym train` or a model .zip), mlp:PATH (a searched MLP's directory or .npz) "
+        "or python:MODULE:NAME (your own controller)"
     )
+
+
+def _mlp_spec(name: str) -> PolicySpec:
+    """The spec of ``mlp:PATH``: a directory with policy.npz (and train.json, whose task
+    options follow the policy) or an .npz file.
+
+    Raises:
+        SettingsError: no such file, or a file that is not an MLP.
+    """
+    import json
+
+    path = Path(name[4:])
+    if not name[4:]:
+        raise SettingsError("--policy mlp:PATH needs the path of a searched MLP")
+    npz = path / "policy.npz" if path.is_dir() else path
+    if not npz.is_file():
+        raise SettingsError(f"--policy {name!r}: no such file {os.fspath(npz)!r}")
+    try:
+        policy = MLP.load(npz)
+    except (GimbalError, ValueError, OSError) as e:
+        raise SettingsError(f"--policy {name!r}: {e}") from e
+    record_path = npz.parent / "train.json"
+    record = json.loads(record_path.read_text(encoding="utf-8")) if record_path.is_file() else {}
+    recorded = record.get("overrides", {}) if isinstance(record, dict) else {}
+    if not isinstance(recorded, dict):
+        raise SettingsError(f"--policy {name!r}: train.json's overrides is not a table")
+    algo = str(record.get("algo", "mlp")) if isinstance(record, dict) else "mlp"
+    label = f"{algo.upper()} {npz.parent.name if npz.name == 'policy.npz' else npz.stem}"
+    with open(npz, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()
+    spec = PolicySpec(
+        name,
+        "mlp",
+        label,
+        {
+            "kind": "mlp",
+            "algo": algo,
+            "path": os.fspath(npz),
+            "sizes": policy.sizes,
+            "sha256": digest,
+            "overrides": {k: v for k, v in recorded.items() if k in AGENT_OPTIONS},
+        },
+    )
+    spec.recorded = dict(spec.identity["overrides"])
+    return spec
 
 
 def _load_python_target(text: str) -> tuple[Any, dict[str, Any]]:
@@ -309,7 +362,7 @@ def check_compatible(
     Raises:
         SettingsError: the policy and the scenario do not fit (the core's message).
     """
-    if spec.kind in ("sb3", "python"):
+    if spec.kind in ("sb3", "python", "mlp"):
         return
     policy = POLICIES[spec.kind](task=spec.task)
     policy.set_params(**spec.params)
@@ -349,7 +402,7 @@ def parse_policies(
     for s in specs:
         if labels.count(s.label) > 1:
             raise SettingsError(f"--policy {s.text!r}: {s.label} is given more than once")
-        if s.kind == "sb3":
+        if s.kind in ("sb3", "mlp"):
             conflicts = {
                 k: (given[k], v) for k, v in s.recorded.items() if k in given and given[k] != v
             }
@@ -364,7 +417,15 @@ def parse_policies(
             own = obs_dim
             if s.recorded:
                 _, own = check_scenario(scenario, policy_overrides(s, given))
-            s.agent().check(own, f"scenario {scenario!r} with its train.json options")
+            if s.kind == "mlp":
+                if s.identity["sizes"][0] != own:
+                    raise SettingsError(
+                        f"--policy {s.text!r}: the MLP reads {s.identity['sizes'][0]} "
+                        f"observation entries, scenario {scenario!r} with its train.json "
+                        f"options has {own}"
+                    )
+            else:
+                s.agent().check(own, f"scenario {scenario!r} with its train.json options")
         elif s.kind == "python":
             _probe(s, scenario, policy_overrides(s, given), seed)
         elif overrides is not None:
@@ -377,7 +438,7 @@ def policy_overrides(spec: PolicySpec, overrides: Mapping[str, Any]) -> dict[str
     options it was trained with; for a reference policy, ``overrides`` without the
     agents' learning options (:data:`AGENT_OPTIONS`), so that it always runs on the plain
     task, with its tuned gains."""
-    if spec.kind == "sb3":
+    if spec.kind in ("sb3", "mlp"):
         return {**overrides, **spec.recorded}
     return {k: v for k, v in overrides.items() if k not in AGENT_OPTIONS}
 
@@ -398,6 +459,16 @@ def run_policy(
     """One episode of ``spec`` on the instances seeded ``seeds``, with the options
     :func:`policy_overrides` gives it."""
     overrides = policy_overrides(spec, overrides)
+    if spec.kind == "mlp":
+        return rollout(
+            MLP.load(spec.identity["path"]),
+            scenario,
+            num_envs=len(seeds),
+            seeds=seeds,
+            num_threads=num_threads,
+            fields=SIGNALS,
+            **overrides,
+        )
     if spec.kind in ("sb3", "python"):
         policy = spec.agent() if spec.kind == "sb3" else spec.python_policy()
         own = {} if spec.kind == "sb3" else dict(getattr(policy, "scenario_overrides", {}))

@@ -341,7 +341,8 @@ def add_evaluate(subparsers: Any) -> None:
     """``gimbal-gym evaluate``: the parser and its handler."""
     p = subparsers.add_parser(
         "evaluate",
-        help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH, python:MODULE:NAME) on the "
+        help="compare policies (ppc, pid, adrc, pid-ff, sb3:PATH, mlp:PATH, "
+        "python:MODULE:NAME) on the "
         "same perturbed plants",
         description="Run every --policy on the same instances of --scenario (same seeds, "
         "parameter draws and disturbances) and write a metrics table (markdown and CSV: "

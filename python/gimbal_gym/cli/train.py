@@ -1,6 +1,14 @@
-"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`.
+"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`,
+or a policy search (CMA-ES, ARS) over the weights of the Rust MLP.
 
     gimbal-gym train --algo ppo --scenario paper-step-dr --timesteps 1000000 --out DIR
+    gimbal-gym train --algo ars --scenario sine-random --timesteps 20000000 --out DIR
+
+``--algo cma-es`` and ``--algo ars`` (:mod:`gimbal_gym.search`) train on the instances
+``seed + i`` (i < num_envs), select on the benchmark's validation instances, and write
+``policy.npz`` (:class:`gimbal_gym.policies.MLP`), ``train.json`` and ``learning_curve.csv``
+and ``.png`` (validation return against environment steps); ``--policy mlp:DIR`` evaluates
+it.
 
 The batch is ``VecNormalize(VecMonitor(GimbalSB3VecEnv(...)))``: observations are normalized
 with running statistics (rates, torques and the envelope bound span orders of magnitude;
@@ -45,6 +53,8 @@ __all__ = [
     "ALGOS",
     "MODEL_FILE",
     "NORMALIZATION_FILE",
+    "POLICY_FILE",
+    "SEARCH_ALGOS",
     "TRAIN_FILE",
     "TrainConfig",
     "file_sha256",
@@ -52,8 +62,12 @@ __all__ = [
     "validate",
 ]
 
-#: Algorithms ``--algo`` accepts (continuous actions).
-ALGOS = ("ppo", "sac")
+#: Algorithms ``--algo`` accepts: SB3's (continuous actions) and the policy searches.
+ALGOS = ("ppo", "sac", "cma-es", "ars")
+#: The policy searches of :mod:`gimbal_gym.search`, which train an MLP and need no torch.
+SEARCH_ALGOS = ("cma-es", "ars")
+#: The file of a searched MLP (:meth:`gimbal_gym.policies.MLP.save`).
+POLICY_FILE = "policy.npz"
 #: Files written into the output directory.
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -105,6 +119,8 @@ class TrainConfig:
     normalize: bool = True
     norm_reward: bool = False
     log_std_init: float | None = None
+    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults).
+    search: Any = None
     command: str = "gimbal-gym train"
 
 
@@ -291,10 +307,114 @@ def _write_curve(episodes: list[tuple[int, float, int, float]], out: Path, title
     plt.close(fig)
 
 
+def search_provenance(out: Path, files: Mapping[str, str]) -> dict[str, Any]:
+    """:func:`provenance` of a searched MLP (no torch)."""
+    import cmaes
+
+    return {
+        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
+        "versions": {
+            "gimbal_gym": __version__,
+            "cmaes": cmaes.__version__ if hasattr(cmaes, "__version__") else "unknown",
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+        },
+        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+    }
+
+
+def write_search_curve(curve: list[tuple[int, int, float, float]], out: Path, title: str) -> None:
+    """``learning_curve.csv`` and ``.png`` of a policy search: the mean training return of
+    each validated iteration's candidates and the validation return, per environment step."""
+    with open(out / "learning_curve.csv", "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(["iteration", "timesteps", "train_return", "validation_return"])
+        writer.writerows(curve)
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    if curve:
+        steps = [c[1] for c in curve]
+        ax.plot(steps, [c[2] for c in curve], ".-", label="training candidates (mean)")
+        ax.plot(steps, [c[3] for c in curve], ".-", label="validation")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=80)
+    plt.close(fig)
+
+
+def run_search(
+    config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = print
+) -> Path:
+    """``--algo cma-es`` / ``ars``: the search of :mod:`gimbal_gym.search` on the instances
+    ``seed + i`` (i < num_envs), selected on the benchmark's validation instances; writes
+    policy.npz, train.json and the learning curve. Returns the path of policy.npz."""
+    from gimbal_gym.cli._common import progress_bar
+    from gimbal_gym.cli.benchmark.protocol import (
+        VALIDATION_INSTANCES,
+        VALIDATION_SEED_BASE,
+        evaluation_seeds,
+    )
+    from gimbal_gym.search import SearchSettings, describe, search
+
+    settings = config.search or SearchSettings(config.algo)
+    out = Path(config.out)
+    seeds = np.arange(config.seed, config.seed + config.num_envs, dtype=np.uint64)
+    started, started_cpu = time.perf_counter(), time.process_time()
+    result = search(
+        config.scenario,
+        config.overrides,
+        settings,
+        seeds,
+        evaluation_seeds(VALIDATION_INSTANCES, VALIDATION_SEED_BASE),
+        config.timesteps,
+        seed=config.seed,
+        num_threads=config.num_threads,
+        progress=progress_bar(progress),
+    )
+    seconds = time.perf_counter() - started
+    cpu_seconds = time.process_time() - started_cpu
+    result.policy.save(out / POLICY_FILE)
+    files = {"policy": POLICY_FILE}
+    write_search_curve(
+        result.curve, out, f"{config.algo} on {config.scenario}, {config.num_envs} instances"
+    )
+    record = {
+        "command": config.command,
+        "algo": config.algo,
+        "scenario": os.fspath(config.scenario),
+        "overrides": config.overrides,
+        "timesteps": result.timesteps,
+        "num_envs": config.num_envs,
+        "seed": config.seed,
+        "hyperparameters": describe(settings),
+        "sizes": result.policy.sizes,
+        "iterations": result.iterations,
+        "best_iteration": result.best_iteration,
+        "validation_seeds": [VALIDATION_SEED_BASE, VALIDATION_INSTANCES],
+        "train_seconds": round(seconds, 1),
+        "train_cpu_seconds": round(cpu_seconds, 1),
+        "files": files,
+        **search_provenance(out, files),
+    }
+    (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    log(
+        f"searched {config.algo} for {result.timesteps} steps in {seconds:.0f} s "
+        f"(best validation at iteration {result.best_iteration} of {result.iterations}); "
+        f"wrote {out / POLICY_FILE}, {TRAIN_FILE}, learning_curve.png"
+    )
+    return out / POLICY_FILE
+
+
 def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = print) -> Path:
     """Validates, trains and writes the output directory (see the module docs); returns
-    the path of ``model.zip``."""
+    the path of ``model.zip`` (``policy.npz`` for a policy search)."""
     validate(config)
+    if config.algo in SEARCH_ALGOS:
+        return run_search(config, progress, log)
     if (warning := short_budget_warning(config)) is not None:
         log(warning)
     import torch
@@ -396,7 +516,8 @@ def add_train(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "train",
-        help="train a stable-baselines3 agent (PPO or SAC) on the batched environment",
+        help="train a stable-baselines3 agent (PPO or SAC) on the batched environment, or "
+        "search an MLP's weights (CMA-ES, ARS) in Rust rollouts",
         description="Train PPO or SAC on GimbalSB3VecEnv (VecMonitor, VecNormalize of the "
         "observations) and write model.zip, vecnormalize.pkl, train.json (the exact command "
         "and settings) and learning_curve.png/.csv into --out.",
@@ -421,13 +542,45 @@ def add_train(subparsers: Any) -> None:
     p.add_argument("--no-normalize", action="store_true", help="no VecNormalize")
     p.add_argument("--norm-reward", action="store_true", help="VecNormalize also the rewards")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    search = p.add_argument_group("policy search (--algo cma-es, ars; gimbal_gym.search)")
+    search.add_argument(
+        "--hidden", default="", help="MLP hidden widths, comma-separated (default none: linear)"
+    )
+    search.add_argument(
+        "--population",
+        type=positive_int,
+        default=None,
+        help="candidates (cma-es) or directions (ars) per iteration",
+    )
+    search.add_argument("--top", type=positive_int, default=None, help="ARS's kept directions b")
+    search.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        help="CMA-ES's initial step size, ARS's exploration noise",
+    )
+    search.add_argument("--step-size", type=float, default=None, help="ARS's step size alpha")
+    search.add_argument(
+        "--instances",
+        type=positive_int,
+        default=None,
+        help="training instances per candidate and iteration",
+    )
 
     def handler(args: argparse.Namespace) -> int:
         import shlex
 
-        require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
-
         from gimbal_gym.cli.settings import parse_overrides
+
+        search = None
+        if args.algo in SEARCH_ALGOS:
+            if args.algo == "cma-es":
+                require("gimbal-gym train --algo cma-es", "benchmark", "cmaes", "matplotlib")
+            else:
+                require("gimbal-gym train --algo ars", "reproduce", "matplotlib")
+            search = _search_settings(args)
+        else:
+            require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
 
         try:
             net_arch = tuple(int(x) for x in args.net_arch.split(","))
@@ -453,9 +606,33 @@ def add_train(subparsers: Any) -> None:
             normalize=not args.no_normalize,
             norm_reward=args.norm_reward,
             log_std_init=args.log_std_init,
+            search=search,
             command="gimbal-gym " + shlex.join(args.argv),
         )
         run(config, progress=not args.no_progress)
         return 0
 
     p.set_defaults(handler=handler)
+
+
+def _search_settings(args: Any) -> Any:
+    """The SearchSettings of the command line (its defaults where an option is not given).
+
+    Raises:
+        SettingsError: a bad --hidden or a value the search refuses."""
+    from gimbal_gym._core import OutOfRangeError
+    from gimbal_gym.search import as_settings
+
+    values: dict[str, Any] = {}
+    if args.hidden.strip():
+        try:
+            values["hidden"] = tuple(int(x) for x in args.hidden.split(","))
+        except ValueError:
+            raise SettingsError(f"--hidden {args.hidden!r}: expected widths like 32,32") from None
+    for name in ("population", "top", "noise", "step_size", "instances"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    try:
+        return as_settings(args.algo, values)
+    except OutOfRangeError as e:
+        raise SettingsError(f"--algo {args.algo}: {e}") from e

@@ -48,6 +48,7 @@ from gimbal_gym.cli.benchmark.protocol import (
     MAX_TRAIN_SEED,
     REFERENCE_LABELS,
     REFERENCES,
+    SEARCH_ALGOS,
     TRAIN_SEED_STRIDE,
     VALIDATION_INSTANCES,
     VALIDATION_SEED_BASE,
@@ -201,7 +202,11 @@ def add_benchmark(subparsers: Any) -> None:
     def handler(args: argparse.Namespace) -> int:
         from tqdm import tqdm
 
-        modules = ["stable_baselines3", "torch", "rliable", "matplotlib"]
+        modules = ["rliable", "matplotlib"]
+        if set(args.algo) - set(SEARCH_ALGOS):
+            modules[:0] = ["stable_baselines3", "torch"]
+        if "cma-es" in args.algo:
+            modules.append("cmaes")
         if set(args.algo) & {"recurrent-ppo", "tqc", "crossq"}:
             modules.append("sb3_contrib")
         require("gimbal-gym benchmark", "benchmark", *modules)

@@ -17,7 +17,9 @@ from gimbal_gym.cli.settings import SettingsError, check_scenario
 from gimbal_gym.seeds import SEED_RANGES
 
 #: ``--algo`` names and the class each trains.
-ALGOS = ("ppo", "sac", "td3", "recurrent-ppo", "tqc", "crossq", "ppo-lagrangian")
+ALGOS = ("ppo", "sac", "td3", "recurrent-ppo", "tqc", "crossq", "ppo-lagrangian", "cma-es", "ars")
+#: The policy searches over the Rust MLP's weights (:mod:`gimbal_gym.search`), no torch.
+SEARCH_ALGOS = ("cma-es", "ars")
 #: ``--variant`` names: scenario overrides on top of the task.
 VARIANTS: dict[str, dict[str, Any]] = {
     "plain": {},

@@ -15,8 +15,12 @@ import numpy as np
 
 from gimbal_gym.cli.benchmark.protocol import (
     ALGOS,
+    SEARCH_ALGOS,
+    VALIDATION_INSTANCES,
+    VALIDATION_SEED_BASE,
     RunSpec,
     evaluate_policy,
+    evaluation_seeds,
     hyperparameters,
     training_seeds,
 )
@@ -86,12 +90,96 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int) -> Any:
     raise SettingsError(f"--algo {spec.algo!r}: choose one of {', '.join(ALGOS)}")
 
 
+def search_and_evaluate(
+    spec: RunSpec, out: Path, eval_instances: int, show: bool = False
+) -> dict[str, Any]:
+    """``cma-es`` / ``ars``: the policy search of :mod:`gimbal_gym.search` on the run's
+    training instances, selected on the validation instances, into ``out`` (policy.npz,
+    train.json, learning_curve.csv/png), then the same evaluation as every run."""
+    from gimbal_gym.cli.train import (
+        POLICY_FILE,
+        TRAIN_FILE,
+        search_provenance,
+        write_search_curve,
+    )
+    from gimbal_gym.policies import MLP
+    from gimbal_gym.search import as_settings, describe, search
+
+    hp = hyperparameters(spec.algo)
+    settings = as_settings(spec.algo, hp)
+    seeds = training_seeds(spec.seed, spec.num_envs)
+    progress = None
+    if show:
+        from tqdm import tqdm
+
+        progress = tqdm
+    started, started_cpu = time.perf_counter(), time.process_time()
+    result = search(
+        spec.task,
+        spec.overrides,
+        settings,
+        seeds,
+        # The validation set of the protocol (evaluate_policy's): its first instances.
+        evaluation_seeds(min(VALIDATION_INSTANCES, eval_instances), VALIDATION_SEED_BASE),
+        spec.timesteps,
+        seed=int(seeds[0]),
+        num_threads=1,
+        progress=progress,
+    )
+    train_seconds = time.perf_counter() - started
+    train_cpu_seconds = time.process_time() - started_cpu
+    result.policy.save(out / POLICY_FILE)
+    files = {"policy": POLICY_FILE}
+    write_search_curve(
+        result.curve, out, f"{spec.algo} {spec.variant} on {spec.task}, seed {spec.seed}"
+    )
+    record = {
+        "command": f"gimbal-gym benchmark --task {spec.task} --algo {spec.algo} "
+        f"--variant {spec.variant} --seeds 1 --first-seed {spec.seed} --timesteps {spec.timesteps}",
+        "algo": spec.algo,
+        "scenario": spec.task,
+        "overrides": spec.overrides,
+        "timesteps": result.timesteps,
+        "num_envs": spec.num_envs,
+        "seed": spec.seed,
+        "instance_seeds": [int(seeds[0]), int(seeds[-1])],
+        "hyperparameters": describe(settings),
+        "sizes": result.policy.sizes,
+        "iterations": result.iterations,
+        "best_iteration": result.best_iteration,
+        "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
+        "files": files,
+        **search_provenance(out, files),
+    }
+    (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    started = time.perf_counter()
+    policy = MLP.load(out / POLICY_FILE)
+    evaluation = evaluate_policy(policy, spec.task, spec.overrides, eval_instances)
+    validation = evaluation.pop("validation")
+    return {
+        "meta": spec.meta(),
+        "train_seconds": round(train_seconds, 1),
+        "train_cpu_seconds": round(train_cpu_seconds, 1),
+        "eval_seconds": round(time.perf_counter() - started, 1),
+        "timesteps": result.timesteps,
+        "evaluation": evaluation,
+        "validation": validation,
+        "lagrangian": None,
+        # (environment steps, mean training return of the candidates) per validated
+        # iteration: the learning curves' axes.
+        "curve": [[c[1], c[2]] for c in result.curve[1:]],
+    }
+
+
 def train_and_evaluate(
     spec: RunSpec, out: Path, eval_instances: int, show: bool = False
 ) -> dict[str, Any]:
     """Trains ``spec`` into ``out`` (model.zip, vecnormalize.pkl, train.json,
     learning_curve.csv/png) and evaluates it; returns the run record. Module-level so that
     Ray workers import it."""
+    if spec.algo in SEARCH_ALGOS:
+        return search_and_evaluate(spec, out, eval_instances, show)
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
