@@ -15,6 +15,7 @@ from gimbal_gym.experiments.benchmark import (
     ALGOS,
     BOOTSTRAP_REPS,
     EVAL_INSTANCES,
+    SEARCH_ALGOS,
     VARIANTS,
     BenchmarkConfig,
     export_best,
@@ -78,7 +79,11 @@ def add_benchmark(subparsers: Any) -> None:
     def handler(args: argparse.Namespace) -> int:
         from tqdm import tqdm
 
-        modules = ["stable_baselines3", "torch", "rliable", "matplotlib"]
+        modules = ["rliable", "matplotlib"]
+        if set(args.algo) - set(SEARCH_ALGOS):
+            modules[:0] = ["stable_baselines3", "torch"]
+        if "cma-es" in args.algo:
+            modules.append("cmaes")
         if set(args.algo) & {"recurrent-ppo", "tqc", "crossq"}:
             modules.append("sb3_contrib")
         require("gimbal-gym benchmark", "benchmark", *modules)

@@ -10,6 +10,7 @@ from gimbal_gym.experiments.extras import require
 from gimbal_gym.experiments.settings import SettingsError
 from gimbal_gym.experiments.train import (
     ALGOS,
+    SEARCH_ALGOS,
     TrainConfig,
     run,
 )
@@ -21,7 +22,8 @@ def add_train(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "train",
-        help="train a stable-baselines3 agent (PPO or SAC) on the batched environment",
+        help="train a stable-baselines3 agent (PPO or SAC) on the batched environment, or "
+        "search an MLP's weights (CMA-ES, ARS) in Rust rollouts",
         description="Train PPO or SAC on GimbalSB3VecEnv (VecMonitor, VecNormalize of the "
         "observations) and write model.zip, vecnormalize.pkl, train.json (the exact command "
         "and settings) and learning_curve.png/.csv into --out.",
@@ -50,9 +52,17 @@ def add_train(subparsers: Any) -> None:
     def handler(args: argparse.Namespace) -> int:
         import shlex
 
-        require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
-
         from gimbal_gym.experiments.settings import parse_overrides
+
+        search = None
+        if args.algo in SEARCH_ALGOS:
+            if args.algo == "cma-es":
+                require("gimbal-gym train --algo cma-es", "benchmark", "cmaes", "matplotlib")
+            else:
+                require("gimbal-gym train --algo ars", "reproduce", "matplotlib")
+            search = _search_settings(args)
+        else:
+            require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
 
         try:
             net_arch = tuple(int(x) for x in args.net_arch.split(","))
@@ -78,9 +88,33 @@ def add_train(subparsers: Any) -> None:
             normalize=not args.no_normalize,
             norm_reward=args.norm_reward,
             log_std_init=args.log_std_init,
+            search=search,
             command="gimbal-gym " + shlex.join(args.argv),
         )
         run(config, progress=not args.no_progress)
         return 0
 
     p.set_defaults(handler=handler)
+
+
+def _search_settings(args: Any) -> Any:
+    """The SearchSettings of the command line (its defaults where an option is not given).
+
+    Raises:
+        SettingsError: a bad --hidden or a value the search refuses."""
+    from gimbal_gym._core import OutOfRangeError
+    from gimbal_gym.search import as_settings
+
+    values: dict[str, Any] = {}
+    if args.hidden.strip():
+        try:
+            values["hidden"] = tuple(int(x) for x in args.hidden.split(","))
+        except ValueError:
+            raise SettingsError(f"--hidden {args.hidden!r}: expected widths like 32,32") from None
+    for name in ("population", "top", "noise", "step_size", "instances"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    try:
+        return as_settings(args.algo, values)
+    except OutOfRangeError as e:
+        raise SettingsError(f"--algo {args.algo}: {e}") from e

@@ -1,6 +1,14 @@
-"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`.
+"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`,
+or a policy search (CMA-ES, ARS) over the weights of the Rust MLP.
 
     gimbal-gym train --algo ppo --scenario paper-step-dr --timesteps 1000000 --out DIR
+    gimbal-gym train --algo ars --scenario sine-random --timesteps 20000000 --out DIR
+
+``--algo cma-es`` and ``--algo ars`` (:mod:`gimbal_gym.search`) train on the instances
+``seed + i`` (i < num_envs), select on the benchmark's validation instances, and write
+``policy.npz`` (:class:`gimbal_gym.policies.MLP`), ``train.json`` and ``learning_curve.csv``
+and ``.png`` (validation return against environment steps); ``--policy mlp:DIR`` evaluates
+it.
 
 The batch is ``VecNormalize(VecMonitor(GimbalSB3VecEnv(...)))``: observations are normalized
 with running statistics (rates, torques and the envelope bound span orders of magnitude;
@@ -44,6 +52,8 @@ __all__ = [
     "ALGOS",
     "MODEL_FILE",
     "NORMALIZATION_FILE",
+    "POLICY_FILE",
+    "SEARCH_ALGOS",
     "TRAIN_FILE",
     "TrainConfig",
     "file_sha256",
@@ -51,8 +61,12 @@ __all__ = [
     "validate",
 ]
 
-#: Algorithms ``--algo`` accepts (continuous actions).
-ALGOS = ("ppo", "sac")
+#: Algorithms ``--algo`` accepts: SB3's (continuous actions) and the policy searches.
+ALGOS = ("ppo", "sac", "cma-es", "ars")
+#: The policy searches of :mod:`gimbal_gym.search`, which train an MLP and need no torch.
+SEARCH_ALGOS = ("cma-es", "ars")
+#: The file of a searched MLP (:meth:`gimbal_gym.policies.MLP.save`).
+POLICY_FILE = "policy.npz"
 #: Files written into the output directory.
 MODEL_FILE = "model.zip"
 NORMALIZATION_FILE = "vecnormalize.pkl"
@@ -104,6 +118,8 @@ class TrainConfig:
     normalize: bool = True
     norm_reward: bool = False
     log_std_init: float | None = None
+    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults).
+    search: Any = None
     command: str = "gimbal-gym train"
 
 
@@ -290,10 +306,114 @@ def _write_curve(episodes: list[tuple[int, float, int, float]], out: Path, title
     plt.close(fig)
 
 
+def search_provenance(out: Path, files: Mapping[str, str]) -> dict[str, Any]:
+    """:func:`provenance` of a searched MLP (no torch)."""
+    import cmaes
+
+    return {
+        "sha256": {key: file_sha256(out / name) for key, name in files.items()},
+        "versions": {
+            "gimbal_gym": __version__,
+            "cmaes": cmaes.__version__ if hasattr(cmaes, "__version__") else "unknown",
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+        },
+        "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
+    }
+
+
+def write_search_curve(curve: list[tuple[int, int, float, float]], out: Path, title: str) -> None:
+    """``learning_curve.csv`` and ``.png`` of a policy search: the mean training return of
+    each validated iteration's candidates and the validation return, per environment step."""
+    with open(out / "learning_curve.csv", "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(["iteration", "timesteps", "train_return", "validation_return"])
+        writer.writerows(curve)
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    if curve:
+        steps = [c[1] for c in curve]
+        ax.plot(steps, [c[2] for c in curve], ".-", label="training candidates (mean)")
+        ax.plot(steps, [c[3] for c in curve], ".-", label="validation")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=80)
+    plt.close(fig)
+
+
+def run_search(
+    config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = print
+) -> Path:
+    """``--algo cma-es`` / ``ars``: the search of :mod:`gimbal_gym.search` on the instances
+    ``seed + i`` (i < num_envs), selected on the benchmark's validation instances; writes
+    policy.npz, train.json and the learning curve. Returns the path of policy.npz."""
+    from gimbal_gym.cli._common import progress_bar
+    from gimbal_gym.experiments.benchmark.protocol import (
+        VALIDATION_INSTANCES,
+        VALIDATION_SEED_BASE,
+        evaluation_seeds,
+    )
+    from gimbal_gym.search import SearchSettings, describe, search
+
+    settings = config.search or SearchSettings(config.algo)
+    out = Path(config.out)
+    seeds = np.arange(config.seed, config.seed + config.num_envs, dtype=np.uint64)
+    started, started_cpu = time.perf_counter(), time.process_time()
+    result = search(
+        config.scenario,
+        config.overrides,
+        settings,
+        seeds,
+        evaluation_seeds(VALIDATION_INSTANCES, VALIDATION_SEED_BASE),
+        config.timesteps,
+        seed=config.seed,
+        num_threads=config.num_threads,
+        progress=progress_bar(progress),
+    )
+    seconds = time.perf_counter() - started
+    cpu_seconds = time.process_time() - started_cpu
+    result.policy.save(out / POLICY_FILE)
+    files = {"policy": POLICY_FILE}
+    write_search_curve(
+        result.curve, out, f"{config.algo} on {config.scenario}, {config.num_envs} instances"
+    )
+    record = {
+        "command": config.command,
+        "algo": config.algo,
+        "scenario": os.fspath(config.scenario),
+        "overrides": config.overrides,
+        "timesteps": result.timesteps,
+        "num_envs": config.num_envs,
+        "seed": config.seed,
+        "hyperparameters": describe(settings),
+        "sizes": result.policy.sizes,
+        "iterations": result.iterations,
+        "best_iteration": result.best_iteration,
+        "validation_seeds": [VALIDATION_SEED_BASE, VALIDATION_INSTANCES],
+        "train_seconds": round(seconds, 1),
+        "train_cpu_seconds": round(cpu_seconds, 1),
+        "files": files,
+        **search_provenance(out, files),
+    }
+    (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    log(
+        f"searched {config.algo} for {result.timesteps} steps in {seconds:.0f} s "
+        f"(best validation at iteration {result.best_iteration} of {result.iterations}); "
+        f"wrote {out / POLICY_FILE}, {TRAIN_FILE}, learning_curve.png"
+    )
+    return out / POLICY_FILE
+
+
 def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = print) -> Path:
     """Validates, trains and writes the output directory (see the module docs); returns
-    the path of ``model.zip``."""
+    the path of ``model.zip`` (``policy.npz`` for a policy search)."""
     validate(config)
+    if config.algo in SEARCH_ALGOS:
+        return run_search(config, progress, log)
     if (warning := short_budget_warning(config)) is not None:
         log(warning)
     import torch

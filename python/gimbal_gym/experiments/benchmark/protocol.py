@@ -26,9 +26,13 @@ ALGOS = (
     "crossq",
     "ppo-lagrangian",
     "ppo-pid-lagrangian",
+    "cma-es",
+    "ars",
 )
 #: The algorithms under a cost constraint (``--cost-limit``).
 LAGRANGIANS = ("ppo-lagrangian", "ppo-pid-lagrangian")
+#: The policy searches over the Rust MLP's weights (:mod:`gimbal_gym.search`), no torch.
+SEARCH_ALGOS = ("cma-es", "ars")
 #: ``--variant`` names: scenario overrides on top of the task.
 VARIANTS: dict[str, dict[str, Any]] = {
     "plain": {},
