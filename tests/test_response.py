@@ -296,3 +296,35 @@ def test_margins_of_the_measured_linear_pid_loop_match_python_control() -> None:
     assert got["phase_margin_deg"] == pytest.approx(pm, abs=0.5)
     assert got["phase_crossover_hz"] == pytest.approx(w_phase / (2 * np.pi), rel=0.01)
     assert got["gain_crossover_hz"] == pytest.approx(w_gain / (2 * np.pi), rel=0.01)
+
+
+def test_committed_sweep_recomputes() -> None:
+    # One batch of docs/response/sweep (PID's isolation batch holding 10 Hz), rerun from
+    # its recorded settings, gives the committed curve's figures.
+    import json
+
+    from conftest import ROOT
+
+    record = json.loads((ROOT / "docs" / "response" / "sweep" / "response.json").read_text())
+    settings = record["settings"]["PID"]["isolation"]
+    curve = record["results"]["PID"]["isolation"]
+    freq = np.array(curve["frequency_hz"])
+    i = int(np.argmin(np.abs(np.log(freq / 10.0))))
+    batch = next(b for b in settings["batches"] if freq[i] in b["frequencies"])
+    assert len(batch["frequencies"]) * len(curve["amplitude"]) * record["plants"] <= 7000
+    scenario = response.scenario_in_effect(record["scenario"], record["overrides"])
+    again = response.measure(
+        "isolation",
+        response.reference_factory("pid", {}, None, scenario),
+        record["scenario"],
+        record["overrides"],
+        frequencies=batch["frequencies"],
+        amplitudes=curve["amplitude"],
+        plants=record["plants"],
+        seed=record["seed"],
+    )
+    s = response.summarize(again)
+    j = batch["frequencies"].index(freq[i])
+    # The grouping of one batch alone is the same batch: same length, same windows.
+    assert np.array_equal(np.round(s["mean_percent"][j], 4), curve["mean_percent"][i])
+    assert np.array_equal(np.round(s["worst_db"][j], 4), curve["worst_db"][i])

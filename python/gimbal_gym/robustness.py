@@ -17,7 +17,7 @@ gives the same number of uniform draws of the box beside it.
 
 from __future__ import annotations
 
-import math
+import itertools
 import os
 import pickle
 from collections.abc import Callable, Mapping
@@ -43,6 +43,8 @@ METRICS = {
 }
 
 _SCALES = ("inv_inertia", "back_emf", "resistance")
+#: Boxes of up to this many dimensions start with their 2**d vertices.
+MAX_VERTEX_DIMENSIONS = 6
 _DISTURBANCE = ("disturbance_amplitude", "disturbance_omega", "disturbance_phase")
 
 
@@ -179,9 +181,14 @@ def search(
     progress: Callable[..., Any] | None = None,
 ) -> Search:
     """CMA-ES maximizing the figure over ``box`` (scaled to the unit cube, bounds
-    enforced, mean 0.5 and step 0.3 at the start), ``population`` points a generation,
-    until ``evaluations`` points. With ``state``, the search is pickled there after every
-    generation and resumed from it when the file exists (same box and settings)."""
+    enforced), ``population`` points a generation, at most ``evaluations`` points in all.
+    Generation 0 holds the box's 2**d vertices (d <= :data:`MAX_VERTEX_DIMENSIONS`): the
+    extreme plants, where the worst case of a nearly linear loop lies; CMA-ES starts from
+    the worst of them with step 0.25 (else from the centre). Started from the centre
+    alone, on `paper-step-dr`'s box for PID, it settled at another vertex (figure 0.063
+    against 4.8 at the worst one), below the worst of 1000 random draws (0.25). With
+    ``state``, the search is pickled there after every generation and resumed from it
+    when the file exists (same box and settings)."""
     from cmaes import CMA
 
     if evaluations < population or population < 2:
@@ -197,16 +204,26 @@ def search(
         if saved.get("names") != box.names or saved.get("population") != population:
             raise OutOfRangeError(f"state {os.fspath(path)!r} belongs to another search")
         found = saved["search"]
+    if not found.values and d <= MAX_VERTEX_DIMENSIONS:
+        # Generation 0: the box's vertices, the extreme plants.
+        unit = np.array(list(itertools.product([0.0, 1.0], repeat=d)))
+        found.points += box.scale(unit).tolist()
+        found.values += evaluate_points(box.scale(unit)).tolist()
+        _save(path, box, population, found)
     if found.optimizer is None:
+        start = np.full(d, 0.5)
+        if found.values:
+            worst, _ = found.worst()
+            start = (worst - box.low) / np.where(box.high > box.low, box.high - box.low, 1.0)
         found.optimizer = CMA(
-            mean=np.full(d, 0.5),
-            sigma=0.3,
+            mean=start,
+            sigma=0.25,
             bounds=np.tile([0.0, 1.0], (d, 1)),
             population_size=population,
             # cmaes seeds numpy's legacy RandomState (32 bits).
             seed=seed % 2**32,
         )
-    generations = math.ceil((evaluations - found.evaluations) / population)
+    generations = (evaluations - found.evaluations) // population
     steps: Any = range(max(generations, 0))
     if progress is not None:
         steps = progress(steps, desc="cma-es", unit="generation")
@@ -218,9 +235,15 @@ def search(
         found.optimizer.tell([(u, float(c)) for u, c in zip(unit, cost, strict=True)])
         found.points += box.scale(unit).tolist()
         found.values += values.tolist()
-        if path is not None:
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            with tmp.open("wb") as f:
-                pickle.dump({"names": box.names, "population": population, "search": found}, f)
-            os.replace(tmp, path)
+        _save(path, box, population, found)
     return found
+
+
+def _save(path: Path | None, box: Box, population: int, found: Search) -> None:
+    """Pickles the search to ``path`` (if any) through a temporary file."""
+    if path is None:
+        return
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("wb") as f:
+        pickle.dump({"names": box.names, "population": population, "search": found}, f)
+    os.replace(tmp, path)

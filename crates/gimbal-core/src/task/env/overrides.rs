@@ -171,16 +171,18 @@ mod tests {
     use crate::task::scenario::{Drawn, Scenario};
 
     fn batch(n: usize) -> EnvBatch {
-        let mut s = Scenario::default();
-        s.perturbation = 0.5;
-        s.disturbance_amplitude = Drawn::Range { min: 0.0, max: 2.0 };
-        s.disturbance_omega = Drawn::Range {
-            min: 1.0,
-            max: 1000.0,
-        };
-        s.disturbance_phase = Drawn::Range {
-            min: -4.0,
-            max: 4.0,
+        let s = Scenario {
+            perturbation: 0.5,
+            disturbance_amplitude: Drawn::Range { min: 0.0, max: 2.0 },
+            disturbance_omega: Drawn::Range {
+                min: 1.0,
+                max: 1000.0,
+            },
+            disturbance_phase: Drawn::Range {
+                min: -4.0,
+                max: 4.0,
+            },
+            ..Default::default()
         };
         EnvBatch::new(s, n, Parallelism::sequential(), AutoresetMode::SameStep, 7).unwrap()
     }
