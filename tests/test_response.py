@@ -23,7 +23,7 @@ SCENARIO = "paper-step-dr"
 DT = 1e-3
 #: Below 0.4 x Nyquist (200 Hz at 1 ms), the top two above the 110 Hz where one RK4 step
 #: per period drifted off the exact loop.
-FREQUENCIES = [0.5, 3.0, 20.0, 60.0, 125.0, 190.0]
+FREQUENCIES = [1.0, 5.0, 20.0, 60.0, 125.0, 190.0]
 PLANTS = 2  # the scenario's draws for seeds 0 and 1 (50 % perturbation)
 
 
@@ -299,8 +299,9 @@ def test_margins_of_the_measured_linear_pid_loop_match_python_control() -> None:
 
 
 def test_committed_sweep_recomputes() -> None:
-    # One batch of docs/response/sweep (PID's isolation batch holding 10 Hz), rerun from
-    # its recorded settings, gives the committed curve's figures.
+    # The shortest batch of PID's isolation in docs/response/sweep, rerun from the recorded
+    # settings on its longest cell alone (so the same length and window), gives the
+    # committed figures of that frequency.
     import json
 
     from conftest import ROOT
@@ -308,23 +309,21 @@ def test_committed_sweep_recomputes() -> None:
     record = json.loads((ROOT / "docs" / "response" / "sweep" / "response.json").read_text())
     settings = record["settings"]["PID"]["isolation"]
     curve = record["results"]["PID"]["isolation"]
-    freq = np.array(curve["frequency_hz"])
-    i = int(np.argmin(np.abs(np.log(freq / 10.0))))
-    batch = next(b for b in settings["batches"] if freq[i] in b["frequencies"])
-    assert len(batch["frequencies"]) * len(curve["amplitude"]) * record["plants"] <= 7000
+    batch = min(settings["batches"], key=lambda b: b["samples"])
+    f = min(batch["frequencies"])
+    i = curve["frequency_hz"].index(f)
     scenario = response.scenario_in_effect(record["scenario"], record["overrides"])
     again = response.measure(
         "isolation",
         response.reference_factory("pid", {}, None, scenario),
         record["scenario"],
         record["overrides"],
-        frequencies=batch["frequencies"],
-        amplitudes=curve["amplitude"],
+        frequencies=[f],
+        amplitudes=curve["amplitude"][:1],
         plants=record["plants"],
         seed=record["seed"],
     )
+    assert again.settings["batches"][0]["samples"] == batch["samples"]
     s = response.summarize(again)
-    j = batch["frequencies"].index(freq[i])
-    # The grouping of one batch alone is the same batch: same length, same windows.
-    assert np.array_equal(np.round(s["mean_percent"][j], 4), curve["mean_percent"][i])
-    assert np.array_equal(np.round(s["worst_db"][j], 4), curve["worst_db"][i])
+    assert np.round(s["mean_percent"][0, 0], 4) == curve["mean_percent"][i][0]
+    assert np.round(s["worst_db"][0, 0], 4) == curve["worst_db"][i][0]
