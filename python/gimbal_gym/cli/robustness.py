@@ -51,7 +51,8 @@ def add_robustness(subparsers: Any) -> None:
         "as many random draws",
         description="For every --policy, search the scenario's box (s_J, s_E, s_R and the "
         "drawn disturbance keys) for the plant that maximizes --metric, by seeded, "
-        "resumable CMA-ES, and compare with the worst of the same number of random draws.",
+        "resumable CMA-ES (at most --evaluations plants), and compare with the worst of "
+        "--evaluations random draws.",
     )
     add_run_arguments(p, num_envs=None, seeds="evaluate", policies=True)
     p.add_argument(
@@ -100,7 +101,7 @@ def add_robustness(subparsers: Any) -> None:
             )
             worst_point, worst = found.worst()
             at = int(np.nanargmax(found.values)) + 1
-            draws, values = robustness.random_draws(points, box, found.evaluations, args.seed)
+            draws, values = robustness.random_draws(points, box, args.evaluations, args.seed)
             i = int(np.nanargmax(values))
             rows.append(
                 f"| {spec.label} | {worst:.4g} | {_plant(box.names, worst_point)} | {at} of "
@@ -124,7 +125,8 @@ def add_robustness(subparsers: Any) -> None:
             f"Made by `{command}`.\n\n"
             f"Metric: `{args.metric}` ({robustness.METRICS[args.metric]}), the worse axis of "
             f"one episode of `{args.scenario}` per plant, every plant on the instance seed "
-            f"{args.seed}. CMA-ES (population {args.population}) beside as many uniform "
+            f"{args.seed}. CMA-ES (population {args.population}, generation 0 the box's "
+            f"vertices, at most {args.evaluations} plants) beside {args.evaluations} uniform "
             "random draws of the same box.\n\n"
             "| policy | worst found | its plant | found at evaluation | worst random draw "
             "| its plant | median random draw |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows)
