@@ -26,6 +26,8 @@ def test_reproduce_writes_report_tables_and_plots(tmp_path):
             "2.5",
             "--fine-envs",
             "2",
+            "--isolation-plants",
+            "1",
             "--no-progress",
         ]
     )
@@ -38,6 +40,7 @@ def test_reproduce_writes_report_tables_and_plots(tmp_path):
         "fig6.png",
         "fig7.png",
         "fig5-0.1ms.png",
+        "isolation.png",
     ):
         assert (out / name).stat().st_size > 0, name
     with open(out / "metrics.csv", newline="") as f:
@@ -68,6 +71,7 @@ def test_reproduce_writes_report_tables_and_plots(tmp_path):
         "95 % isolation",
         "within the prescribed bounds",
         "0.1 ms",
+        "Isolation across frequency and amplitude",
     ):
         assert claim in report, claim
     assert report.count("HOLDS") + report.count("FAILS") == 4

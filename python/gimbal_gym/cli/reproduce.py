@@ -580,6 +580,12 @@ ISOLATION_SCENARIO = "paper-step-dr"
 ISOLATION_POLICIES = ("ppc", "pid", "adrc")
 ISOLATION_FREQUENCIES = (0.1, 100.0, 24)  # Hz: low, high, count (log-spaced)
 ISOLATION_AMPLITUDES = (0.1, 1.0)  # rad/s
+ISOLATION_TABLE = (1.0, 10.0, 50.0)  # Hz, added to the sweep and tabulated
+
+
+def _nearest(freq: NDArray[np.float64], f: float) -> int:
+    """The index of the sweep frequency nearest ``f`` (in log frequency)."""
+    return int(np.argmin(np.abs(np.log(freq / f))))
 
 
 def isolation_section(
@@ -598,7 +604,7 @@ def isolation_section(
 
     freq = response.log_frequencies(*ISOLATION_FREQUENCIES[:2], int(ISOLATION_FREQUENCIES[2]))
     paper_hz = 3.0 / (2.0 * math.pi)  # the paper's disturbance, 3 rad/s
-    freq = np.unique(np.append(freq, paper_hz))
+    freq = np.unique(np.append(freq, [paper_hz, *ISOLATION_TABLE]))
     batch = response.scenario_in_effect(ISOLATION_SCENARIO, {})
     results = {}
     for name in ISOLATION_POLICIES:
@@ -623,7 +629,9 @@ def isolation_section(
         'The paper claims "more than 95 %" disturbance isolation at one frequency (3 '
         "rad/s) and one amplitude. Here the carrier rate is A sin(2 pi f t) at "
         f"{freq.size} frequencies from {freq[0]:g} to {freq[-1]:g} Hz (3 rad/s = "
-        f"{paper_hz:.3f} Hz among them) and amplitudes "
+        f"{paper_hz:.3f} Hz and "
+        + ", ".join(f"{f:g}" for f in ISOLATION_TABLE)
+        + " Hz among them) and amplitudes "
         + ", ".join(f"{a:g}" for a in ISOLATION_AMPLITUDES)
         + f" rad/s, on `{ISOLATION_SCENARIO}` (unit step reference, 50 % perturbation), "
         f"{plants} plants per cell (`gimbal_gym.response`, docs/response.md). Isolation "
@@ -634,8 +642,9 @@ def isolation_section(
         "reaches the line of sight at every frequency: a negative isolation means more "
         "LOS rate at the carrier frequency than the carrier itself.",
         "",
-        "| policy | amplitude (rad/s) | at 3 rad/s: mean / worst (%) | at 1 Hz | at 10 Hz "
-        "| at 50 Hz | worst plant > 95 % up to |",
+        "| policy | amplitude (rad/s) | at 3 rad/s: mean / worst (%) | "
+        + " | ".join(f"at {f:g} Hz" for f in ISOLATION_TABLE)
+        + " | worst plant > 95 % up to |",
         "|---|---|---|---|---|---|---|",
     ]
     for label, r in results.items():
@@ -651,12 +660,13 @@ def isolation_section(
                 holds = f"{freq[fails[0] - 1]:.3g} Hz (fails at {freq[fails[0]]:.3g} Hz)"
 
             def at(f: float, m: int = m, s: dict[str, Any] = s) -> str:
-                i = int(np.argmin(np.abs(np.log(freq / f))))
+                i = _nearest(freq, f)
                 return f"{s['mean_percent'][i, m]:.2f} / {s['worst_percent'][i, m]:.2f}"
 
             lines.append(
-                f"| {label} | {amplitude:g} | {at(freq[i_paper])} | {at(1.0)} | {at(10.0)} "
-                f"| {at(50.0)} | {holds} |"
+                f"| {label} | {amplitude:g} | {at(freq[i_paper])} | "
+                + " | ".join(at(f) for f in ISOLATION_TABLE)
+                + f" | {holds} |"
             )
     lines.append("")
     if plots:
