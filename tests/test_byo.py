@@ -191,7 +191,7 @@ def test_cli_refuses_bad_controllers_before_any_work(tmp_path, monkeypatch, caps
 
 
 def test_own_controller_in_the_benchmark_beside_the_references(tmp_path):
-    from gimbal_gym.cli.benchmark import FIGURES, BenchmarkConfig, summary_markdown, validate
+    from gimbal_gym.experiments.benchmark import FIGURES, BenchmarkConfig, summary_markdown, validate
     from gimbal_gym.experiments.benchmark.results import result_rows
     from gimbal_gym.experiments.benchmark.runs import _references
     from gimbal_gym.experiments.settings import SettingsError

@@ -23,7 +23,7 @@ SCENARIO = "paper-step-dr"
 DT = 1e-3
 #: Below 0.4 x Nyquist (200 Hz at 1 ms), the top two above the 110 Hz where one RK4 step
 #: per period drifted off the exact loop.
-FREQUENCIES = [0.5, 3.0, 20.0, 60.0, 125.0, 190.0]
+FREQUENCIES = [1.0, 5.0, 20.0, 60.0, 125.0, 190.0]
 PLANTS = 2  # the scenario's draws for seeds 0 and 1 (50 % perturbation)
 
 
@@ -296,3 +296,34 @@ def test_margins_of_the_measured_linear_pid_loop_match_python_control() -> None:
     assert got["phase_margin_deg"] == pytest.approx(pm, abs=0.5)
     assert got["phase_crossover_hz"] == pytest.approx(w_phase / (2 * np.pi), rel=0.01)
     assert got["gain_crossover_hz"] == pytest.approx(w_gain / (2 * np.pi), rel=0.01)
+
+
+def test_committed_sweep_recomputes() -> None:
+    # The shortest batch of PID's isolation in docs/response/sweep, rerun from the recorded
+    # settings on its longest cell alone (so the same length and window), gives the
+    # committed figures of that frequency.
+    import json
+
+    from conftest import ROOT
+
+    record = json.loads((ROOT / "docs" / "response" / "sweep" / "response.json").read_text())
+    settings = record["settings"]["PID"]["isolation"]
+    curve = record["results"]["PID"]["isolation"]
+    batch = min(settings["batches"], key=lambda b: b["samples"])
+    f = min(batch["frequencies"])
+    i = curve["frequency_hz"].index(f)
+    scenario = response.scenario_in_effect(record["scenario"], record["overrides"])
+    again = response.measure(
+        "isolation",
+        response.reference_factory("pid", {}, None, scenario),
+        record["scenario"],
+        record["overrides"],
+        frequencies=[f],
+        amplitudes=curve["amplitude"][:1],
+        plants=record["plants"],
+        seed=record["seed"],
+    )
+    assert again.settings["batches"][0]["samples"] == batch["samples"]
+    s = response.summarize(again)
+    assert np.round(s["mean_percent"][0, 0], 4) == curve["mean_percent"][i][0]
+    assert np.round(s["worst_db"][0, 0], 4) == curve["worst_db"][i][0]

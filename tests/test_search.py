@@ -56,7 +56,7 @@ def test_search_improves_on_its_start_and_selects_on_validation():
 
 def test_benchmark_runs_ars_under_the_protocol(tmp_path):
     pytest.importorskip("rliable")
-    from gimbal_gym.cli import benchmark
+    from gimbal_gym.experiments import benchmark
     from gimbal_gym.experiments.benchmark.protocol import BenchmarkConfig
 
     out = tmp_path / "bench"
