@@ -48,6 +48,10 @@ CASES = [
         "paper-sine-dr",
         {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
     ),
+    (
+        "paper-sine-dr",
+        {**STAGGERED, "residual": "adrc", "residual_scale": 1.0},
+    ),
     ("paper-sine-dr", {**STAGGERED, **SENSORS}),
     ("coupled-sine-dr", {**FAST, **SENSORS, "privileged": True}),
 ]
@@ -194,6 +198,13 @@ def test_learning_options_extend_the_observation_and_use_the_tuned_pid():
     assert env.unwrapped.scenario["residual_pid"] == own
     with pytest.raises(ScenarioError, match="residual_scale"):
         GimbalEnv("paper-sine-dr", residual="pid", residual_scale=2.0)
+    tuned = default_gains()["adrc"]
+    env = GimbalEnv("paper-sine-dr", residual="adrc", residual_scale=1.0)
+    assert env.unwrapped.scenario["residual_adrc"] == {
+        k: tuned[k] for k in ("omega_o", "omega_c", "b0")
+    }
+    with pytest.raises(ScenarioError, match="residual_adrc"):
+        GimbalEnv("paper-sine-dr", residual="pid", residual_adrc={"omega_c": 100.0})
     with pytest.raises(ScenarioError, match="action_mode"):
         GimbalEnv("paper-sine-dr", action_mode="delta")
 

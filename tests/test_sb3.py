@@ -35,6 +35,7 @@ def test_import_gimbal_gym_does_not_import_torch():
         FAST,
         {**STAGGERED, "privileged": True},
         {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
+        {**STAGGERED, "residual": "adrc", "residual_scale": 1.0},
         {**STAGGERED, **SENSORS},
     ],
 )

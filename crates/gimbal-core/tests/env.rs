@@ -359,6 +359,10 @@ fn assert_instances_equal_singles(s: &Scenario, mode: AutoresetMode) {
 fn every_option_is_the_same_for_any_thread_count_and_instance_equals_single() {
     let variants = [
         vec![("residual", str_value("pid"))],
+        vec![
+            ("residual", str_value("adrc")),
+            ("residual_scale", toml::Value::Float(1.0)),
+        ],
         vec![("action_mode", str_value("increment"))],
         vec![
             ("integral_error", toml::Value::Boolean(true)),
@@ -487,4 +491,52 @@ fn integral_error_sums_the_observed_error_and_restarts_with_the_episode() {
     // The episode ended (500 steps): the step after restarts the integral.
     e.step(&[0.0, 0.0]).unwrap();
     assert_eq!(e.obs()[at], 0.0);
+}
+
+#[test]
+fn residual_adrc_with_zero_action_is_the_adrc_policy_and_its_observer_sees_the_applied_voltage() {
+    use gimbal_core::control::adrc::AdrcPolicy;
+    let residual = options(&[
+        ("residual", str_value("adrc")),
+        ("residual_scale", toml::Value::Float(1.0)),
+    ]);
+    let plain = options(&[]);
+    let adrc = residual.residual_adrc_controller();
+    let mut policy = AdrcPolicy::new(adrc, 1, observation::BASE_DIM).unwrap();
+    let mut a = env(plain.clone(), 1, 1, AutoresetMode::NextStep);
+    a.reset(Some(&[9]), None).unwrap();
+    let by_policy = drive(&mut a, 400, |obs| {
+        let mut out = [0.0; 2];
+        policy.act(obs, 1e-3, &mut out).unwrap();
+        out
+    });
+    let mut b = env(residual.clone(), 1, 1, AutoresetMode::NextStep);
+    b.reset(Some(&[9]), None).unwrap();
+    // The same volts act; the policy's observer keeps its own u, the residual's the
+    // applied u / u_max * u_max: equal up to the rounding of that round trip.
+    for (x, y) in by_policy.iter().zip(&drive(&mut b, 400, |_| [0.0; 2])) {
+        assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+    }
+    // With a residual, the observer predicts with the voltage applied: the same as the law
+    // run by hand with its previous voltage replaced by the applied one.
+    use gimbal_core::law::adrc::AdrcState;
+    use gimbal_core::task::observation::index;
+    let mut states = [AdrcState::default(); 2];
+    let mut c = env(plain, 1, 1, AutoresetMode::NextStep);
+    c.reset(Some(&[9]), None).unwrap();
+    let by_hand = drive(&mut c, 400, |obs| {
+        let mut out = [0.0; 2];
+        for (axis, (state, o)) in states.iter_mut().zip(&mut out).enumerate() {
+            let rate = f64::from(obs[index(axis, AxisField::Rate)]);
+            let reference = f64::from(obs[index(axis, AxisField::Reference)]);
+            let u = adrc.voltage(state, rate, reference, 1e-3);
+            let applied = (u * (1.0 / adrc.u_max) + 1.0 * 0.3).clamp(-1.0, 1.0);
+            state.previous_voltage = applied * adrc.u_max;
+            *o = applied;
+        }
+        out
+    });
+    b.reset(Some(&[9]), None).unwrap();
+    let by_residual = drive(&mut b, 400, |_| [0.3, 0.3]);
+    assert_eq!(by_hand, by_residual);
 }

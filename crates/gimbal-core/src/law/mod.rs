@@ -3,4 +3,5 @@
 //! policies of [`crate::control`] run them on observations. Nothing here knows about
 //! observations or tasks.
 
+pub mod adrc;
 pub mod pid;

@@ -8,7 +8,10 @@
 //!    clip(u_PID / u_max + `residual_scale` c, -1, 1) (`"pid"`), where u_PID is the
 //!    `residual_pid` controller's output on the rate error of the observation the agent
 //!    acted on, with the law and state of [`crate::law::pid`] (the PID policy's), reset
-//!    with the episode.
+//!    with the episode; or the same with u_ADRC (`"adrc"`), the `residual_adrc`
+//!    controller's output on the observation's measured rate and reference with the law
+//!    and state of [`crate::law::adrc`] (the ADRC policy's), whose observer is then fed
+//!    the voltage applied (residual and amplifier included), not its own output.
 //!
 //! The voltage is that times u_max, through the scenario's amplifier (dead zone and slew
 //! limit, [`crate::task::sensor`]; ideal by default). The effort penalty of the reward is
@@ -22,6 +25,7 @@
 use std::ops::Range;
 
 use crate::error::Result;
+use crate::law::adrc::{AdrcParams, AdrcState};
 use crate::law::pid::{PidParams, PidState};
 use crate::parallel::DisjointMut;
 use crate::physics::batch::{filled, AXES};
@@ -36,6 +40,8 @@ pub(crate) struct ActionState {
     pub(crate) command: Vec<f64>,
     /// The residual PID's state.
     pub(crate) pid: Vec<PidState>,
+    /// The residual ADRC's state.
+    pub(crate) adrc: Vec<AdrcState>,
     /// The amplifier's last output, V (0 at an episode's start).
     pub(crate) amplifier_output: Vec<f64>,
     /// The normalized voltages u / u_max of this step (what the effort penalty weighs).
@@ -53,6 +59,7 @@ impl ActionState {
         Ok(Self {
             command: filled(n, 0.0)?,
             pid: filled(n, PidState::default())?,
+            adrc: filled(n, AdrcState::default())?,
             amplifier_output: filled(n, 0.0)?,
             applied: filled(n, 0.0)?,
             voltage: filled(n, 0.0)?,
@@ -67,6 +74,7 @@ impl ActionState {
             self.command[i] = 0.0;
             self.applied[i] = 0.0;
             self.pid[i] = PidState::default();
+            self.adrc[i] = AdrcState::default();
         }
     }
 
@@ -75,6 +83,7 @@ impl ActionState {
         SharedActionState {
             command: DisjointMut::new(&mut self.command),
             pid: DisjointMut::new(&mut self.pid),
+            adrc: DisjointMut::new(&mut self.adrc),
             amplifier_output: DisjointMut::new(&mut self.amplifier_output),
             applied: DisjointMut::new(&mut self.applied),
             voltage: DisjointMut::new(&mut self.voltage),
@@ -87,6 +96,7 @@ impl ActionState {
 pub(crate) struct SharedActionState<'a> {
     command: DisjointMut<'a, f64>,
     pid: DisjointMut<'a, PidState>,
+    adrc: DisjointMut<'a, AdrcState>,
     amplifier_output: DisjointMut<'a, f64>,
     applied: DisjointMut<'a, f64>,
     voltage: DisjointMut<'a, f64>,
@@ -105,6 +115,7 @@ impl<'a> SharedActionState<'a> {
             ActionChunk {
                 command: self.command.range(axes.clone()),
                 pid: self.pid.range(axes.clone()),
+                adrc: self.adrc.range(axes.clone()),
                 amplifier_output: self.amplifier_output.range(axes.clone()),
                 applied: self.applied.range(axes.clone()),
                 voltage: self.voltage.range(axes),
@@ -118,6 +129,7 @@ impl<'a> SharedActionState<'a> {
 pub(crate) struct ActionChunk<'a> {
     pub(crate) command: &'a mut [f64],
     pub(crate) pid: &'a mut [PidState],
+    pub(crate) adrc: &'a mut [AdrcState],
     pub(crate) amplifier_output: &'a mut [f64],
     pub(crate) applied: &'a mut [f64],
     pub(crate) voltage: &'a mut [f64],
@@ -128,6 +140,7 @@ pub(crate) struct ActionChunk<'a> {
 pub(crate) struct ActionPass<'a> {
     pub(crate) scenario: &'a Scenario,
     pub(crate) residual_pid: Option<&'a PidParams>,
+    pub(crate) residual_adrc: Option<&'a AdrcParams>,
     pub(crate) amplifier: Option<&'a Amplifier>,
     /// Autoreset in next-step mode: an instance whose episode ended only restarts.
     pub(crate) next_step: bool,
@@ -150,6 +163,7 @@ impl ActionPass<'_> {
         let inv_u_max = 1.0 / u_max;
         let plain = s.action_mode == ActionMode::Absolute
             && self.residual_pid.is_none()
+            && self.residual_adrc.is_none()
             && self.amplifier.is_none();
         if plain && !(self.next_step && needs_reset.iter().any(|&r| r)) {
             // The common case, every instance stepping an absolute command with nothing
@@ -180,14 +194,23 @@ impl ActionPass<'_> {
                     }
                 };
                 state.command[i] = c;
-                match self.residual_pid {
-                    None => c,
-                    Some(pid) => {
-                        let field = observation::index(i % AXES, AxisField::RateError);
-                        let error = -f64::from(obs[e * self.obs_dim + field]);
-                        let u = pid.voltage(&mut state.pid[i], error, s.dt);
-                        (u * inv_u_max + s.residual_scale * c).clamp(-1.0, 1.0)
+                let o = &obs[e * self.obs_dim..(e + 1) * self.obs_dim];
+                let field = |f| f64::from(o[observation::index(i % AXES, f)]);
+                let classical = match (self.residual_pid, self.residual_adrc) {
+                    (Some(pid), _) => {
+                        Some(pid.voltage(&mut state.pid[i], -field(AxisField::RateError), s.dt))
                     }
+                    (None, Some(adrc)) => Some(adrc.voltage(
+                        &mut state.adrc[i],
+                        field(AxisField::Rate),
+                        field(AxisField::Reference),
+                        s.dt,
+                    )),
+                    (None, None) => None,
+                };
+                match classical {
+                    None => c,
+                    Some(u) => (u * inv_u_max + s.residual_scale * c).clamp(-1.0, 1.0),
                 }
             };
             match self.amplifier {
@@ -201,6 +224,10 @@ impl ActionPass<'_> {
                     state.applied[i] = normalized;
                     state.voltage[i] = normalized * u_max;
                 }
+            }
+            if self.residual_adrc.is_some() && !restart {
+                // The observer predicts with the voltage that acted, not the one it asked for.
+                state.adrc[i].previous_voltage = state.voltage[i];
             }
         }
     }

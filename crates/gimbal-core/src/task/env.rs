@@ -6,7 +6,7 @@
 //! preallocated buffers.
 //!
 //! The action of each axis becomes a voltage in the stages of [`crate::task::action`]
-//! (clip, absolute or increment command, optional residual PID, amplifier).
+//! (clip, absolute or increment command, optional residual PID or ADRC, amplifier).
 //!
 //! Randomness is counter-based: everything an episode draws is keyed by the instance's
 //! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
@@ -14,6 +14,7 @@
 //! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
 
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
+use crate::law::adrc::AdrcParams;
 use crate::law::pid::PidParams;
 use crate::parallel::{DisjointMut, Parallelism};
 use crate::physics::batch::{filled, Batch, AXES};
@@ -65,6 +66,7 @@ pub struct EnvBatch {
     needs_reset: Vec<bool>,
     action: ActionState,
     residual_pid: Option<PidParams>,
+    residual_adrc: Option<AdrcParams>,
     integral: Vec<f64>,
     gyro: Gyro,
     /// This episode's gyro bias per `(env, axis)`, rad/s.
@@ -109,10 +111,10 @@ impl EnvBatch {
         let obs_dim = scenario.obs_dim();
         let n = AXES * num_envs;
         let (gyro, amplifier) = (scenario.gyro(), scenario.amplifier());
-        let residual_pid = match scenario.residual {
-            Residual::None => None,
-            Residual::Pid => Some(scenario.residual_controller()),
-        };
+        let residual_pid =
+            (scenario.residual == Residual::Pid).then(|| scenario.residual_controller());
+        let residual_adrc =
+            (scenario.residual == Residual::Adrc).then(|| scenario.residual_adrc_controller());
         Ok(Self {
             envelope: scenario.envelope(),
             reference: scenario.rate_reference(),
@@ -128,6 +130,7 @@ impl EnvBatch {
             needs_reset: vec![false; num_envs],
             action: ActionState::new(num_envs)?,
             residual_pid,
+            residual_adrc,
             integral: vec![0.0; n],
             gyro_bias: vec![0.0; n],
             gyro_filter: vec![FilterState::default(); n],
@@ -205,6 +208,7 @@ impl EnvBatch {
         let pass = ActionPass {
             scenario: &self.scenario,
             residual_pid: self.residual_pid.as_ref(),
+            residual_adrc: self.residual_adrc.as_ref(),
             amplifier: self.amplifier.as_ref(),
             next_step: self.autoreset == AutoresetMode::NextStep,
             obs_dim: self.obs_dim,

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GimbalError, Result};
+use crate::law::adrc::AdrcParams;
 use crate::law::pid::PidParams;
 use crate::physics::faults::STATE_BOUND;
 use crate::physics::params::PlantParams;
@@ -130,6 +131,37 @@ pub enum Residual {
     None,
     /// The voltage is the PID's output plus `residual_scale · u_max` times the command.
     Pid,
+    /// The voltage is linear ADRC's output plus `residual_scale · u_max` times the
+    /// command; its observer sees the voltage applied, the residual included.
+    Adrc,
+}
+
+/// Gains of the ADRC under a residual agent (`u_max` is the scenario's). The defaults are
+/// the tuned `[adrc]` table of the gains file ([`crate::task::gains`]), as
+/// [`ResidualPid`]'s are the `[pid]` table's; a parameter the file leaves out keeps
+/// [`AdrcParams::default`]'s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ResidualAdrc {
+    /// Observer bandwidth ω_o, rad/s.
+    pub omega_o: f64,
+    /// Controller bandwidth ω_c, rad/s.
+    pub omega_c: f64,
+    /// Input gain b0, rad/s³ per V.
+    pub b0: f64,
+}
+
+impl Default for ResidualAdrc {
+    fn default() -> Self {
+        let p = AdrcParams::default();
+        let tuned = gains::tuned().policy("adrc", None);
+        let gain = |name: &str, fallback: f64| tuned.get(name).copied().unwrap_or(fallback);
+        Self {
+            omega_o: gain("omega_o", p.omega_o),
+            omega_c: gain("omega_c", p.omega_c),
+            b0: gain("b0", p.b0),
+        }
+    }
 }
 
 /// Gains of the PID under a residual agent (`u_max` is the scenario's). The defaults are
@@ -249,13 +281,17 @@ pub struct Scenario {
     /// Largest change of the normalized command per step in increment mode, in (0, 1].
     /// Default 0.1 (a full swing takes 20 steps, 20 ms).
     pub increment_scale: f64,
-    /// `"none"`, or `"pid"`: the voltage is the PID of `residual_pid` plus
-    /// `residual_scale · u_max · command`, clipped to ±u_max. Default none.
+    /// `"none"`, `"pid"` or `"adrc"`: the voltage is the PID of `residual_pid` (the
+    /// ADRC of `residual_adrc`) plus `residual_scale · u_max · command`, clipped to
+    /// ±u_max. Default none.
     pub residual: Residual,
     /// Authority of a residual agent as a fraction of u_max, in (0, 1]. Default 0.1.
     pub residual_scale: f64,
     /// The PID under a residual agent. Default [`ResidualPid::default`].
     pub residual_pid: ResidualPid,
+    /// The ADRC under a residual agent (`residual = "adrc"`). Default
+    /// [`ResidualAdrc::default`].
+    pub residual_adrc: ResidualAdrc,
     /// Append ∫e1 dt of both axes (rad, the measured rate error integrated since reset)
     /// to the observation. Default false.
     pub integral_error: bool,
@@ -266,7 +302,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 42] = [
+pub const SCENARIO_KEYS: [&str; 43] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -306,6 +342,7 @@ pub const SCENARIO_KEYS: [&str; 42] = [
     "residual",
     "residual_scale",
     "residual_pid",
+    "residual_adrc",
     "integral_error",
     "pitch",
     "yaw",
@@ -359,6 +396,7 @@ impl Default for Scenario {
             residual: Residual::None,
             residual_scale: 0.1,
             residual_pid: ResidualPid::default(),
+            residual_adrc: ResidualAdrc::default(),
             integral_error: false,
             pitch: BTreeMap::new(),
             yaw: BTreeMap::new(),
@@ -366,8 +404,12 @@ impl Default for Scenario {
     }
 }
 
-/// The keys that configure a residual agent (`residual = "pid"`).
-const RESIDUAL_KEYS: [&str; 2] = ["residual_scale", "residual_pid"];
+/// The keys that configure a residual agent, each with the residuals it applies to.
+const RESIDUAL_KEYS: [(&str, &[&str]); 3] = [
+    ("residual_scale", &["pid", "adrc"]),
+    ("residual_pid", &["pid"]),
+    ("residual_adrc", &["adrc"]),
+];
 
 /// Longest line of a parser's excerpt of the file kept in a [`GimbalError::Scenario`],
 /// characters.
@@ -404,10 +446,16 @@ impl Scenario {
             Self::apply_override(&mut table, key, value.clone())?;
         }
         // The residual's settings without a residual would be accepted and ignored.
-        if table.get("residual").and_then(toml::Value::as_str) != Some("pid") {
-            if let Some(key) = RESIDUAL_KEYS.iter().find(|k| table.contains_key(**k)) {
+        let residual = table.get("residual").and_then(toml::Value::as_str);
+        for (key, residuals) in RESIDUAL_KEYS {
+            if table.contains_key(key) && !residual.is_some_and(|r| residuals.contains(&r)) {
+                let which = residuals
+                    .iter()
+                    .map(|r| format!("residual = \"{r}\""))
+                    .collect::<Vec<_>>()
+                    .join(" or ");
                 return Err(GimbalError::Scenario(format!(
-                    "{key} applies to a residual agent only: set residual = \"pid\" too"
+                    "{key} applies to a residual agent only: set {which} too"
                 )));
             }
         }
@@ -498,6 +546,9 @@ impl Scenario {
         self.residual_controller()
             .validate()
             .map_err(|e| GimbalError::Scenario(format!("residual_pid: {e}")))?;
+        self.residual_adrc_controller()
+            .validate()
+            .map_err(|e| GimbalError::Scenario(format!("residual_adrc: {e}")))?;
         self.reference_phase.validate("reference_phase")?;
         if self.reference == ReferenceKind::Step && self.reference_is_drawn() {
             return Err(GimbalError::Scenario(
@@ -647,6 +698,17 @@ impl Scenario {
                 .h_inf1
                 .unwrap_or(0.03 * self.reference_amplitude / self.delta1),
             delta: self.delta1,
+        }
+    }
+
+    /// The ADRC under a residual agent, with the scenario's u_max (not validated).
+    pub fn residual_adrc_controller(&self) -> AdrcParams {
+        let g = self.residual_adrc;
+        AdrcParams {
+            omega_o: g.omega_o,
+            omega_c: g.omega_c,
+            b0: g.b0,
+            u_max: self.u_max,
         }
     }
 
@@ -803,6 +865,9 @@ mod tests {
             "residual = \"pid\"\nresidual_pid = { kp = -1.0 }",
             "residual = \"pid\"\nresidual_pid = { kp = 0.0, ki = 0.0, kd = 0.0 }",
             "residual = \"pid\"\nresidual_pid = { gain = 1.0 }",
+            "residual = \"adrc\"\nresidual_adrc = { omega_c = -1.0 }",
+            "residual = \"adrc\"\nresidual_adrc = { kp = 1.0 }",
+            "residual = \"adrc\"\nresidual_scale = 1.5",
             "gyro_omega_n = 0",
             "gyro_zeta = 0.5",
             "gyro_omega_n = 500\ngyro_zeta = -1",
@@ -873,14 +938,38 @@ mod tests {
             "residual_scale = 0.5",
             "residual_pid = { kp = 1.0 }",
             "residual = \"none\"\nresidual_scale = 0.5",
+            "residual = \"adrc\"\nresidual_pid = { kp = 1.0 }",
+            "residual = \"pid\"\nresidual_adrc = { omega_c = 100.0 }",
         ] {
             let err = Scenario::parse(text, &[]).unwrap_err().to_string();
-            assert!(err.contains("residual = \"pid\""), "{text}: {err}");
+            assert!(
+                err.contains("applies to a residual agent only"),
+                "{text}: {err}"
+            );
+            let wanted = if text.contains("residual_adrc") {
+                "residual = \"adrc\""
+            } else {
+                "residual = \"pid\""
+            };
+            assert!(err.contains(wanted), "{text}: {err}");
         }
         let over = [("residual_scale".to_string(), toml::Value::Float(0.5))];
         assert!(Scenario::parse("", &over).is_err());
         let s = Scenario::parse("residual = \"pid\"", &over).unwrap();
         assert_eq!(s.residual_scale, 0.5);
+        let s = Scenario::parse("residual = \"adrc\"\nresidual_scale = 1.0", &[]).unwrap();
+        assert_eq!(s.residual_scale, 1.0);
+    }
+
+    #[test]
+    fn residual_adrc_defaults_to_the_tuned_gains() {
+        let tuned = gains::tuned().policy("adrc", None);
+        let s = Scenario::parse("residual = \"adrc\"", &[]).unwrap();
+        let c = s.residual_adrc_controller();
+        for (name, value) in [("omega_o", c.omega_o), ("omega_c", c.omega_c), ("b0", c.b0)] {
+            assert_eq!(tuned.get(name).copied(), Some(value), "{name}");
+        }
+        assert_eq!(c.u_max, s.u_max);
     }
 
     #[test]

@@ -26,6 +26,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "residual": {"residual": "pid", "residual_scale": 0.1},
     "residual-integral": {"residual": "pid", "residual_scale": 0.1, "integral_error": True},
     "increment": {"action_mode": "increment"},
+    # 0.3 u_max = +-3 V of authority over the tuned ADRC (the residual variant gives its
+    # PID +-1 V).
+    "residual-adrc": {"residual": "adrc", "residual_scale": 0.3},
 }
 #: Instance seeds of training run s: s * TRAIN_SEED_STRIDE + i, i < num_envs <= stride.
 TRAIN_SEED_STRIDE = 2**16
