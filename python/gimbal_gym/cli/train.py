@@ -119,7 +119,8 @@ class TrainConfig:
     normalize: bool = True
     norm_reward: bool = False
     log_std_init: float | None = None
-    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults).
+    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults; the
+    #: command line starts from the hyperparameter file's table).
     search: Any = None
     command: str = "gimbal-gym train"
 
@@ -544,7 +545,9 @@ def add_train(subparsers: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     search = p.add_argument_group("policy search (--algo cma-es, ars; gimbal_gym.search)")
     search.add_argument(
-        "--hidden", default="", help="MLP hidden widths, comma-separated (default none: linear)"
+        "--hidden",
+        default="",
+        help="MLP hidden widths, comma-separated (default: the hyperparameter file's)",
     )
     search.add_argument(
         "--population",
@@ -616,14 +619,16 @@ def add_train(subparsers: Any) -> None:
 
 
 def _search_settings(args: Any) -> Any:
-    """The SearchSettings of the command line (its defaults where an option is not given).
+    """The SearchSettings of the command line: the benchmark's hyperparameter file's table
+    for the algorithm, with the options given replacing its values.
 
     Raises:
         SettingsError: a bad --hidden or a value the search refuses."""
     from gimbal_gym._core import OutOfRangeError
+    from gimbal_gym.cli.benchmark.protocol import hyperparameters
     from gimbal_gym.search import as_settings
 
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = hyperparameters(args.algo)
     if args.hidden.strip():
         try:
             values["hidden"] = tuple(int(x) for x in args.hidden.split(","))
