@@ -98,14 +98,16 @@ def add_train(subparsers: Any) -> None:
 
 
 def _search_settings(args: Any) -> Any:
-    """The SearchSettings of the command line (its defaults where an option is not given).
+    """The SearchSettings of the command line: the benchmark's hyperparameter file's table
+    for the algorithm, with the options given replacing its values.
 
     Raises:
         SettingsError: a bad --hidden or a value the search refuses."""
     from gimbal_gym._core import OutOfRangeError
+    from gimbal_gym.experiments.benchmark.protocol import hyperparameters
     from gimbal_gym.search import as_settings
 
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = hyperparameters(args.algo)
     if args.hidden.strip():
         try:
             values["hidden"] = tuple(int(x) for x in args.hidden.split(","))

@@ -118,7 +118,8 @@ class TrainConfig:
     normalize: bool = True
     norm_reward: bool = False
     log_std_init: float | None = None
-    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults).
+    #: The policy search's settings (cma-es, ars; None: gimbal_gym.search's defaults; the
+    #: command line starts from the hyperparameter file's table).
     search: Any = None
     command: str = "gimbal-gym train"
 
