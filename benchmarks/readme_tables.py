@@ -7,7 +7,9 @@ never holds a number typed in by hand.
 A generated block sits between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``;
 ``benchmark`` comes from ``docs/benchmark/results.csv`` (written by ``gimbal-gym benchmark``),
 ``throughput`` from ``docs/bench/side_by_side.csv`` and ``docs/bench/results.csv``
-(written by ``gimbal-gym bench``).
+(written by ``gimbal-gym bench``), with the CartPole ratio of
+``docs/bench/outside_harness.csv`` (``python benchmarks/outside_harness.py --with-bench``,
+run right after it) beside the bench's.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ README = ROOT / "README.md"
 BENCHMARK_CSV = ROOT / "docs" / "benchmark" / "results.csv"
 BENCH_CSV = ROOT / "docs" / "bench" / "results.csv"
 SIDE_BY_SIDE_CSV = ROOT / "docs" / "bench" / "side_by_side.csv"
+HARNESS_CSV = ROOT / "docs" / "bench" / "outside_harness.csv"
 
 
 def benchmark_table(path: Path = BENCHMARK_CSV) -> str:
@@ -82,7 +85,9 @@ def _si(x: float) -> str:
     return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.0f} k"
 
 
-def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CSV) -> str:
+def throughput_table(
+    path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CSV, harness_path: Path = HARNESS_CSV
+) -> str:
     """The throughput targets at 4096 instances and 2 threads, each with its figure from the
     committed ``gimbal-gym bench`` run and whether it is met. A ratio of two configurations
     is the median over the side-by-side rounds of the ratio within each round. The Python
@@ -139,6 +144,12 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
             if r["implementation"].startswith("Rust kernel: EnvBatch::step")
             and (r["threads"], r["num_envs"]) == ("2", "4096")
         )
+    with open(harness_path, newline="") as f:
+        harness = [float(r["ratio"]) for r in csv.DictReader(f)]
+    outside = (
+        f"; outside harness: {shown(float(np.median(harness)), False)} "
+        f"({shown(min(harness), False)} to {shown(max(harness), False)}, {len(harness)} rounds)"
+    )
     v1, v2 = rates(VECTOR, 1), rates(VECTOR, 2)
     pool1 = float(np.median(per_round(v2, rates(ENVPOOL, 1))))
     lines = [
@@ -146,7 +157,11 @@ def throughput_table(path: Path = SIDE_BY_SIDE_CSV, kernel_path: Path = BENCH_CS
         "rounds) | measured | |",
         "|---|---|---|",
         versus(
-            ">= 1.0x Gymnasium's numpy CartPole vector env", v2, rates(CARTPOLE_VECTOR, None), 1.0
+            ">= 1.0x Gymnasium's numpy CartPole vector env",
+            v2,
+            rates(CARTPOLE_VECTOR, None),
+            1.0,
+            note=outside,
         ),
         versus(
             ">= 30x EnvPool CartPole-v1 (sync, 2 threads)",
