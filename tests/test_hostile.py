@@ -228,6 +228,17 @@ def test_increment_scale_without_increment_actions_is_refused():
     batch({"action_mode": "increment", "increment_scale": 0.5})
 
 
+def test_each_models_carrier_keys_are_refused_on_the_other():
+    # Once accepted and ignored: carrier_omega/phase on the decoupled axes, the
+    # disturbance's omega/phase on the coupled gimbal (only the amplitudes were refused).
+    for key, value in (("carrier_omega", [5.0, 3.0, 3.0]), ("carrier_phase", [0.0, 1.0, 0.0])):
+        with pytest.raises(ScenarioError, match=f"{key} applies to the coupled gimbal only"):
+            batch({key: value})
+    for key in ("disturbance_omega", "disturbance_phase"):
+        with pytest.raises(ScenarioError, match=f"{key} applies to the decoupled axes only"):
+            batch({key: 5.0}, "coupled-step-dr")
+
+
 def test_load_inertia_with_the_coupled_gimbal_is_refused():
     for axis in ("pitch", "yaw"):
         with pytest.raises(ScenarioError, match=f"{axis}.J_L applies to the decoupled"):

@@ -672,10 +672,20 @@ impl Scenario {
             d.validate_within(key, MAX_START_ANGLE, "rad: one turn at most")?;
         }
         let set = |d: &Drawn| *d != Drawn::Fixed(0.0);
+        // The other keys of each model count as set when they leave their defaults.
+        let defaults = Scenario::default();
         match self.coupling {
             Coupling::None => {
                 let gimbal_keys = [
                     ("carrier_amplitude", self.carrier_amplitude.iter().any(set)),
+                    (
+                        "carrier_omega",
+                        self.carrier_omega != defaults.carrier_omega,
+                    ),
+                    (
+                        "carrier_phase",
+                        self.carrier_phase != defaults.carrier_phase,
+                    ),
                     ("elevation", set(&self.elevation)),
                     ("azimuth", set(&self.azimuth)),
                     (
@@ -705,12 +715,22 @@ impl Scenario {
                         )));
                     }
                 }
-                if set(&self.disturbance_amplitude) {
-                    return Err(GimbalError::Scenario(
-                        "disturbance_amplitude applies to the decoupled axes only: with \
-                         coupling = \"gimbal\" the carrier moves by carrier_amplitude/omega/phase"
-                            .into(),
-                    ));
+                let axis_keys = [
+                    ("disturbance_amplitude", set(&self.disturbance_amplitude)),
+                    (
+                        "disturbance_omega",
+                        self.disturbance_omega != defaults.disturbance_omega,
+                    ),
+                    (
+                        "disturbance_phase",
+                        self.disturbance_phase != defaults.disturbance_phase,
+                    ),
+                ];
+                if let Some((key, _)) = axis_keys.iter().find(|(_, s)| *s) {
+                    return Err(GimbalError::Scenario(format!(
+                        "{key} applies to the decoupled axes only: with coupling = \"gimbal\" \
+                         the carrier moves by carrier_amplitude/omega/phase"
+                    )));
                 }
             }
         }
@@ -965,6 +985,34 @@ mod tests {
         assert!(Scenario::parse("", &over).is_err());
         let s = Scenario::parse("residual = \"pid\"", &over).unwrap();
         assert_eq!(s.residual_scale, 0.5);
+    }
+
+    #[test]
+    fn each_models_carrier_keys_are_refused_on_the_other() {
+        for (text, key) in [
+            (
+                "carrier_omega = [5.0, 3.0, 3.0]",
+                "carrier_omega applies to the coupled",
+            ),
+            (
+                "carrier_phase = [0.0, 0.0, 1.0]",
+                "carrier_phase applies to the coupled",
+            ),
+            (
+                "coupling = \"gimbal\"\ndisturbance_omega = 5.0",
+                "disturbance_omega applies to the decoupled",
+            ),
+            (
+                "coupling = \"gimbal\"\ndisturbance_phase = { min = 0, max = 1 }",
+                "disturbance_phase applies to the decoupled",
+            ),
+        ] {
+            let err = Scenario::parse(text, &[]).unwrap_err().to_string();
+            assert!(err.contains(key), "{text}: {err}");
+        }
+        // Their defaults, written out, are accepted.
+        Scenario::parse("carrier_omega = [3.0, 3.0, 3.0]", &[]).unwrap();
+        Scenario::parse("coupling = \"gimbal\"\ndisturbance_omega = 3.0", &[]).unwrap();
     }
 
     #[test]
