@@ -175,7 +175,7 @@ def _record_of_csv(path):
 
 def test_the_generated_files_are_found():
     names = {p.relative_to(DOCS).as_posix() for p in GENERATED_MD + GENERATED_CSV}
-    assert {"bench/results.md", "bench/side_by_side.csv", "reproduce/metrics.csv"} <= names
+    assert {"reproduce/metrics.md", "reproduce/metrics.csv"} <= names
     assert len(GENERATED_MD) >= 15 and len(GENERATED_CSV) >= 15
     assert set(AWAITING_RERUN) <= names
 
