@@ -48,6 +48,33 @@ def add_train(subparsers: Any) -> None:
     p.add_argument("--no-normalize", action="store_true", help="no VecNormalize")
     p.add_argument("--norm-reward", action="store_true", help="VecNormalize also the rewards")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    search = p.add_argument_group("policy search (--algo cma-es, ars; gimbal_gym.search)")
+    search.add_argument(
+        "--hidden",
+        default="",
+        help="MLP hidden widths, comma-separated (default: the hyperparameter file's)",
+    )
+    search.add_argument(
+        "--population",
+        type=positive_int,
+        default=None,
+        help="candidates (cma-es) or directions (ars) per iteration",
+    )
+    search.add_argument("--top", type=positive_int, default=None, help="ARS's kept directions b")
+    search.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        help="CMA-ES's initial step size, ARS's exploration noise",
+    )
+    search.add_argument("--step-size", type=float, default=None, help="ARS's step size alpha")
+    search.add_argument(
+        "--instances",
+        type=positive_int,
+        default=None,
+        help="training instances per candidate and iteration",
+    )
+
 
     def handler(args: argparse.Namespace) -> int:
         import shlex
