@@ -204,11 +204,19 @@ class EnvBatch:
         autoreset: str = "next_step",
         seed: int = 0,
     ) -> EnvBatch:
-        """``scenario`` is TOML text; ``autoreset`` "next_step" or "same_step"; instance i
-        starts with seed ``seed + i``."""
+        """``scenario`` is TOML text; ``autoreset`` "next_step", "same_step" or "disabled";
+        instance i starts with seed ``seed + i``."""
 
     def reset(self, seeds: ArrayLike | None = None, mask: ArrayLike | None = None) -> None:
         """New episodes everywhere or where ``mask``; ``seeds`` (num_envs,) reseeds them."""
+
+    def ensure_ready(self) -> None:
+        """Raises ResetNeededError unless every instance can step (each was reset; with
+        autoreset "disabled", none has an ended episode): what ``step`` checks first."""
+
+    @property
+    def started(self) -> bool:
+        """Whether every instance was reset at least once."""
 
     def step(self, actions: NDArray[np.float64] | NDArray[np.float32]) -> None:
         """One control period with (num_envs, 2) normalized voltages (GIL released)."""
@@ -242,7 +250,7 @@ class EnvBatch:
 
     @property
     def autoreset(self) -> str:
-        """The autoreset mode: "next_step" or "same_step"."""
+        """The autoreset mode: "next_step", "same_step" or "disabled"."""
 
     @property
     def field_names(self) -> list[str]:
@@ -262,6 +270,26 @@ class EnvBatch:
     @property
     def final_obs(self) -> NDArray[np.float32]:
         """(num_envs, obs_dim) last observations of episodes ended by the last step."""
+
+    @property
+    def final_inv_inertia(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_J of episodes ended by the last step (same_step)."""
+
+    @property
+    def final_back_emf(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_E of episodes ended by the last step (same_step)."""
+
+    @property
+    def final_resistance(self) -> NDArray[np.float64]:
+        """(num_envs, 2) s_R of episodes ended by the last step (same_step)."""
+
+    @property
+    def stepped(self) -> NDArray[np.bool_]:
+        """(num_envs,) stepped in the last step (False: next_step only restarted it)."""
+
+    @property
+    def num_restarted(self) -> int:
+        """How many instances the last step only restarted (False entries of ``stepped``)."""
 
     @property
     def reward(self) -> NDArray[np.float64]:

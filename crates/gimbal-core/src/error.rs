@@ -50,6 +50,10 @@ pub enum GimbalError {
     /// A scenario file or override that cannot be used.
     #[error("invalid scenario: {0}")]
     Scenario(String),
+    /// A step that the episode lifecycle does not allow: an instance was never reset, or
+    /// (autoreset disabled) an instance's episode ended and it was not reset since.
+    #[error("{0}")]
+    ResetNeeded(String),
     /// The worker threads could not be started.
     #[error("could not build a thread pool with {threads} threads: {reason}")]
     ThreadPool {

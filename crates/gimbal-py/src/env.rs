@@ -1,7 +1,7 @@
 //! `gimbal_gym._core.EnvBatch`: the core task batch (`gimbal_core::task::env::EnvBatch`) behind a
 //! Python class, and `SimulatorView`, a read-only `Simulator`-like view of its plant.
 //!
-//! The Gymnasium environments and the SB3 VecEnv (`python/gimbal_gym/envs.py`, `sb3.py`)
+//! The Gymnasium environments and the SB3 VecEnv (`python/gimbal_gym/envs/`, `sb3.py`)
 //! are thin Python layers over this class: each of their steps is one `EnvBatch.step` call,
 //! which reads the actions in place (or from a preallocated copy when their memory is not
 //! C-ordered), releases the GIL and writes every output into buffers that numpy sees
@@ -22,8 +22,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString};
 use crate::args;
 use crate::convert::{self, describe, readonly_view, shape_error, shape_str};
 use crate::errors::{
-    borrow, borrow_mut, detached, guarded, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
-    RESET_NEEDED_ERROR,
+    borrow, borrow_mut, detached, guarded, to_py, DTYPE_ERROR, OUT_OF_RANGE_ERROR, PANIC_ERROR,
 };
 use crate::fresh::FreshOutputs;
 use crate::readout::{plant_readout, ReadsBatch};
@@ -46,11 +45,14 @@ type Float32s = PyArray1<f32>;
 ///     num_envs: number of instances, >= 1.
 ///     num_threads: worker threads, >= 1, or None (the default) for all cores.
 ///     autoreset: "next_step" (the step after an episode's end restarts it, ignoring its
-///         action) or "same_step" (the ending step restarts it at once; the final
-///         observation is kept in `final_obs`).
+///         action), "same_step" (the ending step restarts it at once; the final
+///         observation and multipliers are kept in `final_obs` and `final_inv_inertia`,
+///         ...) or "disabled" (an ended instance stays ended until a reset restarts it; a
+///         step while one is ended raises ResetNeededError and advances nothing).
 ///     seed: instance i starts with seed `seed + i`.
 ///
-/// Call `reset` before the first `step`. Every output (`obs`, `reward`, `cost`, ...) is a
+/// The batch owns the episode lifecycle: `step` raises ResetNeededError until every
+/// instance was reset. Every output (`obs`, `reward`, `cost`, ...) is a
 /// live, read-only, zero-copy numpy view of the batch's buffers that changes in place on
 /// every `step` and `reset`; `.copy()` it to keep a snapshot. A view keeps the batch alive.
 ///
@@ -64,10 +66,6 @@ pub struct EnvBatch {
     /// Row-major float64 copy of the actions of the current step, for arrays whose memory
     /// cannot be read in place.
     actions: Vec<f64>,
-    /// Instances that have never been reset (they cannot step).
-    unstarted: Vec<bool>,
-    /// The first of them, kept by `reset` so that a step need not search.
-    first_unstarted: Option<usize>,
 }
 
 /// A TOML value as the matching Python object.
@@ -99,6 +97,7 @@ fn mode_name(mode: AutoresetMode) -> &'static str {
     match mode {
         AutoresetMode::NextStep => "next_step",
         AutoresetMode::SameStep => "same_step",
+        AutoresetMode::Disabled => "disabled",
     }
 }
 
@@ -106,8 +105,9 @@ fn autoreset_mode(name: &str) -> PyResult<AutoresetMode> {
     match name {
         "next_step" => Ok(AutoresetMode::NextStep),
         "same_step" => Ok(AutoresetMode::SameStep),
+        "disabled" => Ok(AutoresetMode::Disabled),
         _ => Err(OUT_OF_RANGE_ERROR.err(format!(
-            "autoreset: expected \"next_step\" or \"same_step\", got {name:?}"
+            "autoreset: expected \"next_step\", \"same_step\" or \"disabled\", got {name:?}"
         ))),
     }
 }
@@ -172,11 +172,7 @@ impl EnvBatch {
 
     /// A step with `actions` of either float type (see `step_with`).
     fn step_any(&mut self, actions: &Bound<'_, PyAny>, copy: Option<StepCopy<'_>>) -> PyResult<()> {
-        if let Some(i) = self.first_unstarted {
-            return Err(RESET_NEEDED_ERROR.err(format!(
-                "step: instance {i} has never been reset; call reset() first"
-            )));
-        }
+        self.env.ensure_ready().map_err(to_py)?;
         if let Ok(a) = actions.cast::<PyArrayDyn<f64>>() {
             return self.step_with(a, copy);
         }
@@ -223,8 +219,6 @@ impl EnvBatch {
         Ok(Self {
             env,
             actions: vec![0.0; AXES * n],
-            unstarted: vec![true; n],
-            first_unstarted: Some(0),
         })
     }
 
@@ -260,22 +254,23 @@ impl EnvBatch {
         let n = this.env.num_envs();
         let seeds = convert::seeds(seeds, n)?;
         let mask = convert::mask(mask, n)?;
-        let Self {
-            env,
-            unstarted,
-            first_unstarted,
-            ..
-        } = &mut *this;
-        detached(slf.py(), || env.reset(seeds.as_deref(), mask.as_deref()))?;
-        match &mask {
-            None => unstarted.fill(false),
-            Some(m) => unstarted
-                .iter_mut()
-                .zip(m)
-                .for_each(|(u, &reset)| *u &= !reset),
-        }
-        *first_unstarted = unstarted.iter().position(|&u| u);
-        Ok(())
+        let env = &mut this.env;
+        detached(slf.py(), || env.reset(seeds.as_deref(), mask.as_deref()))
+    }
+
+    /// Raises ResetNeededError unless every instance can step: each was reset, and (with
+    /// autoreset "disabled") none has an ended episode that no reset restarted. `step`
+    /// checks this first; an environment that checks its own arguments before stepping
+    /// calls it to keep that order.
+    fn ensure_ready(slf: &Bound<'_, Self>) -> PyResult<()> {
+        let this = borrow(slf, "EnvBatch.ensure_ready")?;
+        this.env.ensure_ready().map_err(to_py)
+    }
+
+    /// Whether every instance was reset at least once.
+    #[getter]
+    fn started(slf: &Bound<'_, Self>) -> PyResult<bool> {
+        Ok(borrow(slf, "EnvBatch.started")?.env.started())
     }
 
     /// One control period for every instance, with the GIL released.
@@ -288,7 +283,8 @@ impl EnvBatch {
     ///         the same results as the same values in float64.
     ///
     /// Raises:
-    ///     ResetNeededError: an instance has never been reset.
+    ///     ResetNeededError: an instance has never been reset, or (autoreset "disabled") an
+    ///         instance's episode ended and no reset restarted it (nothing advances).
     ///     DTypeError, ShapeError. NonFiniteError: a NaN or infinite action (nothing
     ///     advances).
     fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
@@ -349,7 +345,7 @@ impl EnvBatch {
         Ok(this.env.sim().num_threads())
     }
 
-    /// "next_step" or "same_step".
+    /// "next_step", "same_step" or "disabled".
     #[getter]
     fn autoreset(slf: &Bound<'_, Self>) -> PyResult<&'static str> {
         Ok(mode_name(
@@ -405,6 +401,43 @@ impl EnvBatch {
     #[getter]
     fn final_obs<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         view(slf, per_obs, CoreEnvBatch::final_obs)
+    }
+
+    /// s_J of the episodes that ended in the last step (same_step mode, where `inv_inertia`
+    /// already holds the next episode's; rows where `ended` is True), (num_envs, 2)
+    /// float64: live read-only view.
+    #[getter]
+    fn final_inv_inertia<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| {
+            e.final_param_scale(ParamScale::InvInertia)
+        })
+    }
+
+    /// s_E of the episodes that ended in the last step, as `final_inv_inertia`.
+    #[getter]
+    fn final_back_emf<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| e.final_param_scale(ParamScale::BackEmf))
+    }
+
+    /// s_R of the episodes that ended in the last step, as `final_inv_inertia`.
+    #[getter]
+    fn final_resistance<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        view(slf, per_axis, |e| {
+            e.final_param_scale(ParamScale::Resistance)
+        })
+    }
+
+    /// Whether each instance stepped in the last step, (num_envs,) bool: False where
+    /// next_step autoreset only restarted it (ignoring its action): live read-only view.
+    #[getter]
+    fn stepped<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::stepped)
+    }
+
+    /// How many instances the last step only restarted: the False entries of `stepped`.
+    #[getter]
+    fn num_restarted(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(borrow(slf, "EnvBatch.num_restarted")?.env.num_restarted())
     }
 
     /// Rewards of the last step, (num_envs,) float64: live read-only view.

@@ -188,6 +188,7 @@ pub fn to_py(err: CoreError) -> PyErr {
         CoreError::OutOfRange { .. } => &OUT_OF_RANGE_ERROR,
         CoreError::UnknownName { .. } => &UNKNOWN_NAME_ERROR,
         CoreError::Scenario(_) => &SCENARIO_ERROR,
+        CoreError::ResetNeeded(_) => &RESET_NEEDED_ERROR,
         CoreError::ThreadPool { .. } => &THREAD_POOL_ERROR,
     };
     class.err(message)

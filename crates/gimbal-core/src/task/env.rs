@@ -1,39 +1,37 @@
 //! The batched task: a [`Batch`] of gimbals plus a [`Scenario`], with per-episode
 //! randomization, observations, rewards, envelope costs, time limits and autoreset.
 //!
+//! The batch owns each instance's episode lifecycle (the model is envpool's `env.h`): it
+//! refuses to step an instance that was never reset, runs Gymnasium's three autoreset
+//! modes ([`AutoresetMode`]) and keeps the final observation and multipliers of an episode
+//! that a same-step autoreset replaced. The Python environments keep no lifecycle state:
+//! they read this one.
+//!
 //! The Gymnasium single and vector environments and the SB3 VecEnv are thin Python views
 //! of this struct: each of their steps is one call to [`EnvBatch::step`], which writes into
 //! preallocated buffers.
 //!
 //! The action of each axis becomes a voltage in the stages of [`crate::task::action`]
-//! (clip, absolute or increment command, optional residual PID, amplifier).
-//!
-//! Randomness is counter-based: everything an episode draws is keyed by the instance's
-//! seed and its episode index (see [`crate::physics::perturbation::uniform`]), so one seed
-//! reproduces a whole run whatever the thread count, and instance `i` of a vector env
-//! seeded `[s_0, s_1, …]` equals a single env seeded `s_i`.
+//! (clip, absolute or increment command, optional residual PID, amplifier). What each
+//! episode draws is in `task::episode`, the buffers a step writes in
+//! `task::outputs`, the pass after the physics in `task::finish`.
 
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::law::pid::PidParams;
-use crate::parallel::{DisjointMut, Parallelism};
-use crate::physics::batch::{filled, Batch, AXES};
+use crate::parallel::Parallelism;
+use crate::physics::batch::{Batch, AXES};
 use crate::physics::coupled::GimbalInertia;
-use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
-use crate::physics::perturbation::{self, uniform};
 use crate::task::action::{ActionPass, ActionState};
 use crate::task::envelope::Envelope;
-use crate::task::finish::{observation_faulted, Finish, GyroMemory, StepOutputs, TaskPoint};
+use crate::task::episode::Episodes;
+use crate::task::finish::{observation_faulted, GyroMemory, TaskPoint};
 use crate::task::observation;
+use crate::task::outputs::OutputBuffers;
 use crate::task::reference::Reference;
 use crate::task::scenario::{Coupling, Residual, Scenario};
-use crate::task::sensor::{Amplifier, FilterState, Gyro};
+use crate::task::sensor::Amplifier;
 use crate::task::step_copy::{Outputs, SharedStepCopy, StepCopy};
-use crate::task::streams::{
-    STREAM_CARRIER, STREAM_DISTURBANCE, STREAM_GYRO_BIAS, STREAM_POSE, STREAM_REFERENCE,
-    STREAM_SCALES,
-};
-use std::ops::Range;
 
 /// What happens to an instance whose episode ended (Gymnasium's autoreset modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,48 +39,37 @@ pub enum AutoresetMode {
     /// The step after the end resets it, ignoring that step's action and returning the
     /// first observation with reward 0 (Gymnasium's default).
     NextStep,
-    /// The ending step resets it at once; the final observation is kept in
-    /// [`EnvBatch::final_obs`].
+    /// The ending step resets it at once; the final observation and multipliers are kept
+    /// in [`EnvBatch::final_obs`] and [`EnvBatch::final_param_scale`].
     SameStep,
+    /// An ended instance stays ended until [`EnvBatch::reset`] restarts it: a step while
+    /// any instance is ended is refused ([`GimbalError::ResetNeeded`]) and nothing
+    /// advances.
+    Disabled,
 }
 
 /// A batch of task environments.
 #[derive(Debug)]
 pub struct EnvBatch {
-    scenario: Scenario,
     sim: Batch,
-    envelope: Envelope,
-    reference: Reference,
-    /// This episode's reference frequency (Hz) and phase (rad) per instance, two values
-    /// each (the scenario's when fixed).
-    reference_draws: Vec<f64>,
-    episode_steps: u64,
+    /// The scenario and each instance's episode draws.
+    episodes: Episodes,
     obs_dim: usize,
     autoreset: AutoresetMode,
-    seeds: Vec<u64>,
-    next_episode: Vec<u64>,
-    episode: Vec<u64>,
+    /// Per instance: its episode ended and it was not reset since (next-step autoreset
+    /// restarts it on the next step; disabled autoreset refuses to step).
     needs_reset: Vec<bool>,
+    /// Per instance: it was never reset (it cannot step).
+    unstarted: Vec<bool>,
+    /// The first of them, kept by `reset` so that a step need not search.
+    first_unstarted: Option<usize>,
+    /// How many instances the last step only restarted (next-step autoreset).
+    num_restarted: usize,
     action: ActionState,
     residual_pid: Option<PidParams>,
-    integral: Vec<f64>,
-    gyro: Gyro,
-    /// This episode's gyro bias per `(env, axis)`, rad/s.
-    gyro_bias: Vec<f64>,
-    gyro_filter: Vec<FilterState>,
-    /// [`Gyro::slots`] delayed measurements per `(env, axis)`.
-    gyro_ring: Vec<f64>,
     amplifier: Option<Amplifier>,
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    reward: Vec<f64>,
-    cost: Vec<f64>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    ended: Vec<bool>,
-    numerical_fault: Vec<bool>,
-    normalized_error: Vec<f64>,
-    breach: Vec<bool>,
+    /// Everything a step writes.
+    out: OutputBuffers,
 }
 
 impl EnvBatch {
@@ -107,43 +94,25 @@ impl EnvBatch {
             sim.set_coupling(Some(GimbalInertia::default()))?;
         }
         let obs_dim = scenario.obs_dim();
-        let n = AXES * num_envs;
-        let (gyro, amplifier) = (scenario.gyro(), scenario.amplifier());
+        let amplifier = scenario.amplifier();
         let residual_pid = match scenario.residual {
             Residual::None => None,
             Residual::Pid => Some(scenario.residual_controller()),
         };
+        let out = OutputBuffers::new(num_envs, obs_dim, scenario.gyro().slots())?;
         Ok(Self {
-            envelope: scenario.envelope(),
-            reference: scenario.rate_reference(),
-            reference_draws: vec![0.0; 2 * num_envs],
-            episode_steps: scenario.episode_steps(),
-            scenario,
+            episodes: Episodes::new(scenario, num_envs, seed),
             sim,
             obs_dim,
             autoreset,
-            seeds: (0..num_envs as u64).map(|i| seed.wrapping_add(i)).collect(),
-            next_episode: vec![0; num_envs],
-            episode: vec![0; num_envs],
             needs_reset: vec![false; num_envs],
+            unstarted: vec![true; num_envs],
+            first_unstarted: (num_envs > 0).then_some(0),
+            num_restarted: 0,
             action: ActionState::new(num_envs)?,
             residual_pid,
-            integral: vec![0.0; n],
-            gyro_bias: vec![0.0; n],
-            gyro_filter: vec![FilterState::default(); n],
-            gyro_ring: filled(n * gyro.slots(), 0.0)?,
-            gyro,
             amplifier,
-            obs: vec![0.0; num_envs * obs_dim],
-            final_obs: vec![0.0; num_envs * obs_dim],
-            reward: vec![0.0; num_envs],
-            cost: vec![0.0; num_envs],
-            terminated: vec![false; num_envs],
-            truncated: vec![false; num_envs],
-            ended: vec![false; num_envs],
-            numerical_fault: vec![false; num_envs],
-            normalized_error: vec![0.0; n],
-            breach: vec![false; n],
+            out,
         })
     }
 
@@ -167,11 +136,33 @@ impl EnvBatch {
                 continue;
             }
             if let Some(s) = seeds {
-                self.seeds[env] = s[env];
-                self.next_episode[env] = 0;
+                self.episodes.reseed(env, s[env]);
             }
             self.restart(env)?;
-            self.ended[env] = false;
+            self.out.ended[env] = false;
+            self.unstarted[env] = false;
+        }
+        self.first_unstarted = self.unstarted.iter().position(|&u| u);
+        Ok(())
+    }
+
+    /// An error unless every instance can step: each was reset at least once, and (with
+    /// [`AutoresetMode::Disabled`]) none has an ended episode that no reset restarted.
+    /// [`EnvBatch::step`] checks this first.
+    pub fn ensure_ready(&self) -> Result<()> {
+        if let Some(i) = self.first_unstarted {
+            return Err(GimbalError::ResetNeeded(format!(
+                "step: instance {i} has never been reset; call reset() first"
+            )));
+        }
+        if self.autoreset == AutoresetMode::Disabled && self.needs_reset.contains(&true) {
+            let ended: Vec<usize> = (0..self.num_envs())
+                .filter(|&i| self.needs_reset[i])
+                .collect();
+            return Err(GimbalError::ResetNeeded(format!(
+                "step: autoreset is disabled and instances {ended:?} ended; reset them (a \
+                 reset with a mask restarts only those) before stepping"
+            )));
         }
         Ok(())
     }
@@ -193,6 +184,7 @@ impl EnvBatch {
         actions: &[A],
         mut copy: Option<StepCopy<'_>>,
     ) -> Result<()> {
+        self.ensure_ready()?;
         let n = self.num_envs();
         ensure_len("action", actions, &[n, AXES])?;
         if let Some(c) = &copy {
@@ -203,7 +195,7 @@ impl EnvBatch {
         // the chunks already stepped.
         ensure_finite("action", actions)?;
         let pass = ActionPass {
-            scenario: &self.scenario,
+            scenario: &self.episodes.scenario,
             residual_pid: self.residual_pid.as_ref(),
             amplifier: self.amplifier.as_ref(),
             next_step: self.autoreset == AutoresetMode::NextStep,
@@ -211,21 +203,9 @@ impl EnvBatch {
         };
         let needs_reset = &self.needs_reset;
         let action = self.action.shared();
-        let finish = finish!(self);
+        let finish = self.episodes.finish();
         let d = self.obs_dim;
-        let obs = DisjointMut::new(&mut self.obs);
-        let integral = DisjointMut::new(&mut self.integral);
-        let gyro_filter = DisjointMut::new(&mut self.gyro_filter);
-        let gyro_ring = DisjointMut::new(&mut self.gyro_ring);
-        let slots = self.gyro.slots();
-        let normalized_error = DisjointMut::new(&mut self.normalized_error);
-        let breach = DisjointMut::new(&mut self.breach);
-        let reward = DisjointMut::new(&mut self.reward);
-        let cost = DisjointMut::new(&mut self.cost);
-        let terminated = DisjointMut::new(&mut self.terminated);
-        let truncated = DisjointMut::new(&mut self.truncated);
-        let numerical_fault = DisjointMut::new(&mut self.numerical_fault);
-        let ended = DisjointMut::new(&mut self.ended);
+        let outputs = self.out.shared(d, self.episodes.gyro.slots());
         let shared_copy = copy.as_mut().map(SharedStepCopy::new);
         // Each chunk's actions are turned into voltages, stepped and their outputs written
         // by one worker, in one dispatch.
@@ -234,27 +214,8 @@ impl EnvBatch {
             let axes = AXES * envs.start..AXES * envs.end;
             // SAFETY: the batch hands each chunk of instances to exactly one worker, so
             // these ranges never overlap between concurrent calls.
-            let (mut act, mut out) = unsafe {
-                (
-                    action.chunk(envs.clone()),
-                    StepOutputs {
-                        obs: obs.range(d * envs.start..d * envs.end),
-                        gyro: GyroMemory {
-                            filter: gyro_filter.range(axes.clone()),
-                            ring: gyro_ring.range(slots * axes.start..slots * axes.end),
-                        },
-                        normalized_error: normalized_error.range(axes.clone()),
-                        integral: integral.range(axes.clone()),
-                        breach: breach.range(axes.clone()),
-                        reward: reward.range(envs.clone()),
-                        cost: cost.range(envs.clone()),
-                        terminated: terminated.range(envs.clone()),
-                        truncated: truncated.range(envs.clone()),
-                        numerical_fault: numerical_fault.range(envs.clone()),
-                        ended: ended.range(envs.clone()),
-                    },
-                )
-            };
+            let (mut act, mut out) =
+                unsafe { (action.chunk(envs.clone()), outputs.chunk(envs.clone())) };
             pass.run(
                 &actions[axes],
                 &needs_reset[envs.clone()],
@@ -280,107 +241,64 @@ impl EnvBatch {
         });
         // Episode starts change the simulator's per-instance parameters: one at a time.
         let mut from = 0;
-        while let Some(env) = next_to_settle(&self.action.active, &self.ended, from) {
+        self.num_restarted = 0;
+        while let Some(env) = next_to_settle(&self.action.active, &self.out.ended, from) {
             from = env + 1;
             if !self.action.active[env] {
                 self.restart(env)?;
+                self.num_restarted += 1;
             } else {
                 match self.autoreset {
-                    AutoresetMode::NextStep => {
+                    AutoresetMode::NextStep | AutoresetMode::Disabled => {
                         self.needs_reset[env] = true;
                         continue;
                     }
                     AutoresetMode::SameStep => {
                         let r = env * self.obs_dim..(env + 1) * self.obs_dim;
-                        self.final_obs[r.clone()].copy_from_slice(&self.obs[r]);
+                        self.out.final_obs[r.clone()].copy_from_slice(&self.out.obs[r]);
+                        let axes = env * AXES..(env + 1) * AXES;
+                        for which in ParamScale::ALL {
+                            let scale = &self.sim.param_scale(which)[axes.clone()];
+                            self.out.final_param_scale[which as usize][axes.clone()]
+                                .copy_from_slice(scale);
+                        }
                         self.begin_episode(env)?;
                     }
                 }
             }
             if let Some(c) = copy.as_mut() {
-                c.rows(env..env + 1, self.obs_dim)
-                    .fill(self.outputs(env..env + 1));
+                c.rows(env..env + 1, self.obs_dim).fill(self.out.outputs(
+                    env..env + 1,
+                    self.obs_dim,
+                    &self.sim,
+                ));
             }
         }
         Ok(())
     }
 
-    /// The outputs of instances `envs`.
-    fn outputs(&self, envs: Range<usize>) -> Outputs<'_> {
-        let axes = AXES * envs.start..AXES * envs.end;
-        let d = self.obs_dim;
-        Outputs {
-            obs: &self.obs[d * envs.start..d * envs.end],
-            reward: &self.reward[envs.clone()],
-            cost: &self.cost[envs.clone()],
-            terminated: &self.terminated[envs.clone()],
-            truncated: &self.truncated[envs.clone()],
-            numerical_fault: &self.numerical_fault[envs],
-            normalized_error: &self.normalized_error[axes.clone()],
-            breach: &self.breach[axes.clone()],
-            param_scale: ParamScale::ALL.map(|w| &self.sim.param_scale(w)[axes.clone()]),
-        }
-    }
-
     fn restart(&mut self, env: usize) -> Result<()> {
         self.begin_episode(env)?;
         self.needs_reset[env] = false;
-        self.reward[env] = 0.0;
-        self.cost[env] = 0.0;
-        self.terminated[env] = false;
-        self.truncated[env] = false;
+        let out = &mut self.out;
+        out.reward[env] = 0.0;
+        out.cost[env] = 0.0;
+        out.terminated[env] = false;
+        out.truncated[env] = false;
         // A first observation that would be a fault in a step is flagged here too (the
         // reset's info), and the instance's first step ends the episode.
         let d = self.obs_dim;
-        self.numerical_fault[env] = observation_faulted(&self.obs[env * d..(env + 1) * d]);
+        out.numerical_fault[env] = observation_faulted(&out.obs[env * d..(env + 1) * d]);
         self.write_errors(env);
         Ok(())
     }
 
     /// Draws the next episode of `env` and resets its state; writes its first observation.
     fn begin_episode(&mut self, env: usize) -> Result<()> {
-        let k = self.next_episode[env];
-        self.next_episode[env] += 1;
-        self.episode[env] = k;
-        let seed = self.seeds[env];
-        let s = &self.scenario;
-        let scales = perturbation::scales(seed, s.perturbation, STREAM_SCALES, k);
-        self.sim.set_env_scales(env, scales)?;
-        if s.coupling == Coupling::Gimbal {
-            let draw = |what: u64, i: u64| uniform(seed, &[STREAM_CARRIER, k, i, what]);
-            let body: [[Sinusoid; 1]; 3] = std::array::from_fn(|i| {
-                [Sinusoid {
-                    amplitude: s.carrier_amplitude[i].at(draw(0, i as u64)),
-                    omega: s.carrier_omega[i].at(draw(1, i as u64)),
-                    phase: s.carrier_phase[i].at(draw(2, i as u64)),
-                }]
-            });
-            self.sim.set_carrier(env, body.each_ref().map(|b| &b[..]))?;
-            let pose = |i: u64| uniform(seed, &[STREAM_POSE, k, i]);
-            let angle = [s.elevation.at(pose(0)), s.azimuth.at(pose(1))];
-            self.sim.set_initial_angle(env, angle)?;
-        }
-        // One reference per instance (both axes track it); the draws are made whether or
-        // not the scenario draws, so the stream of one key never depends on another key.
-        let draw = |what: u64| uniform(seed, &[STREAM_REFERENCE, k, what]);
-        self.reference_draws[2 * env] = s.reference_frequency.at(draw(0));
-        self.reference_draws[2 * env + 1] = s.reference_phase.at(draw(1));
-        for axis in (0..AXES).filter(|_| s.coupling == Coupling::None) {
-            let draw = |what: u64| uniform(seed, &[STREAM_DISTURBANCE, k, axis as u64, what]);
-            let component = Sinusoid {
-                amplitude: s.disturbance_amplitude.at(draw(0)),
-                omega: s.disturbance_omega.at(draw(1)),
-                phase: s.disturbance_phase.at(draw(2)),
-            };
-            self.sim.set_axis_disturbance(env, axis, &[component])?;
-        }
+        self.episodes.draw_next(env, &mut self.sim)?;
         self.sim.reset_env(env);
-        for axis in 0..AXES {
-            let u = uniform(seed, &[STREAM_GYRO_BIAS, k, axis as u64]);
-            self.gyro_bias[env * AXES + axis] = self.scenario.gyro_bias.at(u);
-        }
         self.action.reset_env(env);
-        self.integral[env * AXES..(env + 1) * AXES].fill(0.0);
+        self.out.integral[env * AXES..(env + 1) * AXES].fill(0.0);
         self.write_obs(env);
         Ok(())
     }
@@ -388,27 +306,28 @@ impl EnvBatch {
     /// True normalized errors and breach flags of `env` at its current time.
     fn write_errors(&mut self, env: usize) {
         let t = self.sim.time()[env];
-        let point = TaskPoint::at(&self.reference_of(env), &self.envelope, t);
+        let point = TaskPoint::at(&self.reference_of(env), &self.episodes.envelope, t);
         let r = env * AXES..(env + 1) * AXES;
         point.errors(
             &self.sim.rate()[r.clone()],
-            &mut self.normalized_error[r.clone()],
-            &mut self.breach[r],
+            &mut self.out.normalized_error[r.clone()],
+            &mut self.out.breach[r],
         );
     }
 
     /// The first observation of `env`'s episode (see [`Finish::observe`]).
     fn write_obs(&mut self, env: usize) {
         let t = self.sim.time()[env];
-        let point = TaskPoint::at(&self.reference_of(env), &self.envelope, t);
-        let finish = finish!(self);
+        let point = TaskPoint::at(&self.reference_of(env), &self.episodes.envelope, t);
+        let finish = self.episodes.finish();
         let d = self.obs_dim;
         let view = self.sim.view();
-        let integral = &mut self.integral[env * AXES..(env + 1) * AXES];
-        let o = &mut self.obs[env * d..(env + 1) * d];
+        let out = &mut self.out;
+        let integral = &mut out.integral[env * AXES..(env + 1) * AXES];
+        let o = &mut out.obs[env * d..(env + 1) * d];
         let mut gyro = GyroMemory {
-            filter: &mut self.gyro_filter,
-            ring: &mut self.gyro_ring,
+            filter: &mut out.gyro_filter,
+            ring: &mut out.gyro_ring,
         };
         let command = &self.action.command[env * AXES..(env + 1) * AXES];
         finish.observe(&view, env, &point, o, command, integral, &mut gyro);
@@ -425,43 +344,35 @@ impl EnvBatch {
     /// The `(low, high)` float32 bounds of one observation ([`observation::bounds`]):
     /// time up to one period past the episode's end.
     pub fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
-        let time_limit = (self.episode_steps() + 1) as f64 * self.scenario.dt;
-        let amplitude = self.scenario.reference_amplitude;
-        observation::bounds(&self.envelope, amplitude, time_limit, self.obs_dim)
+        let time_limit = (self.episode_steps() + 1) as f64 * self.episodes.scenario.dt;
+        let amplitude = self.episodes.scenario.reference_amplitude;
+        observation::bounds(&self.episodes.envelope, amplitude, time_limit, self.obs_dim)
     }
     /// The scenario.
     pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+        &self.episodes.scenario
     }
     /// The task envelope.
     pub fn envelope(&self) -> Envelope {
-        self.envelope
+        self.episodes.envelope
     }
     /// The rate reference of a scenario whose reference is fixed (see
     /// [`Self::reference_of`] for a drawn one).
     pub fn reference(&self) -> Reference {
-        self.reference
+        self.episodes.reference
     }
     /// The rate reference of instance `env`'s current episode.
     pub fn reference_of(&self, env: usize) -> Reference {
-        if self.scenario.reference_is_drawn() {
-            let (f, phase) = (
-                self.reference_draws[2 * env],
-                self.reference_draws[2 * env + 1],
-            );
-            self.reference.with_timing(f, phase)
-        } else {
-            self.reference
-        }
+        self.episodes.reference_of(env)
     }
     /// The reference frequency (Hz) and phase (rad) of each instance's current episode,
     /// two values per instance (`num_envs × 2`, row-major).
     pub fn reference_draws(&self) -> &[f64] {
-        &self.reference_draws
+        &self.episodes.reference_draws
     }
     /// Control periods per episode.
     pub fn episode_steps(&self) -> u64 {
-        self.episode_steps
+        self.episodes.episode_steps
     }
     /// The autoreset mode.
     pub fn autoreset_mode(&self) -> AutoresetMode {
@@ -473,16 +384,36 @@ impl EnvBatch {
     }
     /// Observations, `num_envs × obs_dim`, row-major.
     pub fn obs(&self) -> &[f32] {
-        &self.obs
+        &self.out.obs
     }
     /// Final observations of the episodes that ended this step (SameStep mode; rows where
     /// [`EnvBatch::ended`] is true are meaningful).
     pub fn final_obs(&self) -> &[f32] {
-        &self.final_obs
+        &self.out.final_obs
+    }
+    /// The multipliers of the episodes that ended this step, per `(env, axis)` (SameStep
+    /// mode, where [`EnvBatch::param_scale`] already holds the next episode's; entries of
+    /// instances where [`EnvBatch::ended`] is true are meaningful).
+    pub fn final_param_scale(&self, which: ParamScale) -> &[f64] {
+        &self.out.final_param_scale[which as usize]
+    }
+    /// Whether every instance was reset at least once.
+    pub fn started(&self) -> bool {
+        self.first_unstarted.is_none()
+    }
+    /// Per instance: it stepped in the last step (false where next-step autoreset only
+    /// restarted it, ignoring its action).
+    pub fn stepped(&self) -> &[bool] {
+        &self.action.active
+    }
+    /// How many instances the last step only restarted (the false entries of
+    /// [`Self::stepped`]).
+    pub fn num_restarted(&self) -> usize {
+        self.num_restarted
     }
     /// Rewards of this step.
     pub fn reward(&self) -> &[f64] {
-        &self.reward
+        &self.out.reward
     }
     /// Voltages applied this step per `(env, axis)`, V (0 where an instance only restarted).
     pub fn voltage(&self) -> &[f64] {
@@ -490,71 +421,49 @@ impl EnvBatch {
     }
     /// Envelope breaches this step (0, 1 or 2 axes).
     pub fn cost(&self) -> &[f64] {
-        &self.cost
+        &self.out.cost
     }
     /// Episode ended by a breach (`terminate_on_breach`).
     pub fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.out.terminated
     }
     /// Episode ended by the time limit or a numerical fault.
     pub fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.out.truncated
     }
     /// Episode ended this step (terminated or truncated).
     pub fn ended(&self) -> &[bool] {
-        &self.ended
+        &self.out.ended
     }
     /// How many instances' episodes ended this step (the true entries of [`Self::ended`]).
     pub fn num_ended(&self) -> usize {
-        self.ended.iter().filter(|&&e| e).count()
+        self.out.ended.iter().filter(|&&e| e).count()
     }
     /// The state left physical bounds or turned non-finite this step.
     pub fn numerical_fault(&self) -> &[bool] {
-        &self.numerical_fault
+        &self.out.numerical_fault
     }
     /// True e1 / (δ1 h1(t)) per `(env, axis)` after this step.
     pub fn normalized_error(&self) -> &[f64] {
-        &self.normalized_error
+        &self.out.normalized_error
     }
     /// Whether each `(env, axis)` is outside its envelope after this step.
     pub fn breach(&self) -> &[bool] {
-        &self.breach
+        &self.out.breach
     }
     /// Index of each instance's current episode since its last seeding.
     pub fn episode(&self) -> &[u64] {
-        &self.episode
+        &self.episodes.episode
     }
     /// Current seed of each instance.
     pub fn seeds(&self) -> &[u64] {
-        &self.seeds
+        &self.episodes.seeds
     }
     /// Multipliers of the current episode, per `(env, axis)`.
     pub fn param_scale(&self, which: ParamScale) -> &[f64] {
         self.sim.param_scale(which)
     }
 }
-
-/// The `Finish` of an `EnvBatch`, built from borrows of its fields (not by a method on
-/// it), so that its output buffers can be borrowed mutably beside it.
-macro_rules! finish {
-    ($env:expr) => {
-        Finish {
-            scenario: &$env.scenario,
-            envelope: &$env.envelope,
-            reference: &$env.reference,
-            reference_draws: $env
-                .scenario
-                .reference_is_drawn()
-                .then_some(&$env.reference_draws[..]),
-            episode_steps: $env.episode_steps,
-            seeds: &$env.seeds,
-            episode: &$env.episode,
-            gyro: &$env.gyro,
-            gyro_bias: &$env.gyro_bias,
-        }
-    };
-}
-use finish;
 
 fn shape(name: &str, n: usize, got: usize) -> GimbalError {
     GimbalError::Shape {

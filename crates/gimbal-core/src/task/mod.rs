@@ -5,9 +5,11 @@
 pub(crate) mod action;
 pub mod env;
 pub mod envelope;
+mod episode;
 mod finish;
 pub mod gains;
 pub mod observation;
+mod outputs;
 pub mod reference;
 pub mod reward;
 pub mod scenario;
