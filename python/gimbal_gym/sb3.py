@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from gimbal_gym._common import as_actions, exclusive, new_batch, seed_value
-from gimbal_gym._core import ClosedEnvironmentError, EnvBatch, ResetNeededError, SimulatorView
+from gimbal_gym._core import ResetNeededError
 from gimbal_gym.envs import (
     SCALE_NAMES,
     STEP_INFO_KEYS,
@@ -38,6 +38,7 @@ from gimbal_gym.envs import (
     load_scenario,
     observation_space,
 )
+from gimbal_gym.envs.owner import _BatchOwner
 
 __all__ = ["GimbalSB3VecEnv"]
 
@@ -47,7 +48,7 @@ _PER_ENV = ("seed", "episode", *_STEP_SIGNALS)
 _METHODS = ("reset", "get_wrapper_attr", "has_wrapper_attr")
 
 
-class GimbalSB3VecEnv(VecEnv):
+class GimbalSB3VecEnv(_BatchOwner, VecEnv):
     """``num_envs`` gimbals as one SB3 ``VecEnv``; each step is one call into Rust.
 
     Args:
@@ -83,15 +84,13 @@ class GimbalSB3VecEnv(VecEnv):
         num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
-        self._batch: EnvBatch | None = new_batch(
-            load_scenario(scenario), overrides, num_envs, num_threads, "same_step"
+        batch = self._own(
+            new_batch(load_scenario(scenario), overrides, num_envs, num_threads, "same_step")
         )
-        batch = self._batch
         self.field_names: list[str] = batch.field_names
         self.scenario: dict[str, Any] = batch.scenario
         self.episode_steps: int = batch.episode_steps
         self.spec: gym.envs.registration.EnvSpec | None = None
-        self._sim = batch.sim
         self._obs = batch.obs
         self._final_obs = batch.final_obs
         self._views = {
@@ -105,21 +104,9 @@ class GimbalSB3VecEnv(VecEnv):
         }
         self._user_attrs: list[dict[str, Any]] = [{} for _ in range(batch.num_envs)]
         self._actions: Any = None
-        self._started = False
         super().__init__(batch.num_envs, observation_space(batch), action_space())
         if seed is not None:
             self.seed(seed)
-
-    @property
-    def sim(self) -> SimulatorView:
-        """Read-only ``Simulator``-like view of the plant (live zero-copy views)."""
-        self._live()
-        return self._sim
-
-    @property
-    def batch(self) -> EnvBatch:
-        """The underlying ``gimbal_gym._core.EnvBatch`` (same_step autoreset)."""
-        return self._live()
 
     @property
     def step_info(self) -> dict[str, NDArray[Any]]:
@@ -127,11 +114,6 @@ class GimbalSB3VecEnv(VecEnv):
         of their ended episode, except the multipliers, which are the new episode's)."""
         self._live()
         return {name: self._views[name].copy() for name in _STEP_SIGNALS}
-
-    def _live(self) -> EnvBatch:
-        if self._batch is None:
-            raise ClosedEnvironmentError("this GimbalSB3VecEnv is closed")
-        return self._batch
 
     def _reset_instances(self, seeds: Sequence[int | None], mask: NDArray[np.bool_] | None) -> None:
         batch = self._live()
@@ -157,7 +139,6 @@ class GimbalSB3VecEnv(VecEnv):
         self._reset_instances(self._seeds, None)
         self._reset_seeds()
         self._reset_options()
-        self._started = True
         self.reset_infos = self._scale_infos(range(self.num_envs))
         return self._obs.copy()
 
@@ -175,8 +156,7 @@ class GimbalSB3VecEnv(VecEnv):
     @exclusive
     def step_wait(self) -> VecEnvStepReturn:
         batch = self._live()
-        if not self._started:
-            raise ResetNeededError("step() needs reset() first")
+        batch.ensure_ready()  # every instance reset (by reset() or env_method("reset"))
         actions, self._actions = self._actions, None
         if actions is None:
             raise ResetNeededError("step_wait() needs step_async(actions) first")
@@ -197,7 +177,7 @@ class GimbalSB3VecEnv(VecEnv):
 
     def close(self) -> None:
         """Releases the batch; later calls raise ClosedEnvironmentError. Idempotent."""
-        self._batch = None
+        self._release()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Per-instance values of ``attr_name``, for ``indices`` (None: all).
@@ -267,7 +247,6 @@ class GimbalSB3VecEnv(VecEnv):
             mask = np.zeros(self.num_envs, dtype=bool)
             mask[idx] = True
             self._reset_instances(seeds, mask)
-            self._started = self._started or bool(mask.all())
             infos = self._scale_infos(idx)
             for i, info in zip(idx, infos, strict=True):
                 self.reset_infos[i] = info
