@@ -11,6 +11,7 @@ mod fresh;
 mod metrics;
 mod policies;
 mod readout;
+mod rollout;
 mod simulator;
 
 use gimbal_core::control::adrc::ADRC_PARAM_NAMES;
@@ -52,7 +53,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policies::PidPolicy>()?;
     m.add_class::<policies::AdrcPolicy>()?;
     m.add_class::<policies::PidFfPolicy>()?;
-    m.add_function(wrap_pyfunction!(policies::rollout, m)?)?;
+    m.add_function(wrap_pyfunction!(rollout::rollout, m)?)?;
     for f in [
         wrap_pyfunction!(metrics::run_metrics, m)?,
         wrap_pyfunction!(metrics::step_info, m)?,
