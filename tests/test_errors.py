@@ -4,9 +4,9 @@ Each case must raise one documented ``gimbal_gym.GimbalError`` subclass (which a
 derives from ValueError / TypeError / RuntimeError as natural) whose message names the
 argument, and must leave the object exactly as it was: its observable state is unchanged
 right after the failed call, and it then evolves bit for bit like a twin that never saw
-the bad call. Numerical faults, panics, concurrency and determinism have their own files
-(test_faults.py, test_determinism.py); the raw Simulator's per-method cases are also in
-test_simulator.py.
+the bad call. Numerical faults, concurrency, determinism and the command line's bad
+arguments have their own files (test_faults.py, test_concurrency.py, test_determinism.py,
+test_cli_errors.py); the raw Simulator's per-method cases are also in test_simulator.py.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import math
 import os
 import subprocess
 import sys
-import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,7 +27,6 @@ from conftest import bits
 from gimbal_gym import (
     ENV_ID,
     ClosedEnvironmentError,
-    ConcurrentUseError,
     DTypeError,
     GimbalError,
     NonFiniteError,
@@ -41,7 +39,6 @@ from gimbal_gym import (
     UnknownNameError,
 )
 from gimbal_gym import metrics as gm
-from gimbal_gym.cli.main import main as cli_main
 from gimbal_gym.policies import PID, PPC, rollout
 from gimbal_gym.sb3 import GimbalSB3VecEnv
 
@@ -1088,161 +1085,6 @@ def test_the_unedited_scenario_file_works(tmp_path):
     path.write_text(edited(perturbation="0.5"))
     for make in ENTRY_POINTS.values():
         make(str(path))
-
-
-# --- the CLI --------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize(
-    ("argv", "fragment"),
-    [
-        (["reproduce", "--out", "x", "--num-envs", "0"], "--num-envs"),
-        (["reproduce", "--out", "x", "--num-envs", "many"], "--num-envs"),
-        (["reproduce", "--out", "x", "--seconds", "-1"], "--seconds"),
-        (["reproduce", "--out", "x", "--seed", "1.5"], "--seed"),
-        (["reproduce", "--out", "x", "--num-threads", "0"], "--num-threads"),
-        (["reproduce"], "--out"),
-        (["no-such-command"], "no-such-command"),
-    ],
-)
-def test_cli_rejects_bad_arguments_with_usage_and_status_2(argv, fragment, capsys):
-    with pytest.raises(SystemExit) as info:
-        cli_main(argv)
-    assert info.value.code == 2
-    err = capsys.readouterr().err
-    assert fragment in err and "Traceback" not in err
-
-
-def _typed_options():
-    """(subcommand, option, bad value) for every typed option of every subcommand."""
-    import argparse
-
-    from gimbal_gym.cli.main import build_parser
-
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    for command, parser in sub.choices.items():
-        for action in parser._actions:
-            name = getattr(action.type, "__name__", "")
-            if action.option_strings and name in {"_positive_int", "_positive_float"}:
-                yield command, action.option_strings[0], "0"
-            if action.option_strings and name in {"int", "float", "_positive_int"}:
-                yield command, action.option_strings[0], "x1"
-
-
-@pytest.mark.parametrize(("command", "option", "value"), list(_typed_options()))
-def test_every_typed_cli_option_rejects_bad_values(command, option, value, capsys):
-    with pytest.raises(SystemExit) as info:
-        cli_main([command, option, value])
-    assert info.value.code == 2
-    err = capsys.readouterr().err
-    assert option in err and "Traceback" not in err
-
-
-def test_cli_turns_a_gimbal_error_into_status_2(tmp_path, capsys):
-    code = cli_main(
-        [
-            "reproduce",
-            "--out",
-            str(tmp_path),
-            "--seed",
-            "-1",
-            "--no-progress",
-            "--no-plots",
-            "--num-envs",
-            "1",
-            "--seconds",
-            "0.01",
-        ]
-    )
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "error:" in err and "seed" in err and "Traceback" not in err
-
-
-# --- two Python threads on one object -------------------------------------------------------
-
-BIG = 100_000
-
-
-def hammer(target, attempts=400):
-    """Runs ``target`` in two threads at once; returns (successes, errors) per thread."""
-    results = [[0, []], [0, []]]
-    start = threading.Barrier(2)
-
-    def worker(slot):
-        start.wait()
-        for _ in range(attempts):
-            try:
-                target()
-                results[slot][0] += 1
-            except BaseException as e:
-                results[slot][1].append(e)
-            if results[1 - slot][1] and results[slot][1]:
-                break
-
-    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=120)
-        assert not t.is_alive(), "hang"
-    return results
-
-
-def check_refusals(results):
-    errors = [e for _, errs in results for e in errs]
-    assert errors, "the two threads never overlapped"
-    for e in errors:
-        assert isinstance(e, ConcurrentUseError), repr(e)
-        assert isinstance(e, GimbalError) and isinstance(e, RuntimeError)
-        assert "another thread" in str(e)
-    return sum(ok for ok, _ in results)
-
-
-def test_two_threads_stepping_one_simulator():
-    sim = Simulator(BIG, num_threads=1)
-    v = np.full((BIG, 2), 2.0)
-    ok = check_refusals(hammer(lambda: sim.step(v), attempts=60))
-    # Every successful step advanced every instance exactly once; refused ones nothing.
-    assert np.all(sim.time == sim.time[0])
-    twin = Simulator(BIG, num_threads=1)
-    for _ in range(ok):
-        twin.step(v)
-    assert bits(sim.time) == bits(twin.time)
-    assert bits(sim.rate) == bits(twin.rate) and bits(sim.torque) == bits(twin.torque)
-
-
-def test_two_threads_on_the_vector_envs_and_the_policies():
-    venv = mk_venv(num_envs=BIG, scenario="paper-step", num_threads=1, episode_seconds=60.0)
-    venv.reset(seed=0)
-    a = np.zeros((BIG, 2), np.float32)
-    ok = check_refusals(hammer(lambda: venv.step(a), attempts=40))
-    assert np.allclose(venv.unwrapped.sim.time, ok * 1e-3)
-
-    sb3 = GimbalSB3VecEnv(num_envs=BIG, num_threads=1, episode_seconds=60.0)
-    sb3.reset()
-    ok = check_refusals(hammer(lambda: sb3.step(a), attempts=40))
-    assert np.allclose(sb3.sim.time, ok * 1e-3)
-
-    pid = PID()
-    obs = np.tile(OBS[:1], (BIG, 1))
-    check_refusals(hammer(lambda: pid(obs), attempts=60))
-    pid(obs)  # still usable
-
-    # An episode longer than the two threads' 6000 attempts, so that none ends it.
-    env = mk_env(episode_seconds=60.0)
-    env.reset(seed=0)
-    # The single env is tiny: its guard, not the Rust borrow, must refuse the overlap.
-    results = hammer(lambda: env.step(np.zeros(2)), attempts=3000)
-    for e in [e for _, errs in results for e in errs]:
-        assert isinstance(e, ConcurrentUseError), repr(e)
-    assert env.unwrapped.sim.time[0] == pytest.approx(sum(ok for ok, _ in results) * 1e-3)
-
-
-def test_the_same_thread_may_nest_guarded_calls():
-    sb3 = GimbalSB3VecEnv(num_envs=2)
-    sb3.reset()
-    sb3.step(np.zeros((2, 2)))  # step -> step_async + step_wait, all guarded
 
 
 # --- panics never cross into Python ----------------------------------------------------------
