@@ -75,7 +75,6 @@ def add_train(subparsers: Any) -> None:
         help="training instances per candidate and iteration",
     )
 
-
     def handler(args: argparse.Namespace) -> int:
         import shlex
 

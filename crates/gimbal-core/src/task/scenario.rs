@@ -360,7 +360,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 43] = [
+pub const SCENARIO_KEYS: [&str; 44] = [
     "description",
     "reference",
     "reference_amplitude",

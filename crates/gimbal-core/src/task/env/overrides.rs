@@ -13,46 +13,9 @@
 use super::EnvBatch;
 use crate::error::{ensure_finite, ensure_len, GimbalError, Result};
 use crate::physics::batch::AXES;
-use crate::physics::disturbance::Sinusoid;
 use crate::physics::params::ParamScale;
+use crate::task::overrides::Overrides;
 use crate::task::scenario::{Coupling, Drawn};
-
-/// The fixed draws of a batch (`None`: drawn as the scenario says).
-#[derive(Debug, Clone, Default)]
-pub(super) struct Overrides {
-    /// `[amplitude (rad/s), omega (rad/s), phase (rad)]` per `(env, axis)`.
-    disturbance: Option<Vec<[f64; 3]>>,
-    /// `[frequency (Hz), phase (rad)]` per instance.
-    reference: Option<Vec<[f64; 2]>>,
-    /// `[s_J, s_E, s_R]` per `(env, axis)`.
-    scales: Option<Vec<[f64; 3]>>,
-}
-
-impl Overrides {
-    /// The disturbance of `(env, axis)` if it is fixed.
-    pub(super) fn disturbance(&self, env: usize, axis: usize) -> Option<Sinusoid> {
-        self.disturbance.as_ref().map(|d| {
-            let [amplitude, omega, phase] = d[env * AXES + axis];
-            Sinusoid {
-                amplitude,
-                omega,
-                phase,
-            }
-        })
-    }
-
-    /// The reference `[frequency, phase]` of `env` if it is fixed.
-    pub(super) fn reference(&self, env: usize) -> Option<[f64; 2]> {
-        self.reference.as_ref().map(|r| r[env])
-    }
-
-    /// The multipliers `[axis][s_J, s_E, s_R]` of `env` if they are fixed.
-    pub(super) fn scales(&self, env: usize) -> Option<[[f64; 3]; AXES]> {
-        self.scales
-            .as_ref()
-            .map(|s| std::array::from_fn(|axis| s[env * AXES + axis]))
-    }
-}
 
 /// Checks that every value is finite and within `drawn`'s range.
 fn check_within(name: &str, key: &str, values: &[f64], drawn: Drawn) -> Result<()> {
@@ -88,7 +51,7 @@ impl EnvBatch {
         omega: &[f64],
         phase: &[f64],
     ) -> Result<()> {
-        let s = &self.scenario;
+        let s = &self.episodes.scenario;
         if s.coupling == Coupling::Gimbal {
             return Err(GimbalError::Scenario(
                 "set_disturbance applies to the decoupled axes only: the coupled gimbal's \
@@ -111,7 +74,7 @@ impl EnvBatch {
             check_within(name, key, values, drawn)?;
         }
         let values = (0..n * AXES).map(|i| [amplitude[i], omega[i], phase[i]]);
-        self.overrides.disturbance = Some(values.collect());
+        self.episodes.overrides.disturbance = Some(values.collect());
         Ok(())
     }
 
@@ -121,7 +84,7 @@ impl EnvBatch {
     ///
     /// Errors (nothing changes): `Shape`, `NonFinite`, `OutOfRange`.
     pub fn set_reference_timing(&mut self, frequency: &[f64], phase: &[f64]) -> Result<()> {
-        let s = &self.scenario;
+        let s = &self.episodes.scenario;
         let n = self.num_envs();
         for (name, key, values, drawn) in [
             (
@@ -135,7 +98,8 @@ impl EnvBatch {
             ensure_len(name, values, &[n])?;
             check_within(name, key, values, drawn)?;
         }
-        self.overrides.reference = Some((0..n).map(|i| [frequency[i], phase[i]]).collect());
+        self.episodes.overrides.reference =
+            Some((0..n).map(|i| [frequency[i], phase[i]]).collect());
         Ok(())
     }
 
@@ -146,7 +110,7 @@ impl EnvBatch {
     /// Errors (nothing changes): `Shape`, `NonFinite`, `OutOfRange`.
     pub fn set_plant_scales(&mut self, scales: [&[f64]; 3]) -> Result<()> {
         let n = self.num_envs();
-        let p = self.scenario.perturbation;
+        let p = self.episodes.scenario.perturbation;
         for (which, values) in ParamScale::ALL.iter().zip(scales) {
             let name = which.name();
             ensure_len(name, values, &[n, AXES])?;
@@ -154,13 +118,13 @@ impl EnvBatch {
             check_bounds(name, "perturbation", values, 1.0 - p, 1.0 + p)?;
         }
         let values = (0..n * AXES).map(|i| scales.map(|s| s[i]));
-        self.overrides.scales = Some(values.collect());
+        self.episodes.overrides.scales = Some(values.collect());
         Ok(())
     }
 
     /// Drops every fixed draw: from each instance's next episode on, it draws again.
     pub fn clear_overrides(&mut self) {
-        self.overrides = Overrides::default();
+        self.episodes.overrides = Overrides::default();
     }
 }
 
@@ -240,7 +204,9 @@ mod tests {
         assert!(b.set_plant_scales([&one, &big, &one]).is_err());
         // The scenario's reference is fixed: only its own values are admitted.
         assert!(b.set_reference_timing(&[2.0, 2.0], &[0.0, 0.0]).is_err());
-        assert!(b.overrides.disturbance.is_none() && b.overrides.scales.is_none());
-        assert!(b.overrides.reference.is_none());
+        assert!(
+            b.episodes.overrides.disturbance.is_none() && b.episodes.overrides.scales.is_none()
+        );
+        assert!(b.episodes.overrides.reference.is_none());
     }
 }
