@@ -37,9 +37,9 @@ from gimbal_gym.experiments.benchmark import REFERENCE_LABELS, interval_estimate
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 BENCHMARK_CSV = ROOT / "docs" / "benchmark" / "results.csv"
-BENCH_CSV = ROOT / "docs" / "bench" / "results.csv"
-SIDE_BY_SIDE_CSV = ROOT / "docs" / "bench" / "side_by_side.csv"
-HARNESS_CSV = ROOT / "docs" / "bench" / "outside_harness.csv"
+BENCH_CSV = ROOT / "docs" / "throughput" / "results.csv"
+SIDE_BY_SIDE_CSV = ROOT / "docs" / "throughput" / "side_by_side.csv"
+HARNESS_CSV = ROOT / "docs" / "throughput" / "outside_harness.csv"
 
 
 def benchmark_table(path: Path = BENCHMARK_CSV) -> str:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gimbal_gym import provenance
 from gimbal_gym.policies import MLP, PID, mlp_param_count, rollout
 
 TASK = "sine-random"
@@ -69,7 +70,7 @@ def ppo_row(timesteps: int) -> tuple[str, int, float, float]:
     spec = RunSpec(TASK, "ppo", "plain", 0, timesteps, 16, None)
     base = GimbalSB3VecEnv(TASK, num_envs=16, seed=0, num_threads=1)
     env = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False, gamma=0.99)
-    model = make_model(spec, env, int(base.batch.episode_steps))
+    model = make_model(spec, env, int(base.batch.episode_steps), float(base.batch.dt))
     wall, cpu = timed(lambda: model.learn(total_timesteps=timesteps))
     steps = int(model.num_timesteps)
     return (
@@ -94,9 +95,10 @@ def main() -> None:
     lines = [
         "# Closed-loop rollout throughput",
         "",
-        f"`python benchmarks/rollout_throughput.py --out {os.fspath(args.out)}` on {TASK}: "
-        f"each Rust row is one rollout of {args.num_envs} instances for {args.seconds:g} s "
-        f"episodes on one physics thread, best of {args.repeats}; the PPO row learns for "
+        provenance.line(f"python benchmarks/rollout_throughput.py --out {os.fspath(args.out)}")
+        + f" On {TASK}: each Rust row is one rollout of {args.num_envs} instances for "
+        f"{args.seconds:g} s episodes on one physics thread, best of {args.repeats}; the PPO "
+        "row learns for "
         f"{args.ppo_timesteps} steps. Steps per CPU-second count this process's CPU time "
         "only; the machine "
         f"({os.cpu_count()} CPUs, {platform.machine()}) was shared with other work, so wall "

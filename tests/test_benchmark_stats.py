@@ -7,11 +7,18 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 
 from conftest import ROOT
 from gimbal_gym.experiments import benchmark
-from gimbal_gym.experiments.benchmark.results import best_run, result_rows, target_line
+from gimbal_gym.experiments.benchmark.results import (
+    best_run,
+    improvement_probability,
+    interval_estimates,
+    result_rows,
+    target_line,
+)
 
 pytest.importorskip("rliable")
 PUBLISHED = ROOT / "docs" / "benchmark"
@@ -89,3 +96,34 @@ def test_the_published_records_aggregate_into_the_tables():
         assert target_line(task, best, reference) in text
         row = next(line for line in text.splitlines() if line.startswith("| ppo (residual) |"))
         assert row.count("[") == 6  # score, 3 figures, 2 probabilities
+
+
+@pytest.mark.parametrize("n", [3, 5, 10])
+def test_vectorized_statistics_agree_with_rliable(n):
+    # The tables' IQM, probability of improvement and their bootstrap CIs use rliable's
+    # definitions on all resamples at once; rliable's own (slow) implementation gives the
+    # same point estimates and, up to the resampling noise (a discrete distribution of few
+    # runs), the same intervals.
+    from rliable import library as rly
+    from rliable import metrics
+
+    rng = np.random.default_rng(n)
+    x = rng.normal(0.05, 0.01, n)
+    iqm, low, high = interval_estimates(list(x), 50_000)
+    data = {"x": x.reshape(-1, 1)}
+    point, ci = rly.get_interval_estimates(
+        data, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=4000
+    )
+    assert iqm == pytest.approx(point["x"][0], abs=1e-15)
+    spread = x.max() - x.min()
+    assert abs(low - ci["x"][0][0]) <= 0.15 * spread
+    assert abs(high - ci["x"][1][0]) <= 0.15 * spread
+    p, p_low, p_high = improvement_probability(list(-x), [-0.05], 50_000)
+    ref = np.array([[-0.05]])
+    point, ci = rly.get_interval_estimates(
+        {"p": [(-x).reshape(-1, 1), ref]},
+        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+        reps=4000,
+    )
+    assert p == pytest.approx(point["p"][0], abs=1e-12)
+    assert abs(p_low - ci["p"][0][0]) <= 0.1 and abs(p_high - ci["p"][1][0]) <= 0.1

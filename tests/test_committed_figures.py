@@ -138,8 +138,6 @@ GENERATED_CSV = sorted(DOCS.rglob("*.csv"))
 #: rewrites it with its record. Strict: a table regenerated with its record must leave
 #: this list.
 AWAITING_RERUN = {
-    "benchmark/results.md": "python benchmarks/publish_benchmark.py --regenerate",
-    "benchmark/results.csv": "python benchmarks/publish_benchmark.py --regenerate",
     "benchmark/exploit.csv": "python benchmarks/exploit.py",
     "export/parity.md": "python benchmarks/export_parity.py",
     "export/parity.csv": "python benchmarks/export_parity.py",

@@ -4,11 +4,11 @@ the progress bar."""
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TypeVar
 
 from gimbal_gym.envs import scenario_names
+from gimbal_gym.experiments.extras import progress_bar
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 Task = TypeVar("Task")
@@ -82,11 +82,4 @@ def add_run_arguments(
     p.add_argument("--num-threads", type=positive_int, default=None, help=threads_help)
 
 
-def progress_bar(show: bool) -> Callable[..., Any] | None:
-    """``tqdm.tqdm`` (the ``progress`` argument of the commands' ``run``), or None when
-    ``show`` is false (``--no-progress``)."""
-    if not show:
-        return None
-    from tqdm import tqdm
-
-    return tqdm
+__all__ = ["SCENARIO_HELP", "add_run_arguments", "positive_float", "positive_int", "progress_bar"]

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym import __version__, response
+from gimbal_gym import __version__, provenance, response
 from gimbal_gym.cli._common import add_run_arguments, positive_int, progress_bar
 from gimbal_gym.experiments.comparison import PolicySpec, parse_policies, policy_overrides
 from gimbal_gym.experiments.extras import require_all
@@ -427,7 +427,7 @@ def add_response(subparsers: Any) -> None:
             },
         }
         (out / "response.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-        header = f"Made by `{command}`.\n\n"
+        header = f"{provenance.line(command)}\n\n"
         written = ["response.json"]
         if "isolation" in kinds:
             at = parse_floats(args.table) if not args.by_amplitude else frequencies

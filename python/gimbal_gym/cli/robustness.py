@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gimbal_gym import __version__, robustness
+from gimbal_gym import __version__, provenance, robustness
 from gimbal_gym.cli._common import add_run_arguments, positive_int, progress_bar
 from gimbal_gym.cli.response import factory_of, run_overrides
 from gimbal_gym.experiments.comparison import parse_policies
@@ -123,7 +123,7 @@ def add_robustness(subparsers: Any) -> None:
             )
             print(rows[-1])
         table = (
-            f"Made by `{command}`.\n\n"
+            f"{provenance.line(command)}\n\n"
             f"Metric: `{args.metric}` ({robustness.METRICS[args.metric]}), the worse axis of "
             f"one episode of `{args.scenario}` per plant, every plant on the instance seed "
             f"{args.seed}. CMA-ES (population {args.population}, generation 0 the box's "

@@ -1,10 +1,11 @@
-"""The check for optional packages: an experiment that needs an extra refuses to start,
-before any work, with the pip command that installs it."""
+"""The check for optional packages (an experiment that needs an extra refuses to start,
+before any work, with the pip command that installs it) and the progress bar."""
 
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from gimbal_gym.errors import SettingsError
 
@@ -32,3 +33,13 @@ def require_all(what: str, needs: Sequence[tuple[str, Sequence[str], str]]) -> N
         raise SettingsError(
             f"{what} needs {' and '.join(names)}: pip install 'gimbal-gym[{extras}]'{alternative}"
         )
+
+
+def progress_bar(show: bool) -> Callable[..., Any] | None:
+    """``tqdm.tqdm`` (the ``progress`` argument of the commands' ``run``), or None when
+    ``show`` is false (``--no-progress``)."""
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm

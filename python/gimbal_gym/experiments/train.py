@@ -352,12 +352,12 @@ def run_search(
     """``--algo cma-es`` / ``ars``: the search of :mod:`gimbal_gym.search` on the instances
     ``seed + i`` (i < num_envs), selected on the benchmark's validation instances; writes
     policy.npz, train.json and the learning curve. Returns the path of policy.npz."""
-    from gimbal_gym.cli._common import progress_bar
     from gimbal_gym.experiments.benchmark.protocol import (
         VALIDATION_INSTANCES,
         VALIDATION_SEED_BASE,
         evaluation_seeds,
     )
+    from gimbal_gym.experiments.extras import progress_bar
     from gimbal_gym.search import SearchSettings, describe, search
 
     settings = config.search or SearchSettings(config.algo)

@@ -1,18 +1,18 @@
 """The benchmark's aggregation: the rows of results.csv, the IQM and stratified-bootstrap
-CIs over training seeds (rliable) of the score and of each primary figure, the probability
-of improvement over ADRC and PID, results.md with each task's target, and the best run by
-the validation late breach rate and its export."""
+CIs over training seeds (rliable's definitions) of the score and of each primary figure,
+the probability of improvement over ADRC and PID, results.md with each task's target,
+and the best run by the validation late breach rate and its export."""
 
 from __future__ import annotations
 
 import math
 import shutil
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gimbal_gym import provenance
 from gimbal_gym.experiments.benchmark.protocol import (
@@ -89,43 +89,45 @@ def run_groups(
     return groups
 
 
-def _bootstrap(
-    data: Mapping[str, Any], func: Callable[..., Any], reps: int
+def _percentile_interval(
+    point: float, resampled: NDArray[np.float64]
 ) -> tuple[float, float, float]:
-    """rliable's point estimate and stratified-bootstrap 95 % CI of ``func`` on the one
-    entry of ``data``, with a fixed bootstrap seed so that the same runs give the same
-    tables."""
-    from rliable import library as rly
+    low, high = np.percentile(resampled, [2.5, 97.5])
+    return float(point), float(low), float(high)
 
-    # rliable 1.2's stratified bootstrap draws its resamples from numpy's global generator
-    # (np.random.choice), whatever random_state it is given: seed that one for the call,
-    # and give the caller's state back.
-    state = np.random.get_state()  # noqa: NPY002
-    np.random.seed(0)  # noqa: NPY002
-    try:
-        with warnings.catch_warnings():
-            # rliable 1.2 takes only a RandomState, which its bootstrap library (arch)
-            # deprecates.
-            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            point, interval = rly.get_interval_estimates(
-                data, func, reps=reps, random_state=np.random.RandomState(0)
-            )
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
-    (key,) = data
-    return float(point[key][0]), float(interval[key][0][0]), float(interval[key][1][0])
+
+def _resample(values: NDArray[np.float64], reps: int, rng: np.random.Generator) -> Any:
+    """``reps`` bootstrap resamples (rows) of the runs ``values``, drawn with replacement."""
+    return values[rng.integers(0, len(values), size=(reps, len(values)))]
 
 
 def interval_estimates(
     scores: Sequence[float], reps: int = BOOTSTRAP_REPS
 ) -> tuple[float, float, float]:
     """IQM of ``scores`` (one per training seed) and its stratified-bootstrap 95 % CI
-    (rliable, ``reps`` resamples; rliable's default, 50 000, unless a caller asks for
-    fewer)."""
-    from rliable import metrics
+    (percentile method, ``reps`` resamples; rliable's default, 50 000, unless a caller asks
+    for fewer). rliable's definitions (``aggregate_iqm``: the 25 % trimmed mean; one task,
+    so one stratum), computed on all resamples at once with a fixed seed, so that the same
+    runs give the same tables; tests/test_benchmark_stats.py checks it against rliable."""
+    x = np.asarray(scores, dtype=np.float64)
+    rng = np.random.default_rng(0)
+    return _percentile_interval(_iqm(x), _iqm(_resample(x, reps, rng)))
 
-    data = {"x": np.asarray(scores, dtype=np.float64).reshape(-1, 1)}
-    return _bootstrap(data, lambda x: np.array([metrics.aggregate_iqm(x)]), reps)
+
+def _iqm(values: Any) -> Any:
+    """The interquartile mean over the last axis: the mean without the lowest and the
+    highest quarter of the values (``scipy.stats.trim_mean(values, 0.25)``, which rliable's
+    ``aggregate_iqm`` is)."""
+    n = values.shape[-1]
+    cut = int(0.25 * n)
+    return np.sort(values, axis=-1)[..., cut : n - cut].mean(axis=-1)
+
+
+def _improvement(x: Any, y: Any) -> Any:
+    """P(X > Y) + P(X = Y) / 2 over all pairs of the last axis (rliable's
+    ``probability_of_improvement`` for one task: the Mann-Whitney U statistic / (n m))."""
+    pairs = x[..., :, None], y[..., None, :]
+    return ((pairs[0] > pairs[1]) + 0.5 * (pairs[0] == pairs[1])).mean(axis=(-1, -2))
 
 
 def improvement_probability(
@@ -133,16 +135,13 @@ def improvement_probability(
 ) -> tuple[float, float, float]:
     """rliable's probability of improvement P(X > Y) of the runs ``better`` over the runs
     ``than`` (one value per run, higher is better; a reference controller is one run),
-    with its stratified-bootstrap 95 % CI."""
-    from rliable import metrics
-
-    x = np.asarray(better, dtype=np.float64).reshape(-1, 1)
-    y = np.asarray(than, dtype=np.float64).reshape(-1, 1)
-    return _bootstrap(
-        {"p": [x, y]},
-        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-        reps,
-    )
+    with its bootstrap 95 % CI, each set resampled independently (rliable's
+    ``StratifiedIndependentBootstrap``)."""
+    x = np.asarray(better, dtype=np.float64)
+    y = np.asarray(than, dtype=np.float64)
+    rng = np.random.default_rng(0)
+    resampled = _improvement(_resample(x, reps, rng), _resample(y, reps, rng))
+    return _percentile_interval(_improvement(x, y), resampled)
 
 
 def _fmt(value: float, spec: str = ".3f") -> str:
