@@ -57,7 +57,7 @@ def main() -> int:
             scales = calibrate(ctrl, scenario)
             for precision, delay in VARIANTS:
                 lib = export(ctrl, "gg_precision", precision, delay, scenario, scales)
-                fig = figures(exported_run(ctrl, lib, scenario, seeds))
+                fig = figures(exported_run(ctrl, lib.policy(len(seeds)), scenario, seeds))
                 row = {
                     "scenario": scenario,
                     "controller": ctrl.label,

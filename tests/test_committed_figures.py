@@ -138,13 +138,10 @@ GENERATED_CSV = sorted(DOCS.rglob("*.csv"))
 #: rewrites it with its record. Strict: a table regenerated with its record must leave
 #: this list.
 AWAITING_RERUN = {
-    "benchmark/exploit.csv": "python benchmarks/exploit.py",
     "export/parity.md": "python benchmarks/export_parity.py",
     "export/parity.csv": "python benchmarks/export_parity.py",
     "export/precision.md": "python benchmarks/export_precision.py",
     "export/precision.csv": "python benchmarks/export_precision.py",
-    "reproduce/feasibility/feasibility.csv": "gimbal-gym reproduce --feasibility --out "
-    "docs/reproduce/feasibility --no-progress",
 }
 
 

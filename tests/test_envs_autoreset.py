@@ -16,7 +16,7 @@ from env_cases import (
 from gimbal_gym import (
     ResetNeededError,
 )
-from gimbal_gym.envs import STEP_INFO_KEYS
+from gimbal_gym.envs import RESET_INFO_KEYS, STEP_INFO_KEYS
 
 # --- autoreset ------------------------------------------------------------------------------
 
@@ -42,8 +42,9 @@ def test_next_step_autoreset():
     obs, reward, term, trunc, info = results[0]
     assert bits(obs) == bits(results[1][0])
     assert (obs[:, t] == 0).all() and not reward.any() and not (term | trunc).any()
-    for key in STEP_INFO_KEYS:  # a reset reports reset info only (no env has step keys)
+    for key in set(STEP_INFO_KEYS) - set(RESET_INFO_KEYS):  # a reset's info only
         assert key not in info and f"_{key}" not in info
+    assert info["_numerical_fault"].all() and not info["numerical_fault"].any()
     assert info["_back_emf"].all()
     assert bits(info["back_emf"]) != bits(old_scales)
     assert bits(info["back_emf"]) == bits(twin.unwrapped.sim.param_scale("back_emf"))

@@ -33,7 +33,7 @@ from gimbal_gym import (
     ShapeError,
     UnknownNameError,
 )
-from gimbal_gym.envs import SCALE_NAMES, STEP_INFO_KEYS, scenario_names
+from gimbal_gym.envs import RESET_INFO_KEYS, SCALE_NAMES, STEP_INFO_KEYS, scenario_names
 
 # --- registration, scenarios, spaces ---------------------------------------------------
 
@@ -191,7 +191,7 @@ def test_gymnasium_check_env_passes_without_warnings(scenario, overrides, strict
 def test_single_env_step_returns_and_infos():
     env = GimbalEnv("paper-step-dr", **FAST)
     obs, info = env.reset(seed=7)
-    assert set(info) == set(SCALE_NAMES)
+    assert set(info) == set(RESET_INFO_KEYS) and info["numerical_fault"] is False
     for name in SCALE_NAMES:
         assert info[name].shape == (2,) and info[name].dtype == np.float64
         assert ((info[name] >= 0.5) & (info[name] <= 1.5)).all()

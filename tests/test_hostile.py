@@ -12,6 +12,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.vector import AutoresetMode
 
 import gimbal_gym  # noqa: F401  (registers the environments)
 from conftest import ROOT
@@ -105,6 +106,43 @@ def test_observation_beyond_the_bound_is_a_fault():
     assert not np.isfinite(obs).all()
     _, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
     assert info["numerical_fault"] and truncated and not terminated and reward == 0.0
+
+
+@pytest.mark.filterwarnings("ignore:.*not within the observation space")  # documented
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_a_fault_at_reset_is_in_the_reset_info(mode):
+    # Every observation of gyro_noise = 1e30 is a fault, the first one of each episode
+    # included: the reset's info says so, in the single env and in every vector mode.
+    env = GimbalEnv("paper-step", gyro_noise=1e30, **SHORT)
+    _, info = env.reset(seed=0)
+    assert info["numerical_fault"] is True
+    clean = GimbalEnv("paper-step", **SHORT)
+    assert clean.reset(seed=0)[1]["numerical_fault"] is False
+    venv = GimbalVectorEnv(3, "paper-step", gyro_noise=1e30, autoreset_mode=mode, **SHORT)
+    _, info = venv.reset(seed=0)
+    assert info["numerical_fault"].all() and info["_numerical_fault"].all()
+    _, info = venv.reset(options={"reset_mask": np.array([True, False, False])})
+    assert list(info["_numerical_fault"]) == [True, False, False]
+    *_, truncated, info = venv.step(np.zeros((3, 2)))
+    assert truncated.all()
+    if mode == AutoresetMode.SAME_STEP:  # restarted at once: the new episode's flag
+        assert info["final_info"]["numerical_fault"].all()
+    else:
+        *_, info = venv.step(np.zeros((3, 2)))  # the restart's info is a reset info
+        assert "cost" not in info
+    assert info["numerical_fault"].all() and info["_numerical_fault"].all()
+    # A fault in a step whose next episode starts clean: the restart reports False.
+    venv = GimbalVectorEnv(2, "paper-step", u_max=1e300, autoreset_mode=mode, **SHORT)
+    venv.reset(seed=0)
+    *_, truncated, info = venv.step(np.ones((2, 2)))
+    assert truncated.all()
+    if mode == AutoresetMode.SAME_STEP:
+        assert info["final_info"]["numerical_fault"].all()
+    else:
+        assert info["numerical_fault"].all()
+        *_, info = venv.step(np.zeros((2, 2)))
+        assert "cost" not in info
+    assert not info["numerical_fault"].any() and info["_numerical_fault"].all()
 
 
 def test_non_utf8_scenario_file_is_a_scenario_error(tmp_path, capsys):

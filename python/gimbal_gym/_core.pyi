@@ -342,6 +342,10 @@ class EnvBatch:
         """(num_envs,) state left physical bounds in the last step."""
 
     @property
+    def start_fault(self) -> NDArray[np.bool_]:
+        """(num_envs,) the current episode's first observation is a fault."""
+
+    @property
     def normalized_error(self) -> NDArray[np.float64]:
         """(num_envs, 2) e1 / (delta1 h1(t))."""
 

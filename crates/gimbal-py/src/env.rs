@@ -491,6 +491,13 @@ impl EnvBatch {
         view(slf, per_env, CoreEnvBatch::numerical_fault)
     }
 
+    /// Whether each instance's current episode started with a faulted first observation
+    /// (its first step ends it), set at every episode start, (num_envs,).
+    #[getter]
+    fn start_fault<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        view(slf, per_env, CoreEnvBatch::start_fault)
+    }
+
     /// True e1 / (delta1 h1(t)) per (env, axis), (num_envs, 2) float64.
     #[getter]
     fn normalized_error<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyArray2<f64>>> {

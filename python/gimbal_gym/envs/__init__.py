@@ -28,12 +28,19 @@ import gymnasium as gym
 from gimbal_gym.envs.rendering import RENDER_MODES, RenderModes
 from gimbal_gym.envs.scenarios import SCENARIO_DIRS, load_scenario, new_env_batch, scenario_names
 from gimbal_gym.envs.single import GimbalEnv
-from gimbal_gym.envs.spaces import SCALE_NAMES, STEP_INFO_KEYS, action_space, observation_space
+from gimbal_gym.envs.spaces import (
+    RESET_INFO_KEYS,
+    SCALE_NAMES,
+    STEP_INFO_KEYS,
+    action_space,
+    observation_space,
+)
 from gimbal_gym.envs.vector import GimbalVectorEnv
 
 __all__ = [
     "ENV_ID",
     "RENDER_MODES",
+    "RESET_INFO_KEYS",
     "SCALE_NAMES",
     "SCENARIO_DIRS",
     "STEP_INFO_KEYS",

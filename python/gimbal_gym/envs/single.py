@@ -157,6 +157,7 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._terminated = batch.terminated
         self._truncated = batch.truncated
         self._fault = batch.numerical_fault
+        self._start_fault = batch.start_fault
         self._normalized_error = batch.normalized_error
         self._breach = batch.breach
         self._scales = [getattr(batch, name) for name in SCALE_NAMES]
@@ -188,7 +189,8 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         batch.reset(seeds=seeds)
         if self._scope is not None:
             self._scope.clear()
-        return self._obs[0].copy(), self._scale_info()
+        info = {"numerical_fault": bool(self._start_fault[0]), **self._scale_info()}
+        return self._obs[0].copy(), info
 
     @exclusive
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:

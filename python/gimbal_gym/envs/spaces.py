@@ -7,13 +7,23 @@ from gymnasium import spaces
 
 from gimbal_gym._core import PARAM_SCALE_NAMES, EnvBatch
 
-__all__ = ["SCALE_NAMES", "STEP_INFO_KEYS", "action_space", "observation_space"]
+__all__ = [
+    "RESET_INFO_KEYS",
+    "SCALE_NAMES",
+    "STEP_INFO_KEYS",
+    "action_space",
+    "observation_space",
+]
 
 SCALE_NAMES: tuple[str, ...] = PARAM_SCALE_NAMES
 """The episode's plant multipliers s_J, s_E, s_R, reported in every info."""
 
 STEP_INFO_KEYS = ("cost", "normalized_error", "breach", "numerical_fault")
-"""Info keys of a step (with SCALE_NAMES); a reset's info has SCALE_NAMES only."""
+"""Info keys of a step (with SCALE_NAMES)."""
+
+RESET_INFO_KEYS = ("numerical_fault", *SCALE_NAMES)
+"""Info keys of a reset: ``numerical_fault`` there says that the episode's first
+observation is a fault (its first step ends the episode), and the multipliers."""
 
 
 def observation_space(batch: EnvBatch) -> spaces.Box[np.float32]:

@@ -16,7 +16,13 @@ from gimbal_gym._core import DTypeError, OutOfRangeError, ShapeError
 from gimbal_gym.envs.owner import _BatchOwner
 from gimbal_gym.envs.rendering import RENDER_MODES, _metadata, _record, _scope, _scope_fields
 from gimbal_gym.envs.scenarios import load_scenario
-from gimbal_gym.envs.spaces import SCALE_NAMES, STEP_INFO_KEYS, action_space, observation_space
+from gimbal_gym.envs.spaces import (
+    RESET_INFO_KEYS,
+    SCALE_NAMES,
+    STEP_INFO_KEYS,
+    action_space,
+    observation_space,
+)
 from gimbal_gym.scope import Window
 
 __all__ = ["GimbalVectorEnv"]
@@ -114,6 +120,7 @@ class GimbalVectorEnv(
         self._terminated = batch.terminated
         self._truncated = batch.truncated
         self._ended = batch.ended
+        self._start_fault = batch.start_fault
         self._scales = [getattr(batch, name) for name in SCALE_NAMES]
         # SAME_STEP: the multipliers of the episodes that the last step ended (the batch's
         # current ones are already the next episode's).
@@ -172,15 +179,14 @@ class GimbalVectorEnv(
                 batch.reset(seeds=None, mask=~given & everywhere)
         if self._scope is not None:
             self._scope.clear(None if mask is None else mask[: len(self._scope.count)])
-        if mask is None:
-            infos = {}
-            for name, s in zip(SCALE_NAMES, self._scales, strict=True):
+        infos = {}
+        values = zip(RESET_INFO_KEYS, [self._start_fault, *self._scales], strict=True)
+        for name, s in values:
+            if mask is None:
                 infos[name] = s.copy()
                 infos[f"_{name}"] = np.ones(n, dtype=bool)
-        else:
-            infos = {}
-            for name, s in zip(SCALE_NAMES, self._scales, strict=True):
-                infos[name] = np.where(mask[:, None], s, 0.0)
+            else:
+                infos[name] = np.where(mask if s.ndim == 1 else mask[:, None], s, s.dtype.type(0))
                 infos[f"_{name}"] = mask.copy()
         return (self._obs.copy() if self.copy else self._obs), infos
 
@@ -240,6 +246,8 @@ class GimbalVectorEnv(
                 for i in np.flatnonzero(ended):
                     final_obs[i] = self._final_obs[i].copy()
                 final_info = _step_info(out, ended, everyone)
+                final_info["numerical_fault"] = out["numerical_fault"] & ended
+                final_info["_numerical_fault"] = ended.copy()
                 for name, final in zip(SCALE_NAMES, self._final_scales, strict=True):
                     final_info[name] = np.where(ended[:, None], final, 0.0)
                     final_info[f"_{name}"] = ended.copy()
@@ -256,6 +264,15 @@ class GimbalVectorEnv(
             infos.update(_step_info(out, None, everyone))
         elif not without_step_info.all():  # (as SyncVectorEnv: no key that no env reports)
             infos.update(_step_info(out, ~without_step_info, everyone))
+        # In every info, a step's and a reset's: a restarted instance reports whether its
+        # new episode's first observation is a fault (the core's numerical_fault already
+        # says so after a next-step restart; after a same-step one it holds the ended
+        # step's flag, which final_info reports).
+        fault = out["numerical_fault"]
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and any_ended:
+            fault = np.where(self._ended, self._start_fault, fault)
+        infos["numerical_fault"] = fault
+        infos["_numerical_fault"] = next(everyone)
         for name in SCALE_NAMES:
             infos[name] = out[name]
             infos[f"_{name}"] = next(everyone)
@@ -308,6 +325,8 @@ def _step_info(
     if where is not None and where.all():
         where = None
     for key in STEP_INFO_KEYS:
+        if key in RESET_INFO_KEYS:
+            continue  # in every info: the caller adds it
         value = out[key]
         if where is not None:
             mask = where if value.ndim == 1 else where[:, None]

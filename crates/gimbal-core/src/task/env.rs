@@ -292,8 +292,7 @@ impl EnvBatch {
         out.truncated[env] = false;
         // A first observation that would be a fault in a step is flagged here too (the
         // reset's info), and the instance's first step ends the episode.
-        let d = self.obs_dim;
-        out.numerical_fault[env] = observation_faulted(&out.obs[env * d..(env + 1) * d]);
+        out.numerical_fault[env] = out.start_fault[env];
         self.write_errors(env);
         Ok(())
     }
@@ -305,6 +304,8 @@ impl EnvBatch {
         self.action.reset_env(env);
         self.out.integral[env * AXES..(env + 1) * AXES].fill(0.0);
         self.write_obs(env);
+        let d = self.obs_dim;
+        self.out.start_fault[env] = observation_faulted(&self.out.obs[env * d..(env + 1) * d]);
         Ok(())
     }
 
@@ -447,6 +448,14 @@ impl EnvBatch {
     /// The state left physical bounds or turned non-finite this step.
     pub fn numerical_fault(&self) -> &[bool] {
         &self.out.numerical_fault
+    }
+    /// Per instance: its current episode's first observation is a numerical fault (a
+    /// non-finite field or a measured rate beyond the state bound), so its first step
+    /// will end the episode. Set at every episode start: an explicit reset and both
+    /// autoresets (in same-step mode, [`Self::numerical_fault`] keeps the ended step's
+    /// flag and this one holds the new episode's).
+    pub fn start_fault(&self) -> &[bool] {
+        &self.out.start_fault
     }
     /// True e1 / (δ1 h1(t)) per `(env, axis)` after this step.
     pub fn normalized_error(&self) -> &[f64] {

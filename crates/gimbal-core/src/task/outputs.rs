@@ -28,6 +28,10 @@ pub(crate) struct OutputBuffers {
     pub(crate) truncated: Vec<bool>,
     pub(crate) ended: Vec<bool>,
     pub(crate) numerical_fault: Vec<bool>,
+    /// The current episode's first observation is a fault (see [`EnvBatch::start_fault`]).
+    ///
+    /// [`EnvBatch::start_fault`]: crate::task::env::EnvBatch::start_fault
+    pub(crate) start_fault: Vec<bool>,
     pub(crate) normalized_error: Vec<f64>,
     pub(crate) breach: Vec<bool>,
     pub(crate) integral: Vec<f64>,
@@ -51,6 +55,7 @@ impl OutputBuffers {
             truncated: vec![false; num_envs],
             ended: vec![false; num_envs],
             numerical_fault: vec![false; num_envs],
+            start_fault: vec![false; num_envs],
             normalized_error: vec![0.0; n],
             breach: vec![false; n],
             integral: vec![0.0; n],
