@@ -117,8 +117,10 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ``reset`` and ``step`` return fresh copies. Info of ``reset``: the episode's
     multipliers ``inv_inertia``, ``back_emf``, ``resistance`` (each (2,) float64, pitch
-    and yaw). Info of ``step``: those plus ``cost`` (float), ``normalized_error`` ((2,)
-    float64, nu), ``breach`` ((2,) bool) and ``numerical_fault`` (bool).
+    and yaw) and ``numerical_fault`` (bool: the first observation is already a fault, so
+    the first step ends the episode). Info of ``step``: the multipliers, ``cost``
+    (float), ``normalized_error`` ((2,) float64, nu), ``breach`` ((2,) bool) and
+    ``numerical_fault`` (bool: this step's).
 
     Raises:
         UnknownNameError: unknown scenario name or key (the message lists the valid ones).
