@@ -100,14 +100,23 @@ def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys
     )
     rows = benchmark.run(config, log=lambda _: None)
     runs = sorted(p.name for p in (out / "runs").iterdir())
-    ppo, lag = "paper-step-dr__ppo__residual__s1", "paper-step-dr__ppo-lagrangian__residual__s0"
+    ppo = "paper-step-dr__ppo__residual__s1__n2"
+    lag = "paper-step-dr__ppo-lagrangian__residual__s0__n2"
     assert runs == sorted(
-        f"paper-step-dr__{algo}__residual__s{s}"
+        f"paper-step-dr__{algo}__residual__s{s}__n2"
         for algo in ("ppo", "ppo-lagrangian")
         for s in (0, 1)
     )
     record = json.loads((out / "runs" / ppo / "run.json").read_text())
     assert record["evaluation"]["instances"] == 4
+    # Budget checkpoints: the untrained policy, then k/K of the budget; the last one is
+    # the trained agent, so its figures are the run's validation figures bit for bit.
+    budget = record["budget"]
+    steps = [p["timesteps"] for p in budget]
+    assert steps[0] == 0 and steps[-1] == record["timesteps"] and steps == sorted(steps)
+    assert len(budget) <= benchmark.CHECKPOINTS + 1
+    assert budget[-1] == {**budget[-1], **record["validation"]}
+    assert budget[0]["J"] != budget[-1]["J"]
     train = json.loads((out / "runs" / ppo / "train.json").read_text())
     assert train["instance_seeds"] == [TRAIN_SEED_STRIDE, TRAIN_SEED_STRIDE + 1]
     assert train["overrides"] == {"residual": "pid", "residual_scale": 0.1}
@@ -123,8 +132,14 @@ def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys
     assert len(agents) == 4 and all(np.isfinite(float(r["score"])) for r in agents)
     text = (out / "results.md").read_text()
     assert all(label in text for label in benchmark.REFERENCE_LABELS.values())
-    assert "ppo (residual)" in text and "ppo-lagrangian (residual)" in text and "IQM" in text
-    for name in ("performance_profile.png", "learning_curves.png", "lagrangian_cost.png"):
+    assert "ppo x2 (residual)" in text and "ppo-lagrangian x2 (residual)" in text
+    assert "IQM" in text
+    for name in (
+        "performance_profile.png",
+        "learning_curves.png",
+        "lagrangian_cost.png",
+        "budget_curves.png",
+    ):
         assert (out / name).stat().st_size > 1000
     # Resumed: nothing is trained again.
     stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/model.zip")}
@@ -137,3 +152,43 @@ def test_tiny_benchmark_trains_evaluates_aggregates_and_resumes(tmp_path, capsys
 
     agent = load_agent(out / "runs" / lag)
     assert agent.algo == "PPO-LAGRANGIAN"
+
+
+@pytest.mark.slow
+def test_checkpoints_leave_the_training_unchanged(tmp_path):
+    # The same run with and without budget checkpoints trains the same agent.
+    common = dict(
+        tasks=["paper-step-dr"],
+        algos=["ppo"],
+        variants=["plain"],
+        seeds=1,
+        timesteps=512,
+        num_envs=2,
+        eval_instances=3,
+        bootstrap_reps=100,
+        plots=False,
+    )
+    with_points = benchmark.run(
+        BenchmarkConfig(**common, out=tmp_path / "a", checkpoints=4), log=lambda _: None
+    )
+    without = benchmark.run(
+        BenchmarkConfig(**common, out=tmp_path / "b", checkpoints=0), log=lambda _: None
+    )
+    learned = [[r for r in rows if r["variant"] == "plain"] for rows in (with_points, without)]
+    for key in ("J", "late_breach_rate", "rmse", "rms_voltage", "validation_score"):
+        assert learned[0][0][key] == learned[1][0][key], key
+    name = "paper-step-dr__ppo__plain__s0__n2"
+    a = json.loads((tmp_path / "a" / "runs" / name / "run.json").read_text())["budget"]
+    b = json.loads((tmp_path / "b" / "runs" / name / "run.json").read_text())["budget"]
+    assert [p["timesteps"] for p in a] == [0, 128, 256, 384, 512] and b == []
+
+
+def test_a_batch_table_replaces_the_algorithms_values():
+    small, large = benchmark.hyperparameters("ppo"), benchmark.hyperparameters("ppo", 1024)
+    assert (large["n_steps"], large["batch_size"], large["n_epochs"]) == (32, 8192, 5)
+    assert {k: v for k, v in large.items() if k not in ("n_steps", "batch_size", "n_epochs")} == {
+        k: v for k, v in small.items() if k not in ("n_steps", "batch_size", "n_epochs")
+    }
+    assert benchmark.hyperparameters("sac", 1024) == benchmark.hyperparameters("sac")
+    with pytest.raises(SettingsError, match="no \\[batch\\] table"):
+        benchmark.hyperparameters("batch")

@@ -73,9 +73,15 @@ def test_benchmark_runs_ars_under_the_protocol(tmp_path):
         plots=False,
     )
     benchmark.run(config, log=lambda _: None)
-    run = out / "runs" / "paper-step-dr__ars__plain__s0"
+    run = out / "runs" / "paper-step-dr__ars__plain__s0__n4"
     record = json.loads((run / "run.json").read_text())
     assert record["evaluation"]["instances"] == 2 and record["validation"]["instances"] == 2
+    # Budget checkpoints: the start, then the best policy so far; the last is the result.
+    budget = record["budget"]
+    assert budget[0]["timesteps"] == 0 and budget[-1]["timesteps"] == record["timesteps"]
+    assert budget[-1] == {**budget[-1], **record["validation"]}
+    cpu = [p["train_cpu_seconds"] for p in budget]
+    assert cpu == sorted(cpu) and cpu[-1] <= record["train_cpu_seconds"] + 0.01
     assert np.isfinite(record["evaluation"]["late_breach_rate"])
     train = json.loads((run / "train.json").read_text())
     assert train["hyperparameters"]["method"] == "ars"

@@ -196,10 +196,13 @@ def search(
     seed: int = 0,
     num_threads: int | None = 1,
     progress: Callable[..., Any] | None = None,
+    on_validation: Callable[[int, MLP], None] | None = None,
 ) -> SearchResult:
     """Searches the weights of an MLP on ``task`` with ``overrides`` for ``timesteps``
     environment steps (at least one iteration); see the module docs. ``seed`` seeds the
-    method's own random numbers; ``progress`` is a tqdm-like bar class (None: none).
+    method's own random numbers; ``progress`` is a tqdm-like bar class (None: none);
+    ``on_validation(timesteps, policy)``, if given, is called after each validation run
+    (the start's included) with the training steps so far and the best policy so far.
 
     Raises:
         OutOfRangeError: bad settings. The scenario's errors for a bad task.
@@ -242,6 +245,8 @@ def search(
     result = SearchResult(policy=bank(np.zeros(p)))
     best = float(_returns(result.policy, task, overrides, validation_seeds, num_threads)[0])
     result.curve.append((0, 0, math.nan, best))
+    if on_validation is not None:
+        on_validation(0, result.policy)
     bar = (
         progress(
             total=iterations * per_iteration, desc=settings.method, unit="step", unit_scale=True
@@ -284,6 +289,8 @@ def search(
                 result.best_iteration = it + 1
             if bar is not None:
                 bar.set_postfix(validation_return=f"{validation:.4g}", refresh=False)
+            if on_validation is not None:
+                on_validation(result.timesteps, result.policy)
     if bar is not None:
         bar.close()
     return result

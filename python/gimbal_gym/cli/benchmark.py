@@ -14,6 +14,8 @@ from gimbal_gym.experiments import benchmark as _benchmark
 from gimbal_gym.experiments.benchmark import (
     ALGOS,
     BOOTSTRAP_REPS,
+    CHECKPOINTS,
+    DEFAULT_NUM_ENVS,
     EVAL_INSTANCES,
     SEARCH_ALGOS,
     VARIANTS,
@@ -47,7 +49,13 @@ def add_benchmark(subparsers: Any) -> None:
     parser.add_argument(
         "--timesteps", type=positive_int, required=True, help="environment steps per run"
     )
-    parser.add_argument("--num-envs", type=positive_int, default=16, help="instances per run (16)")
+    parser.add_argument(
+        "--num-envs",
+        type=positive_int,
+        default=DEFAULT_NUM_ENVS,
+        help=f"instances per run (default {DEFAULT_NUM_ENVS}); a size with its own [batch.N.ALGO] "
+        "table in the hyperparameter file takes those settings",
+    )
     parser.add_argument(
         "--cost-limit", type=float, default=None, help="PPO-Lagrangian's mean episode cost limit"
     )
@@ -56,6 +64,13 @@ def add_benchmark(subparsers: Any) -> None:
         type=positive_int,
         default=EVAL_INSTANCES,
         help=f"held-out instances (default {EVAL_INSTANCES}, the protocol's)",
+    )
+    parser.add_argument(
+        "--checkpoints",
+        type=int,
+        default=CHECKPOINTS,
+        help=f"budget checkpoints per run: validation figures at k/K of the budget, for the "
+        f"budget curves (default {CHECKPOINTS}; 0: none)",
     )
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--ray-address", default=None)
@@ -102,6 +117,7 @@ def add_benchmark(subparsers: Any) -> None:
             num_envs=args.num_envs,
             cost_limit=args.cost_limit,
             eval_instances=args.eval_instances,
+            checkpoints=args.checkpoints,
             backend=args.backend,
             ray_address=args.ray_address,
             plots=not args.no_plots,

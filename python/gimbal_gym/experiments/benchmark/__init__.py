@@ -28,6 +28,7 @@ import importlib
 # By role: protocol (names, seeds, settings, evaluation, score), training (one run),
 # runs (checks, orchestration, result files), results (aggregation, tables), plots.
 from gimbal_gym.experiments.benchmark.plots import (
+    plot_budget_curves,
     plot_lagrangian,
     plot_learning_curves,
     plot_performance_profile,
@@ -35,6 +36,8 @@ from gimbal_gym.experiments.benchmark.plots import (
 from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     BOOTSTRAP_REPS,
+    CHECKPOINTS,
+    DEFAULT_NUM_ENVS,
     EVAL_INSTANCES,
     EVAL_SEED_BASE,
     FIGURES,
@@ -54,7 +57,10 @@ from gimbal_gym.experiments.benchmark.protocol import (
     hyperparameters,
     normalized_score,
     reference_record,
+    run_label,
+    run_name,
     training_seeds,
+    validation_figures,
 )
 from gimbal_gym.experiments.benchmark.results import (
     TARGETS,
@@ -82,6 +88,8 @@ from gimbal_gym.experiments.settings import SettingsError
 __all__ = [
     "ALGOS",
     "BOOTSTRAP_REPS",
+    "CHECKPOINTS",
+    "DEFAULT_NUM_ENVS",
     "EVAL_INSTANCES",
     "EVAL_SEED_BASE",
     "FIGURES",
@@ -108,18 +116,22 @@ __all__ = [
     "interval_estimates",
     "make_model",
     "normalized_score",
+    "plot_budget_curves",
     "plot_lagrangian",
     "plot_learning_curves",
     "plot_performance_profile",
     "reference_record",
     "result_rows",
     "run",
+    "run_label",
+    "run_name",
     "stored_runs",
     "summary_markdown",
     "target_line",
     "train_and_evaluate",
     "training_seeds",
     "validate",
+    "validation_figures",
     "write_results",
 ]
 

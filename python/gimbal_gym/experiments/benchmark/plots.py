@@ -121,3 +121,79 @@ def plot_lagrangian(records: Sequence[Mapping[str, Any]], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def plot_budget_curves(
+    records: Sequence[Mapping[str, Any]],
+    refs: Mapping[str, Mapping[str, Any]],
+    path: Path,
+) -> bool:
+    """The budget curves: per task (rows), the validation score and the validation late
+    breach rate of what each configuration would return if its training stopped there,
+    against the training CPU-minutes and against the environment steps (columns). Each
+    configuration's median over its seeds per checkpoint (the checkpoints are at the same
+    fractions of every run's budget), its seeds' range shaded; the tuned references'
+    validation figures as horizontal lines. False (nothing written) without checkpoints."""
+    from gimbal_gym.experiments.benchmark.protocol import normalized_score, run_label
+
+    with_budget = [r for r in records if r.get("budget")]
+    if not with_budget:
+        return False
+    plt = pyplot()
+    tasks = sorted({r["meta"]["task"] for r in with_budget})
+    fig, axes = plt.subplots(len(tasks), 4, figsize=(20, 3.6 * len(tasks)), squeeze=False)
+    for row, task in zip(axes, tasks, strict=True):
+        ref = refs[task]
+        anchors = {"zero": ref["zero"]["validation"], "pid": ref["pid"]["validation"]}
+        configs: dict[str, list[Sequence[Mapping[str, Any]]]] = {}
+        for r in with_budget:
+            m = r["meta"]
+            if m["task"] == task:
+                label = f"{run_label(m['algo'], m['num_envs'])} ({m['variant']})"
+                configs.setdefault(label, []).append(r["budget"])
+        for i, (label, runs) in enumerate(sorted(configs.items())):
+            k = min(len(points) for points in runs)
+            cpu = np.array([[p["train_cpu_seconds"] / 60 for p in pts[:k]] for pts in runs])
+            steps = np.array([[p["timesteps"] for p in pts[:k]] for pts in runs], dtype=float)
+            score = np.array([[normalized_score(p["J"], anchors) for p in pts[:k]] for pts in runs])
+            late = np.array([[p["late_breach_rate"] for p in pts[:k]] for pts in runs])
+            for col, (x, y) in enumerate(
+                [(cpu, score), (cpu, late), (steps, score), (steps, late)]
+            ):
+                ax = row[col]
+                mid = np.median(x, axis=0)
+                ax.plot(
+                    mid,
+                    np.median(y, axis=0),
+                    ".-",
+                    color=f"C{i % 10}",
+                    label=f"{label}, {len(runs)} seeds",
+                )
+                ax.fill_between(mid, y.min(axis=0), y.max(axis=0), color=f"C{i % 10}", alpha=0.15)
+        for col, (xlabel, ylabel) in enumerate(
+            [
+                ("training CPU-minutes", "validation score (PID = 1)"),
+                ("training CPU-minutes", "validation late breach rate"),
+                ("environment steps", "validation score (PID = 1)"),
+                ("environment steps", "validation late breach rate"),
+            ]
+        ):
+            ax = row[col]
+            for j, name in enumerate(("pid", "adrc", "pid-ff")):
+                value = (
+                    normalized_score(ref[name]["validation"]["J"], anchors)
+                    if "score" in ylabel
+                    else ref[name]["validation"]["late_breach_rate"]
+                )
+                ax.axhline(value, color="k", ls=("--", "-", ":")[j], lw=0.8, label=name.upper())
+            if "breach" in ylabel:
+                ax.set_yscale("symlog", linthresh=1e-3)
+            ax.set_title(f"{task}", fontsize=9)
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=6, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return True

@@ -43,6 +43,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # PID +-1 V).
     "residual-adrc": {"residual": "adrc", "residual_scale": 0.3},
 }
+#: Budget checkpoints per run besides the start (``--checkpoints``): at k / CHECKPOINTS
+#: of the budget, k = 1..CHECKPOINTS (:mod:`gimbal_gym.experiments.benchmark.budget`).
+CHECKPOINTS = 8
+#: Instances per training run unless ``--num-envs`` says otherwise; a run of another
+#: size is named and tabulated apart (``RunSpec.name``, ``RunSpec.label``).
+DEFAULT_NUM_ENVS = 16
 #: Instance seeds of training run s: s * TRAIN_SEED_STRIDE + i, i < num_envs <= stride.
 TRAIN_SEED_STRIDE = 2**16
 #: Training seeds s must be below this, so every training instance seed is in the
@@ -91,13 +97,18 @@ def evaluation_seeds(count: int = EVAL_INSTANCES, base: int = EVAL_SEED_BASE) ->
     return np.arange(base, base + count, dtype=np.uint64)
 
 
-def hyperparameters(algo: str, path: Path = HYPERPARAMETERS_PATH) -> dict[str, Any]:
-    """The ``[algo]`` table of the hyperparameter file."""
+def hyperparameters(
+    algo: str, num_envs: int = DEFAULT_NUM_ENVS, path: Path = HYPERPARAMETERS_PATH
+) -> dict[str, Any]:
+    """The ``[algo]`` table of the hyperparameter file, with the values of its
+    ``[batch.NUM_ENVS.algo]`` table (the settings scaled for that batch) in their place
+    where the file has one."""
     with open(path, "rb") as f:
         table = tomllib.load(f)
-    if algo not in table:
+    if algo not in table or algo == "batch":
         raise SettingsError(f"{path}: no [{algo}] table")
-    return dict(table[algo])
+    scaled = table.get("batch", {}).get(str(num_envs), {}).get(algo, {})
+    return {**table[algo], **scaled}
 
 
 @dataclass(frozen=True)
@@ -114,7 +125,12 @@ class RunSpec:
 
     @property
     def name(self) -> str:
-        return f"{self.task}__{self.algo}__{self.variant}__s{self.seed}"
+        return run_name(asdict(self))
+
+    @property
+    def label(self) -> str:
+        """The algorithm as the tables name it: with its batch size where not the default."""
+        return run_label(self.algo, self.num_envs)
 
     @property
     def overrides(self) -> dict[str, Any]:
@@ -124,7 +140,7 @@ class RunSpec:
         """What decides the run's result (a stored run with other meta is redone)."""
         return {
             **asdict(self),
-            "hyperparameters": hyperparameters(self.algo),
+            "hyperparameters": hyperparameters(self.algo, self.num_envs),
             "overrides": self.overrides,
             "eval_seeds": [EVAL_SEED_BASE, EVAL_INSTANCES],
             "validation_seeds": [VALIDATION_SEED_BASE, VALIDATION_INSTANCES],
@@ -151,9 +167,23 @@ class BenchmarkConfig:
     #: Bootstrap resamples of the results' confidence intervals.
     bootstrap_reps: int = BOOTSTRAP_REPS
     command: str = "gimbal-gym benchmark"
+    #: Budget checkpoints per run (0: none).
+    checkpoints: int = CHECKPOINTS
     #: Your own controllers (``python:MODULE:NAME``, ``python:FILE.py:NAME``), evaluated
     #: by the protocol beside the reference rows.
     policies: tuple[str, ...] = ()
+
+
+def run_name(meta: Mapping[str, Any]) -> str:
+    """The directory name of the run that ``meta`` (a run record's) describes:
+    ``TASK__ALGO__VARIANT__sSEED``, then ``__nNUM_ENVS`` where not the default."""
+    size = "" if meta["num_envs"] == DEFAULT_NUM_ENVS else f"__n{meta['num_envs']}"
+    return f"{meta['task']}__{meta['algo']}__{meta['variant']}__s{meta['seed']}{size}"
+
+
+def run_label(algo: str, num_envs: int) -> str:
+    """``algo``, or ``algo x1024`` for a run of 1024 instances (not the default)."""
+    return algo if num_envs == DEFAULT_NUM_ENVS else f"{algo} x{num_envs}"
 
 
 def evaluate_policy(
@@ -166,14 +196,41 @@ def evaluate_policy(
     instances are independent), each validation instance: per set, the mean episode
     return J under the task's reward and the primary figures (means over instances and
     axes). The validation figures are under ``"validation"``."""
-    from gimbal_gym.agents import SIGNALS
-    from gimbal_gym.experiments.stats import instance_metrics
-    from gimbal_gym.policies import python_rollout
-
     validation = min(VALIDATION_INSTANCES, eval_instances)
     seeds = np.concatenate(
         [evaluation_seeds(eval_instances), evaluation_seeds(validation, VALIDATION_SEED_BASE)]
     )
+    sets = [slice(0, eval_instances), slice(eval_instances, None)]
+    held_out, selection = _figures(policy, task, overrides, seeds, sets)
+    return {**held_out, "validation": selection}
+
+
+def validation_figures(
+    policy: Callable[[NDArray[np.float32]], Any],
+    task: str,
+    overrides: Mapping[str, Any],
+    eval_instances: int,
+) -> dict[str, Any]:
+    """:func:`evaluate_policy`'s validation figures alone (the same instances): what a
+    budget checkpoint measures, never the held-out set."""
+    validation = min(VALIDATION_INSTANCES, eval_instances)
+    seeds = evaluation_seeds(validation, VALIDATION_SEED_BASE)
+    return _figures(policy, task, overrides, seeds, [slice(None)])[0]
+
+
+def _figures(
+    policy: Callable[[NDArray[np.float32]], Any],
+    task: str,
+    overrides: Mapping[str, Any],
+    seeds: NDArray[np.uint64],
+    sets: list[slice],
+) -> list[dict[str, Any]]:
+    """One episode of ``policy`` on each of ``seeds`` in one batch; per slice of
+    ``sets``, the mean episode return J and the primary figures."""
+    from gimbal_gym.agents import SIGNALS
+    from gimbal_gym.experiments.stats import instance_metrics
+    from gimbal_gym.policies import python_rollout
+
     returns = np.zeros(len(seeds))
     rollout = python_rollout(
         policy,
@@ -194,7 +251,7 @@ def evaluate_policy(
         result["breach_free_fraction"] = float(np.mean(np.all(late == 0, axis=1)))
         return result
 
-    return {**figures(slice(0, eval_instances)), "validation": figures(slice(eval_instances, None))}
+    return [figures(rows) for rows in sets]
 
 
 def _reference_policy(

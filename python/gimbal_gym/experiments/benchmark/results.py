@@ -23,6 +23,8 @@ from gimbal_gym.experiments.benchmark.protocol import (
     REFERENCES,
     BenchmarkConfig,
     normalized_score,
+    run_label,
+    run_name,
 )
 
 
@@ -40,6 +42,7 @@ def result_rows(
                     "algo": name,
                     "variant": "reference",
                     "seed": "",
+                    "run": "",
                     "timesteps": 0,
                     "train_seconds": 0.0,
                     "train_cpu_seconds": 0.0,
@@ -60,9 +63,10 @@ def result_rows(
         rows.append(
             {
                 "task": meta["task"],
-                "algo": meta["algo"],
+                "algo": run_label(meta["algo"], meta["num_envs"]),
                 "variant": meta["variant"],
                 "seed": meta["seed"],
+                "run": run_name(meta),
                 "timesteps": r["timesteps"],
                 "train_seconds": r["train_seconds"],
                 "train_cpu_seconds": r["train_cpu_seconds"],
@@ -334,8 +338,8 @@ def export_best(runs_dir: Path, rows: Sequence[Mapping[str, Any]], dest: Path) -
         best = best_run(rows, task)
         if best is None:
             continue
-        source = runs_dir / f"{task}__{best['algo']}__{best['variant']}__s{best['seed']}"
-        target = dest / f"{best['algo']}-{best['variant']}-{task}"
+        source = runs_dir / best["run"]
+        target = dest / f"{best['algo'].replace(' ', '-')}-{best['variant']}-{task}"
         target.mkdir(parents=True, exist_ok=True)
         for name in (
             "model.zip",

@@ -14,6 +14,7 @@ from typing import Any
 from gimbal_gym import __version__, provenance
 from gimbal_gym.experiments.backends import run_on_ray
 from gimbal_gym.experiments.benchmark.plots import (
+    plot_budget_curves,
     plot_lagrangian,
     plot_learning_curves,
     plot_performance_profile,
@@ -67,6 +68,8 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
             raise SettingsError(f"--variant {variant!r}: choose one of {', '.join(VARIANTS)}")
     if config.seeds < 1 or config.timesteps < 1 or config.eval_instances < 1:
         raise SettingsError("--seeds, --timesteps and --eval-instances must be >= 1")
+    if config.checkpoints < 0:
+        raise SettingsError(f"--checkpoints must be >= 0, got {config.checkpoints}")
     constrained = [a for a in config.algos if a in LAGRANGIANS]
     if constrained and config.cost_limit is None:
         raise SettingsError(f"--algo {constrained[0]} needs --cost-limit (mean episode cost)")
@@ -197,6 +200,8 @@ def run(
                 done,
                 os.fspath(runs_dir),
                 config.eval_instances,
+                False,
+                config.checkpoints,
             )
         else:
             for spec in todo:
@@ -209,6 +214,7 @@ def run(
                         os.fspath(runs_dir),
                         config.eval_instances,
                         show=bar is None and progress is not None,
+                        checkpoints=config.checkpoints,
                     ),
                 )
     finally:
@@ -269,6 +275,7 @@ def write_results(
         plot_learning_curves(records, out / "learning_curves.png")
         if any(r["meta"]["algo"] in LAGRANGIANS for r in records):
             plot_lagrangian(records, out / "lagrangian_cost.png")
+        plot_budget_curves(records, refs, out / "budget_curves.png")
     log(text)
     log(f"wrote {out / 'results.md'}, results.csv and the plots")
     return rows

@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from gimbal_gym.experiments.benchmark.budget import Budget, sb3_checkpoints
 from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
+    CHECKPOINTS,
     LAGRANGIANS,
     SEARCH_ALGOS,
     VALIDATION_INSTANCES,
@@ -47,7 +49,7 @@ def late_sample(dt: float) -> int:
 
 def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
     """The untrained model of ``spec`` on ``env`` with the hyperparameter file's values."""
-    hp = hyperparameters(spec.algo)
+    hp = hyperparameters(spec.algo, spec.num_envs)
     # SB3 seeds the VecEnv with the algorithm's seed (instance i: seed + i), so the
     # algorithm's seed is the first of the run's training instance seeds.
     seed = int(training_seeds(spec.seed, spec.num_envs)[0])
@@ -105,7 +107,11 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
 
 
 def search_and_evaluate(
-    spec: RunSpec, out: Path, eval_instances: int, show: bool = False
+    spec: RunSpec,
+    out: Path,
+    eval_instances: int,
+    show: bool = False,
+    checkpoints: int = CHECKPOINTS,
 ) -> dict[str, Any]:
     """``cma-es`` / ``ars``: the policy search of :mod:`gimbal_gym.search` on the run's
     training instances, selected on the validation instances, into ``out`` (policy.npz,
@@ -119,7 +125,7 @@ def search_and_evaluate(
     from gimbal_gym.policies import MLP
     from gimbal_gym.search import as_settings, describe, search
 
-    hp = hyperparameters(spec.algo)
+    hp = hyperparameters(spec.algo, spec.num_envs)
     settings = as_settings(spec.algo, hp)
     seeds = training_seeds(spec.seed, spec.num_envs)
     progress = None
@@ -127,7 +133,12 @@ def search_and_evaluate(
         from tqdm import tqdm
 
         progress = tqdm
-    started, started_cpu = time.perf_counter(), time.process_time()
+    budget = Budget(spec.task, spec.overrides, eval_instances, spec.timesteps, checkpoints)
+
+    def checkpoint(timesteps: int, policy: MLP) -> None:
+        if checkpoints and budget.is_due(timesteps):
+            budget.record(timesteps, policy)
+
     result = search(
         spec.task,
         spec.overrides,
@@ -139,9 +150,11 @@ def search_and_evaluate(
         seed=int(seeds[0]),
         num_threads=1,
         progress=progress,
+        on_validation=checkpoint,
     )
-    train_seconds = time.perf_counter() - started
-    train_cpu_seconds = time.process_time() - started_cpu
+    if checkpoints:
+        budget.record(result.timesteps, result.policy)
+    train_seconds, train_cpu_seconds = budget.train_seconds(), budget.train_cpu_seconds()
     result.policy.save(out / POLICY_FILE)
     files = {"policy": POLICY_FILE}
     write_search_curve(
@@ -183,18 +196,25 @@ def search_and_evaluate(
         # (environment steps, mean training return of the candidates) per validated
         # iteration: the learning curves' axes.
         "curve": [[c[1], c[2]] for c in result.curve[1:]],
+        "budget": budget.points,
     }
 
 
 def train_and_evaluate(
-    spec: RunSpec, out: Path, eval_instances: int, show: bool = False
+    spec: RunSpec,
+    out: Path,
+    eval_instances: int,
+    show: bool = False,
+    checkpoints: int = CHECKPOINTS,
 ) -> dict[str, Any]:
     """Trains ``spec`` into ``out`` (model.zip, vecnormalize.pkl, train.json,
-    learning_curve.csv/png) and evaluates it; returns the run record. Module-level so that
-    Ray workers import it."""
+    learning_curve.csv/png) and evaluates it; returns the run record, with ``checkpoints``
+    budget checkpoints (:mod:`~gimbal_gym.experiments.benchmark.budget`). Module-level so
+    that Ray workers import it."""
     if spec.algo in SEARCH_ALGOS:
-        return search_and_evaluate(spec, out, eval_instances, show)
+        return search_and_evaluate(spec, out, eval_instances, show, checkpoints)
     import torch
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from gimbal_gym.agents import load_agent
@@ -217,12 +237,12 @@ def train_and_evaluate(
     env = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False, gamma=0.99)
     model = make_model(spec, env, episode_steps, float(base.batch.dt))
     callback = _progress_callback(spec.timesteps, show)
-    started, started_cpu = time.perf_counter(), time.process_time()
-    model.learn(total_timesteps=spec.timesteps, callback=callback)
-    train_seconds = time.perf_counter() - started
+    budget = Budget(spec.task, spec.overrides, eval_instances, spec.timesteps, checkpoints)
+    callbacks = [callback, sb3_checkpoints(budget, spec.algo)] if checkpoints else [callback]
+    model.learn(total_timesteps=spec.timesteps, callback=CallbackList(callbacks))
     # On a shared machine the wall time also counts other processes' turns; the process's
     # CPU time is the budget that a rerun on one free core would take.
-    train_cpu_seconds = time.process_time() - started_cpu
+    train_seconds, train_cpu_seconds = budget.train_seconds(), budget.train_cpu_seconds()
     drawn = np.asarray(base.batch.seeds)
     if not np.array_equal(np.sort(drawn), seeds):
         raise SettingsError(f"training instances drew seeds {drawn}, not {seeds}")
@@ -243,7 +263,7 @@ def train_and_evaluate(
         "num_envs": spec.num_envs,
         "seed": spec.seed,
         "instance_seeds": [int(seeds[0]), int(seeds[-1])],
-        "hyperparameters": hyperparameters(spec.algo),
+        "hyperparameters": hyperparameters(spec.algo, spec.num_envs),
         "cost_limit": spec.cost_limit,
         "observation_shape": list(env.observation_space.shape or ()),
         "field_names": list(base.batch.field_names),
@@ -269,6 +289,7 @@ def train_and_evaluate(
         "validation": validation,
         "lagrangian": [list(h) for h in lagrangian] if lagrangian is not None else None,
         "curve": [list(e) for e in callback.episodes],
+        "budget": budget.points,
     }
 
 
@@ -286,14 +307,18 @@ def remove_leftovers(runs_dir: Path) -> list[Path]:
 
 
 def compute_run(
-    spec: RunSpec, runs_dir: str, eval_instances: int, show: bool = False
+    spec: RunSpec,
+    runs_dir: str,
+    eval_instances: int,
+    show: bool = False,
+    checkpoints: int = CHECKPOINTS,
 ) -> dict[str, Any]:
     """Trains and evaluates ``spec`` in a temporary directory under ``runs_dir`` and moves
     it into place in one rename, ``run.json`` last inside it."""
     final = Path(runs_dir) / spec.name
     tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{spec.name}.", dir=runs_dir))
     try:
-        record = train_and_evaluate(spec, tmp, eval_instances, show)
+        record = train_and_evaluate(spec, tmp, eval_instances, show, checkpoints)
         write_atomic(tmp / "run.json", (json.dumps(record, indent=1) + "\n").encode())
         if final.exists():
             shutil.rmtree(final)
