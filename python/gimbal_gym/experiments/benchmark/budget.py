@@ -81,12 +81,12 @@ def _random_state_kept() -> Iterator[None]:
     """Restores the global generators of torch, numpy and Python on exit."""
     import torch
 
-    states = torch.get_rng_state(), np.random.get_state(), random.getstate()
+    states = torch.get_rng_state(), np.random.get_state(), random.getstate()  # noqa: NPY002
     try:
         yield
     finally:
         torch.set_rng_state(states[0])
-        np.random.set_state(states[1])
+        np.random.set_state(states[1])  # noqa: NPY002
         random.setstate(states[2])
 
 
