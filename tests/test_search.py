@@ -86,6 +86,12 @@ def test_benchmark_runs_ars_under_the_protocol(tmp_path):
     train = json.loads((run / "train.json").read_text())
     assert train["hyperparameters"]["method"] == "ars"
     assert MLP.load(run / "policy.npz").sizes == [15, 2]
+    # --export-best copies a search run's own files: its policy loads as mlp:PATH.
+    rows = benchmark.run(config, log=lambda _: None)
+    [agent] = benchmark.export_best(out / "runs", rows, tmp_path / "agents")
+    assert agent.name == "ars-x4-plain-paper-step-dr"
+    assert {p.name for p in agent.iterdir()} >= {"policy.npz", "train.json"}
+    assert MLP.load(agent / "policy.npz").sizes == [15, 2]
 
 
 def test_bad_settings_are_refused(tmp_path, capsys):

@@ -5,6 +5,7 @@ and the best run by the validation late breach rate and its export."""
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from collections.abc import Callable, Mapping, Sequence
@@ -332,22 +333,26 @@ def target_line(
 
 def export_best(runs_dir: Path, rows: Sequence[Mapping[str, Any]], dest: Path) -> list[Path]:
     """Copies each task's best run (:func:`best_run`) to ``dest/<algo>-<variant>-<task>``:
-    model, normalization, train.json and learning curve, loadable as ``sb3:PATH``."""
+    the files its train.json lists (an SB3 model and its normalization, loadable as
+    ``sb3:PATH``; a policy search's ``policy.npz``, loadable as ``mlp:PATH``), train.json
+    and the learning curve."""
     written = []
     for task in sorted({r["task"] for r in rows}):
         best = best_run(rows, task)
         if best is None:
             continue
         source = runs_dir / best["run"]
+        record = json.loads((source / "train.json").read_text(encoding="utf-8"))
         target = dest / f"{best['algo'].replace(' ', '-')}-{best['variant']}-{task}"
         target.mkdir(parents=True, exist_ok=True)
-        for name in (
-            "model.zip",
-            "vecnormalize.pkl",
+        names = [
+            *record["files"].values(),
             "train.json",
             "learning_curve.csv",
             "learning_curve.png",
-        ):
-            shutil.copy2(source / name, target / name)
+        ]
+        for name in names:
+            if (source / name).is_file():
+                shutil.copy2(source / name, target / name)
         written.append(target)
     return written
