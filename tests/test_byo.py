@@ -231,3 +231,32 @@ def test_own_controller_in_the_benchmark_beside_the_references(tmp_path):
     # Stored beside the references: a rerun does not evaluate it again.
     again = _references(config, log=pytest.fail)
     assert again["paper-step"]["own"] == ref["own"]
+
+
+def test_benchmark_command_takes_your_controller(tmp_path, capsys):
+    # The command line's --policy reaches the protocol: a reference name is refused
+    # before any work, and the flag is in the help.
+    out = tmp_path / "b"
+    args = ["benchmark", "--task", "paper-step", "--algo", "ppo", "--seeds", "1"]
+    assert main([*args, "--timesteps", "10", "--policy", "pid", "--out", str(out)]) == 2
+    assert "your own controller" in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(SystemExit):
+        main(["benchmark", "--help"])
+    assert "python:MODULE:NAME" in capsys.readouterr().out
+
+
+def test_own_controller_in_the_response_beside_the_pid(tmp_path):
+    # Through `gimbal-gym response`, the PID's Python twin has the built-in PID's curves.
+    out = tmp_path / "r"
+    args = ["response", "--scenario", "paper-step", "--policy", "pid", "--policy", TWIN]
+    sweep = ["--frequencies", "1,20", "--amplitudes", "0.1", "--measure", "isolation"]
+    assert (
+        main([*args, *sweep, "--plants", "2", "--no-plots", "--no-progress", "--out", str(out)])
+        == 0
+    )
+    results = json.loads((out / "response.json").read_text())["results"]
+    assert set(results) == {"PID", "PythonPID"}
+    twin, pid = (results[k]["isolation"] for k in ("PythonPID", "PID"))
+    twin.pop("seconds"), pid.pop("seconds")  # wall time, the one figure that differs
+    assert twin == pid

@@ -82,14 +82,18 @@ def test_feasibility_rows_recompute(task):
     assert got["rms_voltage"] == pytest.approx(float(row["rms_voltage"]), rel=1e-14)
 
 
-@pytest.mark.parametrize("scenario", ["paper-step-dr"])
-def test_evaluate_tables_recompute(scenario):
+@pytest.mark.parametrize(
+    ("scenario", "policy"),
+    # PPC and ADRC: the figures once found stale (PPC's ITAE, ADRC's worst instance).
+    [("paper-step-dr", "pid"), ("paper-step-dr", "ppc"), ("paper-step-dr", "adrc")],
+)
+def test_evaluate_tables_recompute(scenario, policy):
     folder = DOCS / "evaluate" / scenario
     record = json.loads((folder / "evaluate.json").read_text())
     rows = _rows(folder / "metrics.csv", "policy", "metric")
     assert f"--num-envs {record['num_envs']}" in record["command"]
-    spec = parse_policy("pid")
-    spec.params = next(p["params"] for p in record["policies"] if p["policy"] == "pid")
+    spec = parse_policy(policy)
+    spec.params = next(p["params"] for p in record["policies"] if p["policy"] == policy)
     values, _ = run_metrics_of(
         spec,
         scenario,

@@ -64,6 +64,23 @@ def test_gyro_omega_n_huge_is_refused_not_a_hang():
     assert "gyro_omega_n * dt must be at most 1e4" in done.stdout and len(done.stdout) < 400
 
 
+def test_gyro_omega_n_huge_through_evaluate_exits_2_at_once(tmp_path):
+    # The command-line reproduction, in a subprocess (a hang fails, not hangs).
+    argv = ["evaluate", "--scenario", "paper-step", "--policy", "pid", "--no-plots"]
+    argv += ["--set", "gyro_omega_n=1e300", "--out", str(tmp_path / "out")]
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "gimbal_gym.cli", *argv],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail("evaluate --set gyro_omega_n=1e300 hangs")
+    assert done.returncode == 2 and "gyro_omega_n" in done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "out").exists()
+
+
 def test_gyro_omega_n_nan_range_is_refused():
     # Once: from about 5e15 rad/s at dt = 1 ms every rate_error was NaN, unflagged.
     for w in (5e15, 1e13):
@@ -165,6 +182,18 @@ def test_deeply_nested_toml_is_a_short_scenario_error(tmp_path, capsys):
     argv = ["evaluate", "--scenario", str(path), "--policy", "pid", "--no-plots"]
     status, _, err = run_cli([*argv, "--out", str(tmp_path / "out")], capsys)
     assert status == 2 and "Traceback" not in err and len(err) < 2000
+
+
+def test_train_json_not_an_object_through_evaluate_exits_2(tmp_path, capsys):
+    # The reproduction on the command line: a valid agent whose train.json is a
+    # JSON list is refused with one line, no traceback.
+    agent = tmp_path / "agent"
+    shutil.copytree(ROOT / "agents" / "ppo-paper-step-dr", agent)
+    (agent / "train.json").write_text("[1, 2]\n", encoding="utf-8")
+    argv = ["evaluate", "--scenario", "paper-step", "--policy", f"sb3:{agent}", "--no-plots"]
+    status, _, err = run_cli([*argv, "--num-envs", "2", "--out", str(tmp_path / "o")], capsys)
+    assert status == 2 and "train.json" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 import gimbal_gym
+from conftest import ROOT
+from gimbal_gym import provenance
 from gimbal_gym._throughput import numpy_gimbal
 from gimbal_gym.cli.main import main
 
@@ -111,3 +113,26 @@ def test_bench_runs_from_an_installed_package_without_the_checkout(tmp_path):
         rows = list(csv.DictReader(f))
     assert {r["implementation"] for r in rows} == {"numpy RK4 1 ms"}
     assert len(rows) == 5
+
+
+def test_outside_harness_writes_its_rounds_and_record(tmp_path):
+    # The check on the bench that shares none of its code, at a tiny size: each round's
+    # figures of both envs and their ratio, the bench's pair beside them, and the record.
+    out = tmp_path / "harness.csv"
+    argv = ["--num-envs", "64", "--seconds", "0.05", "--rounds", "2", "--with-bench"]
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "outside_harness.py"), *argv, "--csv", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    with open(out, newline="") as f:
+        rounds = list(csv.DictReader(f))
+    assert [int(r["round"]) for r in rounds] == [1, 2]
+    for r in rounds:
+        rates = {k: float(r[k]) for k in ("gimbal", "cartpole", "bench_gimbal", "bench_cartpole")}
+        assert all(v > 0 for v in rates.values())
+        assert float(r["ratio"]) == rates["gimbal"] / rates["cartpole"]
+    assert provenance.record_of(out)["command"].startswith("python benchmarks/outside_harness.py")
+    assert "median over 2 rounds" in done.stdout

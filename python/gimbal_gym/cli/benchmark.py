@@ -66,6 +66,15 @@ def add_benchmark(subparsers: Any) -> None:
         help=f"held-out instances (default {EVAL_INSTANCES}, the protocol's)",
     )
     parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        dest="policies",
+        metavar="python:MODULE:NAME",
+        help="your own controller, evaluated by the protocol beside the reference rows "
+        "(python:MODULE:NAME or python:FILE.py:NAME; repeatable)",
+    )
+    parser.add_argument(
         "--checkpoints",
         type=int,
         default=CHECKPOINTS,
@@ -118,6 +127,7 @@ def add_benchmark(subparsers: Any) -> None:
             cost_limit=args.cost_limit,
             eval_instances=args.eval_instances,
             checkpoints=args.checkpoints,
+            policies=tuple(args.policies),
             backend=args.backend,
             ray_address=args.ray_address,
             plots=not args.no_plots,
