@@ -142,8 +142,6 @@ GENERATED_CSV = sorted(DOCS.rglob("*.csv"))
 #: rewrites it with its record. Strict: a table regenerated with its record must leave
 #: this list.
 AWAITING_RERUN = {
-    "export/parity.md": "python benchmarks/export_parity.py",
-    "export/parity.csv": "python benchmarks/export_parity.py",
     "export/precision.md": "python benchmarks/export_precision.py",
     "export/precision.csv": "python benchmarks/export_precision.py",
 }
