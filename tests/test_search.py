@@ -94,6 +94,25 @@ def test_benchmark_runs_ars_under_the_protocol(tmp_path):
     assert MLP.load(agent / "policy.npz").sizes == [15, 2]
 
 
+@pytest.mark.parametrize("algo", ["cma-es", "ars"])
+def test_benchmark_command_runs_each_search_over_adrc(tmp_path, algo):
+    # The README's benchmark command with the search algorithms and the residual over the
+    # tuned ADRC, at a tiny size.
+    pytest.importorskip("rliable")
+    if algo == "cma-es":
+        pytest.importorskip("cmaes")
+    out = tmp_path / "bench"
+    argv = ["benchmark", "--task", "sine-random", "--algo", algo, "--variant", "residual-adrc"]
+    argv += ["--seeds", "1", "--timesteps", "2000", "--num-envs", "4", "--eval-instances", "2"]
+    argv += ["--checkpoints", "2", "--bootstrap-reps", "100", "--no-plots", "--no-progress"]
+    assert main([*argv, "--out", str(out)]) == 0
+    run = out / "runs" / f"sine-random__{algo}__residual-adrc__s0__n4"
+    record = json.loads((run / "run.json").read_text())
+    assert record["meta"]["overrides"] == {"residual": "adrc", "residual_scale": 0.3}
+    assert record["budget"][0]["timesteps"] == 0 and len(record["budget"]) >= 2
+    assert f"{algo} x4 (residual-adrc)" in (out / "results.md").read_text()
+
+
 def test_bad_settings_are_refused(tmp_path, capsys):
     base = ["train", "--scenario", "sine-random", "--timesteps", "10", "--out", str(tmp_path)]
     assert main([*base, "--algo", "ars", "--hidden", "8"]) == 2
