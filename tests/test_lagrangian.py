@@ -37,35 +37,40 @@ class Tempted(gym.Env[np.ndarray, np.ndarray]):
 
 
 @pytest.mark.slow
-def test_multiplier_rises_while_cost_is_above_the_limit_and_the_cost_falls() -> None:
+@pytest.mark.parametrize(
+    ("cls", "gain"),
+    [(PPOLagrangian, {"lagrangian_lr": 0.05}), (PPOPIDLagrangian, {"pid_ki": 0.05})],
+)
+def test_multiplier_rises_while_cost_is_above_the_limit_and_the_cost_falls(cls, gain) -> None:
     import torch
 
     torch.set_num_threads(1)
     env = DummyVecEnv([Tempted for _ in range(4)])
     limit = 2.0
-    model = PPOLagrangian(
+    model = cls(
         "MlpPolicy",
         env,
         cost_limit=limit,
         cost_window=EPISODE,
-        lagrangian_lr=0.05,
         n_steps=64,
         batch_size=64,
         learning_rate=3e-3,
         seed=0,
         device="cpu",
+        **gain,
     )
     model.learn(12_000)
     history = np.array(model.history)
     costs, multipliers = history[:, 1], history[:, 2]
-    # Each update moves the multiplier by lagrangian_lr times the violation, floored at 0.
-    for k in range(1, len(history)):
-        if np.isfinite(costs[k]):
-            expected = max(0.0, multipliers[k - 1] + 0.05 * (costs[k] - limit))
-            assert multipliers[k] == pytest.approx(expected)
-    above = np.isfinite(costs[1:]) & (costs[1:] > limit)
-    assert above.sum() >= 5
-    assert np.all(np.diff(multipliers)[above] > 0)
+    if cls is PPOLagrangian:
+        # Each update moves the multiplier by lagrangian_lr times the violation, floored at 0.
+        for k in range(1, len(history)):
+            if np.isfinite(costs[k]):
+                expected = max(0.0, multipliers[k - 1] + 0.05 * (costs[k] - limit))
+                assert multipliers[k] == pytest.approx(expected)
+        above = np.isfinite(costs[1:]) & (costs[1:] > limit)
+        assert above.sum() >= 5
+        assert np.all(np.diff(multipliers)[above] > 0)
     # The reward alone pushes a > 0 (cost up to 16 per episode); under the constraint the
     # cost ends far below its peak and close to the limit.
     peak = np.nanmax(costs)
@@ -170,32 +175,3 @@ def test_pid_lagrangian_refuses_bad_gains() -> None:
         _pid_model(pid_kd=-1.0)
     with pytest.raises(ValueError, match="EMA"):
         _pid_model(pid_delta_p_ema_alpha=1.0)
-
-
-@pytest.mark.slow
-def test_pid_multiplier_holds_the_cost_near_the_limit() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    env = DummyVecEnv([Tempted for _ in range(4)])
-    limit = 2.0
-    model = PPOPIDLagrangian(
-        "MlpPolicy",
-        env,
-        cost_limit=limit,
-        cost_window=EPISODE,
-        pid_ki=0.05,
-        n_steps=64,
-        batch_size=64,
-        learning_rate=3e-3,
-        seed=0,
-        device="cpu",
-    )
-    model.learn(12_000)
-    history = np.array(model.history)
-    costs, multipliers = history[:, 1], history[:, 2]
-    peak = np.nanmax(costs)
-    final = np.nanmean(costs[-10:])
-    assert peak > 6.0
-    assert final < 0.5 * peak and final < 2.5 * limit
-    assert multipliers.max() > 0.5
