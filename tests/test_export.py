@@ -186,3 +186,17 @@ def test_cli_writes_the_export(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == {"gg_pid.h", "gg_pid.c", "export.json"}
     with pytest.raises(ExportError):
         controller_of("lqr")
+
+
+def test_an_agent_over_adrc_is_refused_not_exported_without_its_residual(tmp_path, capsys):
+    # The export folds in a residual PID only: an agent trained over the ADRC would
+    # otherwise come out without its residual law.
+    agent = tmp_path / "agent"
+    train = ["train", "--algo", "ppo", "--scenario", "sine-random", "--set", "residual=adrc"]
+    train += ["--timesteps", "64", "--num-envs", "2", "--n-steps", "32", "--batch-size", "32"]
+    assert main([*train, "--no-progress", "--out", str(agent)]) == 0
+    capsys.readouterr()
+    status = main(["export", "--policy", f"sb3:{agent}", "--out", str(tmp_path / "x")])
+    assert status == 2
+    assert "residual = 'adrc'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -225,6 +225,13 @@ def _mlp(path: str, scenario: str | os.PathLike[str] | None, overrides: dict[str
         mean = np.asarray(norm.obs_rms.mean, dtype=np.float64)
         std = np.sqrt(np.asarray(norm.obs_rms.var, dtype=np.float64) + float(norm.epsilon))
         clip = float(norm.clip_obs)
+    if s["residual"] not in ("none", "pid"):
+        # The export folds in a residual PID only; without this the residual law would
+        # silently be left out of the exported controller.
+        raise ExportError(
+            f"sb3 agent {agent.name!r} was trained with residual = {s['residual']!r}: only "
+            "agents with residual = 'none' or 'pid' can be exported"
+        )
     residual = None
     if s["residual"] == "pid":
         residual = {k: float(v) for k, v in s["residual_pid"].items()}
