@@ -324,6 +324,9 @@ fn option_defaults_leave_the_run_unchanged_bit_for_bit() {
         ("action_mode", str_value("absolute")),
         ("residual", str_value("none")),
         ("integral_error", toml::Value::Boolean(false)),
+        ("relative_rate", toml::Value::Boolean(false)),
+        ("adrc_states", toml::Value::Boolean(false)),
+        ("history", toml::Value::Integer(0)),
     ]);
     assert_eq!(trace(options(&[])), trace(explicit));
 }
@@ -372,6 +375,20 @@ fn every_option_is_the_same_for_any_thread_count_and_instance_equals_single() {
             ("residual", str_value("pid")),
             ("action_mode", str_value("increment")),
             ("integral_error", toml::Value::Boolean(true)),
+        ],
+        vec![
+            ("residual", str_value("pid")),
+            ("relative_rate", toml::Value::Boolean(true)),
+            ("relative_rate_noise", toml::Value::Float(0.01)),
+            ("relative_rate_omega_n", toml::Value::Float(300.0)),
+            ("adrc_states", toml::Value::Boolean(true)),
+            ("history", toml::Value::Integer(3)),
+        ],
+        vec![
+            ("residual", str_value("adrc")),
+            ("adrc_states", toml::Value::Boolean(true)),
+            ("relative_rate", toml::Value::Boolean(true)),
+            ("history", toml::Value::Integer(2)),
         ],
     ];
     for extra in variants {
@@ -472,7 +489,7 @@ fn integral_error_sums_the_observed_error_and_restarts_with_the_episode() {
     let mut e = env(s.clone(), 1, 1, AutoresetMode::NextStep);
     e.reset(Some(&[2]), None).unwrap();
     assert_eq!(e.obs_dim(), observation::BASE_DIM + 2);
-    let at = observation::integral_error(1, false);
+    let at = observation::Layout::default().integral_error(1);
     assert_eq!(e.obs()[at], 0.0);
     let mut sum = 0.0;
     for k in 0..500 {

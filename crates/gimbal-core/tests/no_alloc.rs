@@ -94,7 +94,9 @@ fn main() {
         let text = "coupling = \"gimbal\"\ncarrier_amplitude = [0.3, 0.2, 0.3]\n\
                     elevation = 0.7\nperturbation = 0.5\nepisode_seconds = 0.05\n\
                     gyro_omega_n = 500.0\ngyro_bias = 0.01\ngyro_quantization = 0.001\n\
-                    gyro_delay = 3\namplifier_dead_zone = 0.2\namplifier_slew_rate = 4000.0";
+                    gyro_delay = 3\namplifier_dead_zone = 0.2\namplifier_slew_rate = 4000.0\n\
+                    relative_rate = true\nrelative_rate_noise = 0.01\n\
+                    relative_rate_omega_n = 400.0\nadrc_states = true\nhistory = 4";
         let s = Scenario::parse(text, &[]).unwrap();
         let par = Parallelism::new(Some(threads)).unwrap();
         let mut e = EnvBatch::new(s, n, par, AutoresetMode::SameStep, 0).unwrap();

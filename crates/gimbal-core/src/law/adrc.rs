@@ -117,6 +117,27 @@ impl AdrcParams {
     /// returns the voltage (V, within ±u_max). The params must be valid.
     #[inline(always)]
     pub fn voltage(&self, state: &mut AdrcState, rate: f64, reference: f64, dt: f64) -> f64 {
+        if !state.primed {
+            state.previous_reference = reference;
+        }
+        self.observe(state, rate, dt);
+        let [z1, z2, z3] = state.estimate;
+        let reference_rate = (reference - state.previous_reference) / dt;
+        let u0 = self.omega_c * self.omega_c * (reference - z1)
+            + 2.0 * self.omega_c * (reference_rate - z2);
+        let u = ((u0 - z3) / self.b0).clamp(-self.u_max, self.u_max);
+        state.previous_voltage = u;
+        state.previous_reference = reference;
+        u
+    }
+
+    /// The observer's half of [`AdrcParams::voltage`]: one ESO sample on the measured rate
+    /// `rate` (rad/s) with control period `dt` (s), predicting with
+    /// [`AdrcState::previous_voltage`] (the initialization z = (y, 0, 0) at the first
+    /// sample after a reset). The caller sets `previous_voltage` to the voltage applied
+    /// over the next period.
+    #[inline(always)]
+    pub fn observe(&self, state: &mut AdrcState, rate: f64, dt: f64) {
         if state.primed {
             let [z1, z2, z3] = state.estimate;
             let bu = self.b0 * state.previous_voltage;
@@ -131,17 +152,8 @@ impl AdrcParams {
             ];
         } else {
             state.estimate = [rate, 0.0, 0.0];
-            state.previous_reference = reference;
         }
-        let [z1, z2, z3] = state.estimate;
-        let reference_rate = (reference - state.previous_reference) / dt;
-        let u0 = self.omega_c * self.omega_c * (reference - z1)
-            + 2.0 * self.omega_c * (reference_rate - z2);
-        let u = ((u0 - z3) / self.b0).clamp(-self.u_max, self.u_max);
-        state.previous_voltage = u;
-        state.previous_reference = reference;
         state.primed = true;
-        u
     }
 }
 

@@ -141,6 +141,9 @@ pub(crate) struct ActionPass<'a> {
     pub(crate) scenario: &'a Scenario,
     pub(crate) residual_pid: Option<&'a PidParams>,
     pub(crate) residual_adrc: Option<&'a AdrcParams>,
+    /// The observer behind the `adrc_states` fields where no residual ADRC runs: fed
+    /// like the residual ADRC's, the observation's measured rate and the voltage applied.
+    pub(crate) adrc_observer: Option<&'a AdrcParams>,
     pub(crate) amplifier: Option<&'a Amplifier>,
     /// Autoreset in next-step mode: an instance whose episode ended only restarts.
     pub(crate) next_step: bool,
@@ -164,6 +167,7 @@ impl ActionPass<'_> {
         let plain = s.action_mode == ActionMode::Absolute
             && self.residual_pid.is_none()
             && self.residual_adrc.is_none()
+            && self.adrc_observer.is_none()
             && self.amplifier.is_none();
         if plain && !(self.next_step && needs_reset.iter().any(|&r| r)) {
             // The common case, every instance stepping an absolute command with nothing
@@ -225,7 +229,12 @@ impl ActionPass<'_> {
                     state.voltage[i] = normalized * u_max;
                 }
             }
-            if self.residual_adrc.is_some() && !restart {
+            if let (Some(observer), false) = (self.adrc_observer, restart) {
+                // The residual ADRC's observer update, without its control.
+                let rate = obs[e * self.obs_dim + observation::index(i % AXES, AxisField::Rate)];
+                observer.observe(&mut state.adrc[i], f64::from(rate), s.dt);
+            }
+            if (self.residual_adrc.is_some() || self.adrc_observer.is_some()) && !restart {
                 // The observer predicts with the voltage that acted, not the one it asked for.
                 state.adrc[i].previous_voltage = state.voltage[i];
             }

@@ -70,6 +70,8 @@ pub struct EnvBatch {
     action: ActionState,
     residual_pid: Option<PidParams>,
     residual_adrc: Option<AdrcParams>,
+    /// The observer behind `adrc_states` where no residual ADRC runs.
+    adrc_observer: Option<AdrcParams>,
     amplifier: Option<Amplifier>,
     /// Everything a step writes.
     out: OutputBuffers,
@@ -102,6 +104,8 @@ impl EnvBatch {
             (scenario.residual == Residual::Pid).then(|| scenario.residual_controller());
         let residual_adrc =
             (scenario.residual == Residual::Adrc).then(|| scenario.residual_adrc_controller());
+        let adrc_observer = (scenario.adrc_states && scenario.residual != Residual::Adrc)
+            .then(|| scenario.residual_adrc_controller());
         let out = OutputBuffers::new(num_envs, obs_dim, scenario.gyro().slots())?;
         Ok(Self {
             episodes: Episodes::new(scenario, num_envs, seed),
@@ -115,6 +119,7 @@ impl EnvBatch {
             action: ActionState::new(num_envs)?,
             residual_pid,
             residual_adrc,
+            adrc_observer,
             amplifier,
             out,
         })
@@ -202,6 +207,7 @@ impl EnvBatch {
             scenario: &self.episodes.scenario,
             residual_pid: self.residual_pid.as_ref(),
             residual_adrc: self.residual_adrc.as_ref(),
+            adrc_observer: self.adrc_observer.as_ref(),
             amplifier: self.amplifier.as_ref(),
             next_step: self.autoreset == AutoresetMode::NextStep,
             obs_dim: self.obs_dim,
@@ -332,10 +338,12 @@ impl EnvBatch {
         let o = &mut out.obs[env * d..(env + 1) * d];
         let mut gyro = GyroMemory {
             filter: &mut out.gyro_filter,
+            relative: &mut out.relative_filter,
             ring: &mut out.gyro_ring,
         };
-        let command = &self.action.command[env * AXES..(env + 1) * AXES];
-        finish.observe(&view, env, &point, o, command, integral, &mut gyro);
+        let axes = env * AXES..(env + 1) * AXES;
+        let (command, adrc) = (&self.action.command[axes.clone()], &self.action.adrc[axes]);
+        finish.observe(&view, env, &point, o, command, integral, adrc, &mut gyro);
     }
 
     /// Number of instances.
@@ -351,7 +359,8 @@ impl EnvBatch {
     pub fn observation_bounds(&self) -> (Vec<f32>, Vec<f32>) {
         let time_limit = (self.episode_steps() + 1) as f64 * self.episodes.scenario.dt;
         let amplitude = self.episodes.scenario.reference_amplitude;
-        observation::bounds(&self.episodes.envelope, amplitude, time_limit, self.obs_dim)
+        let layout = self.episodes.scenario.obs_layout();
+        observation::bounds(&self.episodes.envelope, amplitude, time_limit, &layout)
     }
     /// The scenario.
     pub fn scenario(&self) -> &Scenario {

@@ -33,6 +33,8 @@ pub(crate) struct Episodes {
     pub(crate) reference_draws: Vec<f64>,
     pub(crate) episode_steps: u64,
     pub(crate) gyro: Gyro,
+    /// The relative-rate sensor (`relative_rate`).
+    pub(crate) relative_gyro: Gyro,
     pub(crate) seeds: Vec<u64>,
     pub(crate) next_episode: Vec<u64>,
     pub(crate) episode: Vec<u64>,
@@ -51,6 +53,7 @@ impl Episodes {
             reference_draws: vec![0.0; 2 * num_envs],
             episode_steps: scenario.episode_steps(),
             gyro: scenario.gyro(),
+            relative_gyro: scenario.relative_rate_gyro(),
             scenario,
             seeds: (0..num_envs as u64).map(|i| seed.wrapping_add(i)).collect(),
             next_episode: vec![0; num_envs],
@@ -74,6 +77,8 @@ impl Episodes {
             seeds: &self.seeds,
             episode: &self.episode,
             gyro: &self.gyro,
+            relative_gyro: &self.relative_gyro,
+            layout: self.scenario.obs_layout(),
             gyro_bias: &self.gyro_bias,
         }
     }

@@ -13,6 +13,7 @@
 use std::cell::RefCell;
 use std::ops::Range;
 
+use crate::law::adrc::AdrcState;
 use crate::physics::batch::{ChunkView, AXES};
 use crate::physics::faults::STATE_BOUND;
 use crate::physics::perturbation::uniform;
@@ -24,7 +25,7 @@ use crate::task::reference::Reference;
 use crate::task::reward;
 use crate::task::scenario::{Coupling, Scenario};
 use crate::task::sensor::{FilterState, Gyro};
-use crate::task::streams::STREAM_NOISE;
+use crate::task::streams::{STREAM_NOISE, STREAM_RELATIVE_NOISE};
 
 /// Instances per tile: the tile's arrays (about 14 KiB) stay in L1.
 const TILE: usize = 64;
@@ -76,6 +77,10 @@ pub(super) struct Finish<'a> {
     pub(super) seeds: &'a [u64],
     pub(super) episode: &'a [u64],
     pub(super) gyro: &'a Gyro,
+    /// The relative-rate sensor (`relative_rate`).
+    pub(super) relative_gyro: &'a Gyro,
+    /// The observation's optional fields.
+    pub(super) layout: observation::Layout,
     pub(super) gyro_bias: &'a [f64],
 }
 
@@ -94,9 +99,11 @@ pub(super) struct StepOutputs<'a> {
     pub(super) ended: &'a mut [bool],
 }
 
-/// The gyro filter states and delay slots of a range of instances.
+/// The gyro filter states and delay slots of a range of instances, and the filter states
+/// of their relative-rate sensors.
 pub(super) struct GyroMemory<'a> {
     pub(super) filter: &'a mut [FilterState],
+    pub(super) relative: &'a mut [FilterState],
     pub(super) ring: &'a mut [f64],
 }
 
@@ -390,15 +397,28 @@ impl Finish<'_> {
             ended[j] = o.terminated || o.truncated;
         }
         let rows = out.obs[d * envs.start..d * envs.end].chunks_exact_mut(d);
+        let history = self.layout.history;
         for (j, row) in rows.enumerate().filter(|&(j, _)| stepped(j)) {
             let (lane, e) = (AXES * j, envs.start + j);
+            if history > 0 {
+                // The row still holds the observation the agent acted on: its per-axis
+                // fields become the first block, the older blocks move one back.
+                let (h, b) = (self.layout.history(0), observation::HISTORY_BLOCK);
+                row.copy_within(h..h + b * (history - 1), h + b);
+                row.copy_within(0..b, h);
+            }
             row[..AXES * observation::AXIS_FIELDS]
                 .copy_from_slice(tile.fields[lane..lane + AXES].as_flattened());
             row[observation::TIME] = view.time[e] as f32;
             let local = AXES * e;
             let integral = &mut out.integral[local..local + AXES];
             let measured_error = [tile.measured_error[lane], tile.measured_error[lane + 1]];
-            self.write_extras(view, e, row, measured_error, integral, true);
+            let memory = Extras {
+                integral,
+                relative: &mut out.gyro.relative[local..local + AXES],
+                adrc: &act.adrc[local..local + AXES],
+            };
+            self.write_extras(view, e, row, measured_error, memory, true);
             if !numerical_fault[j] && non_finite(&row[observation::TIME..]) {
                 // The state is within bounds but what the controller would see is not:
                 // the same fault, so no infinity reaches a policy unflagged.
@@ -442,7 +462,9 @@ impl Finish<'_> {
     /// The first observation of instance `env` (the batch's index; `view` is the whole
     /// batch), per the layout of [`crate::task::observation`]: what a real controller
     /// measures, the rate through the gyro ([`Gyro::measure`]; `gyro` holds the batch's
-    /// memory). `command` holds the agent's commands c of both axes, `integral` ∫e1 dt.
+    /// memory). `command` holds the agent's commands c of both axes, `integral` ∫e1 dt,
+    /// `adrc` the ADRC observer states of both axes. Every history block repeats the
+    /// observation's own per-axis fields.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn observe(
         &self,
@@ -452,6 +474,7 @@ impl Finish<'_> {
         o: &mut [f32],
         command: &[f64],
         integral: &mut [f64],
+        adrc: &[AdrcState],
         gyro: &mut GyroMemory<'_>,
     ) {
         let e = env - view.env0;
@@ -477,11 +500,21 @@ impl Finish<'_> {
             ));
         }
         o[observation::TIME] = point.t as f32;
-        self.write_extras(view, e, o, measured_error, integral, false);
+        let (h, b) = (self.layout.history(0), observation::HISTORY_BLOCK);
+        for j in 0..self.layout.history {
+            o.copy_within(0..b, h + b * j);
+        }
+        let memory = Extras {
+            integral,
+            relative: &mut gyro.relative[AXES * e..AXES * (e + 1)],
+            adrc,
+        };
+        self.write_extras(view, e, o, measured_error, memory, false);
     }
 
-    /// The optional fields of chunk instance `e`'s row `o`: the privileged carrier rates,
-    /// ∫e1 dt of the measured errors (a step, `accumulate`, first adds e1 dt) and the
+    /// The optional fields of chunk instance `e`'s row `o` but the history: the privileged
+    /// carrier rates, ∫e1 dt of the measured errors (a step, `accumulate`, first adds
+    /// e1 dt), the relative rates through their sensor, the ADRC observer states and the
     /// coupled gimbal's elevation.
     #[inline(always)]
     fn write_extras(
@@ -490,10 +523,12 @@ impl Finish<'_> {
         e: usize,
         o: &mut [f32],
         measured_error: [f64; AXES],
-        integral: &mut [f64],
+        memory: Extras<'_>,
         accumulate: bool,
     ) {
         let s = self.scenario;
+        let layout = &self.layout;
+        let integral = memory.integral;
         if s.privileged {
             for axis in 0..AXES {
                 let local = e * AXES + axis;
@@ -506,7 +541,29 @@ impl Finish<'_> {
                 if accumulate {
                     integral[axis] += measured_error[axis] * s.dt;
                 }
-                o[observation::integral_error(axis, s.privileged)] = integral[axis] as f32;
+                o[layout.integral_error(axis)] = integral[axis] as f32;
+            }
+        }
+        if s.relative_rate {
+            let (env, step) = (view.env0 + e, view.steps[e]);
+            for axis in 0..AXES {
+                let local = e * AXES + axis;
+                let noise = self.relative_noise(env, step, axis);
+                let v = self.relative_gyro.measure(
+                    &mut memory.relative[axis],
+                    &mut [],
+                    step,
+                    view.relative_rate[local],
+                    noise,
+                );
+                o[layout.relative_rate(axis)] = v as f32;
+            }
+        }
+        if s.adrc_states {
+            for (axis, state) in memory.adrc.iter().enumerate() {
+                for (k, &z) in state.estimate.iter().enumerate() {
+                    o[layout.adrc_state(axis, k)] = z as f32;
+                }
             }
         }
         if s.coupling == Coupling::Gimbal {
@@ -526,6 +583,30 @@ impl Finish<'_> {
             0.0
         }
     }
+
+    /// The relative-rate sensor's noise of axis `axis` of instance `env` after control
+    /// period `step`, rad/s (0 without noise): its own stream, so that turning it on
+    /// changes no other draw.
+    #[inline(always)]
+    fn relative_noise(&self, env: usize, step: u64, axis: usize) -> f64 {
+        let s = self.scenario;
+        if s.relative_rate_noise > 0.0 {
+            let key = [STREAM_RELATIVE_NOISE, self.episode[env], step, axis as u64];
+            s.relative_rate_noise * standard_normal(self.seeds[env], key)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The per-axis memory behind an instance's optional fields (its two axes' entries).
+struct Extras<'a> {
+    /// ∫e1 dt, rad.
+    integral: &'a mut [f64],
+    /// The relative-rate sensor's filter states.
+    relative: &'a mut [FilterState],
+    /// The ADRC observer states after this period's update.
+    adrc: &'a [AdrcState],
 }
 
 /// A standard normal draw keyed like [`uniform`] (Box-Muller).

@@ -32,6 +32,8 @@ pub(crate) struct OutputBuffers {
     pub(crate) breach: Vec<bool>,
     pub(crate) integral: Vec<f64>,
     pub(crate) gyro_filter: Vec<FilterState>,
+    /// The relative-rate sensor's filter states.
+    pub(crate) relative_filter: Vec<FilterState>,
     /// `slots` delayed measurements per `(env, axis)`.
     pub(crate) gyro_ring: Vec<f64>,
 }
@@ -55,6 +57,7 @@ impl OutputBuffers {
             breach: vec![false; n],
             integral: vec![0.0; n],
             gyro_filter: vec![FilterState::default(); n],
+            relative_filter: vec![FilterState::default(); n],
             gyro_ring: filled(n * slots, 0.0)?,
         })
     }
@@ -68,6 +71,7 @@ impl OutputBuffers {
             obs: DisjointMut::new(&mut self.obs),
             integral: DisjointMut::new(&mut self.integral),
             gyro_filter: DisjointMut::new(&mut self.gyro_filter),
+            relative_filter: DisjointMut::new(&mut self.relative_filter),
             gyro_ring: DisjointMut::new(&mut self.gyro_ring),
             normalized_error: DisjointMut::new(&mut self.normalized_error),
             breach: DisjointMut::new(&mut self.breach),
@@ -111,6 +115,7 @@ pub(crate) struct SharedOutputs<'a> {
     obs: DisjointMut<'a, f32>,
     integral: DisjointMut<'a, f64>,
     gyro_filter: DisjointMut<'a, FilterState>,
+    relative_filter: DisjointMut<'a, FilterState>,
     gyro_ring: DisjointMut<'a, f64>,
     normalized_error: DisjointMut<'a, f64>,
     breach: DisjointMut<'a, bool>,
@@ -136,6 +141,7 @@ impl<'a> SharedOutputs<'a> {
                 obs: self.obs.range(d * envs.start..d * envs.end),
                 gyro: GyroMemory {
                     filter: self.gyro_filter.range(axes.clone()),
+                    relative: self.relative_filter.range(axes.clone()),
                     ring: self.gyro_ring.range(slots * axes.start..slots * axes.end),
                 },
                 normalized_error: self.normalized_error.range(axes.clone()),

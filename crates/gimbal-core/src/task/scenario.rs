@@ -353,6 +353,25 @@ pub struct Scenario {
     /// Append ∫e1 dt of both axes (rad, the measured rate error integrated since reset)
     /// to the observation. Default false.
     pub integral_error: bool,
+    /// Append the relative rate v = x1 + w of both axes (rad/s), as a base-mounted rate
+    /// gyro measures it, to the observation. Default false.
+    pub relative_rate: bool,
+    /// Standard deviation of white noise on the relative rate, rad/s (>= 0); with
+    /// `relative_rate` only. Default 0.
+    pub relative_rate_noise: f64,
+    /// Natural frequency ω_n of the relative-rate gyro's bandwidth, rad/s (> 0, bounded
+    /// like `gyro_omega_n`); with `relative_rate` only. Default none: an ideal sensor.
+    pub relative_rate_omega_n: Option<f64>,
+    /// Damping ratio ζ of the relative-rate gyro's bandwidth (> 0); with
+    /// `relative_rate_omega_n` only. Default 0.7.
+    pub relative_rate_zeta: f64,
+    /// Append the ADRC extended-state observer's states (z1, z2, z3) of both axes to the
+    /// observation: the residual ADRC's with `residual = "adrc"`, otherwise an observer
+    /// with the `residual_adrc` gains fed like it. Default false.
+    pub adrc_states: bool,
+    /// Append the per-axis fields of the `history` previous observations, most recent
+    /// first (0 to 16). Default 0.
+    pub history: u32,
     /// Table 1 overrides for the pitch axis, e.g. `{ J_L = 0.0015 }`. Default none.
     pub pitch: BTreeMap<String, f64>,
     /// Table 1 overrides for the yaw axis. Default none.
@@ -360,7 +379,7 @@ pub struct Scenario {
 }
 
 /// The top-level keys a scenario may set.
-pub const SCENARIO_KEYS: [&str; 44] = [
+pub const SCENARIO_KEYS: [&str; 50] = [
     "description",
     "reference",
     "reference_amplitude",
@@ -403,6 +422,12 @@ pub const SCENARIO_KEYS: [&str; 44] = [
     "residual_pid",
     "residual_adrc",
     "integral_error",
+    "relative_rate",
+    "relative_rate_noise",
+    "relative_rate_omega_n",
+    "relative_rate_zeta",
+    "adrc_states",
+    "history",
     "pitch",
     "yaw",
 ];
@@ -458,11 +483,24 @@ impl Default for Scenario {
             residual_pid: ResidualPid::default(),
             residual_adrc: ResidualAdrc::default(),
             integral_error: false,
+            relative_rate: false,
+            relative_rate_noise: 0.0,
+            relative_rate_omega_n: None,
+            relative_rate_zeta: DEFAULT_GYRO_ZETA,
+            adrc_states: false,
+            history: 0,
             pitch: BTreeMap::new(),
             yaw: BTreeMap::new(),
         }
     }
 }
+
+/// The keys of the relative-rate sensor, which need `relative_rate = true`.
+const RELATIVE_RATE_KEYS: [&str; 3] = [
+    "relative_rate_noise",
+    "relative_rate_omega_n",
+    "relative_rate_zeta",
+];
 
 /// The keys that configure a residual agent, each with the residuals it applies to.
 const RESIDUAL_KEYS: [(&str, &[&str]); 3] = [
@@ -507,15 +545,33 @@ impl Scenario {
         }
         // The residual's settings without a residual would be accepted and ignored.
         let residual = table.get("residual").and_then(toml::Value::as_str);
+        let flag = |key: &str| table.get(key).and_then(toml::Value::as_bool) == Some(true);
         for (key, residuals) in RESIDUAL_KEYS {
+            // The ADRC states' observer runs with the residual ADRC's gains.
+            if key == "residual_adrc" && flag("adrc_states") {
+                continue;
+            }
             if table.contains_key(key) && !residual.is_some_and(|r| residuals.contains(&r)) {
                 let which = residuals
                     .iter()
                     .map(|r| format!("residual = \"{r}\""))
                     .collect::<Vec<_>>()
                     .join(" or ");
+                let which = if key == "residual_adrc" {
+                    format!("{which} or adrc_states = true")
+                } else {
+                    which
+                };
                 return Err(GimbalError::Scenario(format!(
                     "{key} applies to a residual agent only: set {which} too"
+                )));
+            }
+        }
+        // Likewise the relative-rate sensor's settings without the relative rate.
+        for key in RELATIVE_RATE_KEYS {
+            if table.contains_key(key) && !flag("relative_rate") {
+                return Err(GimbalError::Scenario(format!(
+                    "{key} applies to the relative rate's sensor only: set relative_rate = true too"
                 )));
             }
         }
@@ -594,6 +650,7 @@ impl Scenario {
             ("reference_frequency", low.min(high)),
             ("effort_penalty", self.effort_penalty),
             ("gyro_noise", self.gyro_noise),
+            ("relative_rate_noise", self.relative_rate_noise),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -671,7 +728,40 @@ impl Scenario {
                 "gyro_zeta applies to the gyro's bandwidth filter: set gyro_omega_n too".into(),
             ));
         }
+        sensor::validate_filter(
+            "relative_rate_omega_n",
+            self.relative_rate_omega_n,
+            "relative_rate_zeta",
+            self.relative_rate_zeta,
+            self.dt,
+        )?;
+        if self.relative_rate_omega_n.is_none() && self.relative_rate_zeta != DEFAULT_GYRO_ZETA {
+            return Err(GimbalError::Scenario(
+                "relative_rate_zeta applies to the relative rate's bandwidth filter: set \
+                 relative_rate_omega_n too"
+                    .into(),
+            ));
+        }
+        if self.history as usize > observation::MAX_HISTORY {
+            return Err(GimbalError::Scenario(format!(
+                "history must be an integer in [0, {}] (past observations), got {}",
+                observation::MAX_HISTORY,
+                self.history
+            )));
+        }
         Ok(())
+    }
+
+    /// The relative-rate sensor: the gyro's filter, without bias, quantization or delay
+    /// (its noise is drawn by the task).
+    pub fn relative_rate_gyro(&self) -> Gyro {
+        Gyro {
+            filter: self
+                .relative_rate_omega_n
+                .map(|w| GyroFilter::new(w, self.relative_rate_zeta, self.dt)),
+            quantum: 0.0,
+            delay: 0,
+        }
     }
 
     /// The gyro model, ideal by default.
@@ -857,22 +947,26 @@ impl Scenario {
         self.rate_reference_at([0.0, 0.0])
     }
 
+    /// The observation's optional fields (see [`crate::task::observation`]).
+    pub fn obs_layout(&self) -> observation::Layout {
+        observation::Layout {
+            privileged: self.privileged,
+            integral_error: self.integral_error,
+            relative_rate: self.relative_rate,
+            adrc_states: self.adrc_states,
+            history: self.history as usize,
+            elevation: self.coupling == Coupling::Gimbal,
+        }
+    }
+
     /// Length of the observation (see [`crate::task::observation`]).
     pub fn obs_dim(&self) -> usize {
-        observation::dim(
-            self.privileged,
-            self.integral_error,
-            self.coupling == Coupling::Gimbal,
-        )
+        self.obs_layout().dim()
     }
 
     /// The observation's field names, in index order.
     pub fn field_names(&self) -> Vec<String> {
-        observation::field_names(
-            self.privileged,
-            self.integral_error,
-            self.coupling == Coupling::Gimbal,
-        )
+        self.obs_layout().field_names()
     }
 
     /// Control periods per episode: `episode_seconds / dt`, rounded.

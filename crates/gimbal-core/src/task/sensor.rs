@@ -283,37 +283,11 @@ pub fn validate(
     dt: f64,
 ) -> Result<()> {
     let bad = |msg: String| Err(GimbalError::Scenario(msg));
-    for (name, v) in [
-        ("gyro_omega_n", omega_n),
-        ("amplifier_slew_rate", slew_rate),
-    ] {
-        if let Some(v) = v {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(format!(
-                    "{name} must be finite and > 0 (omit it for none), got {v}"
-                ));
-            }
-        }
-    }
-    if !(zeta.is_finite() && zeta > 0.0 && zeta <= MAX_GYRO_ZETA) {
-        return bad(format!(
-            "gyro_zeta must be in (0, {MAX_GYRO_ZETA:e}] (beyond that the gyro filter's \
-             discretization is not accurate in double precision), got {zeta}"
-        ));
-    }
-    if let Some(w) = omega_n {
-        if w * dt > MAX_GYRO_OMEGA_N_DT {
+    validate_filter("gyro_omega_n", omega_n, "gyro_zeta", zeta, dt)?;
+    if let Some(v) = slew_rate {
+        if !(v.is_finite() && v > 0.0) {
             return bad(format!(
-                "gyro_omega_n * dt must be at most {MAX_GYRO_OMEGA_N_DT:e} (beyond that the \
-                 gyro filter's discretization overflows in double precision, and the gyro is \
-                 ideal at this dt anyway: omit gyro_omega_n), got gyro_omega_n = {w:e} with dt = {dt:e}"
-            ));
-        }
-        if !GyroFilter::new(w, zeta, dt).is_finite() {
-            return bad(format!(
-                "gyro_omega_n = {w:e} with dt = {dt:e} gives a gyro filter that overflows in \
-                 double precision (omega_n squared is not finite): use a larger dt or a \
-                 smaller gyro_omega_n"
+                "amplifier_slew_rate must be finite and > 0 (omit it for none), got {v}"
             ));
         }
     }
@@ -331,6 +305,49 @@ pub fn validate(
         return bad(format!(
             "amplifier_dead_zone must be in [0, u_max = {u_max}) V, got {dead_zone}"
         ));
+    }
+    Ok(())
+}
+
+/// Checks a gyro filter's keys `omega_name` (ω_n, rad/s: finite and > 0 where given, with
+/// ω_n·dt <= [`MAX_GYRO_OMEGA_N_DT`]) and `zeta_name` (ζ in (0, [`MAX_GYRO_ZETA`]]), and
+/// that the filter for control period `dt` has finite coefficients.
+pub fn validate_filter(
+    omega_name: &str,
+    omega_n: Option<f64>,
+    zeta_name: &str,
+    zeta: f64,
+    dt: f64,
+) -> Result<()> {
+    let bad = |msg: String| Err(GimbalError::Scenario(msg));
+    if let Some(v) = omega_n {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(format!(
+                "{omega_name} must be finite and > 0 (omit it for none), got {v}"
+            ));
+        }
+    }
+    if !(zeta.is_finite() && zeta > 0.0 && zeta <= MAX_GYRO_ZETA) {
+        return bad(format!(
+            "{zeta_name} must be in (0, {MAX_GYRO_ZETA:e}] (beyond that the gyro filter's \
+             discretization is not accurate in double precision), got {zeta}"
+        ));
+    }
+    if let Some(w) = omega_n {
+        if w * dt > MAX_GYRO_OMEGA_N_DT {
+            return bad(format!(
+                "{omega_name} * dt must be at most {MAX_GYRO_OMEGA_N_DT:e} (beyond that the \
+                 gyro filter's discretization overflows in double precision, and the gyro is \
+                 ideal at this dt anyway: omit {omega_name}), got {omega_name} = {w:e} with dt = {dt:e}"
+            ));
+        }
+        if !GyroFilter::new(w, zeta, dt).is_finite() {
+            return bad(format!(
+                "{omega_name} = {w:e} with dt = {dt:e} gives a gyro filter that overflows in \
+                 double precision (omega_n squared is not finite): use a larger dt or a \
+                 smaller {omega_name}"
+            ));
+        }
     }
     Ok(())
 }

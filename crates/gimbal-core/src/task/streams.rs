@@ -9,3 +9,4 @@ pub(crate) const STREAM_CARRIER: u64 = 3;
 pub(crate) const STREAM_POSE: u64 = 4;
 pub(crate) const STREAM_GYRO_BIAS: u64 = 5;
 pub(crate) const STREAM_REFERENCE: u64 = 6;
+pub(crate) const STREAM_RELATIVE_NOISE: u64 = 7;
