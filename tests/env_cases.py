@@ -24,6 +24,13 @@ STAGGERED = {
     "privileged": True,
     "gyro_noise": 0.01,
 }
+# The relative rate through a sensor with noise and bandwidth.
+RELATIVE_SENSOR = {
+    "relative_rate": True,
+    "relative_rate_noise": 0.01,
+    "relative_rate_omega_n": 600.0,
+    "relative_rate_zeta": 0.6,
+}
 CASES = [
     ("paper-step-dr", FAST),
     ("paper-sine-dr", STAGGERED),
@@ -38,6 +45,12 @@ CASES = [
     ),
     ("paper-sine-dr", {**STAGGERED, **SENSORS}),
     ("coupled-sine-dr", {**FAST, **SENSORS, "privileged": True}),
+    (
+        "paper-sine-dr",
+        {**STAGGERED, "residual": "adrc", "adrc_states": True, "history": 3, **RELATIVE_SENSOR},
+    ),
+    ("paper-sine-dr", {**STAGGERED, **SENSORS, "adrc_states": True, "history": 2}),
+    ("coupled-sine-dr", {**FAST, **RELATIVE_SENSOR, "adrc_states": True, "history": 1}),
 ]
 
 

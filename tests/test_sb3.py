@@ -37,6 +37,8 @@ def test_import_gimbal_gym_does_not_import_torch():
         {**STAGGERED, "residual": "pid", "action_mode": "increment", "integral_error": True},
         {**STAGGERED, "residual": "adrc", "residual_scale": 1.0},
         {**STAGGERED, **SENSORS},
+        {**STAGGERED, "relative_rate": True, "relative_rate_noise": 0.01, "history": 2},
+        {**STAGGERED, "residual": "adrc", "adrc_states": True, "history": 1},
     ],
 )
 def test_sb3_check_env_passes_without_warnings(overrides, strict_warnings):

@@ -319,7 +319,7 @@ impl EnvBatch {
         Ok(this.env.num_envs())
     }
 
-    /// Length of one observation (15, or 17 with `privileged`).
+    /// Length of one observation (15 plus the optional fields, see `field_names`).
     #[getter]
     fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
         let this = borrow(slf, "EnvBatch.obs_dim")?;

@@ -42,7 +42,8 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Observation Space
 
-    ``Box`` of float32, 15 values (17 with ``privileged=True``), names in ``field_names``.
+    ``Box`` of float32, 15 values plus the optional fields below, names in
+    ``field_names``.
     For axis a (0 pitch, 1 yaw), index 7a + k holds:
 
     | k | field | unit | bounds |
@@ -56,9 +57,18 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 6 | ``previous_action`` (clipped) | - | [-1, 1] |
 
     then index 14 ``time`` (s since the episode started, in [0, episode_seconds + dt])
-    and, with ``privileged=True``, indices 15 + a ``carrier_rate`` (the true w, rad/s);
-    then ``integral_error`` of both axes (with ``integral_error=True``) and, last, the
-    ``elevation`` angle theta (rad, ``coupling="gimbal"`` only; docs/environment.md).
+    and then, each block after the ones before it, in this order:
+
+    | option | fields (both axes) | unit | bounds |
+    |--------|--------------------|------|--------|
+    | ``privileged=True`` | ``carrier_rate``: the true w | rad/s | float32 range |
+    | ``integral_error=True`` | ``integral_error``: ∫e1 dt since reset | rad | float32 range |
+    | ``relative_rate=True`` | ``relative_rate``: v = x1 + w from a base-mounted gyro (``relative_rate_noise``, ``relative_rate_omega_n``, ``relative_rate_zeta``) | rad/s | float32 range |
+    | ``adrc_states=True`` | ``adrc_z1``, ``adrc_z2``, ``adrc_z3`` per axis: the ADRC observer's rate, rate derivative and total disturbance after this period's update (0 at reset) | rad/s, rad/s², rad/s³ | float32 range |
+    | ``history=k`` (0 to 16) | ``history{j}.*``: the 14 fields above (indices 0 to 13) of the observation j steps back, j = 1..k; at reset, copies of the reset observation's | as above | as above |
+    | ``coupling="gimbal"`` | ``elevation`` angle theta, last | rad | float32 range |
+
+    (docs/environment.md, "Observation").
 
     ## Rewards
 

@@ -42,6 +42,23 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # 0.3 u_max = +-3 V of authority over the tuned ADRC (the residual variant gives its
     # PID +-1 V).
     "residual-adrc": {"residual": "adrc", "residual_scale": 0.3},
+    # residual-adrc with what the observation lacks at a zero crossing: the relative rate
+    # x1 + w (where the friction acts), the ADRC observer's states (its estimate of the
+    # total disturbance, friction included) and 4 past steps. 4 ms of history shows the
+    # onset of a stick before the error can leave the 0.03 rad/s envelope (about 6.5 ms
+    # into one) and spans several settling times of the tuned observer (its error
+    # decays by exp(-omega_o dt) per step, far below 1 at the tuned omega_o), while the
+    # observation stays small (15 + 2 + 6 + 4 x 14 = 79 values).
+    "residual-adrc-obs": {
+        "residual": "adrc",
+        "residual_scale": 0.3,
+        "relative_rate": True,
+        "adrc_states": True,
+        "history": 4,
+    },
+    # The same observation for an agent without a classical controller under it (the
+    # ADRC states then come from an observer beside the task).
+    "plain-obs": {"relative_rate": True, "adrc_states": True, "history": 4},
 }
 #: Instance seeds of training run s: s * TRAIN_SEED_STRIDE + i, i < num_envs <= stride.
 TRAIN_SEED_STRIDE = 2**16
