@@ -12,6 +12,7 @@ from conftest import bits
 from env_cases import (
     CASES,
     FAST,
+    RELATIVE_SENSOR,
     REPO_ENVS,
     STAGGERED,
     make_vec,
@@ -66,10 +67,19 @@ def test_vector_env_equals_single_envs_for_any_seed(num_envs, seed, mode):
     run_both(num_envs, "paper-sine-dr", STAGGERED, mode, 70, seed=seed)
 
 
-def test_thread_count_does_not_change_results():
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        STAGGERED,
+        {**STAGGERED, **RELATIVE_SENSOR, "adrc_states": True, "history": 3},
+        {**STAGGERED, "residual": "adrc", "adrc_states": True, "history": 2},
+    ],
+    ids=["staggered", "observation-options", "residual-adrc-observation-options"],
+)
+def test_thread_count_does_not_change_results(overrides):
     outs = []
     for threads in (1, 2, 3):
-        venv = GimbalVectorEnv(37, "paper-sine-dr", num_threads=threads, **STAGGERED)
+        venv = GimbalVectorEnv(37, "paper-sine-dr", num_threads=threads, **overrides)
         rng = np.random.default_rng(0)
         trace = [bits(venv.reset(seed=9)[0])]
         for _ in range(80):

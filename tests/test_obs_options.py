@@ -184,6 +184,7 @@ def test_the_benchmark_runs_the_observation_variants(tmp_path):
     pytest.importorskip("rliable")
     from gimbal_gym.experiments import benchmark
     from gimbal_gym.experiments.benchmark.protocol import BenchmarkConfig
+    from gimbal_gym.experiments.comparison import parse_policies, policy_overrides
     from gimbal_gym.policies import MLP
 
     variants = ["residual-adrc-obs", "plain-obs"]
@@ -211,3 +212,10 @@ def test_the_benchmark_runs_the_observation_variants(tmp_path):
         assert train["overrides"] == VARIANTS[name]
         dim = 15 + 2 + 6 + 14 * VARIANTS[name]["history"]
         assert MLP.load(run / "policy.npz").sizes == [dim, 2]
+        # The observation options follow the searched policy into `evaluate`.
+        (spec,) = parse_policies([f"mlp:{run}"], dim, "paper-step-dr")
+        assert spec.recorded == VARIANTS[name]
+        assert policy_overrides(spec, {"perturbation": 0.2}) == {
+            "perturbation": 0.2,
+            **VARIANTS[name],
+        }

@@ -222,31 +222,31 @@ fn check_history(mode: AutoresetMode) -> usize {
             );
         }
     };
-    for i in 0..n {
-        check(&e.obs()[i * d..(i + 1) * d], &past[i], "reset");
+    for (row, episode) in e.obs().chunks_exact(d).zip(&past) {
+        check(row, episode, "reset");
     }
     let mut ends = 0;
     for k in 0..150 {
         e.step(&actions(n, k)).unwrap();
-        for i in 0..n {
+        for (i, episode) in past.iter_mut().enumerate() {
             let row = &e.obs()[i * d..(i + 1) * d];
             if !e.stepped()[i] {
                 // Next-step autoreset restarted it: a first observation.
-                past[i] = vec![block(row)];
-                check(row, &past[i], "restart");
+                *episode = vec![block(row)];
+                check(row, episode, "restart");
                 continue;
             }
             if mode == AutoresetMode::SameStep && e.ended()[i] {
                 let fin = &e.final_obs()[i * d..(i + 1) * d];
-                past[i].push(block(fin));
-                check(fin, &past[i], &format!("final obs, step {k}"));
-                past[i] = vec![block(row)];
-                check(row, &past[i], "same-step restart");
+                episode.push(block(fin));
+                check(fin, episode, &format!("final obs, step {k}"));
+                *episode = vec![block(row)];
+                check(row, episode, "same-step restart");
                 ends += 1;
                 continue;
             }
-            past[i].push(block(row));
-            check(row, &past[i], &format!("step {k} env {i}"));
+            episode.push(block(row));
+            check(row, episode, &format!("step {k} env {i}"));
             ends += usize::from(e.ended()[i]);
         }
         if mode == AutoresetMode::Disabled && e.ended().contains(&true) {

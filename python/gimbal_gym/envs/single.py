@@ -57,17 +57,22 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 6 | ``previous_action`` (clipped) | - | [-1, 1] |
 
     then index 14 ``time`` (s since the episode started, in [0, episode_seconds + dt])
-    and then, each block after the ones before it, in this order:
+    and then, each block after the ones before it, in this order (both axes each):
 
-    | option | fields (both axes) | unit | bounds |
-    |--------|--------------------|------|--------|
-    | ``privileged=True`` | ``carrier_rate``: the true w | rad/s | float32 range |
-    | ``integral_error=True`` | ``integral_error``: ∫e1 dt since reset | rad | float32 range |
-    | ``relative_rate=True`` | ``relative_rate``: v = x1 + w from a base-mounted gyro (``relative_rate_noise``, ``relative_rate_omega_n``, ``relative_rate_zeta``) | rad/s | float32 range |
-    | ``adrc_states=True`` | ``adrc_z1``, ``adrc_z2``, ``adrc_z3`` per axis: the ADRC observer's rate, rate derivative and total disturbance after this period's update (0 at reset) | rad/s, rad/s², rad/s³ | float32 range |
-    | ``history=k`` (0 to 16) | ``history{j}.*``: the 14 fields above (indices 0 to 13) of the observation j steps back, j = 1..k; at reset, copies of the reset observation's | as above | as above |
-    | ``coupling="gimbal"`` | ``elevation`` angle theta, last | rad | float32 range |
+    - ``carrier_rate`` (``privileged=True``): the true w, rad/s;
+    - ``integral_error`` (``integral_error=True``): ∫e1 dt since reset, rad;
+    - ``relative_rate`` (``relative_rate=True``): v = x1 + w from a base-mounted gyro,
+      rad/s, through ``relative_rate_noise``, ``relative_rate_omega_n``,
+      ``relative_rate_zeta``;
+    - ``adrc_z1``, ``adrc_z2``, ``adrc_z3`` per axis (``adrc_states=True``): the ADRC
+      observer's rate (rad/s), its derivative (rad/s²) and the total disturbance
+      (rad/s³) after this period's update, 0 at reset;
+    - ``history{j}.*`` for j = 1..k (``history=k``, 0 to 16): indices 0 to 13 of the
+      observation j steps back, bounded as those; at reset, copies of the reset
+      observation's;
+    - last, the ``elevation`` angle theta (rad, ``coupling="gimbal"`` only).
 
+    All of them span the float32 range, except the history's copies of bounded fields
     (docs/environment.md, "Observation").
 
     ## Rewards

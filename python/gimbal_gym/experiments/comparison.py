@@ -78,6 +78,12 @@ AGENT_OPTIONS = (
     "action_mode",
     "increment_scale",
     "integral_error",
+    "relative_rate",
+    "relative_rate_noise",
+    "relative_rate_omega_n",
+    "relative_rate_zeta",
+    "adrc_states",
+    "history",
 )
 
 
