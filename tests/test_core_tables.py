@@ -40,6 +40,8 @@ OVERRIDES: list[dict[str, Any]] = [
     {"privileged": True},
     {"theta1": 0.37, "h_inf1": 0.011, "delta1": 2.5, "reference_amplitude": 3.3},
     {"dt": 1e-4, "episode_seconds": 0.1234},
+    # The history's copies are bounded like the fields they copy.
+    {"privileged": True, "relative_rate": True, "adrc_states": True, "history": 2},
 ]
 
 

@@ -365,8 +365,9 @@ impl EnvBatch {
 
     /// The `(low, high)` bounds of one observation, each (obs_dim,) float32: previous
     /// actions in [-1, 1], time in [0, episode_seconds + dt], the envelope half-width in
-    /// [0, 1.001 times its value at t = 0], the reference within +-reference_amplitude;
-    /// the other fields span the finite float32 range.
+    /// [0, 1.001 times its value at t = 0], the reference within +-reference_amplitude,
+    /// each also in the history's copies of them; the other fields span the finite
+    /// float32 range.
     fn observation_bounds<'py>(
         slf: &Bound<'py, Self>,
     ) -> PyResult<(Bound<'py, Float32s>, Bound<'py, Float32s>)> {

@@ -20,8 +20,9 @@ def observation_space(batch: EnvBatch) -> spaces.Box[np.float32]:
     """The float32 Box of one observation of ``batch``.
 
     Previous actions are in [-1, 1], time in [0, episode_seconds + dt], the envelope
-    half-width in [0, its value at t = 0] and the reference within +-reference_amplitude.
-    Rates, torques and errors have no physical bound short of the numerical-fault limit,
+    half-width in [0, its value at t = 0] and the reference within +-reference_amplitude,
+    and so are the history's copies of them (``history=k``). Rates, torques, errors and
+    the other optional fields have no physical bound short of the numerical-fault limit,
     so they span the finite float32 range. (An observation of a step that reports a
     numerical fault may hold inf or NaN; that step is truncated.)
     """
