@@ -347,8 +347,8 @@ pub struct Scenario {
     pub residual_scale: f64,
     /// The PID under a residual agent. Default [`ResidualPid::default`].
     pub residual_pid: ResidualPid,
-    /// The ADRC under a residual agent (`residual = "adrc"`). Default
-    /// [`ResidualAdrc::default`].
+    /// The ADRC under a residual agent (`residual = "adrc"`), whose gains also drive the
+    /// observer behind `adrc_states`. Default [`ResidualAdrc::default`].
     pub residual_adrc: ResidualAdrc,
     /// Append ∫e1 dt of both axes (rad, the measured rate error integrated since reset)
     /// to the observation. Default false.
