@@ -42,7 +42,8 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Observation Space
 
-    ``Box`` of float32, 15 values (17 with ``privileged=True``), names in ``field_names``.
+    ``Box`` of float32, 15 values plus the optional fields below, names in
+    ``field_names``.
     For axis a (0 pitch, 1 yaw), index 7a + k holds:
 
     | k | field | unit | bounds |
@@ -56,9 +57,23 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 6 | ``previous_action`` (clipped) | - | [-1, 1] |
 
     then index 14 ``time`` (s since the episode started, in [0, episode_seconds + dt])
-    and, with ``privileged=True``, indices 15 + a ``carrier_rate`` (the true w, rad/s);
-    then ``integral_error`` of both axes (with ``integral_error=True``) and, last, the
-    ``elevation`` angle theta (rad, ``coupling="gimbal"`` only; docs/environment.md).
+    and then, each block after the ones before it, in this order (both axes each):
+
+    - ``carrier_rate`` (``privileged=True``): the true w, rad/s;
+    - ``integral_error`` (``integral_error=True``): ∫e1 dt since reset, rad;
+    - ``relative_rate`` (``relative_rate=True``): v = x1 + w from a base-mounted gyro,
+      rad/s, through ``relative_rate_noise``, ``relative_rate_omega_n``,
+      ``relative_rate_zeta``;
+    - ``adrc_z1``, ``adrc_z2``, ``adrc_z3`` per axis (``adrc_states=True``): the ADRC
+      observer's rate (rad/s), its derivative (rad/s²) and the total disturbance
+      (rad/s³) after this period's update, 0 at reset;
+    - ``history{j}.*`` for j = 1..k (``history=k``, 0 to 16): indices 0 to 13 of the
+      observation j steps back, bounded as those; at reset, copies of the reset
+      observation's;
+    - last, the ``elevation`` angle theta (rad, ``coupling="gimbal"`` only).
+
+    All of them span the float32 range, except the history's copies of bounded fields
+    (docs/environment.md, "Observation").
 
     ## Rewards
 
