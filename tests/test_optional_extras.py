@@ -70,6 +70,26 @@ CASES = [
         ["train", "--algo", "ppo", "--scenario", "paper-step", "--timesteps", "100"],
         "gimbal-gym train needs stable_baselines3 and torch: pip install 'gimbal-gym[sb3]'",
     ),
+    (
+        "sbx,jax",
+        ["train", "--algo", "sbx-ppo", "--scenario", "paper-step", "--timesteps", "100"],
+        "gimbal-gym train --algo sbx-ppo needs sbx and jax: pip install 'gimbal-gym[sbx]'",
+    ),
+    (
+        "sbx",
+        [
+            "benchmark",
+            "--task",
+            "paper-step",
+            "--algo",
+            "sbx-sac",
+            "--seeds",
+            "1",
+            "--timesteps",
+            "100",
+        ],
+        "gimbal-gym benchmark needs sbx: pip install 'gimbal-gym[sbx]'",
+    ),
 ]
 
 

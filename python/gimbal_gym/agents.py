@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from gimbal_gym.errors import AgentError
 from gimbal_gym.policies import python_rollout
+from gimbal_gym.sbx_learners import SBX_ALGOS, SBX_EXTRA, missing_modules, sbx_class
 
 __all__ = ["Agent", "AgentError", "load_agent", "python_rollout"]
 
@@ -248,7 +249,8 @@ class Agent:
 
 def algorithm_classes() -> dict[str, Any]:
     """The model classes an agent's ``train.json`` ``algo`` may name (upper case): SB3's,
-    sb3-contrib's when it is installed, and gimbal_gym's PPO-Lagrangian."""
+    sb3-contrib's when it is installed, and gimbal_gym's PPO-Lagrangian (SBX's:
+    :func:`_sbx_model_class`)."""
     try:
         from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
         from stable_baselines3.common.base_class import BaseAlgorithm
@@ -275,8 +277,26 @@ def algorithm_classes() -> dict[str, Any]:
     return classes
 
 
+def _sbx_model_class(name: str, algo: str) -> Any:
+    """The SBX class of an agent whose train.json records ``algo`` (an SBX name).
+
+    Raises:
+        AgentError: sbx or jax is not installed, naming the extra.
+    """
+    missing = missing_modules()
+    if missing:
+        raise AgentError(
+            f"sb3 agent {name!r} was trained with {algo} and needs {' and '.join(missing)}: "
+            f"pip install 'gimbal-gym[{SBX_EXTRA}]'"
+        )
+    return sbx_class(algo)
+
+
 def _load_model(files: AgentFiles) -> tuple[Any, str]:
     classes = algorithm_classes()  # first: it names the extra when stable-baselines3 is missing
+    algo = str((files.train_record or {}).get("algo", "")).upper()
+    if algo.lower() in SBX_ALGOS:  # before unpickling, which imports sbx
+        classes[algo] = _sbx_model_class(files.name, algo.lower())
     from stable_baselines3.common.save_util import load_from_zip_file
 
     try:
@@ -287,10 +307,13 @@ def _load_model(files: AgentFiles) -> tuple[Any, str]:
         ) from e
     if not data or "observation_space" not in data or "action_space" not in data:
         raise AgentError(f"sb3 agent {files.name!r}: the model zip has no spaces recorded")
-    algo = str((files.train_record or {}).get("algo", "")).upper()
     if algo not in classes:
         module = getattr(data.get("policy_class"), "__module__", "")
-        algo = next((name for name in ("SAC", "TD3", "DDPG") if name.lower() in module), "PPO")
+        sbx_name = "sbx-" + module.split(".")[1] if module.startswith("sbx.") else ""
+        if sbx_name in SBX_ALGOS:  # an SBX model zip without its train.json
+            algo, classes[sbx_name.upper()] = sbx_name.upper(), sbx_class(sbx_name)
+        else:
+            algo = next((n for n in ("SAC", "TD3", "DDPG") if n.lower() in module), "PPO")
     try:
         model = classes[algo].load(io.BytesIO(files.model), device="cpu")
     except Exception as e:

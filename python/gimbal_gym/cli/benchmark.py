@@ -22,7 +22,8 @@ from gimbal_gym.experiments.benchmark import (
     require_statistics,
     run,
 )
-from gimbal_gym.experiments.extras import require
+from gimbal_gym.experiments.extras import require, require_all
+from gimbal_gym.sbx_learners import SBX_ALGOS, SBX_EXTRA, SBX_MODULES
 
 
 def add_benchmark(subparsers: Any) -> None:
@@ -86,7 +87,10 @@ def add_benchmark(subparsers: Any) -> None:
             modules.append("cmaes")
         if set(args.algo) & {"recurrent-ppo", "tqc", "crossq"}:
             modules.append("sb3_contrib")
-        require("gimbal-gym benchmark", "benchmark", *modules)
+        needs = [("benchmark", modules, "")]
+        if set(args.algo) & set(SBX_ALGOS):
+            needs.append((SBX_EXTRA, list(SBX_MODULES), ""))
+        require_all("gimbal-gym benchmark", needs)
         require_statistics()
         if args.backend == "ray":
             require("--backend ray", "ray", "ray", instead="--backend local")

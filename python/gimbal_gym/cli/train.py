@@ -14,6 +14,7 @@ from gimbal_gym.experiments.train import (
     TrainConfig,
     run,
 )
+from gimbal_gym.sbx_learners import SBX_ALGOS
 
 
 def add_train(subparsers: Any) -> None:
@@ -22,11 +23,13 @@ def add_train(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "train",
-        help="train a stable-baselines3 agent (PPO or SAC) on the batched environment, or "
-        "search an MLP's weights (CMA-ES, ARS) in Rust rollouts",
-        description="Train PPO or SAC on GimbalSB3VecEnv (VecMonitor, VecNormalize of the "
-        "observations) and write model.zip, vecnormalize.pkl, train.json (the exact command "
-        "and settings) and learning_curve.png/.csv into --out.",
+        help="train a stable-baselines3 agent (PPO or SAC, or SBX's JAX PPO, SAC, TD3, TQC, "
+        "CrossQ) on the batched environment, or search an MLP's weights (CMA-ES, ARS) in "
+        "Rust rollouts",
+        description="Train PPO or SAC (or sbx-ppo, sbx-sac, sbx-td3, sbx-tqc, sbx-crossq: "
+        "SBX's JAX versions, the [sbx] extra) on GimbalSB3VecEnv (VecMonitor, VecNormalize "
+        "of the observations) and write model.zip, vecnormalize.pkl, train.json (the exact "
+        "command and settings) and learning_curve.png/.csv into --out.",
     )
     p.add_argument("--algo", choices=ALGOS, required=True, help="the algorithm")
     add_run_arguments(p, num_envs=16, seeds="train")
@@ -87,7 +90,7 @@ def add_train(subparsers: Any) -> None:
             else:
                 require("gimbal-gym train --algo ars", "reproduce", "matplotlib")
             search = _search_settings(args)
-        else:
+        elif args.algo not in SBX_ALGOS:  # sbx-*: validate names the [sbx] extra
             require("gimbal-gym train", "sb3", "stable_baselines3", "torch", "matplotlib")
 
         try:

@@ -1,8 +1,14 @@
-"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC) on :class:`GimbalSB3VecEnv`,
-or a policy search (CMA-ES, ARS) over the weights of the Rust MLP.
+"""``gimbal-gym train``: a stable-baselines3 agent (PPO or SAC, or SBX's JAX version of
+PPO, SAC, TD3, TQC or CrossQ) on :class:`GimbalSB3VecEnv`, or a policy search (CMA-ES,
+ARS) over the weights of the Rust MLP.
 
     gimbal-gym train --algo ppo --scenario paper-step-dr --timesteps 1000000 --out DIR
+    gimbal-gym train --algo sbx-ppo --scenario paper-step-dr --timesteps 1000000 --out DIR
     gimbal-gym train --algo ars --scenario sine-random --timesteps 20000000 --out DIR
+
+``--algo sbx-*`` (:mod:`gimbal_gym.sbx_learners`, the ``[sbx]`` extra) takes the same
+options and writes the same files as its torch twin (sbx-ppo as ppo; the off-policy ones as
+sac); ``train.json`` records the algorithm, which is how ``--policy sb3:DIR`` loads it.
 
 ``--algo cma-es`` and ``--algo ars`` (:mod:`gimbal_gym.search`) train on the instances
 ``seed + i`` (i < num_envs), select on the benchmark's validation instances, and write
@@ -15,7 +21,7 @@ with running statistics (rates, torques and the envelope bound span orders of ma
 time runs to 5 s), rewards are left as they are by default (the envelope reward is already
 in [-effort_penalty, 1]). ``DIR`` receives:
 
-* ``model.zip``: the SB3 model (``PPO.load`` / ``SAC.load``);
+* ``model.zip``: the SB3 model (``PPO.load`` / ``SAC.load``; ``sbx.PPO.load`` ...);
 * ``vecnormalize.pkl``: the observation statistics (``VecNormalize.load``); evaluation
   freezes them (``training = False``);
 * ``train.json``: the exact command, scenario, overrides, hyperparameters, timesteps,
@@ -44,8 +50,11 @@ import numpy as np
 
 from gimbal_gym import __version__
 from gimbal_gym.envs import new_env_batch
+from gimbal_gym.experiments.extras import require
 from gimbal_gym.experiments.settings import SettingsError, check_output_dir, check_scenario
 from gimbal_gym.figures import pyplot
+from gimbal_gym.sbx_learners import SBX_ALGOS, SBX_EXTRA, SBX_MODULES, sbx_class, torch_twin
+from gimbal_gym.sbx_learners import versions as sbx_versions
 from gimbal_gym.seeds import DEFAULT_SEEDS
 
 __all__ = [
@@ -61,8 +70,9 @@ __all__ = [
     "validate",
 ]
 
-#: Algorithms ``--algo`` accepts: SB3's (continuous actions) and the policy searches.
-ALGOS = ("ppo", "sac", "cma-es", "ars")
+#: Algorithms ``--algo`` accepts: SB3's (continuous actions), the policy searches, and
+#: SBX's JAX learners (:mod:`gimbal_gym.sbx_learners`, the ``[sbx]`` extra).
+ALGOS = ("ppo", "sac", "cma-es", "ars", *SBX_ALGOS)
 #: The policy searches of :mod:`gimbal_gym.search`, which train an MLP and need no torch.
 SEARCH_ALGOS = ("cma-es", "ars")
 #: The file of a searched MLP (:meth:`gimbal_gym.policies.MLP.save`).
@@ -133,9 +143,9 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return digest.hexdigest()
 
 
-def provenance(out: Path, files: Mapping[str, str]) -> dict[str, Any]:
+def provenance(out: Path, files: Mapping[str, str], algo: str = "") -> dict[str, Any]:
     """The end of a train.json: the SHA-256 of each of ``files`` (key to name in ``out``),
-    the package versions and the machine."""
+    the package versions (sbx's and jax's too for an SBX ``algo``) and the machine."""
     import stable_baselines3
     import torch
 
@@ -145,6 +155,7 @@ def provenance(out: Path, files: Mapping[str, str]) -> dict[str, Any]:
             "gimbal_gym": __version__,
             "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
+            **(sbx_versions() if algo in SBX_ALGOS else {}),
             "python": platform.python_version(),
         },
         "machine": f"{os.cpu_count()} CPUs, {platform.machine()}",
@@ -160,6 +171,17 @@ def validate(config: TrainConfig) -> dict[str, Any]:
     """
     if config.algo not in ALGOS:
         raise SettingsError(f"--algo {config.algo!r}: choose one of {', '.join(ALGOS)}")
+    if config.algo in SBX_ALGOS:
+        require(
+            f"gimbal-gym train --algo {config.algo}",
+            SBX_EXTRA,
+            *SBX_MODULES,
+            "stable_baselines3",
+            "torch",
+            "matplotlib",
+        )
+    if config.log_std_init is not None and torch_twin(config.algo) == "td3":
+        raise SettingsError("--log-std-init: TD3's policy is deterministic (no log std)")
     for name in ("timesteps", "num_envs", "torch_threads", "n_steps", "batch_size"):
         if getattr(config, name) < 1:
             raise SettingsError(f"{name} must be >= 1, got {getattr(config, name)}")
@@ -239,6 +261,9 @@ def _progress_callback(total: int, show: bool) -> Any:
 
 
 def _make_model(config: TrainConfig, env: Any) -> Any:
+    """PPO or SAC from the command line's settings; an SBX algorithm with the settings of
+    its torch twin (sbx-ppo as ppo; sbx-td3, sbx-tqc and sbx-crossq as sac: the same
+    options, the rest each class's defaults)."""
     from stable_baselines3 import PPO, SAC
 
     policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
@@ -253,9 +278,11 @@ def _make_model(config: TrainConfig, env: Any) -> Any:
         "seed": config.seed,
         "verbose": 0,
     }
-    if config.algo == "ppo":
-        return PPO("MlpPolicy", env, n_steps=config.n_steps, ent_coef=0.0, **common)
-    return SAC("MlpPolicy", env, learning_starts=min(1000, config.timesteps // 2), **common)
+    cls = sbx_class(config.algo) if config.algo in SBX_ALGOS else None
+    if torch_twin(config.algo) == "ppo":
+        return (cls or PPO)("MlpPolicy", env, n_steps=config.n_steps, ent_coef=0.0, **common)
+    learning_starts = min(1000, config.timesteps // 2)
+    return (cls or SAC)("MlpPolicy", env, learning_starts=learning_starts, **common)
 
 
 def _hyperparameters(config: TrainConfig) -> dict[str, Any]:
@@ -268,7 +295,7 @@ def _hyperparameters(config: TrainConfig) -> dict[str, Any]:
         "norm_reward",
         "log_std_init",
     ]
-    if config.algo == "ppo":
+    if torch_twin(config.algo) == "ppo":
         names.append("n_steps")
     values = {name: getattr(config, name) for name in names}
     values["net_arch"] = list(config.net_arch)
@@ -474,7 +501,7 @@ def run(config: TrainConfig, progress: bool = True, log: Callable[[str], Any] = 
         "final_episode_return_mean": _tail_mean([e[1] for e in callback.episodes]),
         "final_episode_cost_mean": _tail_mean([e[3] for e in callback.episodes]),
         "files": files,
-        **provenance(out, files),
+        **provenance(out, files, config.algo),
     }
     (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     log(

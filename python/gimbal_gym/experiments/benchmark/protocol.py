@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gimbal_gym.experiments.settings import SettingsError, check_scenario
+from gimbal_gym.sbx_learners import SBX_ALGOS
 from gimbal_gym.seeds import SEED_RANGES
 
 #: ``--algo`` names and the class each trains.
@@ -28,6 +29,8 @@ ALGOS = (
     "ppo-pid-lagrangian",
     "cma-es",
     "ars",
+    # SBX's JAX versions of ppo, sac, td3, tqc and crossq (the [sbx] extra).
+    *SBX_ALGOS,
 )
 #: The algorithms under a cost constraint (``--cost-limit``).
 LAGRANGIANS = ("ppo-lagrangian", "ppo-pid-lagrangian")

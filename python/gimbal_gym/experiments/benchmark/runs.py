@@ -33,12 +33,14 @@ from gimbal_gym.experiments.benchmark.protocol import (
 from gimbal_gym.experiments.benchmark.results import result_rows, summary_markdown
 from gimbal_gym.experiments.benchmark.training import compute_run, remove_leftovers
 from gimbal_gym.experiments.comparison import PolicySpec, parse_policies
+from gimbal_gym.experiments.extras import require
 from gimbal_gym.experiments.settings import (
     SettingsError,
     check_output_dir,
     check_scenario,
     write_atomic,
 )
+from gimbal_gym.sbx_learners import SBX_ALGOS, SBX_EXTRA, SBX_MODULES
 
 
 def _read_json(path: Path, meta: dict[str, Any]) -> dict[str, Any] | None:
@@ -67,6 +69,8 @@ def validate(config: BenchmarkConfig) -> list[RunSpec]:
             raise SettingsError(f"--variant {variant!r}: choose one of {', '.join(VARIANTS)}")
     if config.seeds < 1 or config.timesteps < 1 or config.eval_instances < 1:
         raise SettingsError("--seeds, --timesteps and --eval-instances must be >= 1")
+    if set(config.algos) & set(SBX_ALGOS):
+        require("gimbal-gym benchmark", SBX_EXTRA, *SBX_MODULES)
     constrained = [a for a in config.algos if a in LAGRANGIANS]
     if constrained and config.cost_limit is None:
         raise SettingsError(f"--algo {constrained[0]} needs --cost-limit (mean episode cost)")

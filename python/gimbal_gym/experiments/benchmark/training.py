@@ -27,6 +27,7 @@ from gimbal_gym.experiments.benchmark.protocol import (
     training_seeds,
 )
 from gimbal_gym.experiments.settings import SettingsError, write_atomic
+from gimbal_gym.sbx_learners import SBX_ALGOS, sbx_class, torch_twin
 
 
 def _policy_kwargs(algo: str, hp: dict[str, Any]) -> dict[str, Any]:
@@ -45,6 +46,21 @@ def late_sample(dt: float) -> int:
     return k - 1 if (k - 1) * dt >= TRANSIENT_SECONDS else k
 
 
+def _family_kwargs(algo: str, hp: dict[str, Any], policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The arguments that a family of algorithms (torch or SBX) takes beyond the file's
+    plain values: TD3's exploration noise, TQC's critics (into ``policy_kwargs``)."""
+    family = torch_twin(algo)
+    if family == "td3":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        std = float(hp.pop("action_noise_std"))
+        return {"action_noise": NormalActionNoise(np.zeros(2), np.full(2, std))}
+    if family == "tqc":
+        policy_kwargs["n_critics"] = int(hp.pop("n_critics"))
+        policy_kwargs["n_quantiles"] = int(hp.pop("n_quantiles"))
+    return {}
+
+
 def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
     """The untrained model of ``spec`` on ``env`` with the hyperparameter file's values."""
     hp = hyperparameters(spec.algo)
@@ -53,6 +69,10 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
     seed = int(training_seeds(spec.seed, spec.num_envs)[0])
     common: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": 0.99}
     policy_kwargs = _policy_kwargs(spec.algo, hp)
+    extra = _family_kwargs(spec.algo, hp, policy_kwargs)
+    if spec.algo in SBX_ALGOS:
+        cls = sbx_class(spec.algo)
+        return cls("MlpPolicy", env, policy_kwargs=policy_kwargs, **extra, **hp, **common)
     if spec.algo == "ppo":
         from stable_baselines3 import PPO
 
@@ -80,13 +100,8 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
         return RecurrentPPO("MlpLstmPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
     if spec.algo == "td3":
         from stable_baselines3 import TD3
-        from stable_baselines3.common.noise import NormalActionNoise
 
-        std = float(hp.pop("action_noise_std"))
-        noise = NormalActionNoise(np.zeros(2), np.full(2, std))
-        return TD3(
-            "MlpPolicy", env, action_noise=noise, policy_kwargs=policy_kwargs, **hp, **common
-        )
+        return TD3("MlpPolicy", env, policy_kwargs=policy_kwargs, **extra, **hp, **common)
     if spec.algo == "sac":
         from stable_baselines3 import SAC
 
@@ -94,8 +109,6 @@ def make_model(spec: RunSpec, env: Any, episode_steps: int, dt: float) -> Any:
     if spec.algo == "tqc":
         from sb3_contrib import TQC
 
-        policy_kwargs["n_critics"] = int(hp.pop("n_critics"))
-        policy_kwargs["n_quantiles"] = int(hp.pop("n_quantiles"))
         return TQC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
     if spec.algo == "crossq":
         from sb3_contrib import CrossQ
@@ -251,7 +264,7 @@ def train_and_evaluate(
         "train_cpu_seconds": round(train_cpu_seconds, 1),
         "episodes": len(callback.episodes),
         "files": files,
-        **provenance(out, files),
+        **provenance(out, files, spec.algo),
     }
     (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     env.close()
