@@ -9,13 +9,23 @@ the gradient updates; every configuration measured side by side in one process,
 
 The configurations (:data:`CONFIGS`) are today's benchmark settings (the hyperparameter
 file's ``[ppo]`` and ``[sac]`` tables at 16 instances) beside the same algorithms on large
-batches. Large-batch PPO follows Rudin et al., "Learning to Walk in Minutes Using
+batches, each in SB3's torch implementation and in SBX's JAX one (``sbx-ppo``,
+``sbx-sac``: the ``[sbx-*]`` tables, equal to the torch ones, and the same changes for the
+large batches). Large-batch PPO follows Rudin et al., "Learning to Walk in Minutes Using
 Massively Parallel Deep Reinforcement Learning" (CoRL 2021, legged_gym's PPO settings:
 thousands of instances, a short rollout of 24 steps per instance, 4 minibatches, 5 epochs):
 here 1024 instances x 32 steps, 4 minibatches of 8192, 5 epochs. Large-batch SAC keeps
 one gradient step per vector step (SB3's ``train_freq = 1``, ``gradient_steps = 1``), so
-each gradient step comes with 256 transitions instead of 16. One torch thread and one
-simulator thread throughout, as in the benchmark.
+each gradient step comes with 256 transitions instead of 16. One torch thread, XLA on one
+CPU thread (:mod:`gimbal_gym.sbx_learners`) and one simulator thread throughout, as in the
+benchmark.
+
+Each measurement builds a fresh model and first learns for a start-up of one update (PPO:
+one rollout of ``n_steps`` per instance and its epochs; SAC: ``learning_starts`` plus 4
+vector steps), timed on its own: for SBX it includes jax's compilation of the update and
+of the policy (seconds), which jax caches in the process, so the first round's start-up is
+the one a fresh process pays. The steady-state figures are the learning that follows
+(``learn(..., reset_num_timesteps=False)``), compilation excluded.
 
 The simulator time is the Rust step and its numpy outputs (``step_wait`` of the
 environment itself, inside VecMonitor and VecNormalize); the update time is the
@@ -41,23 +51,41 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNorma
 from gimbal_gym import provenance
 from gimbal_gym.experiments.benchmark.protocol import hyperparameters
 from gimbal_gym.sb3 import GimbalSB3VecEnv
+from gimbal_gym.sbx_learners import SBX_ALGOS, sbx_class, torch_twin
 
 ROOT = Path(__file__).resolve().parent.parent
 
+#: The large-batch PPO settings (see the module docs).
+LARGE_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 5}
 #: (label, algo, instances, hyperparameters replacing the file's, environment steps per
-#: measurement).
+#: measurement after the start-up).
 CONFIGS: list[tuple[str, str, int, dict[str, Any], int]] = [
     ("PPO, 16 instances (benchmark)", "ppo", 16, {}, 4 * 4096),
-    (
-        "PPO, 1024 instances (large batch)",
-        "ppo",
-        1024,
-        {"n_steps": 32, "batch_size": 8192, "n_epochs": 5},
-        3 * 32768,
-    ),
+    ("PPO, 1024 instances (large batch)", "ppo", 1024, LARGE_PPO, 3 * 32768),
     ("SAC, 16 instances (benchmark)", "sac", 16, {}, 8000),
     ("SAC, 256 instances (large batch)", "sac", 256, {}, 256 * 120),
+    ("SBX PPO, 16 instances (benchmark)", "sbx-ppo", 16, {}, 4 * 4096),
+    ("SBX PPO, 1024 instances (large batch)", "sbx-ppo", 1024, LARGE_PPO, 3 * 32768),
+    ("SBX SAC, 16 instances (benchmark)", "sbx-sac", 16, {}, 8000),
+    ("SBX SAC, 256 instances (large batch)", "sbx-sac", 256, {}, 256 * 120),
 ]
+
+
+def model_class(algo: str) -> Any:
+    """SB3's PPO or SAC, or SBX's (one XLA thread)."""
+    if algo in SBX_ALGOS:
+        return sbx_class(algo)
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+def startup_steps(algo: str, hp: dict[str, Any], instances: int) -> int:
+    """Environment steps of the start-up: one PPO update, or SAC's warm-up and its first
+    gradient steps."""
+    if torch_twin(algo) == "ppo":
+        return int(hp["n_steps"]) * instances
+    return int(hp["learning_starts"]) + 4 * instances
 
 
 class Timed(VecEnvWrapper):
@@ -81,16 +109,14 @@ class Timed(VecEnvWrapper):
 
 
 def measure(algo: str, instances: int, changes: dict[str, Any], steps: int, task: str) -> dict:
-    """One measurement: a fresh model learning for ``steps`` environment steps."""
-    from stable_baselines3 import PPO, SAC
-
+    """One measurement: a fresh model's start-up, then ``steps`` environment steps of
+    learning (see the module docs)."""
     hp = {**hyperparameters(algo), **changes}
     net_arch = list(hp.pop("net_arch"))
     base = GimbalSB3VecEnv(task, num_envs=instances, seed=0, num_threads=1)
     timed = Timed(base)
     env = VecNormalize(VecMonitor(timed), norm_obs=True, norm_reward=False, gamma=0.99)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
-    model = cls(
+    model = model_class(algo)(
         "MlpPolicy",
         env,
         policy_kwargs={"net_arch": net_arch},
@@ -110,10 +136,15 @@ def measure(algo: str, instances: int, changes: dict[str, Any], steps: int, task
         return result
 
     model.train = timed_train  # type: ignore[method-assign]
+    startup = time.perf_counter()
+    model.learn(total_timesteps=startup_steps(algo, hp, instances))
+    startup = time.perf_counter() - startup
+    first = int(model.num_timesteps)
+    timed.seconds, update[0] = 0.0, 0.0
     wall, cpu = time.perf_counter(), time.process_time()
-    model.learn(total_timesteps=steps)
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    done = int(model.num_timesteps)
+    done = int(model.num_timesteps) - first
     env.close()
     return {
         "steps": done,
@@ -124,6 +155,7 @@ def measure(algo: str, instances: int, changes: dict[str, Any], steps: int, task
         "simulator_share": timed.seconds / wall,
         "update_share": update[0] / wall,
         "collection_share": (wall - timed.seconds - update[0]) / wall,
+        "startup_seconds": startup,
     }
 
 
@@ -154,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
         row = {"configuration": label, "algo": algo, "instances": instances}
         for key in ms[0]:
             row[key] = statistics.median(m[key] for m in ms)
+        # The start-up that a fresh process pays (jax compiles in the first round only).
+        row["startup_seconds_first_round"] = ms[0]["startup_seconds"]
         rows.append(row)
     base_cpu = rows[0]["steps_per_cpu_second"]
     command = "python benchmarks/learning_throughput.py " + shlex.join(
@@ -169,18 +203,22 @@ def main(argv: list[str] | None = None) -> int:
         f"{os.cpu_count()} cores, Python {platform.python_version()}; load average "
         f"{load_before[0]:.1f} before and {load_after[0]:.1f} after (the machine was shared "
         "with other jobs: the CPU-second figures are the robust ones). Medians of "
-        f"{args.rounds} rounds, the configurations in turn in each round.",
+        f"{args.rounds} rounds, the configurations in turn in each round. Steps per second "
+        "and the shares are the steady state after each model's start-up (one update), jax's "
+        "compilation excluded; the start-up column is its wall time in the first round, "
+        "compilation included for SBX.",
         "",
         "| configuration | steps per CPU-second | x benchmark PPO | steps per wall-second "
-        "| simulator | collection (policy, wrappers, buffer) | updates |",
-        "|---|---|---|---|---|---|---|",
+        "| simulator | collection (policy, wrappers, buffer) | updates | start-up (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {row['configuration']} | {row['steps_per_cpu_second']:,.0f} | "
             f"{row['steps_per_cpu_second'] / base_cpu:.1f} | "
             f"{row['steps_per_wall_second']:,.0f} | {100 * row['simulator_share']:.0f} % | "
-            f"{100 * row['collection_share']:.0f} % | {100 * row['update_share']:.0f} % |"
+            f"{100 * row['collection_share']:.0f} % | {100 * row['update_share']:.0f} % | "
+            f"{row['startup_seconds_first_round']:.1f} |"
         )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "learning_throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
