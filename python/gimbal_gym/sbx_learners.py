@@ -5,9 +5,10 @@ authors) implements SB3's algorithms behind SB3's API (``learn``, ``save``, ``lo
 torch learners are. They are the ``[sbx]`` extra.
 
 Importing this module imports neither jax nor sbx; :func:`sbx_class` does. It first asks
-XLA for one CPU thread (``XLA_FLAGS``, only when that variable is unset and jax is not yet
-imported), as the torch learners run on one torch thread, so that a run takes one core of
-a shared machine and its CPU time is comparable.
+XLA for one intra-op CPU thread (``XLA_FLAGS``, only when that variable is unset and jax is
+not yet imported), as the torch learners run on one torch thread. jax still dispatches
+asynchronously (a jitted call returns before its result is computed, on XLA's own thread),
+so its work can overlap the Python thread's: a process's CPU time counts both.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ SBX_ALGOS = {
 #: ``[sb3]`` extra's.
 SBX_EXTRA = "sbx"
 SBX_MODULES = ("sbx", "jax")
-#: XLA's options for one CPU thread (Eigen's thread pool off, one intra-op thread).
+#: XLA's options for one intra-op CPU thread (Eigen's thread pool off).
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
@@ -56,7 +57,7 @@ def missing_modules() -> list[str]:
 
 def sbx_class(algo: str) -> Any:
     """The SBX class of ``--algo algo`` (a key of :data:`SBX_ALGOS`), imported with XLA on
-    one CPU thread (see the module docs).
+    one intra-op thread (see the module docs).
 
     Raises:
         ImportError: sbx or jax is not installed (the callers name the extra).
