@@ -57,11 +57,7 @@ def test_sbx_ppo_trains_saves_and_loads_by_its_recorded_algo(sbx_ppo):
     assert {"sbx", "jax"} <= set(record["versions"])
     agent = load_agent(out)
     assert agent.algo == "SBX-PPO" and type(agent._model).__module__.startswith("sbx.")
-    # The loaded model (and its frozen statistics) acts exactly as the trained one.
-    obs = np.random.default_rng(0).normal(size=(64, agent.obs_dim)).astype(np.float32) * 3
-    env = model.get_env()
-    trained, _ = model.predict(env.normalize_obs(obs).astype(np.float32), deterministic=True)
-    assert np.array_equal(agent(obs), np.asarray(trained, dtype=np.float32))
+    assert_acts_as_trained(agent, model)
     # And it is evaluated by the protocol, as every run is.
     figures = evaluate_policy(agent, TASK, SHORT, 4)
     assert figures["instances"] == 4 and figures["validation"]["instances"] == 4
@@ -99,11 +95,23 @@ def test_an_sbx_agent_without_sbx_names_the_extra(sbx_ppo, tmp_path):
     assert not (tmp_path / "ev").exists()
 
 
+def assert_acts_as_trained(agent, model):
+    """The loaded agent (and its frozen statistics) acts exactly as the trained model."""
+    obs = np.random.default_rng(0).normal(size=(64, agent.obs_dim)).astype(np.float32) * 3
+    env = model.get_env()
+    trained, _ = model.predict(env.normalize_obs(obs).astype(np.float32), deterministic=True)
+    assert np.array_equal(agent(obs), np.asarray(trained, dtype=np.float32))
+
+
 @pytest.mark.slow
-def test_tiny_sbx_sac_benchmark_run_is_evaluated_by_the_protocol(tmp_path):
+def test_tiny_sbx_sac_benchmark_run_is_evaluated_by_the_protocol(tmp_path, monkeypatch):
     pytest.importorskip("sbx")
     from gimbal_gym.agents import load_agent
+    from gimbal_gym.experiments.benchmark import training
 
+    made = []
+    make = training.make_model
+    monkeypatch.setattr(training, "make_model", lambda *a: made.append(make(*a)) or made[-1])
     out = tmp_path / "bench"
     config = BenchmarkConfig(
         tasks=[TASK],
@@ -127,7 +135,8 @@ def test_tiny_sbx_sac_benchmark_run_is_evaluated_by_the_protocol(tmp_path):
     row = next(r for r in rows if r["algo"] == "sbx-sac")
     assert np.isfinite(row["score"])
     agent = load_agent(run_dir)
-    assert agent.algo == "SBX-SAC"
+    assert agent.algo == "SBX-SAC" and type(made[0]).__module__.startswith("sbx.")
+    assert_acts_as_trained(agent, made[0])
     assert record["evaluation"] == {
         k: v for k, v in evaluate_policy(agent, TASK, {}, 4).items() if k != "validation"
     }

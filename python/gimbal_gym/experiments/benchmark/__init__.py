@@ -4,6 +4,10 @@ aggregated over training seeds (docs/benchmark.md is the protocol).
     gimbal-gym benchmark --task paper-sine-dr --algo ppo --algo sac --variant plain \\
         --variant residual --seeds 5 --timesteps 300000 --out DIR [--backend ray]
 
+``--algo`` takes SB3's and sb3-contrib's learners, SBX's JAX versions of five of them
+(``sbx-ppo``, ``sbx-sac``, ``sbx-td3``, ``sbx-tqc``, ``sbx-crossq``; the ``[sbx]`` extra),
+the constrained PPOs and the policy searches (``cma-es``, ``ars``).
+
 Each (task, algo, variant, seed) run trains in a temporary directory, is evaluated on the
 task's held-out instances and is then moved into ``DIR/runs/<task>__<algo>__<variant>__s<seed>``
 in one rename, with its ``run.json`` (settings, evaluation, timings); a rerun with the same
