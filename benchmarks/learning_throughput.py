@@ -16,10 +16,10 @@ Massively Parallel Deep Reinforcement Learning" (CoRL 2021, legged_gym's PPO set
 thousands of instances, a short rollout of 24 steps per instance, 4 minibatches, 5 epochs):
 here 1024 instances x 32 steps, 4 minibatches of 8192, 5 epochs. Large-batch SAC keeps
 one gradient step per vector step (SB3's ``train_freq = 1``, ``gradient_steps = 1``), so
-each gradient step comes with 256 transitions instead of 16. One torch thread, one XLA
-intra-op thread (:mod:`gimbal_gym.sbx_learners`; jax's asynchronous dispatch may still
-overlap its work with Python's, which the CPU time counts) and one simulator thread
-throughout, as in the benchmark.
+each gradient step comes with 256 transitions instead of 16. One torch thread and one
+simulator thread throughout, as in the benchmark; jax keeps its own thread pool
+(:mod:`gimbal_gym.sbx_learners`), so an SBX row may use more than one core, which its
+CPU-second figure counts.
 
 Each measurement builds a fresh model and first learns for a start-up of one update (PPO:
 one rollout of ``n_steps`` per instance and its epochs; SAC: ``learning_starts`` plus 4
@@ -73,7 +73,7 @@ CONFIGS: list[tuple[str, str, int, dict[str, Any], int]] = [
 
 
 def model_class(algo: str) -> Any:
-    """SB3's PPO or SAC, or SBX's (one XLA intra-op thread)."""
+    """SB3's PPO or SAC, or SBX's."""
     if algo in SBX_ALGOS:
         return sbx_class(algo)
     from stable_baselines3 import PPO, SAC

@@ -13,7 +13,9 @@ holds, so load only agents you trust. ``read_agent_files(path, verify=True)`` fi
 checks the bytes against the SHA-256 that ``train.json`` recorded when the agent was
 trained. It acts deterministically (``predict(deterministic=True)``) on observations
 normalized by the frozen VecNormalize statistics, with torch limited to one thread while
-it acts, so its actions do not depend on the machine's core count.
+it acts, so its actions do not depend on the machine's core count. An SBX agent
+(``--algo sbx-*``, :mod:`gimbal_gym.sbx_learners`) acts through jax instead, on jax's own
+thread pool, which only the process's CPU affinity bounds.
 
 :func:`python_rollout` (:func:`gimbal_gym.policies.python_rollout`, re-exported here)
 steps a :class:`gimbal_gym.EnvBatch` with one policy call per control period for the whole

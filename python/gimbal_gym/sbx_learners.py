@@ -4,18 +4,17 @@ authors) implements SB3's algorithms behind SB3's API (``learn``, ``save``, ``lo
 :class:`gimbal_gym.sb3.GimbalSB3VecEnv` and are saved, loaded and evaluated exactly as the
 torch learners are. They are the ``[sbx]`` extra.
 
-Importing this module imports neither jax nor sbx; :func:`sbx_class` does. It first asks
-XLA for one intra-op CPU thread (``XLA_FLAGS``, only when that variable is unset and jax is
-not yet imported), as the torch learners run on one torch thread. jax still dispatches
-asynchronously (a jitted call returns before its result is computed, on XLA's own thread),
-so its work can overlap the Python thread's: a process's CPU time counts both.
+Importing this module imports neither jax nor sbx; :func:`sbx_class` does. jax runs its
+CPU work on its own thread pool, sized by the process's CPU affinity (``XLA_FLAGS``'
+``intra_op_parallelism_threads=1`` does not limit it; jax's issue #1539 names the affinity
+as the way), and dispatches asynchronously, so
+an SBX run may use more than one core where torch's learners use one thread: a process's
+CPU time counts every thread; ``taskset -c 0 gimbal-gym train ...`` keeps it to one core.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import os
-import sys
 from typing import Any
 
 __all__ = [
@@ -41,8 +40,6 @@ SBX_ALGOS = {
 #: ``[sb3]`` extra's.
 SBX_EXTRA = "sbx"
 SBX_MODULES = ("sbx", "jax")
-#: XLA's options for one intra-op CPU thread (Eigen's thread pool off).
-XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
 def torch_twin(algo: str) -> str:
@@ -56,14 +53,11 @@ def missing_modules() -> list[str]:
 
 
 def sbx_class(algo: str) -> Any:
-    """The SBX class of ``--algo algo`` (a key of :data:`SBX_ALGOS`), imported with XLA on
-    one intra-op thread (see the module docs).
+    """The SBX class of ``--algo algo`` (a key of :data:`SBX_ALGOS`).
 
     Raises:
         ImportError: sbx or jax is not installed (the callers name the extra).
     """
-    if "jax" not in sys.modules and "XLA_FLAGS" not in os.environ:
-        os.environ["XLA_FLAGS"] = XLA_ONE_THREAD
     import sbx
 
     return getattr(sbx, SBX_ALGOS[algo])
