@@ -24,9 +24,10 @@ CPU-second figure counts.
 Each measurement builds a fresh model and first learns for a start-up of one update (PPO:
 one rollout of ``n_steps`` per instance and its epochs; SAC: ``learning_starts`` plus 4
 vector steps), timed on its own: for SBX it includes jax's compilation of the update and
-of the policy (seconds), which jax caches in the process, so the first round's start-up is
-the one a fresh process pays. The steady-state figures are the learning that follows
-(``learn(..., reset_num_timesteps=False)``), compilation excluded.
+of the policy, which every new model pays again (its jitted functions close over its own
+networks), in every round. The steady-state figures are the learning that follows
+(``learn(..., reset_num_timesteps=False)``), compilation excluded; the start-up column is
+the median of the rounds' start-ups.
 
 The simulator time is the Rust step and its numpy outputs (``step_wait`` of the
 environment itself, inside VecMonitor and VecNormalize); the update time is the
@@ -187,8 +188,6 @@ def main(argv: list[str] | None = None) -> int:
         row = {"configuration": label, "algo": algo, "instances": instances}
         for key in ms[0]:
             row[key] = statistics.median(m[key] for m in ms)
-        # The start-up that a fresh process pays (jax compiles in the first round only).
-        row["startup_seconds_first_round"] = ms[0]["startup_seconds"]
         rows.append(row)
     base_cpu = rows[0]["steps_per_cpu_second"]
     command = "python benchmarks/learning_throughput.py " + shlex.join(
@@ -206,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         "with other jobs: the CPU-second figures are the robust ones). Medians of "
         f"{args.rounds} rounds, the configurations in turn in each round. Steps per second "
         "and the shares are the steady state after each model's start-up (one update), jax's "
-        "compilation excluded; the start-up column is its wall time in the first round, "
+        "compilation excluded; the start-up column is its wall time (median of the rounds), "
         "compilation included for SBX.",
         "",
         "| configuration | steps per CPU-second | x benchmark PPO | steps per wall-second "
@@ -219,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['steps_per_cpu_second'] / base_cpu:.1f} | "
             f"{row['steps_per_wall_second']:,.0f} | {100 * row['simulator_share']:.0f} % | "
             f"{100 * row['collection_share']:.0f} % | {100 * row['update_share']:.0f} % | "
-            f"{row['startup_seconds_first_round']:.1f} |"
+            f"{row['startup_seconds']:.1f} |"
         )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "learning_throughput.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
