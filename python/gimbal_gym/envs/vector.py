@@ -180,8 +180,8 @@ class GimbalVectorEnv(
         if self._scope is not None:
             self._scope.clear(None if mask is None else mask[: len(self._scope.count)])
         infos = {}
-        values = zip(RESET_INFO_KEYS, [self._start_fault, *self._scales], strict=True)
-        for name, s in values:
+        live = [self._start_fault, *self._scales]
+        for name, s in zip(RESET_INFO_KEYS, live, strict=True):
             if mask is None:
                 infos[name] = s.copy()
                 infos[f"_{name}"] = np.ones(n, dtype=bool)
