@@ -188,15 +188,19 @@ def test_cli_writes_the_export(tmp_path, capsys):
         controller_of("lqr")
 
 
-def test_an_agent_over_adrc_is_refused_not_exported_without_its_residual(tmp_path, capsys):
-    # The export folds in a residual PID only: an agent trained over the ADRC would
-    # otherwise come out without its residual law.
+@pytest.mark.parametrize(
+    ("option", "words"),
+    [("residual=adrc", "residual = 'adrc'"), ("history=2", "observes history")],
+)
+def test_an_agent_the_export_cannot_rebuild_is_refused(tmp_path, capsys, option, words):
+    # The export folds in a residual PID only and reads the base observation: an agent
+    # over the ADRC or with a history would otherwise come out without them.
     agent = tmp_path / "agent"
-    train = ["train", "--algo", "ppo", "--scenario", "sine-random", "--set", "residual=adrc"]
+    train = ["train", "--algo", "ppo", "--scenario", "sine-random", "--set", option]
     train += ["--timesteps", "64", "--num-envs", "2", "--n-steps", "32", "--batch-size", "32"]
     assert main([*train, "--no-progress", "--out", str(agent)]) == 0
     capsys.readouterr()
     status = main(["export", "--policy", f"sb3:{agent}", "--out", str(tmp_path / "x")])
     assert status == 2
-    assert "residual = 'adrc'" in capsys.readouterr().err
+    assert words in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

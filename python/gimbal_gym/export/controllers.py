@@ -232,6 +232,15 @@ def _mlp(path: str, scenario: str | os.PathLike[str] | None, overrides: dict[str
             f"sb3 agent {agent.name!r} was trained with residual = {s['residual']!r}: only "
             "agents with residual = 'none' or 'pid' can be exported"
         )
+    extra = [k for k in ("relative_rate", "adrc_states") if s.get(k)] + (
+        ["history"] if s.get("history") else []
+    )
+    if extra:
+        raise ExportError(
+            f"sb3 agent {agent.name!r} observes {', '.join(extra)}, fields that the task computes "
+            "(a base gyro, an ADRC observer, past observations) and an export does not: agents "
+            "with these options have no export"
+        )
     residual = None
     if s["residual"] == "pid":
         residual = {k: float(v) for k, v in s["residual_pid"].items()}
