@@ -87,11 +87,7 @@ class GimbalSB3VecEnv(_BatchOwner, VecEnv):
         batch = self._own(
             new_batch(load_scenario(scenario), overrides, num_envs, num_threads, "same_step")
         )
-        self.field_names: list[str] = batch.field_names
-        self.scenario: dict[str, Any] = batch.scenario
-        self.episode_steps: int = batch.episode_steps
         self.spec: gym.envs.registration.EnvSpec | None = None
-        self._obs = batch.obs
         self._final_obs = batch.final_obs
         self._views = {
             "seed": batch.seeds,

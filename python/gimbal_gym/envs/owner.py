@@ -3,7 +3,12 @@ the SB3 VecEnv)."""
 
 from __future__ import annotations
 
-from gimbal_gym._core import ClosedEnvironmentError, EnvBatch, SimulatorView
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gimbal_gym._core import PARAM_SCALE_NAMES, ClosedEnvironmentError, EnvBatch, SimulatorView
 
 __all__ = ["_BatchOwner"]
 
@@ -16,11 +21,30 @@ class _BatchOwner:
 
     _batch: EnvBatch | None
     _sim: SimulatorView
+    field_names: list[str]
+    scenario: dict[str, Any]
+    episode_steps: int
+    _obs: NDArray[np.float32]
+    _reward: NDArray[np.float64]
+    _terminated: NDArray[np.bool_]
+    _truncated: NDArray[np.bool_]
+    _start_fault: NDArray[np.bool_]
+    _scales: list[NDArray[np.float64]]
 
     def _own(self, batch: EnvBatch) -> EnvBatch:
-        """Takes ``batch`` as this environment's batch and returns it."""
+        """Takes ``batch`` as this environment's batch, with its names and its live
+        (zero-copy, read-only) output views, and returns it."""
         self._batch = batch
         self._sim = batch.sim
+        self.field_names = batch.field_names
+        self.scenario = batch.scenario
+        self.episode_steps = batch.episode_steps
+        self._obs = batch.obs
+        self._reward = batch.reward
+        self._terminated = batch.terminated
+        self._truncated = batch.truncated
+        self._start_fault = batch.start_fault
+        self._scales = [getattr(batch, name) for name in PARAM_SCALE_NAMES]
         return batch
 
     @property

@@ -164,20 +164,11 @@ class GimbalEnv(_BatchOwner, gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.metadata = _metadata(type(self).metadata, batch)
         self.observation_space = observation_space(batch)
         self.action_space = action_space()
-        self.field_names: list[str] = batch.field_names
-        self.scenario: dict[str, Any] = batch.scenario
-        self.episode_steps: int = batch.episode_steps
         self._action = np.zeros((1, 2), dtype=np.float64)
-        self._obs = batch.obs
-        self._reward = batch.reward
         self._cost = batch.cost
-        self._terminated = batch.terminated
-        self._truncated = batch.truncated
         self._fault = batch.numerical_fault
-        self._start_fault = batch.start_fault
         self._normalized_error = batch.normalized_error
         self._breach = batch.breach
-        self._scales = [getattr(batch, name) for name in SCALE_NAMES]
 
     @exclusive
     def reset(

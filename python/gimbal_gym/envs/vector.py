@@ -111,17 +111,8 @@ class GimbalVectorEnv(
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.field_names: list[str] = batch.field_names
-        self.scenario: dict[str, Any] = batch.scenario
-        self.episode_steps: int = batch.episode_steps
-        self._obs = batch.obs
         self._final_obs = batch.final_obs
-        self._reward = batch.reward
-        self._terminated = batch.terminated
-        self._truncated = batch.truncated
         self._ended = batch.ended
-        self._start_fault = batch.start_fault
-        self._scales = [getattr(batch, name) for name in SCALE_NAMES]
         # SAME_STEP: the multipliers of the episodes that the last step ended (the batch's
         # current ones are already the next episode's).
         self._final_scales = [getattr(batch, f"final_{name}") for name in SCALE_NAMES]
