@@ -205,7 +205,7 @@ def test_the_benchmark_runs_the_observation_variants(tmp_path):
     )
     benchmark.run(config, log=lambda _: None)
     for name in variants:
-        run = out / "runs" / f"paper-step-dr__ars__{name}__s0"
+        run = out / "runs" / f"paper-step-dr__ars__{name}__s0__n4"
         record = json.loads((run / "run.json").read_text())
         assert np.isfinite(record["evaluation"]["late_breach_rate"])
         train = json.loads((run / "train.json").read_text())

@@ -126,13 +126,13 @@ def test_tiny_sbx_sac_benchmark_run_is_evaluated_by_the_protocol(tmp_path, monke
         plots=False,
     )
     rows = benchmark.run(config, log=lambda _: None)
-    run_dir = out / "runs" / f"{TASK}__sbx-sac__plain__s0"
+    run_dir = out / "runs" / f"{TASK}__sbx-sac__plain__s0__n2"
     record = json.loads((run_dir / "run.json").read_text())
     assert record["meta"]["hyperparameters"] == hyperparameters("sac")
     assert record["timesteps"] >= 300 and record["evaluation"]["instances"] == 4
     train = json.loads((run_dir / "train.json").read_text())
     assert train["algo"] == "sbx-sac" and train["instance_seeds"] == [0, 1]
-    row = next(r for r in rows if r["algo"] == "sbx-sac")
+    row = next(r for r in rows if r["algo"] == "sbx-sac x2")
     assert np.isfinite(row["score"])
     agent = load_agent(run_dir)
     assert agent.algo == "SBX-SAC" and type(made[0]).__module__.startswith("sbx.")

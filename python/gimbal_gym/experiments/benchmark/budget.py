@@ -44,12 +44,23 @@ class Budget:
         self.points: list[dict[str, Any]] = []
         self._cpu, self._wall = time.process_time(), time.perf_counter()
         self._left_out_cpu = self._left_out_wall = 0.0
+        self._stopped: tuple[float, float] | None = None
 
     def train_cpu_seconds(self) -> float:
+        """The process's CPU time since the start, checkpoints left out (until stop)."""
+        if self._stopped is not None:
+            return self._stopped[0]
         return time.process_time() - self._cpu - self._left_out_cpu
 
     def train_seconds(self) -> float:
+        """Wall time since the start, checkpoints left out (until stop)."""
+        if self._stopped is not None:
+            return self._stopped[1]
         return time.perf_counter() - self._wall - self._left_out_wall
+
+    def stop(self) -> None:
+        """The training ended: the clocks keep the times they read now."""
+        self._stopped = (self.train_cpu_seconds(), self.train_seconds())
 
     def is_due(self, timesteps: int) -> bool:
         """Whether ``timesteps`` reached the next checkpoint before the last one (the

@@ -9,15 +9,18 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gimbal_gym.experiments.benchmark.budget import Budget, sb3_checkpoints
 from gimbal_gym.experiments.benchmark.protocol import (
     ALGOS,
     CHECKPOINTS,
+    DEFAULT_NUM_ENVS,
     LAGRANGIANS,
     SEARCH_ALGOS,
     VALIDATION_INSTANCES,
@@ -131,7 +134,6 @@ def search_and_evaluate(
     train.json, learning_curve.csv/png), then the same evaluation as every run."""
     from gimbal_gym.experiments.train import (
         POLICY_FILE,
-        TRAIN_FILE,
         search_provenance,
         write_search_curve,
     )
@@ -167,48 +169,84 @@ def search_and_evaluate(
     )
     if checkpoints:
         budget.record(result.timesteps, result.policy)
-    train_seconds, train_cpu_seconds = budget.train_seconds(), budget.train_cpu_seconds()
+    budget.stop()
     result.policy.save(out / POLICY_FILE)
     files = {"policy": POLICY_FILE}
     write_search_curve(
         result.curve, out, f"{spec.algo} {spec.variant} on {spec.task}, seed {spec.seed}"
     )
-    record = {
-        "command": f"gimbal-gym benchmark --task {spec.task} --algo {spec.algo} "
-        f"--variant {spec.variant} --seeds 1 --first-seed {spec.seed} --timesteps {spec.timesteps}",
-        "algo": spec.algo,
-        "scenario": spec.task,
-        "overrides": spec.overrides,
+    train = {
         "timesteps": result.timesteps,
-        "num_envs": spec.num_envs,
-        "seed": spec.seed,
-        "instance_seeds": [int(seeds[0]), int(seeds[-1])],
         "hyperparameters": describe(settings),
         "sizes": result.policy.sizes,
         "iterations": result.iterations,
         "best_iteration": result.best_iteration,
-        "train_seconds": round(train_seconds, 1),
-        "train_cpu_seconds": round(train_cpu_seconds, 1),
-        "files": files,
         **search_provenance(out, files),
+    }
+    return _record_run(
+        spec,
+        out,
+        budget,
+        seeds,
+        files,
+        train,
+        lambda: MLP.load(out / POLICY_FILE),
+        eval_instances,
+        lagrangian=None,
+        # (environment steps, mean training return of the candidates) per validated
+        # iteration: the learning curves' axes.
+        curve=[[c[1], c[2]] for c in result.curve[1:]],
+    )
+
+
+def _record_run(
+    spec: RunSpec,
+    out: Path,
+    budget: Budget,
+    seeds: NDArray[np.uint64],
+    files: dict[str, str],
+    train: dict[str, Any],
+    load: Callable[[], Any],
+    eval_instances: int,
+    lagrangian: list[list[float]] | None,
+    curve: list[list[float]],
+) -> dict[str, Any]:
+    """The tail of every run: train.json (the run's settings, ``train``'s entries and the
+    training's clocks), the trained policy read back by ``load`` and evaluated by the
+    protocol, and the run record."""
+    from gimbal_gym.experiments.train import TRAIN_FILE
+
+    train_seconds = round(budget.train_seconds(), 1)
+    train_cpu_seconds = round(budget.train_cpu_seconds(), 1)
+    record = {
+        "command": f"gimbal-gym benchmark --task {spec.task} --algo {spec.algo} "
+        f"--variant {spec.variant} --seeds 1 --first-seed {spec.seed} --timesteps {spec.timesteps}"
+        + ("" if spec.num_envs == DEFAULT_NUM_ENVS else f" --num-envs {spec.num_envs}"),
+        "algo": spec.algo,
+        "scenario": spec.task,
+        "overrides": spec.overrides,
+        "num_envs": spec.num_envs,
+        "seed": spec.seed,
+        "instance_seeds": [int(seeds[0]), int(seeds[-1])],
+        **train,
+        "train_seconds": train_seconds,
+        "train_cpu_seconds": train_cpu_seconds,
+        "files": files,
     }
     (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     started = time.perf_counter()
-    policy = MLP.load(out / POLICY_FILE)
-    evaluation = evaluate_policy(policy, spec.task, spec.overrides, eval_instances)
+    evaluation = evaluate_policy(load(), spec.task, spec.overrides, eval_instances)
     validation = evaluation.pop("validation")
     return {
         "meta": spec.meta(),
-        "train_seconds": round(train_seconds, 1),
-        "train_cpu_seconds": round(train_cpu_seconds, 1),
+        "train_seconds": train_seconds,
+        "train_cpu_seconds": train_cpu_seconds,
         "eval_seconds": round(time.perf_counter() - started, 1),
-        "timesteps": result.timesteps,
+        "timesteps": train["timesteps"],
         "evaluation": evaluation,
         "validation": validation,
-        "lagrangian": None,
-        # (environment steps, mean training return of the candidates) per validated
-        # iteration: the learning curves' axes.
-        "curve": [[c[1], c[2]] for c in result.curve[1:]],
+        "lagrangian": lagrangian,
+        "curve": curve,
         "budget": budget.points,
     }
 
@@ -234,7 +272,6 @@ def train_and_evaluate(
     from gimbal_gym.experiments.train import (
         MODEL_FILE,
         NORMALIZATION_FILE,
-        TRAIN_FILE,
         _progress_callback,
         _write_curve,
         provenance,
@@ -255,7 +292,7 @@ def train_and_evaluate(
     model.learn(total_timesteps=spec.timesteps, callback=CallbackList(callbacks))
     # On a shared machine the wall time also counts other processes' turns; the process's
     # CPU time is the budget that a rerun on one free core would take.
-    train_seconds, train_cpu_seconds = budget.train_seconds(), budget.train_cpu_seconds()
+    budget.stop()
     drawn = np.asarray(base.batch.seeds)
     if not np.array_equal(np.sort(drawn), seeds):
         raise SettingsError(f"training instances drew seeds {drawn}, not {seeds}")
@@ -266,44 +303,28 @@ def train_and_evaluate(
     )
     files = {"model": MODEL_FILE, "normalization": NORMALIZATION_FILE}
     lagrangian = getattr(model, "history", None)
-    record = {
-        "command": f"gimbal-gym benchmark --task {spec.task} --algo {spec.algo} "
-        f"--variant {spec.variant} --seeds 1 --first-seed {spec.seed} --timesteps {spec.timesteps}",
-        "algo": spec.algo,
-        "scenario": spec.task,
-        "overrides": spec.overrides,
+    train = {
         "timesteps": int(model.num_timesteps),
-        "num_envs": spec.num_envs,
-        "seed": spec.seed,
-        "instance_seeds": [int(seeds[0]), int(seeds[-1])],
         "hyperparameters": hyperparameters(spec.algo, spec.num_envs),
         "cost_limit": spec.cost_limit,
         "observation_shape": list(env.observation_space.shape or ()),
         "field_names": list(base.batch.field_names),
-        "train_seconds": round(train_seconds, 1),
-        "train_cpu_seconds": round(train_cpu_seconds, 1),
         "episodes": len(callback.episodes),
-        "files": files,
         **provenance(out, files, spec.algo),
     }
-    (out / TRAIN_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     env.close()
-    started = time.perf_counter()
-    agent = load_agent(out)
-    evaluation = evaluate_policy(agent, spec.task, spec.overrides, eval_instances)
-    validation = evaluation.pop("validation")
-    return {
-        "meta": spec.meta(),
-        "train_seconds": round(train_seconds, 1),
-        "train_cpu_seconds": round(train_cpu_seconds, 1),
-        "eval_seconds": round(time.perf_counter() - started, 1),
-        "timesteps": int(model.num_timesteps),
-        "evaluation": evaluation,
-        "validation": validation,
-        "lagrangian": [list(h) for h in lagrangian] if lagrangian is not None else None,
-        "curve": [list(e) for e in callback.episodes],
-        "budget": budget.points,
-    }
+    return _record_run(
+        spec,
+        out,
+        budget,
+        seeds,
+        files,
+        train,
+        lambda: load_agent(out),
+        eval_instances,
+        lagrangian=[list(h) for h in lagrangian] if lagrangian is not None else None,
+        curve=[list(e) for e in callback.episodes],
+    )
 
 
 #: The prefix of a run's temporary directory (``.NAME.`` then random characters).
