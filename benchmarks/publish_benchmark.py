@@ -29,6 +29,7 @@ RESULT_FILES = (
     "performance_profile.png",
     "learning_curves.png",
     "lagrangian_cost.png",
+    "budget_curves.png",
 )
 
 
