@@ -188,6 +188,9 @@ def plot_budget_curves(
                 ax.axhline(value, color="k", ls=("--", "-", ":")[j], lw=0.8, label=name.upper())
             if "breach" in ylabel:
                 ax.set_yscale("symlog", linthresh=1e-3)
+            if "steps" in xlabel:  # budgets from 10^5 to 10^8 steps; the start at 0
+                ax.set_xscale("symlog", linthresh=1e5)
+                ax.set_xlim(left=0)
             ax.set_title(f"{task}", fontsize=9)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
