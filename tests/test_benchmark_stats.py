@@ -93,7 +93,12 @@ def test_the_published_records_aggregate_into_the_tables():
         reference = {
             r["algo"]: r for r in rows if r["task"] == task and r["variant"] == "reference"
         }
-        assert target_line(task, best, reference) in text
+        members = [
+            r
+            for r in rows
+            if (r["task"], r["algo"], r["variant"]) == (task, best["algo"], best["variant"])
+        ]
+        assert target_line(task, best, reference, members, 50) in text
         row = next(line for line in text.splitlines() if line.startswith("| ppo (residual) |"))
         assert row.count("[") == 6  # score, 3 figures, 2 probabilities
 

@@ -239,7 +239,8 @@ def summary_markdown(
         lines.append("")
         best = best_run(rows, task)
         if best is not None:
-            lines += [target_line(task, best, reference), ""]
+            members = groups[(task, best["algo"], best["variant"])]
+            lines += [target_line(task, best, reference, members, reps), ""]
     if exploit:
         lines += exploit_section(exploit)
     return "\n".join(lines)
@@ -270,30 +271,43 @@ def exploit_section(exploit: Sequence[Mapping[str, str]]) -> list[str]:
 
 
 #: The benchmark's target per task: (what, check(agent row, reference rows by name)).
+#: Seeds a configuration needs before its CI can meet a target.
+MIN_SEEDS_FOR_CI = 5
+#: Per task: the target and its check of (the best run, the reference rows by name, the
+#: late breach rate's IQM and 95 % CI over the best run's configuration's seeds).
 TARGETS: dict[
-    str, tuple[str, Callable[[Mapping[str, Any], Mapping[str, Mapping[str, Any]]], bool]]
+    str,
+    tuple[
+        str,
+        Callable[
+            [Mapping[str, Any], Mapping[str, Mapping[str, Any]], tuple[float, float, float]],
+            bool,
+        ],
+    ],
 ] = {
     "paper-sine-dr": (
         "breach rate after 0.5 s <= half PID's at RMS voltage <= 2x PID's",
-        lambda a, r: (
+        lambda a, r, ci: (
             a["late_breach_rate"] <= 0.5 * r["pid"]["late_breach_rate"]
             and a["rms_voltage"] <= 2.0 * r["pid"]["rms_voltage"]
         ),
     ),
     "paper-step-dr": (
         "no breach after 0.5 s and RMSE <= 1.5x PID's",
-        lambda a, r: a["late_breach_rate"] == 0.0 and a["rmse"] <= 1.5 * r["pid"]["rmse"],
+        lambda a, r, ci: a["late_breach_rate"] == 0.0 and a["rmse"] <= 1.5 * r["pid"]["rmse"],
     ),
     "sine-random": (
-        "breach rate after 0.5 s below ADRC's at RMS voltage <= 1.5x ADRC's",
-        lambda a, r: (
+        "breach rate after 0.5 s below ADRC's, the upper end of its configuration's IQM CI "
+        "too, at RMS voltage <= 1.5x ADRC's",
+        lambda a, r, ci: (
             a["late_breach_rate"] < r["adrc"]["late_breach_rate"]
+            and ci[2] < r["adrc"]["late_breach_rate"]
             and a["rms_voltage"] <= 1.5 * r["adrc"]["rms_voltage"]
         ),
     ),
     "step-random": (
         "no breach after 0.5 s and RMSE <= ADRC's",
-        lambda a, r: a["late_breach_rate"] == 0.0 and a["rmse"] <= r["adrc"]["rmse"],
+        lambda a, r, ci: a["late_breach_rate"] == 0.0 and a["rmse"] <= r["adrc"]["rmse"],
     ),
 }
 
@@ -310,10 +324,15 @@ def best_run(rows: Sequence[Mapping[str, Any]], task: str) -> Mapping[str, Any] 
 
 
 def target_line(
-    task: str, best: Mapping[str, Any], reference: Mapping[str, Mapping[str, Any]]
+    task: str,
+    best: Mapping[str, Any],
+    reference: Mapping[str, Mapping[str, Any]],
+    members: Sequence[Mapping[str, Any]] = (),
+    reps: int = BOOTSTRAP_REPS,
 ) -> str:
     """The best run (by the validation late breach rate) on the held-out figures against
-    the target; ``reference``: the task's reference rows by name."""
+    the target; ``reference``: the task's reference rows by name; ``members``: the runs of
+    the best run's configuration (its seeds; default the best run alone)."""
     pid = reference["pid"]
     name = f"{best['algo']} ({best['variant']}) seed {best['seed']}"
     text = (
@@ -325,9 +344,20 @@ def target_line(
         f"{_fmt(pid['rmse'], '.4g')}), RMS voltage {_fmt(best['rms_voltage'], '.3f')} V (PID "
         f"{_fmt(pid['rms_voltage'], '.3f')} V)."
     )
+    runs = list(members) or [best]
+    ci = interval_estimates([m["late_breach_rate"] for m in runs], reps)
+    text += (
+        f" Its configuration, {len(runs)} seed{'s' if len(runs) > 1 else ''}: breach rate "
+        f"after 0.5 s IQM {_fmt(ci[0], '.4f')} [{_fmt(ci[1], '.4f')}, {_fmt(ci[2], '.4f')}]."
+    )
+    if len(runs) < MIN_SEEDS_FOR_CI:
+        # A bootstrap over so few seeds says nothing: no upper end to meet a target with.
+        text += f" (Fewer than {MIN_SEEDS_FOR_CI} seeds: the CI does not count.)"
+        ci = (ci[0], -math.inf, math.inf)
     if task in TARGETS:
         what, check = TARGETS[task]
-        text += f" Target ({what}): **{'met' if check(best, reference) else 'not met'}**."
+        met = check(best, reference, ci)
+        text += f" Target ({what}): **{'met' if met else 'not met'}**."
     return text
 
 
