@@ -76,3 +76,26 @@ def test_help_warns_that_agent_files_are_pickles(capsys):
     help_text = " ".join(capsys.readouterr().out.split())
     assert "pickles: loading one runs its code, so load only agents you trust" in help_text
     assert "--verify" in help_text
+
+
+@pytest.mark.parametrize("path", sorted((AGENT.parent).iterdir()), ids=lambda p: p.name)
+def test_every_committed_agent_verifies_and_acts_on_its_scenario(path):
+    # Each agent under agents/ matches the SHA-256 its train.json recorded, and acts on the
+    # observation of the scenario and options it was trained with.
+    from gimbal_gym.envs import new_env_batch
+
+    files = read_agent_files(path, verify=True)
+    agent = load_agent(files)
+    record = files.train_record or {}
+    batch = new_env_batch(
+        record["scenario"],
+        dict(record.get("overrides", {})),
+        num_envs=2,
+        num_threads=1,
+        autoreset="same_step",
+        seed=0,
+    )
+    batch.reset()
+    assert agent.obs_dim == batch.obs.shape[1]
+    action = agent(batch.obs)
+    assert action.shape == (2, 2) and ((action >= -1) & (action <= 1)).all()
