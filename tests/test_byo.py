@@ -260,3 +260,32 @@ def test_own_controller_in_the_response_beside_the_pid(tmp_path):
     twin, pid = (results[k]["isolation"] for k in ("PythonPID", "PID"))
     twin.pop("seconds"), pid.pop("seconds")  # wall time, the one figure that differs
     assert twin == pid
+
+
+def test_a_make_vec_loop_that_records_the_reset_observation_gets_rollouts_samples():
+    # The samples of rollout are the reset observation, then one per step: a loop of your
+    # own over gym.make_vec that records the reset observation too gets them bit for bit;
+    # one that records only the steps' observations (the issue's loop) sees other samples.
+    import gymnasium as gym
+
+    n, seed = 3, 7
+    run = rollout(PID(), "paper-step-dr", num_envs=n, seed=seed, episode_seconds=0.3)
+    venv = gym.make_vec(
+        "gimbal_gym/Gimbal-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        scenario="paper-step-dr",
+        episode_seconds=0.3,
+    )
+    obs, _ = venv.reset(seed=seed)
+    errors = (
+        venv.unwrapped.field_names.index("pitch.rate_error"),
+        venv.unwrapped.field_names.index("yaw.rate_error"),
+    )
+    pid, samples = PID(), [obs[:, errors]]
+    for _ in range(len(run.time) - 1):
+        obs, *_ = venv.step(pid(obs))
+        samples.append(obs[:, errors])
+    assert np.array_equal(np.array(samples), run.signals["rate_error"].astype(np.float32))
+    steps_only = np.array(samples[1:]) ** 2
+    assert np.sqrt(steps_only.mean()) != np.sqrt((run.signals["rate_error"] ** 2).mean())
