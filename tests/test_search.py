@@ -81,8 +81,8 @@ def test_benchmark_runs_ars_under_the_protocol(tmp_path):
     assert budget[0]["timesteps"] == 0 and budget[-1]["timesteps"] == record["timesteps"]
     assert budget[-1] == {**budget[-1], **record["validation"]}
     cpu = [p["train_cpu_seconds"] for p in budget]
-    # (the record rounds to 0.1 s, the checkpoints to 0.01 s)
-    assert cpu == sorted(cpu) and cpu[-1] <= record["train_cpu_seconds"] + 0.05
+    # (the record rounds to 0.1 s, the checkpoints to 0.01 s: at most 0.055 apart)
+    assert cpu == sorted(cpu) and cpu[-1] <= record["train_cpu_seconds"] + 0.06
     assert np.isfinite(record["evaluation"]["late_breach_rate"])
     train = json.loads((run / "train.json").read_text())
     assert train["hyperparameters"]["method"] == "ars"
