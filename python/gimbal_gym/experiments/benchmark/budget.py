@@ -2,8 +2,8 @@
 its budget, measured on the validation instances, with the training CPU time and the
 environment steps spent so far: the axes of the budget curves.
 
-A checkpoint's own evaluation is not training: its CPU and wall time are left out of the
-run's ``train_cpu_seconds`` and ``train_seconds``, so the budget of a run with checkpoints
+A checkpoint is not training: its CPU and wall time (saving the model, reading it back,
+evaluating it) are left out of the run's ``train_cpu_seconds`` and ``train_seconds``, so the budget of a run with checkpoints
 is the budget of the same run without them. Checkpoints never change the training: the
 evaluation runs on its own batch, reads the policy without updating it or its
 normalization statistics, and draws no random numbers of the learner.
@@ -68,11 +68,15 @@ class Budget:
         training has ended (an SB3 learner updates after its last step)."""
         return not self.points or (len(self.due) > 1 and timesteps >= self.due[0])
 
-    def record(self, timesteps: int, policy: Callable[[NDArray[np.float32]], Any]) -> None:
-        """The validation figures of ``policy`` after ``timesteps`` steps of training."""
+    def record(
+        self, timesteps: int, make: Callable[[], Callable[[NDArray[np.float32]], Any]]
+    ) -> None:
+        """The validation figures of the policy that ``make()`` returns, after ``timesteps``
+        steps of training; the time of ``make`` (saving and reading back a model) is left
+        out with the evaluation's."""
         cpu, wall = self.train_cpu_seconds(), self.train_seconds()
         started_cpu, started = time.process_time(), time.perf_counter()
-        figures = validation_figures(policy, self.task, self.overrides, self.eval_instances)
+        figures = validation_figures(make(), self.task, self.overrides, self.eval_instances)
         self.points.append(
             {
                 "timesteps": int(timesteps),
@@ -117,12 +121,16 @@ def sb3_checkpoints(budget: Budget, algo: str) -> Any:
             # torch's global generator: the learner's generators are put back after.
             with _random_state_kept(), tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp)
-                self.model.save(path / MODEL_FILE)
-                env = self.model.get_vec_normalize_env()
-                if env is not None:
-                    env.save(str(path / NORMALIZATION_FILE))
-                (path / TRAIN_FILE).write_text(json.dumps({"algo": algo}), encoding="utf-8")
-                budget.record(self.num_timesteps, load_agent(path))
+
+                def saved() -> Any:
+                    self.model.save(path / MODEL_FILE)
+                    env = self.model.get_vec_normalize_env()
+                    if env is not None:
+                        env.save(str(path / NORMALIZATION_FILE))
+                    (path / TRAIN_FILE).write_text(json.dumps({"algo": algo}), encoding="utf-8")
+                    return load_agent(path)
+
+                budget.record(self.num_timesteps, saved)
 
         def _on_training_start(self) -> None:
             self._checkpoint()

@@ -152,7 +152,7 @@ def search_and_evaluate(
 
     def checkpoint(timesteps: int, policy: MLP) -> None:
         if checkpoints and budget.is_due(timesteps):
-            budget.record(timesteps, policy)
+            budget.record(timesteps, lambda: policy)
 
     result = search(
         spec.task,
@@ -168,7 +168,7 @@ def search_and_evaluate(
         on_validation=checkpoint,
     )
     if checkpoints:
-        budget.record(result.timesteps, result.policy)
+        budget.record(result.timesteps, lambda: result.policy)
     budget.stop()
     result.policy.save(out / POLICY_FILE)
     files = {"policy": POLICY_FILE}
