@@ -3,10 +3,11 @@ its budget, measured on the validation instances, with the training CPU time and
 environment steps spent so far: the axes of the budget curves.
 
 A checkpoint is not training: its CPU and wall time (saving the model, reading it back,
-evaluating it) are left out of the run's ``train_cpu_seconds`` and ``train_seconds``, so the budget of a run with checkpoints
-is the budget of the same run without them. Checkpoints never change the training: the
-evaluation runs on its own batch, reads the policy without updating it or its
-normalization statistics, and draws no random numbers of the learner.
+evaluating it) are left out of the run's ``train_cpu_seconds`` and ``train_seconds``, so
+the budget of a run with checkpoints is the budget of the same run without them.
+Checkpoints never change the training: the evaluation runs on its own batch, reads the
+policy without updating it or its normalization statistics, and draws no random numbers
+of the learner.
 """
 
 from __future__ import annotations
